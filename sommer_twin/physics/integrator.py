@@ -1,0 +1,203 @@
+"""Compiled fixed-step RK4 kernels: monolithic and split (co-simulation) stepping.
+
+Every structure module provides ``derivative(t, s, drive_torque, p, ds) -> load_torque``
+and every drive is :func:`~sommer_twin.physics.motor.motor_derivative`.  This module
+composes them into numba-compiled kernels, once per structure:
+
+``run``
+    Monolithic integration of structure + drive.  The composite state is the structure
+    state followed by the armature current.  The drive input (voltage in V, or torque
+    in N·m for a torque source) is a piecewise-linear schedule evaluated at every RK4
+    stage, so ramps and steps are integrated exactly as specified.
+
+``advance_structure`` / ``advance_motor``
+    The same equations split into two subsystems, for separate motor and rotor nodes
+    that exchange coupling variables every ``exchange`` seconds.  Each advances its own
+    state over one exchange interval with sub-steps, taking its peer's variable as an
+    affine function of time (``value0 + rate * (t - t0)``: zero-order hold when
+    ``rate == 0``, linear extrapolation otherwise).  The structure side also accepts a
+    *drive admittance* G in N·m·s so that the drive torque seen inside the interval is
+    ``T0 + T_rate (t - t0) - G (omega - omega0)``: for the static motor G = k_m^2/R_m
+    makes the split exact.
+
+Why numba: the node set steps these models every millisecond and threshold searches
+need hundreds of transients; a compiled RK4 is ~50x faster than ``solve_ivp`` here
+(see ``bench/bench_kernel.py``).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .motor import STATIC_MOTOR, motor_derivative, steady_current
+
+__all__ = ["schedule_value", "make_kernels", "STATUS_OK", "STATUS_NONFINITE"]
+
+STATUS_OK = 0
+STATUS_NONFINITE = 1
+
+
+@njit(cache=True)
+def schedule_value(times, values, t):
+    """Piecewise-linear schedule value at ``t`` (held constant outside its span).
+
+    Repeated times encode steps: at the repeated instant the later value applies.
+    """
+    n = times.shape[0]
+    if n == 1 or t <= times[0]:
+        return values[0]
+    if t >= times[n - 1]:
+        return values[n - 1]
+    lo = 0
+    hi = n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if times[mid] <= t:
+            lo = mid
+        else:
+            hi = mid
+    span = times[hi] - times[lo]
+    if span <= 0.0:
+        return values[hi]
+    return values[lo] + (values[hi] - values[lo]) * (t - times[lo]) / span
+
+
+def make_kernels(structure_derivative, n_structure: int, spin_index: int):
+    """Compile ``(run, advance_structure, advance_motor)`` for one structure model.
+
+    Parameters
+    ----------
+    structure_derivative : numba dispatcher
+        ``derivative(t, s, drive_torque, p, ds) -> load_torque`` of a structure module.
+    n_structure : int
+        Number of structure states.
+    spin_index : int
+        Index of the drive-shaft speed (rad/s) in the structure state.
+    """
+    n = n_structure
+    spin = spin_index
+
+    @njit
+    def coupled_rhs(t, s, command, ps, pd, ds):
+        di, torque = motor_derivative(pd, s[n], command, s[spin])
+        load = structure_derivative(t, s[:n], torque, ps, ds[:n])
+        ds[n] = di
+        return torque, load
+
+    @njit
+    def run(s0, t0, dt, n_steps, record_every, sched_t, sched_v, ps, pd):
+        """Monolithic RK4.  Returns (t, states, command, drive_torque, load_torque, n, status)."""
+        m = n + 1
+        n_rec = n_steps // record_every + 1
+        rec_t = np.empty(n_rec)
+        rec_s = np.empty((n_rec, m))
+        rec_u = np.empty(n_rec)
+        rec_tq = np.empty(n_rec)
+        rec_ld = np.empty(n_rec)
+        s = s0.copy()
+        static = int(pd[0]) == STATIC_MOTOR
+        k1 = np.empty(m); k2 = np.empty(m); k3 = np.empty(m); k4 = np.empty(m)
+        tmp = np.empty(m)
+        t = t0
+        u = schedule_value(sched_t, sched_v, t)
+        if static:
+            s[n] = steady_current(pd, u, s[spin])
+        tq, ld = coupled_rhs(t, s, u, ps, pd, k1)
+        rec_t[0] = t; rec_s[0, :] = s; rec_u[0] = u; rec_tq[0] = tq; rec_ld[0] = ld
+        j = 1
+        half = 0.5 * dt
+        for step in range(1, n_steps + 1):
+            u1 = schedule_value(sched_t, sched_v, t)
+            u2 = schedule_value(sched_t, sched_v, t + half)
+            u4 = schedule_value(sched_t, sched_v, t + dt)
+            coupled_rhs(t, s, u1, ps, pd, k1)
+            for q in range(m):
+                tmp[q] = s[q] + half * k1[q]
+            coupled_rhs(t + half, tmp, u2, ps, pd, k2)
+            for q in range(m):
+                tmp[q] = s[q] + half * k2[q]
+            coupled_rhs(t + half, tmp, u2, ps, pd, k3)
+            for q in range(m):
+                tmp[q] = s[q] + dt * k3[q]
+            coupled_rhs(t + dt, tmp, u4, ps, pd, k4)
+            for q in range(m):
+                s[q] += dt / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+            t = t0 + step * dt
+            if static:
+                s[n] = steady_current(pd, u4, s[spin])
+            if step % record_every == 0:
+                tq, ld = coupled_rhs(t, s, u4, ps, pd, k1)
+                finite = np.isfinite(tq) and np.isfinite(ld)
+                for q in range(m):
+                    if not np.isfinite(s[q]):
+                        finite = False
+                if not finite:
+                    return rec_t, rec_s, rec_u, rec_tq, rec_ld, j, STATUS_NONFINITE
+                rec_t[j] = t; rec_s[j, :] = s; rec_u[j] = u4; rec_tq[j] = tq; rec_ld[j] = ld
+                j += 1
+        return rec_t, rec_s, rec_u, rec_tq, rec_ld, j, STATUS_OK
+
+    @njit
+    def structure_rhs(t, s, t0, torque0, torque_rate, admittance, speed0, ps, ds):
+        torque = torque0 + torque_rate * (t - t0) - admittance * (s[spin] - speed0)
+        return structure_derivative(t, s, torque, ps, ds)
+
+    @njit
+    def advance_structure(s, t0, dt, n_sub, torque0, torque_rate, admittance, speed0, ps):
+        """Advance the structure state ``s`` in place by ``n_sub`` RK4 steps of ``dt``.
+
+        Returns the load torque (N·m) at the end of the interval.
+        """
+        k1 = np.empty(n); k2 = np.empty(n); k3 = np.empty(n); k4 = np.empty(n)
+        tmp = np.empty(n)
+        half = 0.5 * dt
+        t = t0
+        for step in range(n_sub):
+            structure_rhs(t, s, t0, torque0, torque_rate, admittance, speed0, ps, k1)
+            for q in range(n):
+                tmp[q] = s[q] + half * k1[q]
+            structure_rhs(t + half, tmp, t0, torque0, torque_rate, admittance, speed0, ps, k2)
+            for q in range(n):
+                tmp[q] = s[q] + half * k2[q]
+            structure_rhs(t + half, tmp, t0, torque0, torque_rate, admittance, speed0, ps, k3)
+            for q in range(n):
+                tmp[q] = s[q] + dt * k3[q]
+            structure_rhs(t + dt, tmp, t0, torque0, torque_rate, admittance, speed0, ps, k4)
+            for q in range(n):
+                s[q] += dt / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+            t = t0 + (step + 1) * dt
+        return structure_rhs(t, s, t0, torque0, torque_rate, admittance, speed0, ps, k1)
+
+    return run, advance_structure, advance_motor
+
+
+@njit(cache=True)
+def advance_motor(current, t0, dt, n_sub, sched_t, sched_v, speed0, speed_rate, pd):
+    """Advance the armature current over one exchange interval (RK4 sub-steps).
+
+    The shaft speed inside the interval is ``speed0 + speed_rate (t - t0)``.  Returns
+    ``(current, torque)`` at the end of the interval; the static circuit and the torque
+    source return their algebraic values.
+    """
+    half = 0.5 * dt
+    t = t0
+    i = current
+    for step in range(n_sub):
+        w1 = speed0 + speed_rate * (t - t0)
+        w2 = speed0 + speed_rate * (t + half - t0)
+        w4 = speed0 + speed_rate * (t + dt - t0)
+        u1 = schedule_value(sched_t, sched_v, t)
+        u2 = schedule_value(sched_t, sched_v, t + half)
+        u4 = schedule_value(sched_t, sched_v, t + dt)
+        a, _ = motor_derivative(pd, i, u1, w1)
+        b, _ = motor_derivative(pd, i + half * a, u2, w2)
+        c, _ = motor_derivative(pd, i + half * b, u2, w2)
+        d, _ = motor_derivative(pd, i + dt * c, u4, w4)
+        i += dt / 6.0 * (a + 2.0 * b + 2.0 * c + d)
+        t = t0 + (step + 1) * dt
+    u = schedule_value(sched_t, sched_v, t)
+    w = speed0 + speed_rate * (t - t0)
+    if int(pd[0]) == STATIC_MOTOR:
+        i = steady_current(pd, u, w)
+    _, torque = motor_derivative(pd, i, u, w)
+    return i, torque
