@@ -1,0 +1,35 @@
+# Sommerfeld effect of the second kind, kappa = 0.4 and c = 0 variant (Section 5.5,
+# Figs. 25-26): k_eta = 48 kN/m, k_zeta = 112 kN/m, no external damping.
+# Table 4 (shaft) + Table 5 (motor; values inferred, see shared/physics-notes.md).
+# SI units throughout. Loads with `sommer-twin --scenario second_kind_kappa04` and, as a ROS 2
+# parameter file, with `--ros-args --params-file config/second_kind_kappa04.yaml`.
+/**:
+  ros__parameters:
+    scenario:
+      name: second_kind_kappa04
+      description: "Section 5.5, Figs. 25-26: kappa = 0.4, c = 0; unstable 69.28-105.8 rad/s, escape near 102 V"
+    structure:
+      model: jeffcott_shaft
+      disc_mass: 10.0            # kg, m (disc + referred shaft mass)
+      spin_inertia: 0.02         # kg·m², J (Table 5, inferred)
+      external_damping: 0.0      # N·s/m, c (undamped variant)
+      stiffness_eta: 48000.0     # N/m, k_eta (kappa = 0.4)
+      stiffness_zeta: 112000.0   # N/m, k_zeta (kappa = 0.4)
+      material_damping: 0.0      # s, lambda (0: no material damping)
+      material_damping_torque: 1.0  # 1: include the material-damping load torque
+    drive:
+      kind: motor                # motor | torque
+      torque_constant: 0.5       # N·m/A, k_m (Table 5, inferred)
+      resistance: 5.0            # ohm, R_m (Table 5, inferred)
+      inductance: 0.01           # H, L_m (Table 5, inferred)
+    input:
+      command: 80.0              # V, default step voltage
+    initial:
+      x_dot: 0.1                 # m/s, 1 kg·m/s impulse on the 10 kg disc
+    simulation:
+      time_step: 1.0e-4          # s, RK4 step
+      duration: 120.0            # s
+      record_rate_hz: 1000.0     # Hz
+      summary_window: 10.0       # s
+      capture_ratio: 0.9         # captured if mean speed < 0.9 x V/k_m
+      whirl_limit: 1.0           # m, whirl radius treated as divergence

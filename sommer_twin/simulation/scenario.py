@@ -1,0 +1,263 @@
+"""Scenario files: one YAML per chapter case, loadable both here and as ROS 2 params.
+
+A scenario file is a ROS 2 parameter file (``/**: ros__parameters: ...``) so that the
+same file configures the nodes with ``--params-file``.  Its sections:
+
+``scenario``   ``name``, ``description``
+``structure``  ``model`` (``lateral_rotor`` | ``cardan_driveline`` | ``jeffcott_shaft``)
+               and that model's parameters (see the model's parameter dataclass)
+``drive``      ``kind`` (``motor`` | ``torque``); for ``motor`` the
+               :class:`~sommer_twin.physics.motor.MotorParameters` fields
+``input``      ``command``: default step input, V for a motor, N·m for a torque drive
+``initial``    initial values of state variables by name (m, m/s, rad, rad/s, A)
+``simulation`` :class:`SimulationSettings` fields
+
+Overrides use dotted keys of this layout (``structure.external_damping=100``).  Every
+error is a :class:`~sommer_twin.physics.parameter_set.ParameterError` with a one-line
+message that names the key.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+import yaml
+
+from ..physics.motor import MotorParameters
+from ..physics.models import StructureModel, get_model
+from ..physics.parameter_set import ParameterError, check, from_mapping, param
+
+__all__ = [
+    "Scenario",
+    "SimulationSettings",
+    "load_scenario",
+    "scenario_names",
+    "parse_overrides",
+    "CONFIG_DIR",
+]
+
+CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
+_SECTIONS = ("scenario", "structure", "drive", "input", "initial", "simulation")
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """Integration and summary settings of a transient (SI units)."""
+
+    time_step: float = param(1.0e-4, "s", "RK4 step of the compiled kernel", "positive")
+    duration: float = param(60.0, "s", "default simulated duration", "positive")
+    record_rate_hz: float = param(1000.0, "Hz", "rate at which states are recorded", "positive")
+    summary_window: float = param(10.0, "s", "final window for the mean speed and amplitude", "positive")
+    capture_ratio: float = param(
+        0.9, "-", "captured when mean speed < capture_ratio x vibration-free speed", "fraction"
+    )
+    whirl_limit: float = param(10.0, "m or rad", "whirl/twist magnitude treated as divergence", "positive")
+
+    def __post_init__(self):
+        check(self, "simulation.")
+
+    def record_every(self) -> int:
+        """Kernel steps between recorded samples (at least 1)."""
+        return max(1, int(round(1.0 / (self.record_rate_hz * self.time_step))))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A fully validated scenario: structure, drive, default input and initial state."""
+
+    name: str
+    description: str
+    model: StructureModel
+    structure: Any
+    drive: MotorParameters | None
+    command: float
+    initial: dict = field(default_factory=dict)
+    settings: SimulationSettings = field(default_factory=SimulationSettings)
+    source: str = ""
+    values: dict = field(default_factory=dict)  # the flat dotted-key mapping it was built from
+
+    @property
+    def command_kind(self) -> str:
+        """``'voltage'`` (V) for a motor drive, ``'torque'`` (N·m) for a torque source."""
+        return "torque" if self.drive is None else "voltage"
+
+    @property
+    def command_unit(self) -> str:
+        return "N·m" if self.drive is None else "V"
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return self.model.state_names + ("armature_current",)
+
+    def initial_state(self) -> np.ndarray:
+        """Composite initial state: structure states then armature current (SI)."""
+        s = np.zeros(len(self.state_names))
+        for key, value in self.initial.items():
+            s[self.state_names.index(key)] = value
+        return s
+
+    def vibration_free_speed(self, command: float) -> float:
+        """Steady reported speed in rad/s if no energy went into vibration.
+
+        Drive torque balances the structure's viscous spin resistance b:
+        torque source ``T / b``; motor ``k_m V / (k_m^2 + R_m b)`` (= V / k_m when b = 0).
+        """
+        b = self.structure.spin_damping_coefficient
+        if self.drive is None:
+            return command / b if b > 0 else math.inf
+        km, r = self.drive.torque_constant, self.drive.resistance
+        return km * command / (km * km + r * b)
+
+    def replace(self, overrides: dict | Iterable[str] | None) -> "Scenario":
+        """A new scenario with dotted-key overrides applied (and re-validated)."""
+        values = dict(self.values)
+        values.update(_normalise_overrides(overrides))
+        return _build(values, self.source)
+
+
+def scenario_names() -> list[str]:
+    """Names of the scenario files shipped in ``config/``."""
+    return sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
+
+
+def _flatten(tree: dict, prefix: str = "") -> dict:
+    flat = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(_flatten(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def _read(path: Path) -> dict:
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        first = str(exc).splitlines()[0]
+        raise ParameterError(f"{path.name}: not valid YAML ({first})") from None
+    if not isinstance(doc, dict) or len(doc) != 1:
+        raise ParameterError(f"{path.name}: expected one '/**:' node section with ros__parameters")
+    (node_key, body), = doc.items()
+    if not isinstance(body, dict) or "ros__parameters" not in body:
+        raise ParameterError(f"{path.name}: section '{node_key}' has no ros__parameters")
+    return _flatten(body["ros__parameters"])
+
+
+def parse_overrides(items: Iterable[str]) -> dict:
+    """Parse ``KEY=VALUE`` strings (VALUE as a YAML scalar) into a dict."""
+    out = {}
+    for item in items or ():
+        if "=" not in item:
+            raise ParameterError(f"--set expects KEY=VALUE, got '{item}'")
+        key, text = item.split("=", 1)
+        key = key.strip()
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError:
+            value = text
+        out[key] = value
+    return out
+
+
+def _normalise_overrides(overrides) -> dict:
+    if overrides is None:
+        return {}
+    if isinstance(overrides, dict):
+        return dict(overrides)
+    return parse_overrides(overrides)
+
+
+def _section(values: dict, name: str) -> dict:
+    return {k[len(name) + 1:]: v for k, v in values.items() if k.startswith(name + ".")}
+
+
+def _build(values: dict, source: str) -> Scenario:
+    for key in values:
+        if key.split(".", 1)[0] not in _SECTIONS or "." not in key:
+            raise ParameterError(f"unknown key '{key}' (sections: {', '.join(_SECTIONS)})")
+    meta = _section(values, "scenario")
+    for key in meta:
+        if key not in ("name", "description"):
+            raise ParameterError(f"unknown key 'scenario.{key}' (known: description, name)")
+
+    structure_values = _section(values, "structure")
+    model_name = structure_values.pop("model", None)
+    if model_name is None:
+        raise ParameterError("structure.model is required")
+    model = get_model(str(model_name))
+    structure = from_mapping(model.parameters, structure_values, "structure.")
+
+    drive_values = _section(values, "drive")
+    kind = drive_values.pop("kind", "motor")
+    if kind == "motor":
+        drive = from_mapping(MotorParameters, drive_values, "drive.")
+    elif kind == "torque":
+        # motor constants may stay in the file (so `--set drive.kind=motor` switches the
+        # drive); they are still validated but an ideal torque source ignores them
+        from_mapping(MotorParameters, drive_values, "drive.")
+        drive = None
+    else:
+        raise ParameterError(f"drive.kind must be 'motor' or 'torque', got {kind!r}")
+
+    input_values = _section(values, "input")
+    for key in input_values:
+        if key != "command":
+            raise ParameterError(f"unknown key 'input.{key}' (known: command)")
+    command = input_values.get("command", 0.0)
+    if isinstance(command, bool) or not isinstance(command, (int, float)) or not math.isfinite(command):
+        raise ParameterError(f"input.command must be a finite number, got {command!r}")
+
+    state_names = model.state_names + ("armature_current",)
+    initial = {}
+    for key, value in _section(values, "initial").items():
+        if key not in state_names:
+            raise ParameterError(f"unknown key 'initial.{key}' (known: {', '.join(state_names)})")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ParameterError(f"initial.{key} must be a finite number, got {value!r}")
+        initial[key] = float(value)
+
+    settings = from_mapping(SimulationSettings, _section(values, "simulation"), "simulation.")
+    return Scenario(
+        name=str(meta.get("name", Path(source).stem if source else "custom")),
+        description=str(meta.get("description", "")),
+        model=model,
+        structure=structure,
+        drive=drive,
+        command=float(command),
+        initial=initial,
+        settings=settings,
+        source=source,
+        values=values,
+    )
+
+
+def load_scenario(name_or_path: str | Path, overrides: dict | Iterable[str] | None = None) -> Scenario:
+    """Load a scenario by name (``config/<name>.yaml``) or path, with dotted overrides.
+
+    Raises
+    ------
+    ParameterError
+        With a one-line message naming the key, for unknown scenarios, unknown keys
+        and invalid values.
+    """
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = CONFIG_DIR / f"{name_or_path}.yaml"
+    if not path.is_file():
+        raise ParameterError(
+            f"unknown scenario '{name_or_path}' (known: {', '.join(scenario_names())})"
+        )
+    values = _read(path)
+    values.update(_normalise_overrides(overrides))
+    return _build(values, str(path))
+
+
+def dataclass_values(record) -> dict:
+    """Field values of a parameter dataclass as a plain dict."""
+    return {f.name: getattr(record, f.name) for f in dataclasses.fields(record)}
