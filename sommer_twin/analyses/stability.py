@@ -392,9 +392,9 @@ class StabilityResult:
         plt.close(fig)
 
 
-def _intervals(boundaries, first_unstable, top_unstable):
-    """Unstable intervals from sorted boundaries (onset/end kinds)."""
-    out, start = [], (None if not first_unstable else -1.0)
+def _intervals(boundaries, first_unstable, low):
+    """Unstable intervals from sorted boundaries (onset/end kinds); ``low`` = range start."""
+    out, start = [], (float(low) if first_unstable else None)
     for speed, kind in boundaries:
         if kind == "onset":
             start = speed
@@ -468,8 +468,10 @@ def stability(structure: JeffcottParameters, speeds=None, speed_min: float | Non
 
     primary = "floquet" if method in ("floquet", "both") else "rotating"
     g, expo, sig, b = run(primary)
-    intervals = _intervals(b, g[0] > tol, g[-1] > tol)
-    threshold = intervals[-1][0] if intervals and intervals[-1][1] is None and intervals[-1][0] > 0 else None
+    intervals = _intervals(b, g[0] > tol, speeds[0])
+    onsets = [x for x, kind in b if kind == "onset"]
+    threshold = (intervals[-1][0] if intervals and intervals[-1][1] is None
+                 and onsets and intervals[-1][0] == onsets[-1] else None)
     cross = {}
     if method == "both":
         _, _, _, b2 = run("rotating")
