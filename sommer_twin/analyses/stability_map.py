@@ -34,8 +34,9 @@ from .stability import floquet_growth_rate, require_jeffcott, rotating_growth_ra
 __all__ = ["StabilityMapResult", "stability_map", "stability_map_for", "as_path",
            "critical_damping_ratio", "DEFAULT_TOL"]
 
-#: nondimensional growth rate (units of Omega_avg) above which a point is unstable
-DEFAULT_TOL = 1e-7
+#: nondimensional growth rate (units of Omega_avg) above which a point is unstable (the
+#: same threshold as :func:`~sommer_twin.analyses.stability.stability` uses in 1/s)
+DEFAULT_TOL = 1e-6
 
 
 def as_path(path):
