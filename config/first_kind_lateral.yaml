@@ -32,7 +32,7 @@
     input:
       command: 28.81               # V, default step voltage
     simulation:
-      time_step: 1.0e-4            # s, RK4 step
+      time_step: 2.0e-4            # s, RK4 step (knife-edges unchanged at 1e-4 and 5e-5)
       duration: 300.0              # s (near-threshold escapes take ~150 s)
       record_rate_hz: 500.0        # Hz
       summary_window: 20.0         # s

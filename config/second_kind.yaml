@@ -27,7 +27,7 @@
     initial:
       x_dot: 0.1                 # m/s, 1 kg·m/s impulse on the 10 kg disc
     simulation:
-      time_step: 1.0e-4          # s, RK4 step
+      time_step: 2.0e-4          # s, RK4 step (knife-edges unchanged at 1e-4 and 5e-5)
       duration: 60.0             # s
       record_rate_hz: 1000.0     # Hz
       summary_window: 10.0       # s

@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from .compile import kernel
 
 from .parameter_set import check, param
 
@@ -79,14 +79,14 @@ class CardanParameters:
         ], dtype=np.float64)
 
 
-@njit(cache=True)
+@kernel
 def speed_ratio(cos_beta, sin2_beta, angle):
     """U-joint output/input speed ratio g(theta) of Eq. 9 (dimensionless)."""
     c = math.cos(angle)
     return cos_beta / (1.0 - sin2_beta * c * c)
 
 
-@njit(cache=True)
+@kernel
 def derivative(t, s, drive_torque, p, ds):
     """Eq. 11-13: fill ``ds``; return the load torque g(theta_i) T_c in N·m."""
     jm = p[0]; jd = p[1]; kt = p[2]; ct = p[3]; rd = p[4]; cb = p[5]; sb2 = p[6]

@@ -27,7 +27,7 @@ need hundreds of transients; a compiled RK4 is ~50x faster than ``solve_ivp`` he
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from .compile import kernel
 
 from .motor import STATIC_MOTOR, motor_derivative, steady_current
 
@@ -37,7 +37,7 @@ STATUS_OK = 0
 STATUS_NONFINITE = 1
 
 
-@njit(cache=True)
+@kernel
 def schedule_value(times, values, t):
     """Piecewise-linear schedule value at ``t`` (held constant outside its span).
 
@@ -77,14 +77,15 @@ def make_kernels(structure_derivative, n_structure: int, spin_index: int):
     n = n_structure
     spin = spin_index
 
-    @njit
+    @kernel
     def coupled_rhs(t, s, command, ps, pd, ds):
         di, torque = motor_derivative(pd, s[n], command, s[spin])
-        load = structure_derivative(t, s[:n], torque, ps, ds[:n])
+        # structures read s[0:n] and write ds[0:n] only: no slicing on the hot path
+        load = structure_derivative(t, s, torque, ps, ds)
         ds[n] = di
         return torque, load
 
-    @njit
+    @kernel
     def run(s0, t0, dt, n_steps, record_every, sched_t, sched_v, ps, pd):
         """Monolithic RK4.  Returns (t, states, command, drive_torque, load_torque, n, status)."""
         m = n + 1
@@ -137,12 +138,12 @@ def make_kernels(structure_derivative, n_structure: int, spin_index: int):
                 j += 1
         return rec_t, rec_s, rec_u, rec_tq, rec_ld, j, STATUS_OK
 
-    @njit
+    @kernel
     def structure_rhs(t, s, t0, torque0, torque_rate, admittance, speed0, ps, ds):
         torque = torque0 + torque_rate * (t - t0) - admittance * (s[spin] - speed0)
         return structure_derivative(t, s, torque, ps, ds)
 
-    @njit
+    @kernel
     def advance_structure(s, t0, dt, n_sub, torque0, torque_rate, admittance, speed0, ps):
         """Advance the structure state ``s`` in place by ``n_sub`` RK4 steps of ``dt``.
 
@@ -171,7 +172,7 @@ def make_kernels(structure_derivative, n_structure: int, spin_index: int):
     return run, advance_structure, advance_motor
 
 
-@njit(cache=True)
+@kernel
 def advance_motor(current, t0, dt, n_sub, sched_t, sched_v, speed0, speed_rate, pd):
     """Advance the armature current over one exchange interval (RK4 sub-steps).
 

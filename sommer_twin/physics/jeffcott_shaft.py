@@ -24,7 +24,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from .compile import kernel
 
 from .parameter_set import ParameterError, check, param
 
@@ -91,7 +91,7 @@ class JeffcottParameters:
         ], dtype=np.float64)
 
 
-@njit(cache=True)
+@kernel
 def derivative(t, s, drive_torque, p, ds):
     """Eq. 22-24 (Eq. 26 with lambda > 0): fill ``ds``; return the load torque in N·m."""
     m = p[0]; jspin = p[1]; c = p[2]; ke = p[3]; kz = p[4]; lam = p[5]; with_torque = p[6]

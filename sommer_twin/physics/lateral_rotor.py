@@ -22,7 +22,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from .compile import kernel
 
 from .parameter_set import check, param
 
@@ -122,7 +122,7 @@ class LateralRotorParameters:
         return m, c, k
 
 
-@njit(cache=True)
+@kernel
 def derivative(t, s, drive_torque, p, ds):
     """Eq. 8: fill ``ds`` with the state derivative; return the load torque in N·m.
 

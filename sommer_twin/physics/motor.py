@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from .compile import kernel
 
 from .parameter_set import check, param
 
@@ -79,13 +79,13 @@ def drive_array(motor: MotorParameters | None) -> np.ndarray:
     )
 
 
-@njit(cache=True)
+@kernel
 def steady_current(drive, voltage, speed):
     """Armature current of the static circuit in A: (V - k_m omega) / R_m."""
     return (voltage - drive[1] * speed) / drive[2]
 
 
-@njit(cache=True)
+@kernel
 def motor_derivative(drive, current, command, speed):
     """Right-hand side of the armature circuit (Eq. 17/25).
 

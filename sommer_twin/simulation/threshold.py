@@ -110,7 +110,11 @@ def escape_threshold(scenario: Scenario, lo: float, hi: float, tol: float = 0.01
     if not tol > 0:
         raise ParameterError(f"--tol must be > 0, got {tol}")
     workers = max(1, int(workers))
-    pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 else None
+    pool = None
+    if workers > 1:
+        # compile in the parent first so that forked workers inherit the kernels
+        simulate(scenario, lo, duration=10 * scenario.settings.time_step)
+        pool = ProcessPoolExecutor(max_workers=workers)
 
     def run_many(commands):
         if pool is None:
