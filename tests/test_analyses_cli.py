@@ -74,3 +74,9 @@ def test_register_into_foreign_parser():
     register(sub)
     args = parser.parse_args(["analyze", "ujoint", "--harmonics", "2"])
     assert callable(args.func) and args.harmonics == 2
+
+
+def test_unwritable_output_exit_code_2(capsys, tmp_path):
+    assert main(["analyze", "ujoint", "--json", str(tmp_path / "missing" / "u.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: cannot write") and len(err.strip().splitlines()) == 1

@@ -147,19 +147,20 @@ def _handler(name):
         try:
             scenario = load_scenario(args.scenario or ANALYSES[name], args.set)
             result = run_analysis(name, scenario, args)
-            print(result.summary())
-            if args.json:
-                write_json(result.to_dict(), args.json)
-                print(f"wrote {args.json}")
-            if args.plot:
-                result.plot(args.plot)
-                print(f"wrote {args.plot}")
         except ParameterError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
-        except OSError as exc:
-            print(f"error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
-            return 2
+        print(result.summary())
+        for target, write in ((args.json, lambda f: write_json(result.to_dict(), f)),
+                              (args.plot, result.plot)):
+            if not target:
+                continue
+            try:
+                write(target)
+            except OSError as exc:  # unwritable output path: one line, not a traceback
+                print(f"error: cannot write '{target}': {exc.strerror or exc}", file=sys.stderr)
+                return 2
+            print(f"wrote {target}")
         return 0
 
     return run
