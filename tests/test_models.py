@@ -131,7 +131,7 @@ def test_motor_circuits():
     di, torque = motor_derivative(ind, 1.0, 60.0, 100.0)
     assert di == pytest.approx((60 - 50 - 5) / 0.01) and torque == 0.5
     # armature current relaxes to (V - k_m w)/R with time constant L/R
-    i, tq = advance_motor(0.0, 0.0, 1e-5, 2000, np.array([0.0]), np.array([60.0]), 100.0, 0.0, ind)
+    i, tq = advance_motor(0.0, 0.0, 1e-5, 2000, np.array([0.0]), np.array([60.0]), 100.0, 0.0, 0.0, ind)
     assert i == pytest.approx(2.0 * (1 - math.exp(-0.02 / 0.002)), rel=1e-6)
 
 
@@ -144,34 +144,17 @@ def test_schedule_steps_and_ramps():
     assert schedule_value(step.times, step.values, 1.0) == 60.0
 
 
-def test_split_stepping_converges_to_monolithic():
-    """The co-simulation interface: motor and shaft advanced separately over exchange
-    intervals, peers linearly extrapolated, match the monolithic kernel as the
-    exchange step shrinks."""
-    sc = load_scenario("second_kind")
-    model = sc.model
-    _, advance_structure, _ = model.kernels
-    ps, pd = sc.structure.to_array(), drive_array(sc.drive)
-    mono = simulate(sc, 60.0, duration=2.0, time_step=1e-4)
-
-    def split(exchange, sub):
-        s = sc.initial_state()[:-1].copy()
-        current, torque = 0.0, 0.0
-        speed_prev = speed = s[model.spin_index]
-        torque_prev = torque
-        times = np.array([0.0]); volts = np.array([60.0])
-        for k in range(int(round(2.0 / exchange))):
-            t0 = k * exchange
-            speed_rate = (speed - speed_prev) / exchange if k else 0.0
-            torque_rate = (torque - torque_prev) / exchange if k else 0.0
-            current_new, torque_new = advance_motor(current, t0, exchange / sub, sub, times, volts, speed, speed_rate, pd)
-            advance_structure(s, t0, exchange / sub, sub, torque, torque_rate, 0.0, speed, ps)
-            speed_prev, speed = speed, s[model.spin_index]
-            torque_prev, torque, current = torque, torque_new, current_new
-        return s
-
-    ref = mono.states[-1, :-1]
-    err_coarse = abs(split(1e-3, 10)[model.spin_index] - ref[model.spin_index])
-    err_fine = abs(split(1e-4, 1)[model.spin_index] - ref[model.spin_index])
-    assert err_fine < 0.05
-    assert err_fine < err_coarse
+def test_split_kernels_follow_polynomial_inputs():
+    """advance_structure with a quadratic torque equals the monolithic kernel driven by
+    the same torque as a finely sampled schedule (torque source)."""
+    sc = load_scenario("first_kind_torsional")
+    _, advance_structure, _ = sc.model.kernels
+    run = sc.model.kernels[0]
+    ps = sc.structure.to_array()
+    c0, c1, c2 = 300.0, 50.0, -20.0
+    s = sc.initial_state()[:-1].copy()
+    advance_structure(s, 0.0, 1e-4, 10000, c0, c1, c2, 0.0, 0.0, ps)
+    t = np.linspace(0.0, 1.0, 100001)
+    _, rec, *_, n, _ = run(sc.initial_state(), 0.0, 1e-4, 10000, 10000, t, c0 + c1 * t + c2 * t * t, ps,
+                           drive_array(None))
+    assert s == pytest.approx(rec[n - 1, :-1], rel=1e-7, abs=1e-9)

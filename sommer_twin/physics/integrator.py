@@ -13,9 +13,9 @@ composes them into numba-compiled kernels, once per structure:
 ``advance_structure`` / ``advance_motor``
     The same equations split into two subsystems, for separate motor and rotor nodes
     that exchange coupling variables every ``exchange`` seconds.  Each advances its own
-    state over one exchange interval with sub-steps, taking its peer's variable as an
-    affine function of time (``value0 + rate * (t - t0)``: zero-order hold when
-    ``rate == 0``, linear extrapolation otherwise).  The structure side also accepts a
+    state over one exchange interval with sub-steps, taking its peer's variable as a
+    polynomial in time (``value0 + rate (t - t0) + curvature (t - t0)^2``: zero-order
+    hold, linear or quadratic extrapolation).  The structure side also accepts a
     *drive admittance* G in N·m·s so that the drive torque seen inside the interval is
     ``T0 + T_rate (t - t0) - G (omega - omega0)``: for the static motor G = k_m^2/R_m
     makes the split exact.
@@ -139,12 +139,13 @@ def make_kernels(structure_derivative, n_structure: int, spin_index: int):
         return rec_t, rec_s, rec_u, rec_tq, rec_ld, j, STATUS_OK
 
     @kernel
-    def structure_rhs(t, s, t0, torque0, torque_rate, admittance, speed0, ps, ds):
-        torque = torque0 + torque_rate * (t - t0) - admittance * (s[spin] - speed0)
+    def structure_rhs(t, s, t0, torque0, torque_rate, torque_curvature, admittance, speed0, ps, ds):
+        tau = t - t0
+        torque = torque0 + (torque_rate + torque_curvature * tau) * tau - admittance * (s[spin] - speed0)
         return structure_derivative(t, s, torque, ps, ds)
 
     @kernel
-    def advance_structure(s, t0, dt, n_sub, torque0, torque_rate, admittance, speed0, ps):
+    def advance_structure(s, t0, dt, n_sub, torque0, torque_rate, torque_curvature, admittance, speed0, ps):
         """Advance the structure state ``s`` in place by ``n_sub`` RK4 steps of ``dt``.
 
         Returns the load torque (N·m) at the end of the interval.
@@ -154,29 +155,30 @@ def make_kernels(structure_derivative, n_structure: int, spin_index: int):
         half = 0.5 * dt
         t = t0
         for step in range(n_sub):
-            structure_rhs(t, s, t0, torque0, torque_rate, admittance, speed0, ps, k1)
+            structure_rhs(t, s, t0, torque0, torque_rate, torque_curvature, admittance, speed0, ps, k1)
             for q in range(n):
                 tmp[q] = s[q] + half * k1[q]
-            structure_rhs(t + half, tmp, t0, torque0, torque_rate, admittance, speed0, ps, k2)
+            structure_rhs(t + half, tmp, t0, torque0, torque_rate, torque_curvature, admittance, speed0, ps, k2)
             for q in range(n):
                 tmp[q] = s[q] + half * k2[q]
-            structure_rhs(t + half, tmp, t0, torque0, torque_rate, admittance, speed0, ps, k3)
+            structure_rhs(t + half, tmp, t0, torque0, torque_rate, torque_curvature, admittance, speed0, ps, k3)
             for q in range(n):
                 tmp[q] = s[q] + dt * k3[q]
-            structure_rhs(t + dt, tmp, t0, torque0, torque_rate, admittance, speed0, ps, k4)
+            structure_rhs(t + dt, tmp, t0, torque0, torque_rate, torque_curvature, admittance, speed0, ps, k4)
             for q in range(n):
                 s[q] += dt / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
             t = t0 + (step + 1) * dt
-        return structure_rhs(t, s, t0, torque0, torque_rate, admittance, speed0, ps, k1)
+        return structure_rhs(t, s, t0, torque0, torque_rate, torque_curvature, admittance, speed0, ps, k1)
 
     return run, advance_structure, advance_motor
 
 
 @kernel
-def advance_motor(current, t0, dt, n_sub, sched_t, sched_v, speed0, speed_rate, pd):
+def advance_motor(current, t0, dt, n_sub, sched_t, sched_v, speed0, speed_rate, speed_curvature, pd):
     """Advance the armature current over one exchange interval (RK4 sub-steps).
 
-    The shaft speed inside the interval is ``speed0 + speed_rate (t - t0)``.  Returns
+    The shaft speed inside the interval is the polynomial
+    ``speed0 + speed_rate (t - t0) + speed_curvature (t - t0)^2``.  Returns
     ``(current, torque)`` at the end of the interval; the static circuit and the torque
     source return their algebraic values.
     """
@@ -184,9 +186,12 @@ def advance_motor(current, t0, dt, n_sub, sched_t, sched_v, speed0, speed_rate, 
     t = t0
     i = current
     for step in range(n_sub):
-        w1 = speed0 + speed_rate * (t - t0)
-        w2 = speed0 + speed_rate * (t + half - t0)
-        w4 = speed0 + speed_rate * (t + dt - t0)
+        a1 = t - t0
+        a2 = a1 + half
+        a4 = a1 + dt
+        w1 = speed0 + (speed_rate + speed_curvature * a1) * a1
+        w2 = speed0 + (speed_rate + speed_curvature * a2) * a2
+        w4 = speed0 + (speed_rate + speed_curvature * a4) * a4
         u1 = schedule_value(sched_t, sched_v, t)
         u2 = schedule_value(sched_t, sched_v, t + half)
         u4 = schedule_value(sched_t, sched_v, t + dt)
@@ -197,7 +202,8 @@ def advance_motor(current, t0, dt, n_sub, sched_t, sched_v, speed0, speed_rate, 
         i += dt / 6.0 * (a + 2.0 * b + 2.0 * c + d)
         t = t0 + (step + 1) * dt
     u = schedule_value(sched_t, sched_v, t)
-    w = speed0 + speed_rate * (t - t0)
+    a = t - t0
+    w = speed0 + (speed_rate + speed_curvature * a) * a
     if int(pd[0]) == STATIC_MOTOR:
         i = steady_current(pd, u, w)
     _, torque = motor_derivative(pd, i, u, w)

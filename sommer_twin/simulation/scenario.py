@@ -161,6 +161,12 @@ def parse_overrides(items: Iterable[str]) -> dict:
             value = yaml.safe_load(text)
         except yaml.YAMLError:
             value = text
+        if isinstance(value, str):
+            # YAML 1.1 reads '5e-5' (no dot) as a string; users mean the number
+            try:
+                value = float(value)
+            except ValueError:
+                pass
         out[key] = value
     return out
 

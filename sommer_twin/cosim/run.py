@@ -1,0 +1,68 @@
+"""Plain (ROS-free) co-simulation loop: the node protocol in one Python loop.
+
+Used to measure the fidelity of the exchange scheme against the monolithic kernel,
+and as the reference the ROS node set must reproduce value for value.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..simulation.profiles import InputProfile
+from ..simulation.scenario import Scenario
+from ..simulation.transient import TransientResult
+from .steppers import ExchangeClock, MotorStepper, SimulationDiverged, StructureStepper
+from .voltage import SupplyLimits
+
+__all__ = ["cosimulate"]
+
+
+def cosimulate(scenario: Scenario, profile: InputProfile | float | None = None, duration: float | None = None,
+               exchange_rate_hz: float = 1000.0, limits: SupplyLimits | None = None,
+               extrapolation_order: int = 2) -> TransientResult:
+    """Run motor and structure steppers in lockstep; return the exchange-instant record.
+
+    The result has the same layout as :func:`~sommer_twin.simulation.transient.simulate`
+    (states sampled at the exchange instants), so summaries compare directly.
+    """
+    if profile is None:
+        profile = InputProfile.constant(scenario.command)
+    elif not isinstance(profile, InputProfile):
+        profile = InputProfile.constant(float(profile))
+    duration = scenario.settings.duration if duration is None else float(duration)
+    clock = ExchangeClock.from_rate(exchange_rate_hz)
+    n = int(round(duration / clock.step))
+    motor = MotorStepper(scenario, clock, limits, extrapolation_order)
+    motor.supply.schedule(profile.times, profile.values)
+    rotor = StructureStepper(scenario, clock, extrapolation_order)
+    m = motor.start()
+    r = rotor.start(m)
+    n_states = len(scenario.state_names)
+    states = np.empty((n + 1, n_states))
+    time = np.empty(n + 1)
+    command = np.empty(n + 1)
+    torque = np.empty(n + 1)
+    load = np.empty(n + 1)
+
+    def record(j, m, r):
+        time[j] = r.time
+        states[j, :-1] = r.state
+        states[j, -1] = m.current
+        command[j] = m.voltage
+        torque[j] = m.torque
+        load[j] = r.load_torque
+
+    record(0, m, r)
+    status = 0
+    j = 0
+    try:
+        for j in range(1, n + 1):
+            m_next = motor.step(r)
+            r_next = rotor.step(m)
+            m, r = m_next, r_next
+            record(j, m, r)
+    except SimulationDiverged:
+        status = 1
+        j -= 1
+    k = j + 1
+    return TransientResult(scenario=scenario, profile=profile, time=time[:k], states=states[:k],
+                           command=command[:k], drive_torque=torque[:k], load_torque=load[:k], status=status)

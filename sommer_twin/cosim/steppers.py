@@ -1,0 +1,275 @@
+"""Split stepping of drive and structure for co-simulation (what the nodes run).
+
+The motor and the rotor structure are advanced separately over exchange intervals
+[t_k, t_k+1] of length h = 1/exchange_rate_hz; each holds its peer's coupling variable
+only at the exchange instants.  The coupling scheme (Jacobi, both sides step k -> k+1
+from the values exchanged at t_k):
+
+* **motor side** integrates the armature circuit with the shaft speed extrapolated
+  linearly from the rotor's last two exchanged values, omega_k + (omega_k -
+  omega_k-1)(t - t_k)/h, and the terminal voltage linear between its applied values
+  at t_k and t_k+1;
+* **structure side** sees the drive torque extrapolated linearly from the motor's last
+  two torques, tau_k + (tau_k - tau_k-1)(t - t_k)/h.  For the static circuit (L = 0)
+  the torque is an algebraic function of speed, so the structure uses the motor's
+  Norton form instead, tau_k + (k_m/R)(V(t) - V_k) - (k_m^2/R)(omega - omega_hat_k),
+  which is exact;
+* for an ideal torque source the "motor" is the command itself.
+
+A zero-order hold of the same variables every 1 ms was measured ~2 % off on the
+Section 4 motor-driven escape (physics notes); the first-order extrapolation above
+keeps every scenario's thresholds and mean speeds within 0.5 % of the monolithic
+kernel (see tests/test_cosim.py and ``sommer-twin`` fidelity rows).
+
+Both steppers are plain Python over the compiled kernels and import no ROS; the nodes
+call exactly these methods, so a co-simulated run here and on the ROS graph produce
+identical numbers.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..physics.motor import INDUCTIVE_MOTOR, STATIC_MOTOR, TORQUE_SOURCE, drive_array
+from ..physics.parameter_set import ParameterError
+from ..physics.integrator import advance_motor
+from ..simulation.scenario import Scenario
+from .voltage import SupplyLimits, VoltageSupply
+
+__all__ = ["Extrapolator", "ExchangeClock", "MotorStepper", "StructureStepper", "MotorSample", "RotorSample",
+           "SimulationDiverged"]
+
+
+class SimulationDiverged(RuntimeError):
+    """The structure state became non-finite or exceeded the whirl limit."""
+
+
+@dataclass(frozen=True)
+class ExchangeClock:
+    """Exchange instants t_k = k h in integer nanoseconds (no drift, exact stamps)."""
+
+    rate_hz: float
+    period_ns: int
+
+    @classmethod
+    def from_rate(cls, rate_hz: float) -> "ExchangeClock":
+        if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
+            raise ParameterError(f"exchange_rate_hz must be > 0, got {rate_hz!r}")
+        period = 1e9 / rate_hz
+        if abs(period - round(period)) > 1e-6 or round(period) < 1000:
+            raise ParameterError(
+                f"exchange_rate_hz must give a whole number of nanoseconds per exchange (<= 1 MHz), got {rate_hz!r}"
+            )
+        return cls(float(rate_hz), int(round(period)))
+
+    @property
+    def step(self) -> float:
+        return self.period_ns * 1e-9
+
+    def time(self, k: int) -> float:
+        return k * self.period_ns * 1e-9
+
+    def ns(self, k: int) -> int:
+        return k * self.period_ns
+
+
+class Extrapolator:
+    """Polynomial extrapolation of an exchanged variable from its last samples.
+
+    ``order`` 0 is a zero-order hold, 1 linear, 2 quadratic through the last three
+    exchange instants; fewer samples (at start-up) lower the order.  ``coefficients``
+    returns ``(v0, rate, curvature)`` of ``v0 + rate tau + curvature tau^2`` in
+    ``tau = t - t_k``.
+    """
+
+    def __init__(self, order: int, step: float):
+        if order not in (0, 1, 2):
+            raise ParameterError(f"extrapolation_order must be 0, 1 or 2, got {order!r}")
+        self.order = order
+        self.h = step
+        self.history: list[float] = []
+
+    def push(self, value: float):
+        self.history.insert(0, float(value))
+        del self.history[3:]
+
+    def coefficients(self) -> tuple[float, float, float]:
+        v = self.history
+        h = self.h
+        order = min(self.order, len(v) - 1)
+        if order <= 0:
+            return v[0], 0.0, 0.0
+        if order == 1:
+            return v[0], (v[0] - v[1]) / h, 0.0
+        curvature = (v[0] - 2.0 * v[1] + v[2]) / (2.0 * h * h)
+        return v[0], (3.0 * v[0] - 4.0 * v[1] + v[2]) / (2.0 * h), curvature
+
+
+def _substeps(scenario: Scenario, h: float) -> int:
+    return max(1, int(math.ceil(h / scenario.settings.time_step - 1e-9)))
+
+
+@dataclass(frozen=True)
+class MotorSample:
+    """Motor outputs at one exchange instant (SI)."""
+
+    k: int
+    time: float
+    charge: float  #: C
+    shaft_angle: float  #: rad
+    current: float  #: A
+    shaft_speed: float  #: rad/s, the speed the armature circuit used at this instant
+    voltage: float  #: V (or the torque command, N·m, for a torque source)
+    torque: float  #: N·m
+
+
+@dataclass(frozen=True)
+class RotorSample:
+    """Structure outputs at one exchange instant (SI)."""
+
+    k: int
+    time: float
+    state: tuple  #: structure state in the model's STATE_NAMES order
+    load_torque: float  #: N·m
+
+    def speed(self, index: int) -> float:
+        return self.state[index]
+
+
+class MotorStepper:
+    """The drive side: armature circuit (or torque source) plus its voltage supply."""
+
+    def __init__(self, scenario: Scenario, clock: ExchangeClock, limits: SupplyLimits | None = None,
+                 extrapolation_order: int = 2):
+        self.scenario = scenario
+        self._speed = Extrapolator(extrapolation_order, clock.step)
+        self.clock = clock
+        self.pd = drive_array(scenario.drive)
+        self.kind = int(self.pd[0])
+        self.n_sub = _substeps(scenario, clock.step)
+        self.dt_sub = clock.step / self.n_sub
+        self.supply = VoltageSupply(limits or SupplyLimits(max_voltage=1e300, max_slew_v_per_s=1e300))
+        init = scenario.initial_state()
+        self.k = 0
+        self.current = float(init[-1])
+        self.charge = 0.0
+        # every model stores the drive-shaft angle just before its speed
+        self.shaft_angle = float(init[scenario.model.spin_index - 1])
+        self.speed = float(init[scenario.model.spin_index])
+        self.voltage = 0.0
+        self.torque = 0.0
+
+    def start(self) -> MotorSample:
+        """Outputs at t_0 from the initial state and the supply's first target."""
+        self.voltage = self.supply.start(0.0)
+        self.torque = self._torque(self.current, self.voltage, self.speed)
+        if self.kind == STATIC_MOTOR:
+            self.current = (self.voltage - self.pd[1] * self.speed) / self.pd[2]
+        return self.sample()
+
+    def _torque(self, current, voltage, speed):
+        if self.kind == TORQUE_SOURCE:
+            return voltage
+        if self.kind == STATIC_MOTOR:
+            return self.pd[1] * (voltage - self.pd[1] * speed) / self.pd[2]
+        return self.pd[1] * current
+
+    def sample(self) -> MotorSample:
+        return MotorSample(self.k, self.clock.time(self.k), self.charge, self.shaft_angle, self.current,
+                           self.speed, self.voltage, self.torque)
+
+    def step(self, rotor: RotorSample) -> MotorSample:
+        """Advance t_k -> t_k+1 holding the rotor's exchanged speed at t_k (``rotor.k == k``)."""
+        if rotor.k != self.k:
+            raise ValueError(f"motor at exchange {self.k} got rotor sample {rotor.k}")
+        h = self.clock.step
+        t0 = self.clock.time(self.k)
+        self._speed.push(rotor.speed(self.scenario.model.spin_index))
+        omega, rate, curvature = self._speed.coefficients()
+        v0 = self.voltage
+        v1 = self.supply.advance(t0 + h, h)
+        i0 = self.current
+        if self.kind == INDUCTIVE_MOTOR:
+            i1, torque = advance_motor(i0, t0, self.dt_sub, self.n_sub, np.array([t0, t0 + h]),
+                                       np.array([v0, v1]), omega, rate, curvature, self.pd)
+            speed_end = omega + (rate + curvature * h) * h
+        else:
+            speed_end = omega + (rate + curvature * h) * h
+            torque = self._torque(i0, v1, speed_end)
+            i1 = (v1 - self.pd[1] * speed_end) / self.pd[2] if self.kind == STATIC_MOTOR else 0.0
+        # charge by the trapezoid rule, shaft angle exactly for the speed polynomial
+        self.charge += 0.5 * (i0 + i1) * h
+        self.shaft_angle += omega * h + rate * h * h / 2.0 + curvature * h**3 / 3.0
+        self.current = float(i1)
+        self.speed = speed_end
+        self.voltage = v1
+        self.torque = float(torque)
+        self.k += 1
+        return self.sample()
+
+
+class StructureStepper:
+    """The structure side: one of the rotor models, driven by the exchanged torque."""
+
+    def __init__(self, scenario: Scenario, clock: ExchangeClock, extrapolation_order: int = 2):
+        self.scenario = scenario
+        self.clock = clock
+        self.model = scenario.model
+        self._torque = Extrapolator(extrapolation_order, clock.step)
+        self._voltage = Extrapolator(extrapolation_order, clock.step)
+        self.ps = scenario.structure.to_array()
+        self.pd = drive_array(scenario.drive)
+        self.kind = int(self.pd[0])
+        self._advance = self.model.kernels[1]
+        self.n_sub = _substeps(scenario, clock.step)
+        self.dt_sub = clock.step / self.n_sub
+        self.state = np.array(scenario.initial_state()[:-1], dtype=np.float64)
+        self.k = 0
+        self.load_torque = 0.0
+        self.whirl_limit = scenario.settings.whirl_limit
+
+    def start(self, motor: MotorSample) -> RotorSample:
+        ds = np.zeros_like(self.state)
+        self.load_torque = float(self.model.module.derivative(0.0, self.state, motor.torque, self.ps, ds))
+        return self.sample()
+
+    def sample(self) -> RotorSample:
+        return RotorSample(self.k, self.clock.time(self.k), tuple(float(v) for v in self.state), self.load_torque)
+
+    def whirl_magnitude(self) -> float:
+        idx = self.model.whirl_index
+        return float(np.sqrt(sum(self.state[i] ** 2 for i in idx)))
+
+    def step(self, motor: MotorSample) -> RotorSample:
+        """Advance t_k -> t_k+1 holding the motor's exchanged outputs at t_k (``motor.k == k``)."""
+        if motor.k != self.k:
+            raise ValueError(f"rotor at exchange {self.k} got motor sample {motor.k}")
+        h = self.clock.step
+        t0 = self.clock.time(self.k)
+        if self.kind == STATIC_MOTOR:
+            # Norton form of the static circuit: exact speed dependence, voltage extrapolated
+            km, r = self.pd[1], self.pd[2]
+            self._voltage.push(motor.voltage)
+            _, v_rate, v_curv = self._voltage.coefficients()
+            torque_rate, torque_curv = km / r * v_rate, km / r * v_curv
+            admittance = km * km / r
+            speed_ref = motor.shaft_speed
+        else:
+            self._torque.push(motor.torque)
+            _, torque_rate, torque_curv = self._torque.coefficients()
+            admittance = 0.0
+            speed_ref = 0.0
+        load = self._advance(self.state, t0, self.dt_sub, self.n_sub, motor.torque, torque_rate, torque_curv,
+                             admittance, speed_ref, self.ps)
+        self.k += 1
+        if not (np.all(np.isfinite(self.state)) and math.isfinite(load)):
+            raise SimulationDiverged(f"structure state became non-finite at t = {self.clock.time(self.k):.6f} s")
+        mag = self.whirl_magnitude()
+        if mag > self.whirl_limit:
+            raise SimulationDiverged(
+                f"whirl {mag:.4g} beyond simulation.whirl_limit {self.whirl_limit:g} at t = {self.clock.time(self.k):.6f} s"
+            )
+        self.load_torque = float(load)
+        return self.sample()

@@ -1,0 +1,144 @@
+"""Terminal-voltage supply of the motor: command validation, limits and schedules.
+
+Commands arrive from tools at arbitrary wall-clock moments; the supply turns them into
+the voltage applied at each exchange instant t_k (simulated time):
+
+* a constant command (``motor/voltage_cmd``) or a piecewise-linear profile
+  (``motor/voltage_profile``, times relative to the next exchange) sets the *target*,
+  which starts at the next exchange;
+* the applied voltage follows the target, clipped to ``+-max_voltage`` and slewed at
+  most ``max_slew_v_per_s`` per second;
+* non-finite commands are rejected and the last valid target is kept.
+
+Inside an exchange interval the voltage is linear between the applied values at its
+ends, so a profile whose breakpoints fall on exchange instants is reproduced exactly.
+Every rejection or limitation is reported through ``warnings`` (one line each).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..physics.parameter_set import ParameterError
+
+__all__ = ["VoltageSupply", "SupplyLimits"]
+
+
+@dataclass(frozen=True)
+class SupplyLimits:
+    """Voltage limits of the supply (V, V/s)."""
+
+    max_voltage: float = 5000.0
+    max_slew_v_per_s: float = 1.0e5
+
+    def __post_init__(self):
+        if not (self.max_voltage > 0 and math.isfinite(self.max_voltage)):
+            raise ParameterError(f"max_voltage must be > 0 V, got {self.max_voltage!r}")
+        if not (self.max_slew_v_per_s > 0 and math.isfinite(self.max_slew_v_per_s)):
+            raise ParameterError(f"max_slew_v_per_s must be > 0 V/s, got {self.max_slew_v_per_s!r}")
+
+
+@dataclass
+class VoltageSupply:
+    """Target schedule plus the applied voltage at the latest exchange (V)."""
+
+    limits: SupplyLimits = field(default_factory=SupplyLimits)
+    applied: float = 0.0
+    #: target schedule in absolute simulated time (s -> V), held outside its span
+    _times: np.ndarray = field(default_factory=lambda: np.array([0.0]))
+    _values: np.ndarray = field(default_factory=lambda: np.array([0.0]))
+    warnings: list = field(default_factory=list)
+    _slewing: bool = False
+
+    def _warn(self, text: str):
+        self.warnings.append(text)
+
+    def command(self, volts, source: str, now: float) -> bool:
+        """Constant target from the next exchange after ``now``; False if rejected."""
+        try:
+            v = float(volts)
+        except (TypeError, ValueError):
+            self._warn(f"rejected voltage command {volts!r} from {source}: not a number; keeping {self.target(now):g} V")
+            return False
+        if not math.isfinite(v):
+            self._warn(f"rejected non-finite voltage command {v} from {source}; keeping {self.target(now):g} V")
+            return False
+        self._times = np.array([now])
+        self._values = np.array([self._clip(v, source)])
+        return True
+
+    def profile(self, flat, source: str, now: float) -> bool:
+        """Piecewise-linear target ``[t0, v0, t1, v1, ...]``, times relative to ``now``."""
+        arr = np.asarray(list(flat), dtype=np.float64)
+        if arr.size == 0 or arr.size % 2:
+            self._warn(f"rejected voltage profile from {source}: expected [t0, v0, t1, v1, ...], got {arr.size} numbers")
+            return False
+        t, v = arr[0::2], arr[1::2]
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(v))):
+            self._warn(f"rejected voltage profile from {source}: non-finite values; keeping {self.target(now):g} V")
+            return False
+        if np.any(np.diff(t) < 0) or t[0] < 0:
+            self._warn(f"rejected voltage profile from {source}: times must be >= 0 and non-decreasing")
+            return False
+        v = np.array([self._clip(x, source) for x in v])
+        self._times = now + t
+        self._values = v
+        return True
+
+    def schedule(self, times, values):
+        """Set an absolute-time target schedule (from parameters or the scenario)."""
+        t = np.asarray(times, dtype=np.float64)
+        v = np.asarray(values, dtype=np.float64)
+        if t.size == 0 or t.size != v.size or not (np.all(np.isfinite(t)) and np.all(np.isfinite(v))):
+            raise ParameterError("voltage schedule needs matching finite times and values")
+        if np.any(np.diff(t) < 0):
+            raise ParameterError("voltage schedule times must be non-decreasing")
+        self._times, self._values = t, np.array([self._clip(x, "parameters") for x in v])
+
+    def _clip(self, v: float, source: str) -> float:
+        vmax = self.limits.max_voltage
+        if abs(v) > vmax:
+            clipped = math.copysign(vmax, v)
+            self._warn(f"voltage command {v:g} V from {source} beyond max_voltage: limited to {clipped:g} V")
+            return clipped
+        return v
+
+    def target(self, t: float) -> float:
+        """Target voltage at simulated time ``t`` (held outside the schedule)."""
+        times, values = self._times, self._values
+        if t <= times[0]:
+            return float(values[0])
+        if t >= times[-1]:
+            return float(values[-1])
+        k = int(np.searchsorted(times, t, side="right")) - 1
+        span = times[k + 1] - times[k]
+        if span <= 0:
+            return float(values[k + 1])
+        return float(values[k] + (values[k + 1] - values[k]) * (t - times[k]) / span)
+
+    def advance(self, t_next: float, step: float) -> float:
+        """Applied voltage at exchange instant ``t_next`` after an interval ``step`` s."""
+        want = self.target(t_next)
+        max_change = self.limits.max_slew_v_per_s * step
+        change = want - self.applied
+        if abs(change) > max_change * (1 + 1e-12):
+            limited = self.applied + math.copysign(max_change, change)
+            if not self._slewing:
+                self._warn(
+                    f"voltage change {change:+g} V in {step:g} s exceeds max_slew_v_per_s "
+                    f"{self.limits.max_slew_v_per_s:g}: slewing to {want:g} V"
+                )
+            self._slewing = True
+            self.applied = limited
+        else:
+            self._slewing = False
+            self.applied = want
+        return self.applied
+
+    def start(self, t0: float = 0.0) -> float:
+        """Applied voltage at the first instant: the target there, unslewed from rest."""
+        want = self.target(t0)
+        self.applied = want
+        return want

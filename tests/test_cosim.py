@@ -1,0 +1,109 @@
+"""Co-simulation (split motor / structure stepping, the node protocol) against the
+monolithic kernel: the coupling scheme's fidelity, without ROS."""
+import numpy as np
+import pytest
+
+from sommer_twin.cosim.run import cosimulate
+from sommer_twin.cosim.steppers import ExchangeClock, Extrapolator
+from sommer_twin.cosim.voltage import SupplyLimits, VoltageSupply
+from sommer_twin.physics import ParameterError
+from sommer_twin.simulation.profiles import InputProfile
+from sommer_twin.simulation.scenario import load_scenario
+from sommer_twin.simulation.threshold import escape_threshold
+from sommer_twin.simulation.transient import simulate
+
+# (scenario, overrides, bracket, duration): escape thresholds checked within 0.5 %
+THRESHOLDS = [
+    ("second_kind", [], (82.0, 84.0), 40.0),
+    ("third_kind_c100", [], (68.5, 71.0), 40.0),
+    ("first_kind_torsional", [], (740.0, 790.0), 40.0),
+    ("first_kind_torsional", ["drive.kind=motor"], (2400.0, 2500.0), 60.0),
+    ("first_kind_torsional", ["drive.kind=motor"], (1300.0, 1400.0), 60.0),
+    ("first_kind_lateral", [], (44.6, 44.9), 300.0),
+]
+
+
+@pytest.mark.parametrize("name, overrides, bracket, duration", THRESHOLDS,
+                         ids=[f"{t[0]}{'-motor' if t[1] else ''}-{t[2][0]:g}" for t in THRESHOLDS])
+def test_cosimulated_threshold_within_half_percent(name, overrides, bracket, duration):
+    sc = load_scenario(name, overrides)
+    mono = escape_threshold(sc, *bracket, tol=bracket[0] * 1e-4, duration=duration)
+    below = cosimulate(sc, mono.threshold * 0.995, duration=duration).summary()
+    above = cosimulate(sc, mono.threshold * 1.005, duration=duration).summary()
+    assert below.captured, f"co-sim escapes at -0.5 % of {mono.threshold:.3f}"
+    assert not above.captured, f"co-sim captured at +0.5 % of {mono.threshold:.3f}"
+    # and the post-escape mean speed agrees too
+    ref = simulate(sc, mono.threshold * 1.005, duration=duration).summary()
+    assert above.mean_speed == pytest.approx(ref.mean_speed, rel=5e-3)
+
+
+@pytest.mark.parametrize("name, command", [
+    ("second_kind", 40.0), ("second_kind", 60.0), ("second_kind_kappa04", 40.0), ("third_kind", 100.0),
+    ("third_kind_c100", 80.0), ("first_kind_torsional", 300.0), ("first_kind_torsional", 540.0),
+])
+def test_cosimulated_mean_speed_within_half_percent(name, command):
+    sc = load_scenario(name)
+    a = simulate(sc, command, duration=40.0).summary()
+    b = cosimulate(sc, command, duration=40.0).summary()
+    assert b.mean_speed == pytest.approx(a.mean_speed, rel=5e-3)
+    assert b.captured == a.captured
+
+
+def test_zero_order_hold_is_worse_than_the_chosen_scheme():
+    """The documented reason for quadratic extrapolation: ZOH drifts (motor-driven Zone A)."""
+    sc = load_scenario("first_kind_torsional", ["drive.kind=motor"])
+    mono = escape_threshold(sc, 1300.0, 1400.0, tol=0.2, duration=60.0)
+    v = mono.threshold * 1.004
+    assert not cosimulate(sc, v, duration=60.0, extrapolation_order=2).summary().captured
+    assert cosimulate(sc, v, duration=60.0, extrapolation_order=0).summary().captured
+
+
+def test_motor_ramp_shows_the_five_zones_when_cosimulated():
+    from sommer_twin.reproduce.transients import cardan_zones
+
+    sc = load_scenario("first_kind_torsional", ["drive.kind=motor"])
+    res = cosimulate(sc, InputProfile.ramp(50.0, 4000.0, hold=40.0, back_to=0.0), duration=200.0)
+    zones = cardan_zones(res, sc.structure.natural_frequency)
+    assert all(zones[z] is not None for z in ("A", "B1", "B2", "C", "D"))
+    times = [zones[z].time for z in ("A", "B1", "B2", "C", "D")]
+    assert times == sorted(times)
+
+
+def test_extrapolator_orders():
+    e = Extrapolator(2, 1.0)
+    for t in (0.0, 1.0, 2.0):
+        e.push(3.0 + 2.0 * t - 0.5 * t * t)
+    # quadratic through the last three samples, in tau = t - 2
+    v0, rate, curv = e.coefficients()
+    assert (v0, rate, curv) == pytest.approx((3.0 + 4.0 - 2.0, 2.0 - 2.0, -0.5))
+    lin = Extrapolator(1, 1.0)
+    lin.push(1.0)
+    assert lin.coefficients() == (1.0, 0.0, 0.0)  # start-up: a hold
+    lin.push(3.0)
+    assert lin.coefficients() == (3.0, 2.0, 0.0)
+    with pytest.raises(ParameterError):
+        Extrapolator(3, 1.0)
+
+
+def test_exchange_clock_validation():
+    assert ExchangeClock.from_rate(1000).period_ns == 1_000_000
+    for bad in (0, -5, float("nan"), 3.0e6, 7.0):
+        with pytest.raises(ParameterError):
+            ExchangeClock.from_rate(bad)
+
+
+def test_voltage_supply_limits_and_rejections():
+    s = VoltageSupply(SupplyLimits(max_voltage=100.0, max_slew_v_per_s=1000.0))
+    assert s.start(0.0) == 0.0
+    assert not s.command(float("nan"), "motor/voltage_cmd", 0.0)
+    assert "motor/voltage_cmd" in s.warnings[-1] and "non-finite" in s.warnings[-1]
+    assert s.command(150.0, "motor/voltage_cmd", 0.0)
+    assert "max_voltage" in s.warnings[-1]
+    assert s.target(1.0) == 100.0
+    applied = [s.advance(0.001 * (k + 1), 0.001) for k in range(200)]
+    assert applied[0] == pytest.approx(1.0)  # 1000 V/s for 1 ms
+    assert "max_slew_v_per_s" in s.warnings[-1]
+    assert applied[-1] == 100.0
+    assert not s.profile([0.0, 1.0, 0.5], "motor/voltage_profile", 0.2)
+    assert s.profile([0.0, 100.0, 1.0, 50.0], "motor/voltage_profile", 0.2)
+    assert s.target(0.7) == pytest.approx(75.0)
