@@ -35,7 +35,7 @@ def cosimulate(scenario: Scenario, profile: InputProfile | float | None = None, 
     motor.supply.schedule(profile.times, profile.values)
     rotor = StructureStepper(scenario, clock, extrapolation_order)
     m = motor.start()
-    r = rotor.start(m)
+    rotor.start()
     n_states = len(scenario.state_names)
     states = np.empty((n + 1, n_states))
     time = np.empty(n + 1)
@@ -43,23 +43,23 @@ def cosimulate(scenario: Scenario, profile: InputProfile | float | None = None, 
     torque = np.empty(n + 1)
     load = np.empty(n + 1)
 
-    def record(j, m, r):
-        time[j] = r.time
-        states[j, :-1] = r.state
+    def record(j, m):
+        time[j] = clock.time(rotor.k)
+        states[j, :-1] = rotor.state
         states[j, -1] = m.current
         command[j] = m.voltage
         torque[j] = m.torque
-        load[j] = r.load_torque
+        load[j] = rotor.load_torque
 
-    record(0, m, r)
+    record(0, m)
     status = 0
     j = 0
     try:
         for j in range(1, n + 1):
-            m_next = motor.step(r)
-            r_next = rotor.step(m)
-            m, r = m_next, r_next
-            record(j, m, r)
+            m_next = motor.step(rotor.k, rotor.spin_speed)
+            rotor.step(m)
+            m = m_next
+            record(j, m)
     except SimulationDiverged:
         status = 1
         j -= 1

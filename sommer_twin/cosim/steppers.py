@@ -160,6 +160,8 @@ class MotorStepper:
         self.speed = float(init[scenario.model.spin_index])
         self.voltage = 0.0
         self.torque = 0.0
+        self._interval_t = np.zeros(2)
+        self._interval_v = np.zeros(2)
 
     def start(self) -> MotorSample:
         """Outputs at t_0 from the initial state and the supply's first target."""
@@ -180,20 +182,23 @@ class MotorStepper:
         return MotorSample(self.k, self.clock.time(self.k), self.charge, self.shaft_angle, self.current,
                            self.speed, self.voltage, self.torque)
 
-    def step(self, rotor: RotorSample) -> MotorSample:
-        """Advance t_k -> t_k+1 holding the rotor's exchanged speed at t_k (``rotor.k == k``)."""
-        if rotor.k != self.k:
-            raise ValueError(f"motor at exchange {self.k} got rotor sample {rotor.k}")
+    def step(self, k: int, shaft_speed: float) -> MotorSample:
+        """Advance t_k -> t_k+1 holding the rotor's exchanged shaft speed at t_k (rad/s)."""
+        if k != self.k:
+            raise ValueError(f"motor at exchange {self.k} got the rotor's speed for exchange {k}")
         h = self.clock.step
         t0 = self.clock.time(self.k)
-        self._speed.push(rotor.speed(self.scenario.model.spin_index))
+        self._speed.push(shaft_speed)
         omega, rate, curvature = self._speed.coefficients()
         v0 = self.voltage
         v1 = self.supply.advance(t0 + h, h)
         i0 = self.current
         if self.kind == INDUCTIVE_MOTOR:
-            i1, torque = advance_motor(i0, t0, self.dt_sub, self.n_sub, np.array([t0, t0 + h]),
-                                       np.array([v0, v1]), omega, rate, curvature, self.pd)
+            times, volts = self._interval_t, self._interval_v
+            times[0], times[1] = t0, t0 + h
+            volts[0], volts[1] = v0, v1
+            i1, torque = advance_motor(i0, t0, self.dt_sub, self.n_sub, times, volts, omega, rate, curvature,
+                                       self.pd)
             speed_end = omega + (rate + curvature * h) * h
         else:
             speed_end = omega + (rate + curvature * h) * h
@@ -228,22 +233,52 @@ class StructureStepper:
         self.state = np.array(scenario.initial_state()[:-1], dtype=np.float64)
         self.k = 0
         self.load_torque = 0.0
+        self._ds = np.zeros_like(self.state)
         self.whirl_limit = scenario.settings.whirl_limit
 
-    def start(self, motor: MotorSample) -> RotorSample:
+    def start(self) -> RotorSample:
+        """Outputs at t_0 (the load torque does not depend on the drive torque)."""
         ds = np.zeros_like(self.state)
-        self.load_torque = float(self.model.module.derivative(0.0, self.state, motor.torque, self.ps, ds))
+        self.load_torque = float(self.model.module.derivative(0.0, self.state, 0.0, self.ps, ds))
         return self.sample()
 
     def sample(self) -> RotorSample:
         return RotorSample(self.k, self.clock.time(self.k), tuple(float(v) for v in self.state), self.load_torque)
 
-    def whirl_magnitude(self) -> float:
-        idx = self.model.whirl_index
-        return float(np.sqrt(sum(self.state[i] ** 2 for i in idx)))
+    @property
+    def spin_speed(self) -> float:
+        """Drive-shaft speed in rad/s (what the motor needs)."""
+        return float(self.state[self.model.spin_index])
 
-    def step(self, motor: MotorSample) -> RotorSample:
-        """Advance t_k -> t_k+1 holding the motor's exchanged outputs at t_k (``motor.k == k``)."""
+    def whirl(self) -> tuple[list, list]:
+        """Generalised whirl coordinates and their rates (m, rad; m/s, rad/s)."""
+        ds = self._ds
+        self.model.module.derivative(0.0, self.state, 0.0, self.ps, ds)
+        idx = self.model.whirl_index
+        return [float(self.state[i]) for i in idx], [float(ds[i]) for i in idx]
+
+    def spin_joints(self) -> tuple[list, list, list]:
+        """Spin joints (position rad, velocity rad/s, effort N·m) for ``rotor/state``."""
+        s = self.state
+        if self.model.name == "cardan_driveline":
+            rd = self.scenario.structure.load_damping
+            return [float(s[0]), float(s[2])], [float(s[1]), float(s[3])], [self.load_torque, rd * float(s[3])]
+        i = self.model.spin_index
+        return [float(s[i - 1])], [float(s[i])], [self.load_torque]
+
+    def whirl_magnitude(self) -> float:
+        """Whirl radius (m) or |twist| (rad) from the whirl coordinates' first two."""
+        idx = self.model.whirl_index
+        s = self.state
+        if len(idx) == 1:
+            return abs(float(s[idx[0]]))
+        return math.hypot(float(s[idx[0]]), float(s[idx[1]]))
+
+    def step(self, motor: MotorSample) -> None:
+        """Advance t_k -> t_k+1 holding the motor's exchanged outputs at t_k (``motor.k == k``).
+
+        Raises :class:`SimulationDiverged` (state left at the last good values' step).
+        """
         if motor.k != self.k:
             raise ValueError(f"rotor at exchange {self.k} got motor sample {motor.k}")
         h = self.clock.step
@@ -264,12 +299,11 @@ class StructureStepper:
         load = self._advance(self.state, t0, self.dt_sub, self.n_sub, motor.torque, torque_rate, torque_curv,
                              admittance, speed_ref, self.ps)
         self.k += 1
-        if not (np.all(np.isfinite(self.state)) and math.isfinite(load)):
-            raise SimulationDiverged(f"structure state became non-finite at t = {self.clock.time(self.k):.6f} s")
         mag = self.whirl_magnitude()
+        if not (math.isfinite(mag) and math.isfinite(load) and math.isfinite(float(self.state.sum()))):
+            raise SimulationDiverged(f"structure state became non-finite at t = {self.clock.time(self.k):.6f} s")
         if mag > self.whirl_limit:
             raise SimulationDiverged(
                 f"whirl {mag:.4g} beyond simulation.whirl_limit {self.whirl_limit:g} at t = {self.clock.time(self.k):.6f} s"
             )
         self.load_torque = float(load)
-        return self.sample()

@@ -35,7 +35,6 @@ SPIN_INDEX = 1
 OUTPUT_SPEED_INDEX = 3
 WHIRL_NAMES = ("twist",)
 WHIRL_INDEX = (4,)
-WHIRL_VELOCITY_INDEX = (-1,)  # twist rate is computed, not a state
 SPIN_JOINTS = ("input_shaft", "output_shaft")
 
 

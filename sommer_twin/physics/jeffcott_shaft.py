@@ -34,7 +34,6 @@ STATE_NAMES = ("x", "y", "x_dot", "y_dot", "spin_angle", "spin_speed")
 SPIN_INDEX = 5
 WHIRL_NAMES = ("x", "y")
 WHIRL_INDEX = (0, 1)
-WHIRL_VELOCITY_INDEX = (2, 3)
 SPIN_JOINTS = ("spin",)
 
 

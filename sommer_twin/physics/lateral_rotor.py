@@ -38,7 +38,6 @@ SPIN_INDEX = 9
 #: generalised whirl coordinates and the index of their velocities
 WHIRL_NAMES = ("x", "y", "phi_x", "phi_y")
 WHIRL_INDEX = (0, 1, 2, 3)
-WHIRL_VELOCITY_INDEX = (4, 5, 6, 7)
 SPIN_JOINTS = ("spin",)
 
 

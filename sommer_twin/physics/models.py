@@ -42,10 +42,6 @@ class StructureModel:
         return self.module.WHIRL_INDEX
 
     @property
-    def whirl_velocity_index(self) -> tuple[int, ...]:
-        return self.module.WHIRL_VELOCITY_INDEX
-
-    @property
     def spin_joints(self) -> tuple[str, ...]:
         return self.module.SPIN_JOINTS
 

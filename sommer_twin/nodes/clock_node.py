@@ -1,0 +1,48 @@
+"""``clock_node``: the clock authority of the twin graph.
+
+Publishes ``/clock`` (rosgraph_msgs/Clock) with the simulated time that tools and the
+other nodes run on (``use_sim_time``).  It follows the rotor: ``rotor/state`` at t_k
+means the pair has exchanged everything up to t_k (the motor's t_k sample follows
+deterministically from data already published), so /clock = t_k is published when
+it arrives.  Parameter ``exchange_rate_hz`` (1000) must match the pair's.
+"""
+from __future__ import annotations
+
+import sys
+
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+
+from ..cosim.steppers import ExchangeClock
+from ..ros import interface as itf
+from ..ros.cdr import decode_stamp_ns, encode_clock
+from ..ros.codec import exchange_index_ns
+from .common import declare, node_main
+
+__all__ = ["ClockNode", "main"]
+
+
+class ClockNode(Node):
+    def __init__(self, name: str = "clock_node", **kwargs):
+        kwargs.setdefault("automatically_declare_parameters_from_overrides", True)
+        super().__init__(name, **kwargs)
+        self.exit_code = 0
+        self.grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz", 1000.0)))
+        self.pub = self.create_publisher(ClockMsg, itf.CLOCK, itf.CLOCK_QOS)
+        self.published = -1
+        self.create_subscription(JointState, itf.ROTOR_STATE, self._on_rotor, itf.STATE_QOS, raw=True)
+
+    def _on_rotor(self, raw: bytes):
+        k = exchange_index_ns(decode_stamp_ns(raw), self.grid.period_ns)
+        if k is not None and k > self.published:
+            self.published = k
+            self.pub.publish(encode_clock(self.grid.ns(k)))
+
+
+def main(args=None):
+    sys.exit(node_main(ClockNode, args))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,86 @@
+"""What every twin node shares: scenario parameters, diagnostics and ``main()``."""
+from __future__ import annotations
+
+import os
+import sys
+
+from rclpy.parameter import Parameter
+
+from ..physics.parameter_set import ParameterError
+from ..simulation.scenario import Scenario, load_scenario
+
+__all__ = ["scenario_from_parameters", "declare", "node_main", "diagnostic"]
+
+_SECTIONS = ("scenario", "structure", "drive", "input", "initial", "simulation")
+
+
+def declare(node, name: str, default):
+    """Declare ``name`` unless a parameter file already did; return its value."""
+    if not node.has_parameter(name):
+        node.declare_parameter(name, default)
+    return node.get_parameter(name).value
+
+
+def scenario_from_parameters(node) -> Scenario:
+    """The scenario the node runs: ``scenario_file`` (a name in config/ or a path,
+    default ``second_kind``) overridden by every scenario-section parameter the node
+    was given (as from ``--params-file config/<scenario>.yaml``)."""
+    overrides = {}
+    for name, param in node.get_parameters_by_prefix("").items():
+        section = name.split(".", 1)[0]
+        if section in _SECTIONS and "." in name and param.type_ != Parameter.Type.NOT_SET:
+            overrides[name] = param.value
+    base = declare(node, "scenario_file", "")
+    if not base:
+        base = "second_kind" if "structure.model" not in overrides else None
+    if base is None:
+        from ..simulation.scenario import _build
+
+        return _build(overrides, "parameters")
+    return load_scenario(base, overrides)
+
+
+def diagnostic(node_name: str, level: int, message: str, values: dict | None = None):
+    """A diagnostic_msgs/DiagnosticArray with one status (level: 0 OK, 1 WARN, 2 ERROR)."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    arr = DiagnosticArray()
+    st = DiagnosticStatus()
+    st.level = bytes([level])
+    st.name = node_name
+    st.message = message
+    st.hardware_id = "sommer_twin"
+    st.values = [KeyValue(key=k, value=str(v)) for k, v in (values or {}).items()]
+    arr.status = [st]
+    return arr
+
+
+def node_main(node_class, args=None) -> int:
+    """Init, build the node (one-line error and exit 2 on bad parameters), spin with the
+    EventsExecutor, shut down cleanly on Ctrl-C or SIGTERM."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.experimental import EventsExecutor
+
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        try:
+            node = node_class()
+        except ParameterError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        executor = EventsExecutor()
+        executor.add_node(node)
+        try:
+            executor.spin()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        code = getattr(node, "exit_code", 0)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code

@@ -1,0 +1,93 @@
+"""``recorder``: write the twin's topics into a rosbag2/MCAP bag (raw CDR, simulated time).
+
+Parameters: ``out`` (bag directory, must not exist), ``topics`` (string array, default:
+every interface topic), ``scenario`` and ``overrides`` (stored in the bag's
+custom_data so the replay finds the scenario's reference lines), ``chunk_interval``
+(s of simulated time per MCAP chunk, default 0.25), ``flush_period`` (s wall clock,
+default 0.25).  SIGINT/SIGTERM finalise the bag; after SIGKILL run
+``sommer-twin record --recover DIR``.
+
+    ros2 run sommer_twin recorder --ros-args -p out:=runs/bag1 -p scenario:=second_kind
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+from rclpy.node import Node
+
+from ..logging.bag_writer import BagWriter, custom_data_for
+from ..logging.recorder import Recorder
+from ..logging.topics import DEFAULT_TOPICS
+
+__all__ = ["RecorderNode", "main"]
+
+
+class RecorderNode(Node):
+    """Thin node around :class:`~sommer_twin.logging.recorder.Recorder`.
+
+    Keyword arguments ``out``, ``topics``, ``scenario``, ``overrides`` give defaults for
+    the parameters of the same names (used by in-process runners); the rest goes to Node.
+    """
+
+    def __init__(self, out: str = "", topics=None, scenario: str = "", overrides=None,
+                 chunk_interval: float = 0.25, flush_period: float = 0.25, node_name: str = "recorder",
+                 **node_kwargs):
+        super().__init__(node_name, **node_kwargs)
+        out = self._param("out", out)
+        topics = list(self._param("topics", list(topics or DEFAULT_TOPICS)))
+        scenario = self._param("scenario", scenario)
+        overrides = [o for o in self._param("overrides", list(overrides or [""])) if o]
+        chunk_interval = float(self._param("chunk_interval", float(chunk_interval)))
+        flush_period = float(self._param("flush_period", float(flush_period)))
+        if not out:
+            out = time.strftime("sommer_twin_%Y%m%d_%H%M%S")
+        extra = {"recorded_by": "sommer_twin recorder"}
+        self.writer = BagWriter(out, custom_data_for(scenario, overrides, **extra), chunk_interval=chunk_interval)
+        self.recorder = Recorder(self, self.writer, topics, flush_period=flush_period)
+        self.get_logger().info(f"recording {len(topics)} topics to {self.writer.path}")
+
+    def _param(self, name, default):
+        if not self.has_parameter(name):
+            self.declare_parameter(name, default)
+        return self.get_parameter(name).value
+
+    def close(self):
+        """Finalise the bag (idempotent)."""
+        self.recorder.close()
+
+    def destroy_node(self):
+        self.close()
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.experimental import EventsExecutor
+
+    rclpy.init(args=args)  # installs SIGINT/SIGTERM handlers that shut the context down
+    node = None
+    try:
+        try:
+            node = RecorderNode()
+        except Exception as exc:  # bad parameters, existing output directory
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        executor = EventsExecutor()
+        executor.add_node(node)
+        try:
+            executor.spin()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+            print(f"recorded {node.recorder.message_count} messages to {node.writer.path}", file=sys.stderr)
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
