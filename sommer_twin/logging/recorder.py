@@ -1,0 +1,137 @@
+"""Raw-CDR recorder: subscriptions on an rclpy node feeding a :class:`BagWriter`.
+
+Messages are never deserialised: each subscription is ``raw=True`` and its bytes go
+to the bag as they came off the wire.  Log time is the simulated time of the message
+(its header stamp, ``clock.clock`` for ``/clock``); an unstamped message (commands,
+``detector/events``) is logged at the latest simulated time seen.
+
+QoS: reliable, KEEP_LAST with depth 10000 (10 s at 1 kHz) so a busy executor loses
+nothing; transient-local on the state topics (as the interface offers them) so a
+recorder started a little after the twin still gets its first exchanges.  A wall-clock
+timer closes the open chunk every ``flush_period`` so a slow or stalled twin is on
+disk too.
+"""
+from __future__ import annotations
+
+import importlib
+from typing import Iterable
+
+from .bag_writer import BagWriter
+from .topics import DEFAULT_TOPICS, STAMPED_TYPES, TOPIC_TYPES, default_qos, qos_from_rclpy, qualified, stamp_ns
+
+__all__ = ["Recorder", "message_class", "SUBSCRIPTION_DEPTH"]
+
+SUBSCRIPTION_DEPTH = 10000
+_TRANSIENT_LOCAL_TOPICS = frozenset({"/motor/state", "/rotor/state", "/rotor/whirl"})
+
+
+def message_class(msgtype: str):
+    """The rclpy message class of ``pkg/msg/Type``."""
+    pkg, kind, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+def subscription_qos(topic: str):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=SUBSCRIPTION_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if qualified(topic) in _TRANSIENT_LOCAL_TOPICS
+                    else DurabilityPolicy.VOLATILE),
+    )
+
+
+class Recorder:
+    """Record ``topics`` seen by ``node`` into ``writer`` until :meth:`close`.
+
+    Topics not in the interface are subscribed once discovery tells their type.
+    """
+
+    def __init__(self, node, writer: BagWriter, topics: Iterable[str] = DEFAULT_TOPICS,
+                 flush_period: float = 0.25):
+        from rclpy.clock import Clock, ClockType
+
+        self.node = node
+        self.writer = writer
+        self.topics = [qualified(t) for t in topics]
+        self.latest_ns = 0
+        self.received: dict[str, int] = {t: 0 for t in self.topics}
+        self._subs = {}
+        self._pending = []
+        for topic in self.topics:
+            if topic in TOPIC_TYPES:
+                self._subscribe(topic, TOPIC_TYPES[topic])
+            else:
+                self._pending.append(topic)
+        self._resolve_pending()
+        self._timer = node.create_timer(flush_period, self._on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._unflushed = False
+
+    # -- subscriptions -------------------------------------------------------------------------
+    def _subscribe(self, topic: str, msgtype: str):
+        stamped = msgtype in STAMPED_TYPES
+
+        def callback(data, topic=topic, msgtype=msgtype, stamped=stamped):
+            self._on_message(topic, msgtype, stamped, data)
+
+        self._subs[topic] = self.node.create_subscription(
+            message_class(msgtype), topic, callback, subscription_qos(topic), raw=True)
+
+    def _resolve_pending(self):
+        if not self._pending:
+            return
+        known = dict((name, types) for name, types in self.node.get_topic_names_and_types())
+        for topic in list(self._pending):
+            types = known.get(topic)
+            if types:
+                self._subscribe(topic, types[0])
+                self._pending.remove(topic)
+
+    def _offered_qos(self, topic: str):
+        try:
+            infos = self.node.get_publishers_info_by_topic(topic)
+        except Exception:  # pragma: no cover - graph query failure: use the interface's
+            infos = []
+        profiles = []
+        for info in infos:
+            q = qos_from_rclpy(info.qos_profile)
+            if q not in profiles:
+                profiles.append(q)
+        return profiles or [default_qos(topic)]
+
+    # -- data path -----------------------------------------------------------------------------
+    def _on_message(self, topic, msgtype, stamped, data):
+        t = stamp_ns(data, stamped)
+        if t is None:
+            t = self.latest_ns
+        elif t > self.latest_ns:
+            self.latest_ns = t
+        if topic not in self.writer.connections:
+            self.writer.add_topic(topic, msgtype, self._offered_qos(topic))
+        self.writer.write(topic, t, data)
+        self.received[topic] += 1
+        self._unflushed = True
+
+    def _on_timer(self):
+        self._resolve_pending()
+        if self._unflushed:
+            self.writer.flush()
+            self._unflushed = False
+
+    @property
+    def message_count(self) -> int:
+        return sum(self.received.values())
+
+    def close(self):
+        """Destroy the subscriptions and finalise the bag (idempotent)."""
+        for sub in self._subs.values():
+            try:
+                self.node.destroy_subscription(sub)
+            except Exception:  # pragma: no cover - node already destroyed
+                pass
+        self._subs.clear()
+        try:
+            self.node.destroy_timer(self._timer)
+        except Exception:  # pragma: no cover
+            pass
+        self.writer.close()
