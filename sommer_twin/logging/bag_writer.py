@@ -76,6 +76,13 @@ class _FlushingMcapWriter(McapWriter):
             self.flush_chunk()
             self._chunk_t0 = None
 
+    message_index = True
+
+    def close_chunk(self) -> None:
+        if not self.message_index:  # optional in MCAP: readers then decode the whole chunk
+            self.chunk.msgs.clear()
+        super().close_chunk()
+
     def flush_chunk(self) -> None:
         """Close the open chunk (if it holds messages or records) and hand it to the OS."""
         if self.chunk.bio.tell():
@@ -109,7 +116,7 @@ class BagWriter:
     """
 
     def __init__(self, path, custom_data: dict[str, str] | None = None, chunk_interval: float = 0.25,
-                 reorder_window: float = 0.05):
+                 reorder_window: float = 0.05, compression_level: int = 3, message_index: bool = True):
         self.path = Path(path)
         self._writer = _Rosbag2Writer(self.path, version=ROSBAG2_VERSION, storage_plugin=StoragePlugin.MCAP)
         self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
@@ -119,6 +126,11 @@ class BagWriter:
         self._writer.open()
         self._storage: _FlushingMcapWriter = self._writer.storage
         self._storage.chunk_interval_ns = int(round(chunk_interval * 1e9))
+        self._storage.message_index = bool(message_index)
+        if compression_level != 3:
+            import zstandard
+
+            self._storage.compressor = zstandard.ZstdCompressor(level=int(compression_level)).compress
         if self.custom_data:
             self._storage.write_metadata(TWIN_METADATA, self.custom_data)
         self._window = int(round(reorder_window * 1e9))

@@ -4,7 +4,7 @@ Parameters: ``out`` (bag directory, must not exist), ``topics`` (string array, d
 every interface topic), ``scenario`` and ``overrides`` (stored in the bag's
 custom_data so the replay finds the scenario's reference lines), ``chunk_interval``
 (s of simulated time per MCAP chunk, default 0.25), ``flush_period`` (s wall clock,
-default 0.25).  SIGINT/SIGTERM finalise the bag; after SIGKILL run
+default 0.25), ``compression_level`` (zstd, default 3), ``message_index`` (default true).  SIGINT/SIGTERM finalise the bag; after SIGKILL run
 ``sommer-twin record --recover DIR``.
 
     ros2 run sommer_twin recorder --ros-args -p out:=runs/bag1 -p scenario:=second_kind
@@ -31,7 +31,8 @@ class RecorderNode(Node):
     """
 
     def __init__(self, out: str = "", topics=None, scenario: str = "", overrides=None,
-                 chunk_interval: float = 0.25, flush_period: float = 0.25, node_name: str = "recorder",
+                 chunk_interval: float = 0.25, flush_period: float = 0.25, compression_level: int = 3,
+                 message_index: bool = True, node_name: str = "recorder",
                  **node_kwargs):
         super().__init__(node_name, **node_kwargs)
         out = self._param("out", out)
@@ -40,10 +41,13 @@ class RecorderNode(Node):
         overrides = [o for o in self._param("overrides", list(overrides or [""])) if o]
         chunk_interval = float(self._param("chunk_interval", float(chunk_interval)))
         flush_period = float(self._param("flush_period", float(flush_period)))
+        level = int(self._param("compression_level", int(compression_level)))
+        message_index = bool(self._param("message_index", bool(message_index)))
         if not out:
             out = time.strftime("sommer_twin_%Y%m%d_%H%M%S")
         extra = {"recorded_by": "sommer_twin recorder"}
-        self.writer = BagWriter(out, custom_data_for(scenario, overrides, **extra), chunk_interval=chunk_interval)
+        self.writer = BagWriter(out, custom_data_for(scenario, overrides, **extra), chunk_interval=chunk_interval,
+                                compression_level=level, message_index=message_index)
         self.recorder = Recorder(self, self.writer, topics, flush_period=flush_period)
         self.get_logger().info(f"recording {len(topics)} topics to {self.writer.path}")
 

@@ -1,0 +1,95 @@
+"""Live Rerun views of a running twin (what ``rerun_bridge`` runs).
+
+Raw-CDR subscriptions buffer the payloads of each topic; a wall-clock timer decodes the
+buffers column-wise and sends them with :class:`~sommer_twin.viz.replay.TwinLogger`
+(same entity paths and blueprint as the bag replay).  Sinks: an ``.rrd`` file, a gRPC
+URL of a running viewer, and/or a spawned viewer (off by default: tests and CI stay
+headless).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..logging.recorder import message_class, subscription_qos
+from ..logging.topics import EVENTS_TOPIC, STAMPED_TYPES, TOPIC_TYPES, stamp_ns
+from .blueprint import ENTITIES, make_blueprint
+from .decode import decode_joint_states
+from .replay import APPLICATION_ID, TwinLogger, diagnostics_text, make_sinks, string_text
+
+__all__ = ["RerunBridge", "BRIDGED_TOPICS"]
+
+BRIDGED_TOPICS = ("/motor/state", "/rotor/state", "/rotor/whirl", "/diagnostics", EVENTS_TOPIC)
+
+
+class RerunBridge:
+    """Send the twin's topics seen by ``node`` to Rerun every ``period`` s (wall clock)."""
+
+    def __init__(self, node, save: str | None = None, connect: str | None = None, spawn: bool = False,
+                 scenario=None, period: float = 0.1, recording_id: str | None = None):
+        import rerun as rr
+        from rclpy.clock import Clock, ClockType
+
+        self.node = node
+        self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+        self.rec.set_sinks(*make_sinks(save, spawn, False, connect))
+        self.logger = TwinLogger(self.rec, scenario)
+        self._buffers = {t: [] for t in BRIDGED_TOPICS}
+        self._latest = 0
+        self._blueprint_sent = None
+        self._subs = []
+        for topic in BRIDGED_TOPICS:
+            msgtype = TOPIC_TYPES[topic]
+            self._subs.append(node.create_subscription(
+                message_class(msgtype), topic, self._callback(topic, msgtype in STAMPED_TYPES),
+                subscription_qos(topic), raw=True))
+        self._timer = node.create_timer(period, self.flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.received = 0
+
+    def _callback(self, topic, stamped):
+        buf = self._buffers[topic]
+
+        def on_message(data):
+            t = stamp_ns(data, stamped)
+            if t is None:
+                t = self._latest
+            elif t > self._latest:
+                self._latest = t
+            buf.append((t, bytes(data)))
+            self.received += 1
+        return on_message
+
+    def flush(self):
+        """Decode and send everything buffered since the last flush."""
+        for topic, buf in self._buffers.items():
+            if not buf:
+                continue
+            items, buf[:] = list(buf), []
+            times = np.array([t for t, _ in items], dtype=np.int64)
+            payloads = [p for _, p in items]
+            if topic in ("/motor/state", "/rotor/state", "/rotor/whirl"):
+                self.logger.joint_states(topic, decode_joint_states(payloads))
+            elif topic == "/diagnostics":
+                texts, levels, index = diagnostics_text(payloads)
+                self.logger.text(ENTITIES["diagnostics"], times[index] if index else [], texts, levels)
+            else:
+                self.logger.text(ENTITIES["detector"], times, string_text(payloads), ["INFO"] * len(payloads))
+        kind = self.logger.whirl_kind
+        if kind is not None and kind != self._blueprint_sent:
+            self.rec.send_blueprint(make_blueprint(kind, "rotor/orbit" in self.logger.samples))
+            self._blueprint_sent = kind
+
+    def close(self):
+        """Send what is buffered, destroy the subscriptions and close the sinks."""
+        self.flush()
+        for sub in self._subs:
+            try:
+                self.node.destroy_subscription(sub)
+            except Exception:  # pragma: no cover
+                pass
+        try:
+            self.node.destroy_timer(self._timer)
+        except Exception:  # pragma: no cover
+            pass
+        self._subs = []
+        self.rec.flush()
+        self.rec.disconnect()

@@ -1,0 +1,253 @@
+"""Bag -> Rerun recording on the simulated-time timeline, with the twin's blueprint.
+
+``replay(bag, save=...)`` reads the MCAP file in one linear pass (tolerates a crashed,
+unterminated file), decodes each topic's JointStates column-wise and sends them with
+``rr.send_columns``: one call per series, never one log call per message.
+:class:`TwinLogger` is shared with the live ``rerun_bridge``.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..logging.bag_writer import TWIN_METADATA
+from ..logging.mcap_scan import McapScan
+from ..logging.recovery import find_mcap
+from .blueprint import ENTITIES, TIMELINE, make_blueprint, reference_speeds, scenario_from_custom_data
+from .decode import JointColumns, decode_joint_states
+
+__all__ = ["BagData", "load_bag", "TwinLogger", "replay", "ReplayStats", "APPLICATION_ID"]
+
+APPLICATION_ID = "sommer_twin"
+JOINT_STATE = "sensor_msgs/msg/JointState"
+_LEVELS = {0: "INFO", 1: "WARN", 2: "ERROR", 3: "DEBUG"}
+_COLORS = [(230, 97, 0), (93, 58, 155), (0, 158, 115), (204, 121, 167), (86, 180, 233), (213, 94, 0)]
+
+
+@dataclass
+class BagData:
+    """Messages of a bag grouped by topic: ``topics[name] = (msgtype, log_times, payloads)``."""
+
+    path: Path
+    topics: dict = field(default_factory=dict)
+    custom_data: dict = field(default_factory=dict)
+
+    @property
+    def message_count(self) -> int:
+        return sum(len(v[1]) for v in self.topics.values())
+
+
+def load_bag(bag) -> BagData:
+    """Read every message of a bag directory or ``.mcap`` file (one linear pass)."""
+    mcap = find_mcap(bag)
+    scan = McapScan.read(mcap)
+    grouped = scan.collect_arrays()
+    out = BagData(mcap)
+    for cid, (times, payloads) in grouped.items():
+        schema = scan.schema_of(cid)
+        out.topics[scan.topic_of(cid)] = (schema.name if schema else "", times, payloads)
+    out.custom_data = dict(scan.metadata.get(TWIN_METADATA, {}))
+    meta = mcap.parent / "metadata.yaml"
+    if not out.custom_data and meta.is_file():
+        import yaml
+
+        info = (yaml.safe_load(meta.read_text()) or {}).get("rosbag2_bagfile_information", {})
+        out.custom_data = dict(info.get("custom_data") or {})
+    return out
+
+
+def _seconds(ns) -> np.ndarray:
+    return np.asarray(ns, dtype=np.int64) * 1e-9
+
+
+class TwinLogger:
+    """Sends the twin's streams to a RecordingStream as columns (replay and live bridge)."""
+
+    def __init__(self, rec, scenario=None):
+        import rerun as rr
+
+        self.rr = rr
+        self.rec = rec
+        self.references = reference_speeds(scenario)
+        self.whirl_kind = None
+        self.samples: dict[str, int] = {}
+        self._styled = set()
+        rr.log(ENTITIES["voltage"], rr.SeriesLines(names="voltage [V]", colors=_COLORS[0]), static=True, recording=rec)
+        rr.log(ENTITIES["current"], rr.SeriesLines(names="current [A]", colors=_COLORS[1]), static=True, recording=rec)
+        rr.log(ENTITIES["torque"], rr.SeriesLines(names="drive torque [N·m]", colors=_COLORS[2]), static=True,
+               recording=rec)
+        for i, (label, _) in enumerate(self.references):
+            rr.log(self._ref_path(label), rr.SeriesLines(names=label, colors=(128, 128, 128), widths=1.0),
+                   static=True, recording=rec)
+
+    @staticmethod
+    def _ref_path(label: str) -> str:
+        safe = "".join(c if c.isalnum() else "_" for c in label).strip("_")
+        return f"{ENTITIES['reference']}/{safe}"
+
+    def _scalars(self, path: str, t: np.ndarray, values: np.ndarray):
+        rr = self.rr
+        rr.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t)],
+                        columns=rr.Scalars.columns(scalars=np.ascontiguousarray(values, dtype=np.float64)),
+                        recording=self.rec)
+        self.samples[path] = self.samples.get(path, 0) + int(t.size)
+
+    def _style(self, path: str, name: str, color):
+        if path not in self._styled:
+            self._styled.add(path)
+            self.rr.log(path, self.rr.SeriesLines(names=name, colors=color), static=True, recording=self.rec)
+
+    def joint_states(self, topic: str, cols: JointColumns):
+        """Log one decoded JointState batch of ``/motor/state``, ``/rotor/state`` or ``/rotor/whirl``."""
+        if not len(cols):
+            return
+        t = _seconds(cols.stamp_ns)
+        if topic == "/motor/state":
+            names = cols.names
+            if "armature" in names:
+                j = names.index("armature")
+                self._scalars(ENTITIES["current"], t, cols.velocity[:, j])
+                self._scalars(ENTITIES["voltage"], t, cols.effort[:, j])
+            if "shaft" in names:
+                self._scalars(ENTITIES["torque"], t, cols.effort[:, names.index("shaft")])
+        elif topic == "/rotor/state":
+            for j, name in enumerate(cols.names):
+                path = f"{ENTITIES['speed']}/{name}"
+                self._style(path, f"{name} speed", _COLORS[(3 + j) % len(_COLORS)])
+                self._scalars(path, t, cols.velocity[:, j])
+            self._reference_points(t)
+        elif topic == "/rotor/whirl":
+            names = cols.names
+            if "x" in names and "y" in names:
+                x, y = cols.position[:, names.index("x")], cols.position[:, names.index("y")]
+                self.whirl_kind = "amplitude"
+                self._style(ENTITIES["amplitude"], "whirl amplitude sqrt(x²+y²) [m]", _COLORS[4])
+                self._scalars(ENTITIES["amplitude"], t, np.hypot(x, y))
+                rr = self.rr
+                rr.send_columns(ENTITIES["orbit"], indexes=[rr.TimeColumn(TIMELINE, duration=t)],
+                                columns=rr.Points2D.columns(positions=np.column_stack([x, y])),
+                                recording=self.rec)
+                self.samples[ENTITIES["orbit"]] = self.samples.get(ENTITIES["orbit"], 0) + int(t.size)
+            elif "twist" in names:
+                self.whirl_kind = "twist"
+                self._style(ENTITIES["twist"], "twist [rad]", _COLORS[4])
+                self._scalars(ENTITIES["twist"], t, cols.position[:, names.index("twist")])
+
+    def _reference_points(self, t: np.ndarray):
+        """Reference speeds as lines: a point at the batch's first and last time."""
+        if not self.references or not t.size:
+            return
+        ends = np.array([t[0], t[-1]]) if t.size > 1 else t[:1]
+        for label, speed in self.references:
+            self._scalars(self._ref_path(label), ends, np.full(ends.size, speed))
+
+    def text(self, entity: str, t_ns, texts, levels):
+        if not len(texts):
+            return
+        rr = self.rr
+        rr.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=_seconds(t_ns))],
+                        columns=rr.TextLog.columns(text=list(texts), level=list(levels)), recording=self.rec)
+        self.samples[entity] = self.samples.get(entity, 0) + len(texts)
+
+
+def diagnostics_text(payloads):
+    """(text, level) per DiagnosticStatus of raw DiagnosticArray payloads."""
+    from ..logging.topics import typestore
+
+    ts = typestore()
+    texts, levels, index = [], [], []
+    for i, p in enumerate(payloads):
+        msg = ts.deserialize_cdr(p, "diagnostic_msgs/msg/DiagnosticArray")
+        for st in msg.status:
+            level = int(st.level[0] if isinstance(st.level, (bytes, bytearray)) else st.level)
+            kv = " ".join(f"{v.key}={v.value}" for v in st.values)
+            texts.append(f"[{st.name}] {st.message}" + (f" ({kv})" if kv else ""))
+            levels.append(_LEVELS.get(level, "INFO"))
+            index.append(i)
+    return texts, levels, index
+
+
+def string_text(payloads):
+    from ..logging.topics import typestore
+
+    ts = typestore()
+    return [ts.deserialize_cdr(p, "std_msgs/msg/String").data for p in payloads]
+
+
+def log_bag_data(logger: TwinLogger, data: BagData) -> int:
+    """Send every recognised topic of ``data``; returns the number of messages consumed."""
+    n = 0
+    for topic, (msgtype, times, payloads) in data.topics.items():
+        n += len(payloads)
+        if msgtype != JOINT_STATE and isinstance(payloads, np.ndarray):
+            payloads = [r.tobytes() for r in payloads]
+        if msgtype == JOINT_STATE and topic in ("/motor/state", "/rotor/state", "/rotor/whirl"):
+            logger.joint_states(topic, decode_joint_states(payloads))
+        elif msgtype == "diagnostic_msgs/msg/DiagnosticArray":
+            texts, levels, index = diagnostics_text(payloads)
+            logger.text(ENTITIES["diagnostics"], np.asarray(times)[index] if index else [], texts, levels)
+        elif msgtype == "std_msgs/msg/String" and topic.endswith("detector/events"):
+            logger.text(ENTITIES["detector"], times, string_text(payloads), ["INFO"] * len(payloads))
+    return n
+
+
+def make_sinks(save=None, spawn: bool = False, serve_web: bool = False, connect: str | None = None):
+    """Rerun sinks for the options: ``.rrd`` file, spawned viewer, web viewer, gRPC URL.
+
+    With none of them the data is only buffered (headless dry run)."""
+    import rerun as rr
+
+    sinks = []
+    if save:
+        Path(save).parent.mkdir(parents=True, exist_ok=True)
+        sinks.append(rr.FileSink(str(save)))
+    if connect:
+        sinks.append(rr.GrpcSink(connect))
+    if spawn:
+        rr.spawn(connect=False)
+        sinks.append(rr.GrpcSink())
+    if serve_web:
+        sinks.append(rr.GrpcServerSink())
+        rr.serve_web_viewer(connect_to="rerun+http://127.0.0.1:9876/proxy")
+    if not sinks:
+        sinks.append(rr.MemorySink() if hasattr(rr, "MemorySink") else rr.FileSink("/dev/null"))
+    return sinks
+
+
+@dataclass(frozen=True)
+class ReplayStats:
+    messages: int
+    seconds: float
+    samples: dict
+    scenario: str | None
+
+    @property
+    def rate(self) -> float:
+        return self.messages / self.seconds if self.seconds > 0 else float("inf")
+
+
+def replay(bag, save=None, spawn: bool = False, serve_web: bool = False, connect: str | None = None,
+           scenario: str | None = None, overrides=()) -> ReplayStats:
+    """Convert ``bag`` into a Rerun recording; write ``save`` (.rrd), spawn a viewer,
+    serve it to a web viewer, and/or stream it to a gRPC ``connect`` URL."""
+    import rerun as rr
+
+    t0 = time.perf_counter()
+    data = load_bag(bag)
+    sc = scenario_from_custom_data(data.custom_data, scenario, overrides)
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"replay:{Path(data.path).resolve()}")
+    rec.set_sinks(*make_sinks(save, spawn, serve_web, connect))
+    logger = TwinLogger(rec, sc)
+    rr.log("bag", rr.TextDocument(json.dumps({"bag": str(data.path), **data.custom_data}, indent=2)),
+           static=True, recording=rec)
+    n = log_bag_data(logger, data)
+    rec.send_blueprint(make_blueprint(logger.whirl_kind or "amplitude", "rotor/orbit" in logger.samples))
+    rec.flush()
+    seconds = time.perf_counter() - t0
+    if not serve_web:
+        rec.disconnect()
+    return ReplayStats(n, seconds, dict(logger.samples), sc.name if sc else None)

@@ -1,0 +1,126 @@
+"""Sample bags under Rerun: `rerun mcap check/convert`, and `replay --save` read back."""
+import collections
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sommer_twin.logging.cli import SAMPLE_BAGS, main
+from sommer_twin.logging.mcap_scan import McapScan
+
+ROOT = Path(__file__).resolve().parents[1]
+BAGS = ROOT / "bags"
+RERUN = str(Path(sys.executable).parent / "rerun")
+
+
+@pytest.fixture
+def rerun_env(tmp_path, monkeypatch):
+    home = tmp_path / "home"
+    home.mkdir()
+    monkeypatch.setenv("HOME", str(home))
+    return {"HOME": str(home), "PATH": "/usr/bin:/bin"}
+
+
+def _mcap(name):
+    return BAGS / name / f"{name}.mcap"
+
+
+def _rows(rrd):
+    import rerun as rr
+
+    rows = collections.Counter()
+    for chunk in rr.chunk.RrdReader(str(rrd)).store().stream():
+        if not chunk.is_static:
+            rows[str(chunk.entity_path)] += chunk.num_rows
+    return rows
+
+
+def _counts(name):
+    scan = McapScan.read(_mcap(name))
+    counts = collections.Counter()
+    for cid, _, _ in scan.messages():
+        counts[scan.topic_of(cid)] += 1
+    return counts
+
+
+@pytest.mark.parametrize("name", sorted(SAMPLE_BAGS))
+def test_sample_bag_passes_rerun_mcap_check_and_convert(name, tmp_path, rerun_env):
+    mcap = _mcap(name)
+    assert sum(f.stat().st_size for f in mcap.parent.iterdir()) <= 5_000_000
+    check = subprocess.run([RERUN, "mcap", "check", str(mcap)], capture_output=True, text=True, env=rerun_env,
+                           timeout=120)
+    assert check.returncode == 0, check.stdout + check.stderr
+    assert "ok" in check.stdout
+    rrd = tmp_path / f"{name}.rrd"
+    conv = subprocess.run([RERUN, "mcap", "convert", str(mcap), "-o", str(rrd)], capture_output=True, text=True,
+                          env=rerun_env, timeout=120)
+    assert conv.returncode == 0, conv.stderr
+    assert "ERROR" not in conv.stderr
+    # Rerun's own importer turns the JointStates into position/velocity/effort series
+    rows = _rows(rrd)
+    counts = _counts(name)
+    for topic in ("/motor/state", "/rotor/state", "/rotor/whirl"):
+        for field in ("position", "velocity"):
+            assert rows[f"{topic}/{field}"] == counts[topic]
+
+
+@pytest.mark.parametrize("name", sorted(SAMPLE_BAGS))
+def test_sample_bag_reads_with_rosbags(name):
+    from rosbags.rosbag2 import Reader
+
+    with Reader(BAGS / name) as reader:
+        n = sum(1 for _ in reader.messages())
+        assert n == reader.message_count == sum(_counts(name).values())
+        assert {"/motor/state", "/rotor/state", "/rotor/whirl", "/clock"} <= {c.topic for c in reader.connections}
+
+
+@pytest.mark.parametrize("name, whirl", [("second_kind", "amplitude"), ("first_kind_torsional", "twist")])
+def test_replay_save_writes_the_expected_entities(name, whirl, tmp_path, rerun_env, capsys):
+    rrd = tmp_path / "out.rrd"
+    assert main(["replay", str(BAGS / name), "--save", str(rrd)]) == 0
+    assert "scenario" in capsys.readouterr().out
+    rows = _rows(rrd)
+    counts = _counts(name)
+    n_motor, n_rotor, n_whirl = counts["/motor/state"], counts["/rotor/state"], counts["/rotor/whirl"]
+    assert rows["/drive/voltage"] == rows["/drive/current"] == n_motor
+    speeds = [p for p in rows if p.startswith("/rotor/speed/") and "/ref/" not in p]
+    assert speeds and all(rows[p] == n_rotor for p in speeds)
+    refs = [p for p in rows if p.startswith("/rotor/speed/ref/")]
+    assert len(refs) == 2  # Jeffcott: two stability boundaries; Cardan: omega_n0 and its half
+    if whirl == "amplitude":
+        assert rows["/rotor/whirl/amplitude"] == rows["/rotor/orbit"] == n_whirl
+    else:
+        assert rows["/rotor/whirl/twist"] == n_whirl and "/rotor/orbit" not in rows
+    if counts.get("/diagnostics"):
+        assert rows["/events/diagnostics"] >= counts["/diagnostics"]
+    reader = __import__("rerun").chunk.RrdReader(str(rrd))
+    assert reader.blueprints(), "the blueprint is stored with the recording"
+
+
+def test_replay_reads_a_crashed_bag_and_detector_events(tmp_path, rerun_env):
+    from sommer_twin.logging.bag_writer import BagWriter
+    from sommer_twin.logging.synthetic import synthetic_streams
+    from sommer_twin.logging.topics import typestore
+    from sommer_twin.viz.replay import replay
+
+    ts = typestore()
+    String = ts.types["std_msgs/msg/String"]
+    streams = synthetic_streams(1200)
+    w = BagWriter(tmp_path / "b")
+    for topic in streams:
+        w.add_topic(topic, "rosgraph_msgs/msg/Clock" if topic == "/clock" else "sensor_msgs/msg/JointState")
+    w.add_topic("/detector/events", "std_msgs/msg/String")
+    for i in range(1200):
+        for topic, (ns, payloads) in streams.items():
+            w.write(topic, int(ns[i]), payloads[i])
+        if i in (300, 900):
+            w.write("/detector/events", int(streams["/clock"][0][i]),
+                    ts.serialize_cdr(String(data=f"captured at step {i}"), "std_msgs/msg/String"))
+    w.flush()
+    w.abort()  # unterminated: no summary, no metadata.yaml
+    stats = replay(tmp_path / "b", save=tmp_path / "b.rrd", scenario="second_kind")
+    rows = _rows(tmp_path / "b.rrd")
+    assert rows["/events/detector"] == 2
+    assert rows["/drive/voltage"] == 1200
+    assert stats.scenario == "second_kind"
