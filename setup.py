@@ -23,6 +23,11 @@ setup(
     entry_points={
         "console_scripts": [
             "sommer-twin = sommer_twin.cli:main",
+            "motor_node = sommer_twin.nodes.motor_node:main",
+            "rotor_node = sommer_twin.nodes.rotor_node:main",
+            "clock_node = sommer_twin.nodes.clock_node:main",
+            "recorder = sommer_twin.nodes.recorder_node:main",
+            "rerun_bridge = sommer_twin.nodes.rerun_bridge_node:main",
         ],
     },
 )

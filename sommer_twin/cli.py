@@ -146,23 +146,29 @@ def _cmd_reproduce(args) -> int:
     return 1 if failed else 0
 
 
-# -- demo ----------------------------------------------------------------------------
+# -- demo, up, voltage ------------------------------------------------------------------
 def _cmd_demo(args) -> int:
-    """Second kind: captured at 60 V, escapes at 85 V (monolithic transients)."""
-    from .simulation.scenario import load_scenario
-    from .simulation.transient import simulate
+    from .tools.demo import demo
 
-    scenario = load_scenario("second_kind")
-    print("sommer_twin demo: Sommerfeld effect of the second kind (chapter Section 5)")
-    print(f"  unstable speed band of the asymmetric shaft: {scenario.structure.principal_frequencies[0]:.2f}"
-          f"-{scenario.structure.principal_frequencies[1]:.2f} rad/s (undamped bounds)")
-    for volts in (40.0, 60.0, 85.0):
-        s = simulate(scenario, volts, duration=40.0).summary()
-        verdict = ("captured at the lower instability bound" if s.captured
-                   else f"runs at V/k_m = {volts / scenario.drive.torque_constant:.1f} rad/s")
-        print(f"  step to {volts:5.1f} V: mean speed {s.mean_speed:7.2f} rad/s, "
-              f"whirl {s.whirl_amplitude * 1e3:7.3f} mm -> {verdict}")
-    return 0
+    return demo(domain_id=args.domain_id, real_time_factor=args.real_time_factor)
+
+
+def _cmd_up(args) -> int:
+    from .tools.launch import up
+
+    return up(args.scenario, args.overrides, namespace=args.namespace, domain_id=args.domain_id,
+              localhost_only=not args.any_host, real_time_factor=args.real_time_factor,
+              exchange_rate_hz=args.exchange_rate_hz, duration=args.duration or 0.0, voltage=args.voltage,
+              status=not args.quiet)
+
+
+def _cmd_voltage(args) -> int:
+    from .tools.voltage import send_voltage
+
+    return send_voltage(args.action, value=getattr(args, "value", None) if args.action == "set" else getattr(args, "to", None),
+                        rate=getattr(args, "rate", None), start=getattr(args, "start", None),
+                        profile_file=getattr(args, "file", None), namespace=args.namespace,
+                        domain_id=args.domain_id, timeout=args.timeout)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -203,8 +209,40 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", help="write escape_voltage/escape_torque and the bracketing runs")
     p.set_defaults(func=_cmd_threshold)
 
-    p = sub.add_parser("demo", help="a short demonstration of capture and escape")
+    p = sub.add_parser("demo", help="the twin up as three processes: a capture and its escape")
+    p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: env or 0)")
+    p.add_argument("--real-time-factor", type=_positive("--real-time-factor"), default=10.0)
     p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("up", help="bring the node set up as separate processes")
+    _add_scenario_args(p)
+    p.add_argument("--namespace", default="", help="namespace of the twin's topics (default: root)")
+    p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: env or 0)")
+    p.add_argument("--any-host", action="store_true", help="do not restrict discovery to localhost")
+    p.add_argument("--real-time-factor", type=float, default=1.0, help="1 = wall-clock pace, 0 = as fast as possible")
+    p.add_argument("--exchange-rate-hz", type=_positive("--exchange-rate-hz"), default=1000.0)
+    p.add_argument("--duration", type=_positive("--duration"), help="stop after this simulated time in s")
+    p.add_argument("--voltage", type=_finite("--voltage"), help="initial voltage command in V (default 0)")
+    p.add_argument("--quiet", action="store_true", help="no live status line")
+    p.set_defaults(func=_cmd_up)
+
+    p = sub.add_parser("voltage", help="command a running twin's motor voltage")
+    vsub = p.add_subparsers(dest="action", required=True)
+    for name, helptext in (("set", "one voltage command (V)"), ("ramp", "a ramp from the present voltage"),
+                           ("profile", "a YAML/CSV profile, times relative to now")):
+        q = vsub.add_parser(name, help=helptext)
+        q.add_argument("--namespace", default="")
+        q.add_argument("--domain-id", type=int, default=None)
+        q.add_argument("--timeout", type=_positive("--timeout"), default=10.0, help="s to wait for the motor node")
+        if name == "set":
+            q.add_argument("value", type=_finite("voltage"), help="V")
+        elif name == "ramp":
+            q.add_argument("--rate", type=_positive("--rate"), required=True, help="V/s")
+            q.add_argument("--to", type=_finite("--to"), required=True, help="target V")
+            q.add_argument("--from", dest="start", type=_finite("--from"), help="start V (default: present)")
+        else:
+            q.add_argument("file", help="profile file")
+        q.set_defaults(func=_cmd_voltage)
 
     p = sub.add_parser("reproduce", help="chapter reproduction report")
     p.add_argument("--quick", action="store_true", help="the fast subset (< 2 min)")
@@ -212,13 +250,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=2, help="parallel processes")
     p.set_defaults(func=_cmd_reproduce)
 
-    try:
-        from .analyses.cli import register
-    except ModuleNotFoundError as exc:  # only while the analyses package is absent
-        if exc.name not in ("sommer_twin.analyses.cli", "sommer_twin.analyses"):
-            raise
-    else:
-        register(sub)
+    from .analyses.cli import register as register_analyses
+    from .logging.cli import register as register_logging
+
+    register_analyses(sub)
+    register_logging(sub)
     return parser
 
 

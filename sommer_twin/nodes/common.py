@@ -61,6 +61,7 @@ def node_main(node_class, args=None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
+    from rclpy.task import Future
 
     rclpy.init(args=args)
     node = None
@@ -73,8 +74,13 @@ def node_main(node_class, args=None) -> int:
             return 2
         executor = EventsExecutor()
         executor.add_node(node)
+        # EventsExecutor.spin() busy-waits and ignores shutdown in these wheels (measured);
+        # spinning on a future that completes at shutdown does neither.
+        stopped = Future()
+        rclpy.get_default_context().on_shutdown(lambda: stopped.done() or stopped.set_result(True))
         try:
-            executor.spin()
+            while rclpy.ok() and not stopped.done():
+                executor.spin_until_future_complete(stopped, timeout_sec=1.0)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         code = getattr(node, "exit_code", 0)

@@ -18,6 +18,7 @@ import sys
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy._rclpy_pybind11 import RCLError
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
@@ -89,7 +90,14 @@ class MotorNode(Node):
 
     # -- stepping ---------------------------------------------------------------------
     def _advance(self):
-        while True:
+        try:
+            self._advance_ready()
+        except RCLError as exc:
+            if self.context.ok() and "context is invalid" not in str(exc):
+                raise  # a real failure; at shutdown a last publish may race the context
+
+    def _advance_ready(self):
+        while self.context.ok():
             speed = self.lockstep.next_step()
             if speed is None:
                 return

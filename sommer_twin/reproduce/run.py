@@ -20,12 +20,9 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int = 2) -> tuple[lis
     out_dir.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     checks = []
-    try:
-        from ..analyses.checks import analysis_checks
-    except ModuleNotFoundError:
-        analysis_checks = None
-    if analysis_checks is not None:
-        checks += analysis_checks(out_dir, quick=quick)
+    from ..analyses.checks import analysis_checks
+
+    checks += analysis_checks(out_dir, quick=quick)
     checks += transient_checks(out_dir, quick=quick, workers=workers)
     elapsed = time.perf_counter() - start
     preamble = (

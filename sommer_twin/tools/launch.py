@@ -1,0 +1,227 @@
+"""``sommer-twin up``: bring the node set up as separate processes (launch without
+ros2launch, which is not on PyPI).
+
+Writes one ROS 2 parameter file (scenario + ``--set`` overrides + node parameters),
+starts ``clock_node``, ``motor_node`` and ``rotor_node`` as child processes with
+``--ros-args --params-file``, shows a one-line live status, and on Ctrl-C, SIGTERM,
+the end of ``--duration`` or a child's exit stops every child (SIGINT, then SIGKILL
+after a grace period) so that nothing is left behind.
+"""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+from ..simulation.scenario import load_scenario
+
+__all__ = ["write_params_file", "TwinProcesses", "graph_environment", "NODE_MODULES"]
+
+NODE_MODULES = {
+    "clock_node": "sommer_twin.nodes.clock_node",
+    "motor_node": "sommer_twin.nodes.motor_node",
+    "rotor_node": "sommer_twin.nodes.rotor_node",
+}
+
+
+def _nest(flat: dict) -> dict:
+    tree: dict = {}
+    for key, value in flat.items():
+        node = tree
+        parts = key.split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        if isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        node[parts[-1]] = value
+    return tree
+
+
+def write_params_file(path: Path, scenario: str, overrides=None, node_parameters: dict | None = None) -> Path:
+    """A ``/**: ros__parameters`` file with the validated scenario and node parameters."""
+    sc = load_scenario(scenario, overrides)  # validates before anything starts
+    flat = dict(sc.values)
+    flat["scenario_file"] = str(Path(sc.source).resolve())
+    flat.update(node_parameters or {})
+    Path(path).write_text(yaml.safe_dump({"/**": {"ros__parameters": _nest(flat)}}, sort_keys=False))
+    return Path(path)
+
+
+def graph_environment(domain_id: int | None = None, localhost_only: bool = True, log_dir: str | None = None) -> dict:
+    """Environment for the twin's processes: domain, discovery range, log directory."""
+    env = dict(os.environ)
+    if domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(int(domain_id))
+    env.setdefault("ROS_DOMAIN_ID", "0")
+    if localhost_only:
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    if log_dir:
+        env["ROS_LOG_DIR"] = log_dir
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+class TwinProcesses:
+    """The node set as child processes; a context manager that always cleans up."""
+
+    def __init__(self, params_file: Path, env: dict, namespace: str = "", nodes=("clock_node", "motor_node", "rotor_node"),
+                 stdout=None, stderr=None):
+        self.params_file = Path(params_file)
+        self.env = env
+        self.namespace = namespace
+        self.names = list(nodes)
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.stdout = stdout
+        self.stderr = stderr
+
+    def command(self, name: str) -> list[str]:
+        cmd = [sys.executable, "-m", NODE_MODULES[name], "--ros-args", "--params-file", str(self.params_file)]
+        if self.namespace:
+            cmd += ["-r", f"__ns:=/{self.namespace.strip('/')}"]
+        return cmd
+
+    def start(self):
+        for name in self.names:
+            self.procs[name] = subprocess.Popen(self.command(name), env=self.env, stdout=self.stdout,
+                                                stderr=self.stderr, start_new_session=True)
+        return self
+
+    def exited(self) -> dict:
+        """Children that have exited, with their return codes."""
+        return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+
+    def stop(self, grace: float = 5.0):
+        for p in self.procs.values():
+            if p.poll() is None:
+                try:
+                    os.killpg(p.pid, signal.SIGINT)
+                except ProcessLookupError:
+                    pass
+        deadline = time.monotonic() + grace
+        for p in self.procs.values():
+            try:
+                p.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                try:
+                    os.killpg(p.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                p.wait()
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.stop()
+        return False
+
+
+class _Status:
+    """A small in-launcher subscriber that keeps the latest values for the status line."""
+
+    def __init__(self, context, namespace: str):
+        from rclpy.node import Node
+        from sensor_msgs.msg import JointState
+
+        from ..ros import interface as itf
+        from ..ros.cdr import decode_joint_state
+
+        self.decode = decode_joint_state
+        self.node = Node("sommer_twin_status", context=context, namespace=namespace or None)
+        self.values = {"t": math.nan, "V": math.nan, "i": math.nan, "w": math.nan, "whirl": math.nan}
+        self.node.create_subscription(JointState, itf.MOTOR_STATE, self._motor, itf.STATE_QOS, raw=True)
+        self.node.create_subscription(JointState, itf.ROTOR_STATE, self._rotor, itf.STATE_QOS, raw=True)
+        self.node.create_subscription(JointState, itf.ROTOR_WHIRL, self._whirl, itf.STATE_QOS, raw=True)
+
+    def _motor(self, raw):
+        _, _, _, vel, eff = self.decode(raw)
+        self.values["V"], self.values["i"] = eff[0], vel[0]
+
+    def _rotor(self, raw):
+        ns, _, _, vel, _ = self.decode(raw)
+        self.values["t"], self.values["w"] = ns * 1e-9, vel[-1]
+
+    def _whirl(self, raw):
+        _, _, pos, _, _ = self.decode(raw)
+        self.values["whirl"] = math.hypot(*pos[:2]) if len(pos) > 1 else abs(pos[0])
+
+    def line(self) -> str:
+        v = self.values
+        return (f"t {v['t']:9.3f} s | V {v['V']:8.2f} V | i {v['i']:7.3f} A | "
+                f"omega {v['w']:8.3f} rad/s | whirl {v['whirl']:.4g}")
+
+
+def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None = None, localhost_only: bool = True,
+       real_time_factor: float = 1.0, exchange_rate_hz: float = 1000.0, duration: float = 0.0,
+       voltage: float | None = None, status: bool = True, out=sys.stdout) -> int:
+    """Run the twin until Ctrl-C / SIGTERM / ``duration`` (simulated s, 0 = forever)."""
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+
+    tmp = tempfile.TemporaryDirectory(prefix="sommer_twin_up_")
+    node_params = {"real_time_factor": float(real_time_factor), "exchange_rate_hz": float(exchange_rate_hz),
+                   "stop_time": float(duration)}
+    if voltage is not None:
+        node_params["voltage_profile"] = [0.0, float(voltage)]
+    params = write_params_file(Path(tmp.name) / "params.yaml", scenario, overrides, node_params)
+    env = graph_environment(domain_id, localhost_only)
+    dom = env["ROS_DOMAIN_ID"]
+    print(f"sommer_twin up: scenario {scenario}, ROS_DOMAIN_ID={dom}, discovery "
+          f"{'LOCALHOST' if localhost_only else env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'default')}, "
+          f"namespace '/{namespace.strip('/')}', real-time factor {real_time_factor:g}, "
+          f"exchange {exchange_rate_hz:g} Hz; Ctrl-C to stop", file=out, flush=True)
+
+    stopping = {"why": None}
+
+    def on_signal(signum, frame):
+        stopping["why"] = signal.Signals(signum).name
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    code = 0
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(dom), signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    procs = TwinProcesses(params, env, namespace)
+    try:
+        procs.start()
+        mon = _Status(context, namespace)
+        executor = EventsExecutor(context=context)
+        executor.add_node(mon.node)
+        last = 0.0
+        while stopping["why"] is None:
+            executor.spin_once(timeout_sec=0.05)
+            dead = procs.exited()
+            if dead:
+                bad = {n: c for n, c in dead.items() if c != 0}
+                if bad:
+                    stopping["why"] = "child exit " + ", ".join(f"{n}={c}" for n, c in bad.items())
+                    code = 1
+                else:
+                    stopping["why"] = "finished"
+                break
+            if duration > 0 and mon.values["t"] >= duration - 1e-9:
+                stopping["why"] = "duration reached"
+                break
+            now = time.monotonic()
+            if status and now - last > 0.2:
+                last = now
+                print("\r" + mon.line(), end="", file=out, flush=True)
+        if status:
+            print("\r" + mon.line(), file=out, flush=True)
+        executor.shutdown()
+        mon.node.destroy_node()
+    finally:
+        procs.stop()
+        if context.ok():
+            rclpy.shutdown(context=context)
+        for s, h in old.items():
+            signal.signal(s, h)
+        tmp.cleanup()
+    print(f"sommer_twin up: stopped ({stopping['why']}); all node processes ended", file=out, flush=True)
+    return code
