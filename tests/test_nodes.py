@@ -1,0 +1,158 @@
+"""The ROS 2 node set: step responses, determinism, fidelity, one vs three processes.
+
+Graphs run on ROS domain 31 (in-process, EventsExecutor) and 32 (processes), with
+localhost discovery and temporary log directories.
+"""
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.experimental import EventsExecutor
+
+from rosgraph import Collector, isolate, node_process, spin_until
+from sommer_twin.cosim.run import cosimulate
+from sommer_twin.ros import interface as itf
+from sommer_twin.ros.graph import InProcessTwin
+from sommer_twin.simulation.scenario import load_scenario
+from sommer_twin.simulation.transient import simulate
+from sommer_twin.tools.launch import write_params_file
+
+DOMAIN = 31
+
+
+@pytest.fixture(autouse=True)
+def _isolated():
+    isolate(DOMAIN)
+
+
+def run_graph(scenario, volts, duration, overrides=None, **node_parameters):
+    """Run the in-process graph with a collector; return the collector's data."""
+    node_parameters.setdefault("voltage_profile", [0.0, float(volts)])
+    node_parameters.setdefault("stop_time", float(duration))
+    holder = {}
+
+    def collector(context):
+        holder["c"] = Collector(context)
+        return holder["c"]
+
+    with InProcessTwin(scenario, overrides, node_parameters=node_parameters, extra_nodes=[collector],
+                       domain_id=DOMAIN) as twin:
+        twin.run_until(duration, timeout=120)
+        c = holder["c"]
+        n = int(round(duration * 1000)) + 1
+        spin_until(twin.executor, lambda: all(len(v) >= n for v in c.data.values()), 10.0)
+        assert not twin.failed
+        return {k: list(v) for k, v in c.data.items()}, twin.rotor.rotor.state.copy()
+
+
+def mean_last(samples, seconds, index=0, field=2):
+    t_end = samples[-1][0]
+    return float(np.mean([s[field][index] for s in samples if s[0] >= t_end - seconds * 1e9]))
+
+
+@pytest.mark.parametrize("volts, expect", [(40.0, "linear"), (60.0, "captured"), (85.0, "escaped")])
+def test_second_kind_step_responses(volts, expect):
+    data, _ = run_graph("second_kind", volts, 30.0)
+    speed = mean_last(data[itf.ROTOR_STATE], 5.0)
+    if expect == "linear":
+        assert speed == pytest.approx(volts / 0.5, abs=1e-3)
+    elif expect == "captured":
+        assert speed == pytest.approx(89.66, abs=0.1)
+    else:
+        assert speed == pytest.approx(volts / 0.5, abs=1e-3)
+        whirl = data[itf.ROTOR_WHIRL][-1][1]
+        assert math.hypot(*whirl) < 1e-6
+    # every exchange instant published once, in order, on every topic
+    for topic, samples in data.items():
+        stamps = [s[0] for s in samples]
+        assert stamps == sorted(stamps) and len(stamps) == len(set(stamps)) == 30001, topic
+
+
+@pytest.mark.parametrize("scenario, command, low, high", [
+    ("first_kind_lateral", 50.0, 72.7, 99.5),         # past 1BW and 1FW, still accelerating at 30 s
+    ("first_kind_lateral", 28.0, 47.0, 48.8),         # held below 1BW
+    ("first_kind_torsional", 480.0, 144.0, 153.0),    # Zone A escape near 20 s (chapter 148.5)
+    ("third_kind_c100", 70.0, 139.9, 140.1),          # escapes the parametric zone
+    ("third_kind", 60.0, 89.55, 89.75),               # captured
+])
+def test_other_scenarios_step_responses_match_monolithic(scenario, command, low, high):
+    duration = 30.0
+    data, state = run_graph(scenario, command, duration)
+    sc = load_scenario(scenario)
+    topic_speed = itf.ROTOR_STATE
+    index = 1 if scenario == "first_kind_torsional" else 0  # output shaft for the Cardan line
+    speed = mean_last(data[topic_speed], 5.0, index=index)
+    mono = simulate(sc, command, duration=duration, window=5.0).summary().mean_speed
+    assert low <= speed <= high
+    assert speed == pytest.approx(mono, rel=5e-3)  # fidelity: within 0.5 % of the monolithic kernel
+    # and value for value the plain co-simulation loop
+    ref = cosimulate(sc, command, duration=duration)
+    assert np.array_equal(state, ref.states[-1, :-1])
+
+
+def test_deterministic_and_equal_to_cosimulation():
+    a, sa = run_graph("second_kind", 60.0, 3.0)
+    b, sb = run_graph("second_kind", 60.0, 3.0)
+    assert a == b and np.array_equal(sa, sb)
+    ref = cosimulate(load_scenario("second_kind"), 60.0, duration=3.0)
+    speeds = [s[2][0] for s in a[itf.ROTOR_STATE]]
+    assert speeds == list(ref.states[:, 5])
+    current = [s[2][0] for s in a[itf.MOTOR_STATE]]
+    assert current == list(ref.states[:, 6])
+
+
+def test_three_processes_equal_one_process(tmp_path):
+    """clock_node, motor_node and rotor_node as separate processes publish the same
+    values as the in-process graph (compared after decoding, never as bytes)."""
+    duration = 2.0
+    one, _ = run_graph("second_kind", 60.0, duration)
+    env = isolate(32)
+    params = write_params_file(tmp_path / "p.yaml", "second_kind", None,
+                               {"voltage_profile": [0.0, 60.0], "stop_time": duration})
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=32)
+    procs = []
+    try:
+        collector = Collector(context, topics=(itf.MOTOR_STATE, itf.ROTOR_STATE, itf.ROTOR_WHIRL),
+                              typed=(itf.ROTOR_STATE,))
+        ex = EventsExecutor(context=context)
+        ex.add_node(collector)
+        clock_seen = []
+        from rosgraph_msgs.msg import Clock
+
+        collector.create_subscription(Clock, itf.CLOCK, lambda m: clock_seen.append(m.clock.sec + m.clock.nanosec * 1e-9),
+                                      itf.CLOCK_QOS)
+        for mod in ("sommer_twin.nodes.clock_node", "sommer_twin.nodes.motor_node", "sommer_twin.nodes.rotor_node"):
+            procs.append(node_process(mod, params, env))
+        n = int(round(duration * 1000)) + 1
+        ok = spin_until(ex, lambda: all(len(v) >= n for v in collector.data.values()), 90.0)
+        assert ok, {k: len(v) for k, v in collector.data.items()}
+        for topic in one:
+            assert collector.data[topic][:n] == one[topic][:n], topic
+        assert clock_seen and max(clock_seen) == pytest.approx(duration, abs=1e-3)
+        ex.shutdown()
+        collector.destroy_node()
+    finally:
+        for p in procs:
+            p.send_signal(2)
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except Exception:
+                p.kill()
+        rclpy.shutdown(context=context)
+    for p in procs:
+        assert p.returncode == 0, p.stderr.read()
+    isolate(DOMAIN)
+
+
+def test_real_time_factor_paces_simulated_time():
+    with InProcessTwin("second_kind", node_parameters={"voltage_profile": [0.0, 60.0], "real_time_factor": 2.0},
+                       domain_id=DOMAIN) as twin:
+        twin.run_until(0.2, timeout=30)  # compile and settle
+        start_wall, start_sim = time.monotonic(), twin.latest_time
+        twin.run_until(start_sim + 1.0, timeout=30)
+        wall = time.monotonic() - start_wall
+    assert wall == pytest.approx(0.5, abs=0.15)
