@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import sys
 
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -37,7 +38,11 @@ class ClockNode(Node):
         k = exchange_index_ns(decode_stamp_ns(raw), self.grid.period_ns)
         if k is not None and k > self.published:
             self.published = k
-            self.pub.publish(encode_clock(self.grid.ns(k)))
+            try:
+                self.pub.publish(encode_clock(self.grid.ns(k)))
+            except RCLError as exc:  # a last message may race the context at shutdown
+                if self.context.ok() and "context is invalid" not in str(exc):
+                    raise
 
 
 def main(args=None):
