@@ -43,9 +43,9 @@ DIAGNOSTICS = "diagnostics"
 MOTOR_JOINTS = ("armature", "shaft")
 
 #: state topics: reliable, and transient-local so a late-joining peer still receives
-#: the first exchange; depth covers one second at the default 1 kHz exchange
+#: the start of a run; depth covers 10 s of simulated time at the default 1 kHz exchange
 STATE_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1000,
+    history=HistoryPolicy.KEEP_LAST, depth=10000,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 #: commands: reliable, volatile (a command is for now, not for late joiners)
@@ -53,9 +53,11 @@ COMMAND_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=100,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
 )
+#: /clock: reliable and transient-local with depth 1, so a late joiner learns the present
+#: simulated time at once (compatible with rclpy's best-effort, volatile TimeSource)
 CLOCK_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=100,
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
 
