@@ -64,8 +64,29 @@ def spin_until(executor, predicate, timeout: float):
     return predicate()
 
 
-def node_process(module: str, params_file: Path, env: dict, *extra_args):
-    """Start a node module as its own process (stdout/stderr captured)."""
+class NodeProcess(subprocess.Popen):
+    """A node process whose output goes to files (a full pipe would block the node)."""
+
+    def output(self) -> tuple[str, str]:
+        for f in (self.out_file, self.err_file):
+            f.flush()
+        return Path(self.out_file.name).read_text(), Path(self.err_file.name).read_text()
+
+    def finish(self, timeout: float = 30.0) -> tuple[str, str]:
+        """Wait (SIGKILL after ``timeout``) and return (stdout, stderr)."""
+        try:
+            self.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.kill()
+            self.wait()
+        return self.output()
+
+
+def node_process(module: str, params_file: Path, env: dict, *extra_args) -> NodeProcess:
+    """Start a node module as its own process, output captured in temporary files."""
     cmd = [sys.executable, "-m", module, "--ros-args", "--params-file", str(params_file), *extra_args]
-    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            cwd=str(ROOT))
+    out = tempfile.NamedTemporaryFile("w+", prefix="node_out_", suffix=".log", delete=False)
+    err = tempfile.NamedTemporaryFile("w+", prefix="node_err_", suffix=".log", delete=False)
+    proc = NodeProcess(cmd, env=env, stdout=out, stderr=err, text=True, cwd=str(ROOT))
+    proc.out_file, proc.err_file = out, err
+    return proc

@@ -137,14 +137,10 @@ def test_three_processes_equal_one_process(tmp_path):
     finally:
         for p in procs:
             p.send_signal(2)
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except Exception:
-                p.kill()
+        outputs = [p.finish(timeout=30) for p in procs]
         rclpy.shutdown(context=context)
-    for p in procs:
-        assert p.returncode == 0, p.stderr.read()
+    for p, (_, err) in zip(procs, outputs):
+        assert p.returncode == 0, err
     isolate(DOMAIN)
 
 

@@ -130,7 +130,7 @@ def test_missing_peer_warns_and_never_steps(tmp_path):
         c.destroy_node()
     finally:
         proc.send_signal(2)
-        out, err = proc.communicate(timeout=20)
+        out, err = proc.finish(timeout=30)
         rclpy.shutdown(context=context)
     assert proc.returncode == 0
     warnings = [l for l in err.splitlines() if "waiting for rotor/state" in l]
@@ -149,7 +149,7 @@ def test_invalid_parameters_exit_nonzero_with_one_line(tmp_path, module, args, w
     env = isolate(35)
     params = write_params_file(tmp_path / "p.yaml", "second_kind")
     proc = node_process(module, params, env, *args)
-    out, err = proc.communicate(timeout=60)
+    out, err = proc.finish(timeout=60)
     isolate(DOMAIN)
     assert proc.returncode == 2
     lines = [l for l in err.splitlines() if l.strip() and "RTPS_TRANSPORT_SHM" not in l]

@@ -182,12 +182,14 @@ def analysis_checks(out_dir: Path, quick: bool = False) -> list[Check]:
     st = k04.structure
     km = k04.drive.torque_constant
     lo_b = math.sqrt(st.stiffness_eta / st.disc_mass)
-    # vibration-free line V = k_m Omega up to the lower boundary, the chapter's capture there
-    # up to its escape (~102 V, Section 5.5), then the line again (illustration of Fig. 25)
-    path = np.array([(0.0, 0.0), (km * lo_b, lo_b), (102.0, lo_b), (102.0, 204.0)])
+    # coast-up path of Fig. 25 from the twin's own step transients (mean speed per voltage)
+    from ..simulation.transient import step_response_path
+
+    volts = np.arange(10.0, 125.0, 10.0 if quick else 5.0)
+    path = step_response_path(k04, volts, duration=60.0)
     fig = "fig25_map_kappa04_path.png"
     m25 = stability_map_for(st, np.linspace(0, 0.9, nk), np.linspace(0.01, 2.4, nw), path=path,
-                            path_label="V = k_m Omega, capture at lower boundary to ~102 V (chapter)",
+                            path_label="coast-up: step transients from rest (mean speed)",
                             scenario=k04.name)
     m25.plot(out / fig)
     iv = m25.refined_intervals(st.non_circularity)

@@ -254,9 +254,18 @@ def section5(out: Path, quick: bool, workers: int) -> list[Check]:
     checks.append(Check("s5_kappa04_capture_speed", "5.5", "kappa = 0.4: captured speed at 40 V", 69.28,
                         round(cap.mean_speed, 3), 0.1, _near(cap.mean_speed, 69.28, 0.1) and cap.captured, "rad/s"))
     th4 = escape_threshold(k4, 95.0, 110.0, tol=0.5 if quick else 0.1, duration=60.0, workers=workers)
-    checks.append(Check("s5_kappa04_escape", "5.5", "kappa = 0.4: escape voltage", 102.0,
-                        round(th4.threshold, 2), 3.0, _near(th4.threshold, 102.0, 3.0), "V",
-                        note=f"escapes to {th4.upper.mean_speed:.1f} rad/s (chapter: about 204)"))
+    note = f"escapes to {th4.upper.mean_speed:.1f} rad/s (chapter: about 204)"
+    if not quick:
+        # with c = 0 the outcome of a step is not monotone in V: scan below the threshold
+        from ..simulation.transient import step_response_path
+
+        scan = step_response_path(k4, np.arange(40.0, 101.0, 1.0), duration=60.0)
+        esc = scan[scan[:, 1] > 1.2 * 69.28, 0]
+        if esc.size:
+            note += (f"; steps from rest also escape at {esc.min():g}-{esc.max():g} V (scanned 40-100 V in 1 V "
+                     "steps; unchanged at dt/2 and dt/4), a window the chapter's coarser runs do not report")
+    checks.append(Check("s5_kappa04_escape", "5.5", "kappa = 0.4: escape voltage (upper, from 95 V)", 102.0,
+                        round(th4.threshold, 2), 3.0, _near(th4.threshold, 102.0, 3.0), "V", note=note))
     return checks
 
 

@@ -269,3 +269,16 @@ def simulate(scenario: Scenario, profile: InputProfile | float | None = None,
         scenario=scenario, profile=profile, time=t[:n], states=s[:n], command=u[:n],
         drive_torque=tq[:n], load_torque=ld[:n], status=int(status), window=window,
     )
+
+
+def step_response_path(scenario: Scenario, commands, duration: float | None = None,
+                       initial: dict | None = None) -> np.ndarray:
+    """``(command, mean speed)`` rows of step transients from the scenario's initial state.
+
+    The voltage-speed path of a coast-up (or, with ``initial`` overrides such as
+    ``{"initial.spin_speed": 200}``, a coast-down) as the chapter draws it over the
+    stability map (Figs. 25-26): one transient per command, mean reported speed in rad/s.
+    """
+    sc = scenario.replace(initial) if initial else scenario
+    rows = [(float(c), simulate(sc, float(c), duration=duration).summary().mean_speed) for c in commands]
+    return np.array(rows)

@@ -62,8 +62,7 @@ def send_voltage(action: str, value=None, rate: float | None = None, start: floa
         deadline = time.monotonic() + timeout
         while pub.get_subscription_count() == 0:
             if time.monotonic() > deadline:
-                out(f"error: no motor node subscribed to {pub.topic_name} within {timeout:g} s")
-                return 2
+                raise ParameterError(f"no motor node subscribed to {pub.topic_name} within {timeout:g} s")
             executor.spin_once(timeout_sec=0.05)
         if action == "ramp":
             if start is None:
@@ -72,8 +71,7 @@ def send_voltage(action: str, value=None, rate: float | None = None, start: floa
                                          lambda m: got.setdefault("v", m.effort[0]), itf.STATE_QOS)
                 while "v" not in got:
                     if time.monotonic() > deadline:
-                        out(f"error: no {itf.MOTOR_STATE} within {timeout:g} s to start the ramp from")
-                        return 2
+                        raise ParameterError(f"no {itf.MOTOR_STATE} within {timeout:g} s to start the ramp from")
                     executor.spin_once(timeout_sec=0.05)
                 start = got["v"]
             points = ramp_profile(float(start), float(value), float(rate))

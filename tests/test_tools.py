@@ -1,0 +1,90 @@
+"""`sommer-twin up` and `sommer-twin voltage`: processes, signals, commands from tools.
+
+ROS domains 36 and 37; localhost discovery; temp logs.
+"""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from rosgraph import ROOT, isolate
+from sommer_twin.ros.graph import InProcessTwin
+
+
+def _leftover_nodes(marker: str) -> list[str]:
+    out = subprocess.run(["ps", "-eo", "pid,args"], capture_output=True, text=True).stdout
+    return [l for l in out.splitlines() if marker in l and "sommer_twin.nodes" in l]
+
+
+def test_up_runs_for_a_duration_and_leaves_nothing():
+    env = isolate(36)
+    proc = subprocess.run([sys.executable, "-m", "sommer_twin.cli", "up", "--scenario", "second_kind", "--voltage", "60",
+                           "--real-time-factor", "0", "--duration", "3", "--domain-id", "36"],
+                          env=env, capture_output=True, text=True, timeout=120, cwd=str(ROOT))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "ROS_DOMAIN_ID=36" in proc.stdout and "LOCALHOST" in proc.stdout
+    status = [l for l in proc.stdout.replace("\r", "\n").splitlines() if l.startswith("t ")]
+    assert status and "omega" in status[-1]
+    assert "duration reached" in proc.stdout and "all node processes ended" in proc.stdout
+    assert not _leftover_nodes("sommer_twin_up_")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_up_stops_cleanly_on_signals(sig):
+    env = isolate(36)
+    proc = subprocess.Popen([sys.executable, "-m", "sommer_twin.cli", "up", "--scenario", "third_kind_c100",
+                             "--voltage", "70", "--domain-id", "36"], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=str(ROOT))
+    time.sleep(8.0)  # nodes up and stepping in real time
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, out + err
+    assert f"stopped ({sig.name})" in out
+    status = [l for l in out.replace("\r", "\n").splitlines() if l.startswith("t ")]
+    t_last = float(status[-1].split()[1])
+    assert t_last > 1.0  # it really ran, paced at about real time
+    assert not _leftover_nodes("sommer_twin_up_")
+
+
+def test_up_rejects_bad_overrides_before_starting():
+    env = isolate(36)
+    proc = subprocess.run([sys.executable, "-m", "sommer_twin.cli", "up", "--scenario", "second_kind",
+                           "--set", "drive.resistance=-3"], env=env, capture_output=True, text=True, timeout=60,
+                          cwd=str(ROOT))
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == ["error: drive.resistance must be > 0 ohm, got -3.0"]
+
+
+@pytest.mark.parametrize("argv, check", [
+    (["set", "42"], lambda supply, t: supply.target(t) == 42.0),
+    (["ramp", "--rate", "10", "--to", "50", "--from", "20"], lambda supply, t: supply._values.tolist() == [20.0, 50.0]),
+    (["profile", "PROFILE"], lambda supply, t: supply._values.tolist() == [10.0, 35.0]),
+])
+def test_voltage_tool_reaches_the_motor(argv, check, tmp_path):
+    env = isolate(37)
+    prof = tmp_path / "p.yaml"
+    prof.write_text("points:\n  - [0.0, 10.0]\n  - [2.0, 35.0]\n")
+    argv = [str(prof) if a == "PROFILE" else a for a in argv]
+    with InProcessTwin("second_kind", node_parameters={"real_time_factor": 1.0}, domain_id=37) as twin:
+        tool = subprocess.Popen([sys.executable, "-m", "sommer_twin.cli", "voltage", *argv, "--domain-id", "37"],
+                                env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=str(ROOT))
+        end = time.monotonic() + 60
+        while tool.poll() is None and time.monotonic() < end:
+            twin.spin_for(0.1)
+        twin.spin_for(0.3)
+        out, err = tool.communicate(timeout=10)
+        assert tool.returncode == 0, out + err
+        motor = twin.motor.motor
+        assert check(motor.supply, motor.clock.time(motor.k))
+    isolate(31)
+
+
+def test_voltage_tool_without_twin_fails_in_one_line():
+    env = isolate(37)
+    proc = subprocess.run([sys.executable, "-m", "sommer_twin.cli", "voltage", "set", "30", "--timeout", "1",
+                           "--domain-id", "37"], env=env, capture_output=True, text=True, timeout=60, cwd=str(ROOT))
+    assert proc.returncode == 2
+    assert "no motor node subscribed to /motor/voltage_cmd" in proc.stdout + proc.stderr
