@@ -40,7 +40,32 @@ __all__ = [
     "CONFIG_DIR",
 ]
 
-CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
+def _config_dir() -> Path:
+    """Where the shipped scenario files are: ``SOMMER_TWIN_CONFIG``, the source tree,
+    or ``<prefix>/share/sommer_twin/config`` of a colcon / pip install."""
+    import os
+
+    env = os.environ.get("SOMMER_TWIN_CONFIG")
+    if env:
+        return Path(env)
+    here = Path(__file__).resolve()
+    source = here.parents[2] / "config"
+    if source.is_dir():
+        return source
+    for parent in here.parents:  # .../lib/pythonX.Y/site-packages/sommer_twin/simulation
+        if parent.name == "lib":
+            share = parent.parent / "share" / "sommer_twin" / "config"
+            if share.is_dir():
+                return share
+    try:  # a sourced ROS 2 workspace
+        from ament_index_python.packages import get_package_share_directory
+
+        return Path(get_package_share_directory("sommer_twin")) / "config"
+    except Exception:
+        return source
+
+
+CONFIG_DIR = _config_dir()
 _SECTIONS = ("scenario", "structure", "drive", "input", "initial", "simulation")
 
 
