@@ -107,3 +107,20 @@ def test_voltage_supply_limits_and_rejections():
     assert not s.profile([0.0, 1.0, 0.5], "motor/voltage_profile", 0.2)
     assert s.profile([0.0, 100.0, 1.0, 50.0], "motor/voltage_profile", 0.2)
     assert s.target(0.7) == pytest.approx(75.0)
+
+
+def test_divergence_keeps_the_last_good_state():
+    from sommer_twin.cosim.steppers import MotorSample, SimulationDiverged, StructureStepper
+
+    sc = load_scenario("second_kind", ["simulation.whirl_limit=0.2"])
+    clock = ExchangeClock.from_rate(1000)
+    rotor = StructureStepper(sc, clock)
+    rotor.state[0] = 0.19999  # just inside the limit, moving outwards
+    rotor.state[2] = 50.0
+    good = rotor.state.copy()
+    with pytest.raises(SimulationDiverged, match="whirl_limit"):
+        rotor.step(MotorSample(0, 0.0, 0.0, 0.0, 0.0, 0.0, 60.0, 0.0))
+    assert np.array_equal(rotor.state, good) and rotor.k == 0
+    rotor.state[1] = float("nan")
+    with pytest.raises(SimulationDiverged, match="non-finite"):
+        rotor.step(MotorSample(0, 0.0, 0.0, 0.0, 0.0, 0.0, 60.0, 0.0))

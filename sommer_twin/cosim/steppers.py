@@ -277,7 +277,7 @@ class StructureStepper:
     def step(self, motor: MotorSample) -> None:
         """Advance t_k -> t_k+1 holding the motor's exchanged outputs at t_k (``motor.k == k``).
 
-        Raises :class:`SimulationDiverged` (state left at the last good values' step).
+        Raises :class:`SimulationDiverged`, keeping the last good state and instant.
         """
         if motor.k != self.k:
             raise ValueError(f"rotor at exchange {self.k} got motor sample {motor.k}")
@@ -296,14 +296,18 @@ class StructureStepper:
             _, torque_rate, torque_curv = self._torque.coefficients()
             admittance = 0.0
             speed_ref = 0.0
+        last_good = self.state.copy()
         load = self._advance(self.state, t0, self.dt_sub, self.n_sub, motor.torque, torque_rate, torque_curv,
                              admittance, speed_ref, self.ps)
-        self.k += 1
         mag = self.whirl_magnitude()
+        problem = None
         if not (math.isfinite(mag) and math.isfinite(load) and math.isfinite(float(self.state.sum()))):
-            raise SimulationDiverged(f"structure state became non-finite at t = {self.clock.time(self.k):.6f} s")
-        if mag > self.whirl_limit:
-            raise SimulationDiverged(
-                f"whirl {mag:.4g} beyond simulation.whirl_limit {self.whirl_limit:g} at t = {self.clock.time(self.k):.6f} s"
-            )
+            problem = f"structure state became non-finite at t = {self.clock.time(self.k + 1):.6f} s"
+        elif mag > self.whirl_limit:
+            problem = (f"whirl {mag:.4g} beyond simulation.whirl_limit {self.whirl_limit:g} "
+                       f"at t = {self.clock.time(self.k + 1):.6f} s")
+        if problem:
+            self.state[:] = last_good  # keep the last good state; k stays at the last good instant
+            raise SimulationDiverged(problem)
+        self.k += 1
         self.load_torque = float(load)
