@@ -57,13 +57,27 @@ def diagnostic(node_name: str, level: int, message: str, values: dict | None = N
 
 def node_main(node_class, args=None) -> int:
     """Init, build the node (one-line error and exit 2 on bad parameters), spin with the
-    EventsExecutor, shut down cleanly on Ctrl-C or SIGTERM."""
+    EventsExecutor, shut down cleanly on Ctrl-C or SIGTERM.
+
+    SIGINT/SIGTERM only complete a future the spin loop waits on (no exception thrown
+    into a running callback), so the node finishes its current exchange and exits 0.
+    """
+    import signal
+
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
     from rclpy.task import Future
 
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stopped = Future()
+
+    def request_stop(signum, frame):
+        if not stopped.done():
+            stopped.set_result(signum)
+
+    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     node = None
     code = 0
     try:
@@ -75,18 +89,19 @@ def node_main(node_class, args=None) -> int:
         executor = EventsExecutor()
         executor.add_node(node)
         # EventsExecutor.spin() busy-waits and ignores shutdown in these wheels (measured);
-        # spinning on a future that completes at shutdown does neither.
-        stopped = Future()
-        rclpy.get_default_context().on_shutdown(lambda: stopped.done() or stopped.set_result(True))
+        # spinning on a future, waking at least once a second, does neither.
         try:
             while rclpy.ok() and not stopped.done():
                 executor.spin_until_future_complete(stopped, timeout_sec=1.0)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
+        executor.shutdown(timeout_sec=1.0)
         code = getattr(node, "exit_code", 0)
     finally:
         if node is not None:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+        for s, h in previous.items():
+            signal.signal(s, h)
     return code
