@@ -301,7 +301,7 @@ class StructureStepper:
                              admittance, speed_ref, self.ps)
         mag = self.whirl_magnitude()
         problem = None
-        if not (math.isfinite(mag) and math.isfinite(load) and math.isfinite(float(self.state.sum()))):
+        if not (math.isfinite(mag) and math.isfinite(load)):  # load is NaN for any non-finite state
             problem = f"structure state became non-finite at t = {self.clock.time(self.k + 1):.6f} s"
         elif mag > self.whirl_limit:
             problem = (f"whirl {mag:.4g} beyond simulation.whirl_limit {self.whirl_limit:g} "

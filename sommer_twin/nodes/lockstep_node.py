@@ -58,7 +58,7 @@ class LockstepNode(Node):
 
     def _advance(self):
         try:
-            while self.context.ok():
+            while True:
                 sample = self.lockstep.next_step()
                 if sample is None or not self._step(sample):
                     return

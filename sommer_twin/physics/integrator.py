@@ -148,7 +148,8 @@ def make_kernels(structure_derivative, n_structure: int, spin_index: int):
     def advance_structure(s, t0, dt, n_sub, torque0, torque_rate, torque_curvature, admittance, speed0, ps):
         """Advance the structure state ``s`` in place by ``n_sub`` RK4 steps of ``dt``.
 
-        Returns the load torque (N·m) at the end of the interval.
+        Returns the load torque (N·m) at the end of the interval, NaN if any state
+        became non-finite.
         """
         k1 = np.empty(n); k2 = np.empty(n); k3 = np.empty(n); k4 = np.empty(n)
         tmp = np.empty(n)
@@ -168,7 +169,11 @@ def make_kernels(structure_derivative, n_structure: int, spin_index: int):
             for q in range(n):
                 s[q] += dt / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
             t = t0 + (step + 1) * dt
-        return structure_rhs(t, s, t0, torque0, torque_rate, torque_curvature, admittance, speed0, ps, k1)
+        load = structure_rhs(t, s, t0, torque0, torque_rate, torque_curvature, admittance, speed0, ps, k1)
+        for q in range(n):
+            if not np.isfinite(s[q]):
+                return np.nan  # a non-finite state shows as a NaN load torque
+        return load
 
     return run, advance_structure, advance_motor
 

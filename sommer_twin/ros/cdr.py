@@ -76,15 +76,30 @@ def decode_stamp_ns(buf: bytes) -> int:
     return sec * 1_000_000_000 + nsec
 
 
+#: layouts seen before, by message length: (array offset, header bytes, arrays Struct, counts)
+_LAYOUTS: dict = {}
+
+
 def decode_joint_state(buf: bytes):
     """``(stamp_ns, n_names, position, velocity, effort)`` of a CDR JointState.
 
     Names are skipped (their count is returned): the exchange only needs the arrays.
+    A message whose length and frame_id/name bytes equal an earlier one's has the same
+    layout, so its arrays are unpacked with that layout's precompiled Struct.
     """
     if buf[:2] != b"\x00\x01":
         raise ValueError("not a little-endian CDR payload")
-    unpack = _U32.unpack_from
     sec, nsec = _STAMP.unpack_from(buf, 4)
+    stamp = sec * 1_000_000_000 + nsec
+    known = _LAYOUTS.get(len(buf))
+    if known is not None:
+        start, header, arrays, counts, n_names = known
+        if buf[12:start] == header:
+            v = arrays.unpack_from(buf, start)
+            np_, nv, ne = counts
+            if (v[0], v[1 + np_], v[2 + np_ + nv]) == counts:
+                return (stamp, n_names, v[1:1 + np_], v[2 + np_:2 + np_ + nv], v[3 + np_ + nv:3 + np_ + nv + ne])
+    unpack = _U32.unpack_from
     off = 8  # offsets relative to the payload start (buf index = off + 4)
     (n,) = unpack(buf, off + 4)
     off += 4 + n
@@ -95,18 +110,27 @@ def decode_joint_state(buf: bytes):
         off += (-off) % 4
         (n,) = unpack(buf, off + 4)
         off += 4 + n
+    start = off + 4
+    fmt = "<"
     arrays = []
+    lengths = []
     for _ in range(3):
-        off += (-off) % 4
+        pad = (-off) % 4
+        off += pad
+        fmt += "x" * pad + "I"
         (m,) = unpack(buf, off + 4)
         off += 4
+        lengths.append(m)
         if m:
-            off += (-off) % 8
+            pad = (-off) % 8
+            off += pad
+            fmt += "x" * pad + f"{m}d"
             arrays.append(struct.unpack_from(f"<{m}d", buf, off + 4))
             off += 8 * m
         else:
             arrays.append(())
-    return sec * 1_000_000_000 + nsec, count, arrays[0], arrays[1], arrays[2]
+    _LAYOUTS[len(buf)] = (start, bytes(buf[12:start]), struct.Struct(fmt), tuple(lengths), count)
+    return stamp, count, arrays[0], arrays[1], arrays[2]
 
 
 def encode_clock(stamp_ns: int) -> bytes:
