@@ -152,3 +152,24 @@ def test_real_time_factor_paces_simulated_time():
         twin.run_until(start_sim + 1.0, timeout=30)
         wall = time.monotonic() - start_wall
     assert wall == pytest.approx(0.5, abs=0.15)
+
+
+def test_namespaced_twin_keeps_to_its_namespace():
+    """Two twins side by side: topics are relative, so a namespace separates them."""
+    holder = {}
+
+    def collectors(context):
+        holder["in"] = Collector(context, topics=(itf.ROTOR_STATE,), namespace="/twin_a")
+        return holder["in"]
+
+    def outsider(context):
+        holder["out"] = Collector(context, topics=(itf.ROTOR_STATE,))
+        return holder["out"]
+
+    with InProcessTwin("second_kind", node_parameters={"voltage_profile": [0.0, 40.0], "stop_time": 0.5},
+                       extra_nodes=[collectors, outsider], domain_id=DOMAIN, namespace="twin_a") as twin:
+        twin.run_until(0.5, timeout=60)
+        spin_until(twin.executor, lambda: len(holder["in"].data[itf.ROTOR_STATE]) >= 501, 10.0)
+        assert twin.rotor.get_namespace() == "/twin_a"
+        assert len(holder["in"].data[itf.ROTOR_STATE]) == 501
+        assert holder["out"].data[itf.ROTOR_STATE] == []
