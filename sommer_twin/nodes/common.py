@@ -55,12 +55,14 @@ def diagnostic(node_name: str, level: int, message: str, values: dict | None = N
     return arr
 
 
-def node_main(node_class, args=None) -> int:
+def node_main(node_class, args=None, errors=(ParameterError,), after=None) -> int:
     """Init, build the node (one-line error and exit 2 on bad parameters), spin with the
     EventsExecutor, shut down cleanly on Ctrl-C or SIGTERM.
 
     SIGINT/SIGTERM only complete a future the spin loop waits on (no exception thrown
     into a running callback), so the node finishes its current exchange and exits 0.
+    ``errors``: exception types at construction reported as one line with exit 2;
+    ``after(node)`` runs once the node is destroyed (e.g. to report what it wrote).
     """
     import signal
 
@@ -83,7 +85,7 @@ def node_main(node_class, args=None) -> int:
     try:
         try:
             node = node_class()
-        except ParameterError as exc:
+        except errors as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         executor = EventsExecutor()
@@ -100,6 +102,8 @@ def node_main(node_class, args=None) -> int:
     finally:
         if node is not None:
             node.destroy_node()
+            if after is not None:
+                after(node)
         if rclpy.ok():
             rclpy.shutdown()
         for s, h in previous.items():

@@ -66,31 +66,10 @@ class RecorderNode(Node):
 
 
 def main(args=None) -> int:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    from rclpy.experimental import EventsExecutor
+    """Spin until Ctrl-C / SIGTERM, then finalise (see :func:`~sommer_twin.nodes.common.node_main`)."""
+    from .common import node_main
 
-    rclpy.init(args=args)  # installs SIGINT/SIGTERM handlers that shut the context down
-    node = None
-    try:
-        try:
-            node = RecorderNode()
-        except Exception as exc:  # bad parameters, existing output directory
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        executor = EventsExecutor()
-        executor.add_node(node)
-        try:
-            executor.spin()
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-            print(f"recorded {node.recorder.message_count} messages to {node.writer.path}", file=sys.stderr)
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
+    return node_main(RecorderNode, args, errors=(Exception,), after=lambda node: print(f"recorded {node.recorder.message_count} messages to {node.writer.path}", file=sys.stderr))
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -56,30 +56,10 @@ class RerunBridgeNode(Node):
 
 
 def main(args=None) -> int:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    from rclpy.experimental import EventsExecutor
+    """Spin until Ctrl-C / SIGTERM, then finalise (see :func:`~sommer_twin.nodes.common.node_main`)."""
+    from .common import node_main
 
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = RerunBridgeNode()
-        except Exception as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        executor = EventsExecutor()
-        executor.add_node(node)
-        try:
-            executor.spin()
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
+    return node_main(RerunBridgeNode, args, errors=(Exception,), after=None)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,0 +1,49 @@
+"""The `recorder` executable: SIGINT and SIGTERM finalise a readable bag (domain 38)."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from rosgraph import ROOT, isolate
+from sommer_twin.ros.graph import InProcessTwin
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_recorder_node_finalises_on_signal(sig, tmp_path):
+    from rosbags.rosbag2 import Reader
+
+    env = isolate(38)
+    bag = tmp_path / "bag"
+    proc = subprocess.Popen([sys.executable, "-m", "sommer_twin.nodes.recorder_node", "--ros-args",
+                             "-p", f"out:={bag}", "-p", "scenario:=second_kind"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=str(ROOT))
+    try:
+        time.sleep(3.0)  # recorder up and discovered
+        with InProcessTwin("second_kind", node_parameters={"voltage_profile": [0.0, 60.0], "stop_time": 2.0},
+                           domain_id=38) as twin:
+            twin.run_until(2.0, timeout=60)
+            twin.spin_for(2.0)
+        cpu = _cpu_seconds(proc.pid)
+        time.sleep(2.0)
+        idle_cpu = (_cpu_seconds(proc.pid) - cpu) / 2.0
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert idle_cpu < 0.3, f"recorder busy while idle: {idle_cpu:.0%} of a core"
+    assert (bag / "metadata.yaml").exists()
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic == "/rotor/state"]
+        times = [t for _, t, _ in reader.messages(conns)]
+    assert len(times) == 2001 and np.all(np.diff(times) == 1_000_000)
+
+
+def _cpu_seconds(pid: int) -> float:
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
