@@ -96,15 +96,19 @@ def test_divergence_stops_with_error_and_no_nan():
     with InProcessTwin("second_kind", ["simulation.whirl_limit=0.005"], node_parameters={"voltage_profile": [0.0, 60.0]},
                        extra_nodes=[collector], domain_id=DOMAIN) as twin:
         reached = twin.run_until(30.0, timeout=60)
-        spin_until(twin.executor, lambda: holder["c"].diagnostics, 5.0)
         assert twin.failed and reached < 30.0
         c = holder["c"]
+        # the collector may match after the fast run has already stopped: the state topics'
+        # transient-local history still brings every published sample
+        expected = int(round(reached * 1000)) + 1
+        spin_until(twin.executor, lambda: c.diagnostics and len(c.data[itf.ROTOR_STATE]) >= expected, 10.0)
         assert c.diagnostics, "no diagnostics published"
         status = c.diagnostics[-1].status[0]
         assert status.level == b"\x02" and "whirl" in status.message and "whirl_limit" in status.message
         for samples in c.data.values():
             for _, pos, vel, eff in samples:
                 assert all(math.isfinite(v) for v in (*pos, *vel, *eff))
+        assert len(c.data[itf.ROTOR_STATE]) == expected
         last = max(s[0] for s in c.data[itf.ROTOR_STATE]) * 1e-9
         assert last == pytest.approx(reached)
         whirl = c.data[itf.ROTOR_WHIRL][-1][1]
