@@ -57,28 +57,25 @@ def _json_default(o):
     return str(o)
 
 
-def _positive(name):
+def _number(name, check, requirement):
+    """argparse type: a float passing ``check``, else a one-line error naming ``name``."""
     def parse(text):
         try:
             v = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got '{text}'") from None
-        if not (v > 0 and math.isfinite(v)):
-            raise argparse.ArgumentTypeError(f"{name} must be > 0, got '{text}'")
+        if not check(v):
+            raise argparse.ArgumentTypeError(f"{name} must be {requirement}, got '{text}'")
         return v
     return parse
+
+
+def _positive(name):
+    return _number(name, lambda v: v > 0 and math.isfinite(v), "> 0")
 
 
 def _finite(name):
-    def parse(text):
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got '{text}'") from None
-        if not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"{name} must be finite, got '{text}'")
-        return v
-    return parse
+    return _number(name, math.isfinite, "finite")
 
 
 # -- simulate ------------------------------------------------------------------------

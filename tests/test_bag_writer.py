@@ -1,5 +1,4 @@
 """Bag writer, recovery and format checks without ROS (synthetic raw CDR)."""
-import shutil
 import subprocess
 
 import numpy as np
@@ -13,21 +12,13 @@ from sommer_twin.logging.synthetic import synthetic_bag, synthetic_streams
 from sommer_twin.logging.topics import msgdef, typestore
 from sommer_twin.viz.decode import decode_joint_states
 
-RERUN = shutil.which("rerun") or str(__import__("pathlib").Path(__import__("sys").executable).parent / "rerun")
+from conftest import RERUN
 
 
 def custom_data(bag):
     import yaml
 
     return yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["custom_data"]
-
-
-@pytest.fixture
-def rerun_env(tmp_path, monkeypatch):
-    home = tmp_path / "home"
-    home.mkdir()
-    monkeypatch.setenv("HOME", str(home))
-    return {"HOME": str(home), "PATH": "/usr/bin:/bin"}
 
 
 def test_synthetic_bag_reads_back_with_rosbags(tmp_path):

@@ -11,15 +11,7 @@ from sommer_twin.logging.mcap_scan import McapScan
 
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / "bags"
-RERUN = str(Path(sys.executable).parent / "rerun")
-
-
-@pytest.fixture
-def rerun_env(tmp_path, monkeypatch):
-    home = tmp_path / "home"
-    home.mkdir()
-    monkeypatch.setenv("HOME", str(home))
-    return {"HOME": str(home), "PATH": "/usr/bin:/bin"}
+from conftest import RERUN
 
 
 def _mcap(name):

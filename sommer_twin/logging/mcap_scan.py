@@ -162,35 +162,8 @@ class McapScan:
                 self._record(op, recs, body, end)
             pos = end
 
-    def collect(self) -> dict:
-        """All readable messages grouped by channel: ``{channel_id: (log_times, payloads)}``
-        (the replay's fast path: one tight loop, no generator)."""
-        out: dict = {}
-        unpack_rec, unpack_msg = _REC.unpack_from, _MSG.unpack_from
-        for i in range(len(self.chunks)):
-            recs = self.chunk_records(i)
-            pos, n = 0, len(recs)
-            while pos + 9 <= n:
-                op, length = unpack_rec(recs, pos)
-                body = pos + 9
-                end = body + length
-                if end > n:
-                    break
-                if op == 0x05:
-                    cid, _seq, log_time, _pub = unpack_msg(recs, body)
-                    try:
-                        times, payloads = out[cid]
-                    except KeyError:
-                        times, payloads = out[cid] = ([], [])
-                    times.append(log_time)
-                    payloads.append(recs[body + 22:end])
-                else:
-                    self._record(op, recs, body, end)
-                pos = end
-        return out
-
     def collect_arrays(self) -> dict:
-        """Vectorised :meth:`collect`: ``{channel_id: (log_times, payloads)}`` where a
+        """All readable messages by channel, ``{channel_id: (log_times, payloads)}``, where a
         channel whose messages all have one size gets an (N, size) uint8 array, else a
         list of bytes.  Uses the message indexes written after every chunk; a chunk
         without them (a crash between chunk and index) is walked record by record."""
