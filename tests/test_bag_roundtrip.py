@@ -64,10 +64,14 @@ def test_lockstep_run_round_trips(ros_env):
         return made["probe"].node
 
     t_end = 1.0
-    with InProcessTwin("second_kind", ["input.command=70"], node_parameters={"voltage_profile": [0.0, 70.0]},
+    with InProcessTwin("second_kind", ["input.command=70"],
+                       node_parameters={"voltage_profile": [0.0, 70.0], "stop_time": t_end},
                        extra_nodes=[recorder, probe], domain_id=60) as twin:
         twin.run_until(t_end, timeout=60)
-        twin.spin_for(0.5)  # both subscribers drain everything stamped <= t_end
+        assert twin.wait_until_recorded(made["rec"].recorder, timeout=60)
+        assert twin.spin_until(lambda: all(len(made["probe"].got[t]) >= n for t, n in twin.published().items()),
+                               timeout=60)
+        twin.spin_for(0.2)  # /clock (not counted by the lockstep nodes)
         made["rec"].close()
     limit = int(t_end * 1e9)
     published = {t: [m for m in msgs if _stamp(m) <= limit] for t, msgs in made["probe"].got.items()}

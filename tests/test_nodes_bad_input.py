@@ -148,6 +148,8 @@ def test_missing_peer_warns_and_never_steps(tmp_path):
     ("sommer_twin.nodes.rotor_node", ["-p", "model:=steam_engine"], ["structure.model", "steam_engine"]),
     ("sommer_twin.nodes.rotor_node", ["-p", "drive.resistance:=0.0"], ["drive.resistance"]),
     ("sommer_twin.nodes.motor_node", ["-p", "real_time_factor:=-1.0"], ["real_time_factor"]),
+    ("sommer_twin.nodes.rotor_node", ["-p", "shutdown_ack_timeout:=-1.0"], ["shutdown_ack_timeout", ">= 0"]),
+    ("sommer_twin.nodes.motor_node", ["-p", "peer_timeout:=.nan"], ["peer_timeout"]),
 ])
 def test_invalid_parameters_exit_nonzero_with_one_line(tmp_path, module, args, words):
     env = isolate(35)

@@ -22,11 +22,16 @@ def test_recorder_node_finalises_on_signal(sig, tmp_path):
                              "-p", f"out:={bag}", "-p", "scenario:=second_kind"], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=str(ROOT))
     try:
-        time.sleep(3.0)  # recorder up and discovered
         with InProcessTwin("second_kind", node_parameters={"voltage_profile": [0.0, 60.0], "stop_time": 2.0},
                            domain_id=38) as twin:
             twin.run_until(2.0, timeout=60)
-            twin.spin_for(2.0)
+            # the recorder matched on every state topic (beside the in-process peers); its
+            # late-joiner history comes with transient-local durability, and leaving the
+            # block waits until it has acknowledged every message
+            pubs = {twin.motor.state_pub: 2, twin.rotor.state_pub: 2, twin.rotor.whirl_pub: 1}
+            assert twin.spin_until(lambda: all(p.get_subscription_count() >= n for p, n in pubs.items()),
+                                   timeout=60), "the recorder never matched"
+            assert twin.motor.wait_for_subscribers(30.0) and twin.rotor.wait_for_subscribers(30.0)
         cpu = _cpu_seconds(proc.pid)
         time.sleep(2.0)
         idle_cpu = (_cpu_seconds(proc.pid) - cpu) / 2.0

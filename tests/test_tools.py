@@ -38,15 +38,39 @@ def test_up_stops_cleanly_on_signals(sig):
     proc = subprocess.Popen([sys.executable, "-m", "sommer_twin.cli", "up", "--scenario", "third_kind_c100",
                              "--voltage", "70", "--domain-id", "36"], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, cwd=str(ROOT))
-    time.sleep(8.0)  # nodes up and stepping in real time
+    seen = _read_until(proc, lambda text: _status_time(text) > 1.0, timeout=120)  # nodes up, paced
     proc.send_signal(sig)
     out, err = proc.communicate(timeout=60)
+    out = seen + out
     assert proc.returncode == 0, out + err
     assert f"stopped ({sig.name})" in out
     status = [l for l in out.replace("\r", "\n").splitlines() if l.startswith("t ")]
     t_last = float(status[-1].split()[1])
     assert t_last > 1.0  # it really ran, paced at about real time
     assert not _leftover_nodes("sommer_twin_up_")
+
+
+def _status_time(text: str) -> float:
+    """Simulated time on the last complete status line of ``up`` (-1 before the first)."""
+    lines = [l for l in text.replace("\r", "\n").splitlines()[:-1] if l.startswith("t ")]
+    try:
+        return float(lines[-1].split()[1]) if lines else -1.0
+    except (IndexError, ValueError):
+        return -1.0
+
+
+def _read_until(proc, done, timeout: float) -> str:
+    """Read ``proc.stdout`` a character at a time until ``done(text)`` or ``timeout`` s."""
+    import selectors
+
+    text, end = "", time.monotonic() + timeout
+    sel = selectors.DefaultSelector()
+    sel.register(proc.stdout, selectors.EVENT_READ)
+    while not done(text) and time.monotonic() < end and proc.poll() is None:
+        if sel.select(timeout=0.5):
+            text += os.read(proc.stdout.fileno(), 4096).decode(errors="replace")
+    sel.close()
+    return text
 
 
 def test_up_rejects_bad_overrides_before_starting():

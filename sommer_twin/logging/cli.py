@@ -71,10 +71,12 @@ def make_sample_bag(name: str, out_dir, domain_id: int | None = None, duration: 
         holder.append(node)
         return node
 
+    node_params = {**node_params, "stop_time": float(dur)}  # the publish counts freeze at the end
     with InProcessTwin(scenario, overrides, node_parameters=node_params, extra_nodes=[recorder],
                        domain_id=domain_id) as twin:
         twin.run_until(dur)
-        twin.spin_for(0.2)
+        if not twin.wait_until_recorded(holder[0].recorder, timeout=60):
+            raise RuntimeError(f"sample bag {name}: the recorder did not receive every message within 60 s")
         holder[0].close()
     return out
 
@@ -126,6 +128,8 @@ def _cmd_record(args) -> int:
                 executor.spin_once(timeout_sec=0.05)
             except ExternalShutdownException:
                 break
+        if stop["flag"] and context.ok():
+            node.drain(executor)
     finally:
         if node is not None:
             node.destroy_node()

@@ -62,7 +62,9 @@ def node_main(node_class, args=None, errors=(ParameterError,), after=None) -> in
     SIGINT/SIGTERM only complete a future the spin loop waits on (no exception thrown
     into a running callback), so the node finishes its current exchange and exits 0.
     ``errors``: exception types at construction reported as one line with exit 2;
-    ``after(node)`` runs once the node is destroyed (e.g. to report what it wrote).
+    ``after(node)`` runs once the node is destroyed (e.g. to report what it wrote); a
+    node with a ``drain(executor)`` method gets to run it between the stop request and
+    the executor's shutdown.
     """
     import signal
 
@@ -97,6 +99,9 @@ def node_main(node_class, args=None, errors=(ParameterError,), after=None) -> in
                 executor.spin_until_future_complete(stopped, timeout_sec=1.0)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
+        drain = getattr(node, "drain", None)
+        if drain is not None and rclpy.ok():
+            drain(executor)  # e.g. the recorder takes what DDS already delivered
         executor.shutdown(timeout_sec=1.0)
         code = getattr(node, "exit_code", 0)
     finally:

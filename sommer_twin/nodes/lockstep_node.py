@@ -9,18 +9,29 @@ Subclasses implement ``_step(sample) -> bool`` (False: the simulation stopped).
 from __future__ import annotations
 
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 from ..cosim.lockstep import Lockstep
+from ..physics.parameter_set import ParameterError
 from ..cosim.steppers import ExchangeClock
 from ..ros import interface as itf
 from .common import declare, diagnostic, scenario_from_parameters
 
 __all__ = ["LockstepNode"]
+
+
+def _seconds(name: str, value) -> float:
+    """A duration parameter (s): finite and >= 0, else a one-line ParameterError."""
+    value = float(value)
+    if not math.isfinite(value) or value < 0:
+        raise ParameterError(f"{name} must be a finite duration >= 0 s, got {value!r}")
+    return value
 
 
 class LockstepNode(Node):
@@ -30,6 +41,8 @@ class LockstepNode(Node):
         kwargs.setdefault("automatically_declare_parameters_from_overrides", True)
         super().__init__(name, **kwargs)
         self.exit_code = 0
+        #: messages published so far, by fully qualified topic
+        self.published: dict[str, int] = {}
         self.peer_topic, self.peer_node = peer_topic, peer_node
         self.scenario = scenario_from_parameters(self)
         self.clock_grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz", 1000.0)))
@@ -37,13 +50,48 @@ class LockstepNode(Node):
         stop = float(declare(self, "stop_time", 0.0))
         self.lockstep = Lockstep(self.clock_grid.step, float(declare(self, "real_time_factor", 0.0)),
                                  stop if stop > 0 else math.inf)
-        self.peer_timeout = float(declare(self, "peer_timeout", 2.0))
+        self.peer_timeout = _seconds("peer_timeout", declare(self, "peer_timeout", 2.0))
+        self.shutdown_ack_timeout = _seconds("shutdown_ack_timeout", declare(self, "shutdown_ack_timeout", 2.0))
         self.diag_pub = self.create_publisher(DiagnosticArray, itf.DIAGNOSTICS, 10)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._warn_timer = self.create_timer(max(0.1, self.peer_timeout), self._check_peer, clock=steady)
         self._pace_timer = None
         if self.lockstep.rtf > 0:
             self._pace_timer = self.create_timer(min(0.001, self.clock_grid.step), self._advance, clock=steady)
+
+    def _count(self, pub):
+        self.published[pub.topic_name] = self.published.get(pub.topic_name, 0) + 1
+
+    def state_publishers(self):
+        """The reliable state publishers whose history subscribers must not lose."""
+        return [p for p in (getattr(self, "state_pub", None), getattr(self, "whirl_pub", None)) if p is not None]
+
+    def wait_for_subscribers(self, timeout: float) -> bool:
+        """Block (at most ``timeout`` s in all) until every matched reliable subscriber has
+        acknowledged every state message published so far; warn naming a topic that is not.
+
+        A recorder in another process may still be receiving (or repairing) the tail of a
+        fast run when the twin stops; destroying the publishers then would drop it.
+        """
+        deadline = time.monotonic() + timeout
+        acked = True
+        for pub in self.state_publishers():
+            remaining = max(0.0, deadline - time.monotonic())
+            try:
+                done = pub.wait_for_all_acked(Duration(nanoseconds=int(remaining * 1e9)))
+            except Exception:  # context already invalid: nothing more can be delivered
+                return False
+            if not done:
+                acked = False
+                self.get_logger().warning(
+                    f"{pub.topic_name}: a subscriber has not acknowledged every message after "
+                    f"{timeout:g} s; shutting down anyway")
+        return acked
+
+    def destroy_node(self):
+        if self.shutdown_ack_timeout > 0:
+            self.wait_for_subscribers(self.shutdown_ack_timeout)
+        return super().destroy_node()
 
     def _step(self, sample) -> bool:  # pragma: no cover - abstract
         raise NotImplementedError

@@ -8,7 +8,9 @@ Parameters (besides the scenario's, e.g. ``--params-file config/second_kind.yaml
 ``exchange_rate_hz`` (1000), ``real_time_factor`` (0 = as fast as the graph allows),
 ``extrapolation_order`` (2), ``max_voltage`` (V, 5000), ``max_slew_v_per_s`` (V/s, 1e5),
 ``voltage_profile`` ([t0, v0, ...] absolute s; default: 0 V), ``stop_time`` (s, 0 = run
-forever), ``peer_timeout`` (s between warnings while waiting for ``rotor/state``).
+forever), ``peer_timeout`` (s between warnings while waiting for ``rotor/state``),
+``shutdown_ack_timeout`` (s, 2: at shutdown, wait this long for reliable subscribers
+such as a recorder to acknowledge every message).
 """
 from __future__ import annotations
 
@@ -74,6 +76,7 @@ class MotorNode(LockstepNode):
 
     def _publish(self, sample):
         self.state_pub.publish(encode_motor_state(self._encoder, sample, self.clock_grid.ns(sample.k)))
+        self._count(self.state_pub)
 
     def _flush_warnings(self):
         for text in self.motor.supply.warnings:

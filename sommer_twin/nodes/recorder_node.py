@@ -4,7 +4,8 @@ Parameters: ``out`` (bag directory, must not exist), ``topics`` (string array, d
 every interface topic), ``scenario`` and ``overrides`` (stored in the bag's
 custom_data so the replay finds the scenario's reference lines), ``chunk_interval``
 (s of simulated time per MCAP chunk, default 0.25), ``flush_period`` (s wall clock,
-default 0.25), ``compression_level`` (zstd, default 3), ``message_index`` (default true).  SIGINT/SIGTERM finalise the bag; after SIGKILL run
+default 0.25), ``compression_level`` (zstd, default 3), ``message_index`` (default true).  SIGINT/SIGTERM take what
+DDS already delivered (up to 1 s) and finalise the bag; after SIGKILL run
 ``sommer-twin record --recover DIR``.
 
     ros2 run sommer_twin recorder --ros-args -p out:=runs/bag1 -p scenario:=second_kind
@@ -55,6 +56,22 @@ class RecorderNode(Node):
         if not self.has_parameter(name):
             self.declare_parameter(name, default)
         return self.get_parameter(name).value
+
+    def drain(self, executor, quiet: float = 0.1, timeout: float = 1.0) -> int:
+        """Write what DDS has already delivered before the bag is closed.
+
+        Spins ``executor`` until no message has arrived for ``quiet`` s (at most
+        ``timeout`` s) and returns the number of messages taken meanwhile, so a recorder
+        stopped while behind a fast run still writes the run's tail.
+        """
+        start = self.recorder.message_count
+        end = time.monotonic() + timeout
+        last_count, last_change = start, time.monotonic()
+        while time.monotonic() < end and time.monotonic() - last_change < quiet:
+            executor.spin_once(timeout_sec=quiet / 2)
+            if self.recorder.message_count != last_count:
+                last_count, last_change = self.recorder.message_count, time.monotonic()
+        return self.recorder.message_count - start
 
     def close(self):
         """Finalise the bag (idempotent)."""

@@ -8,7 +8,7 @@ Parameters (besides the scenario's): ``model`` (``lateral_rotor`` |
 the Jeffcott shaft covers both the second kind and, with
 ``structure.material_damping`` > 0, the third kind), ``exchange_rate_hz`` (1000),
 ``real_time_factor`` (0), ``extrapolation_order`` (2), ``stop_time`` (s, 0 = forever),
-``peer_timeout`` (s).  A diverging state (non-finite, or whirl beyond
+``peer_timeout`` (s), ``shutdown_ack_timeout`` (s).  A diverging state (non-finite, or whirl beyond
 ``simulation.whirl_limit``) stops the simulation with an ERROR on ``diagnostics``.
 """
 from __future__ import annotations
@@ -67,6 +67,8 @@ class RotorNode(LockstepNode):
         self.state_pub.publish(self._state_encoder.encode(stamp, pos, vel, eff))
         wpos, wvel = self.rotor.whirl()
         self.whirl_pub.publish(self._whirl_encoder.encode(stamp, wpos, wvel))
+        self._count(self.state_pub)
+        self._count(self.whirl_pub)
         if self.on_step is not None:
             self.on_step(k, self.clock_grid.time(k))
 

@@ -121,6 +121,30 @@ class InProcessTwin:
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=max(0.0, min(0.05, end - time.monotonic())))
 
+    def spin_until(self, condition, timeout: float = 30.0) -> bool:
+        """Spin until ``condition()`` is true (checked every 50 ms at most) or ``timeout`` s pass."""
+        import time
+
+        end = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() >= end:
+                return False
+            self.executor.spin_once(timeout_sec=0.05)
+        return True
+
+    def published(self) -> dict[str, int]:
+        """Messages the motor and rotor nodes have published, by fully qualified topic."""
+        return {**self.motor.published, **self.rotor.published}
+
+    def wait_until_recorded(self, recorder, timeout: float = 30.0) -> bool:
+        """Spin until an in-process :class:`~sommer_twin.logging.recorder.Recorder` has taken
+        every message published on the state topics it records (the run's tail included)."""
+        def caught_up():
+            sent = self.published()
+            return all(recorder.received[t] >= n for t, n in sent.items() if t in recorder.received)
+
+        return self.spin_until(caught_up, timeout)
+
     def _shutdown(self):
         for n in self.nodes:
             try:
