@@ -1,4 +1,5 @@
-"""The `recorder` executable: SIGINT and SIGTERM finalise a readable bag (domain 38)."""
+"""The `recorder` executable and `sommer-twin record`: SIGINT and SIGTERM finalise a
+complete, readable bag (domain 38)."""
 import os
 import signal
 import subprocess
@@ -12,14 +13,22 @@ from rosgraph import ROOT, isolate
 from sommer_twin.ros.graph import InProcessTwin
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_recorder_node_finalises_on_signal(sig, tmp_path):
+ENTRY_POINTS = {
+    "recorder": lambda bag: ["-m", "sommer_twin.nodes.recorder_node", "--ros-args", "-p", f"out:={bag}",
+                             "-p", "scenario:=second_kind"],
+    "sommer-twin record": lambda bag: ["-m", "sommer_twin.cli", "record", "--out", str(bag),
+                                       "--scenario", "second_kind"],
+}
+
+
+@pytest.mark.parametrize("entry, sig", [("recorder", signal.SIGINT), ("recorder", signal.SIGTERM),
+                                        ("sommer-twin record", signal.SIGINT)])
+def test_recorder_finalises_on_signal(entry, sig, tmp_path):
     from rosbags.rosbag2 import Reader
 
     env = isolate(38)
     bag = tmp_path / "bag"
-    proc = subprocess.Popen([sys.executable, "-m", "sommer_twin.nodes.recorder_node", "--ros-args",
-                             "-p", f"out:={bag}", "-p", "scenario:=second_kind"], env=env,
+    proc = subprocess.Popen([sys.executable, *ENTRY_POINTS[entry](bag)], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=str(ROOT))
     try:
         with InProcessTwin("second_kind", node_parameters={"voltage_profile": [0.0, 60.0], "stop_time": 2.0},
