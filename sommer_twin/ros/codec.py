@@ -24,14 +24,24 @@ def encode_motor_state(encoder: JointStateEncoder, sample: MotorSample, stamp_ns
                           (sample.voltage, sample.torque))
 
 
-def decode_motor_state(buf: bytes, period_ns: int):
-    """``(k, MotorSample)`` from raw ``motor/state``, or None if malformed or off-grid."""
+def _decode_on_grid(buf: bytes, period_ns: int):
+    """``(k, stamp_ns, position, velocity, effort)`` of a raw JointState on the exchange
+    grid, or None if it is malformed or its stamp is off-grid."""
     try:
         stamp_ns, _, pos, vel, eff = decode_joint_state(buf)
     except Exception:
         return None
     k = exchange_index_ns(stamp_ns, period_ns)
-    if k is None or len(pos) < 2 or len(vel) < 2 or len(eff) < 2:
+    return None if k is None else (k, stamp_ns, pos, vel, eff)
+
+
+def decode_motor_state(buf: bytes, period_ns: int):
+    """``(k, MotorSample)`` from raw ``motor/state``, or None if malformed or off-grid."""
+    got = _decode_on_grid(buf, period_ns)
+    if got is None:
+        return None
+    k, stamp_ns, pos, vel, eff = got
+    if len(pos) < 2 or len(vel) < 2 or len(eff) < 2:
         return None
     return k, MotorSample(k=k, time=stamp_ns * 1e-9, charge=pos[0], shaft_angle=pos[1], current=vel[0],
                           shaft_speed=vel[1], voltage=eff[0], torque=eff[1])
@@ -39,11 +49,7 @@ def decode_motor_state(buf: bytes, period_ns: int):
 
 def decode_shaft_speed(buf: bytes, period_ns: int):
     """``(k, drive-shaft speed rad/s)`` from raw ``rotor/state`` (first joint), or None."""
-    try:
-        stamp_ns, _, _, vel, _ = decode_joint_state(buf)
-    except Exception:
+    got = _decode_on_grid(buf, period_ns)
+    if got is None or not got[3]:
         return None
-    k = exchange_index_ns(stamp_ns, period_ns)
-    if k is None or not vel:
-        return None
-    return k, vel[0]
+    return got[0], got[3][0]
