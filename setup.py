@@ -1,9 +1,22 @@
 """ament_python package sommer_twin (colcon build / pip install -e . both work)."""
+import importlib.util
+import sys
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 package_name = "sommer_twin"
+
+
+def _interface():
+    """sommer_twin/interface/topics.py (standard library only): the executables are listed there."""
+    path = Path(__file__).resolve().parent / package_name / "interface" / "topics.py"
+    spec = importlib.util.spec_from_file_location("_sommer_twin_topics", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up while it loads
+    spec.loader.exec_module(module)
+    return module
 
 setup(
     name=package_name,
@@ -21,13 +34,6 @@ setup(
     description="Digital twin of non-ideally driven rotors (Sommerfeld effect of three kinds)",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [
-            "sommer-twin = sommer_twin.cli:main",
-            "motor_node = sommer_twin.nodes.motor_node:main",
-            "rotor_node = sommer_twin.nodes.rotor_node:main",
-            "clock_node = sommer_twin.nodes.clock_node:main",
-            "recorder = sommer_twin.nodes.recorder_node:main",
-            "rerun_bridge = sommer_twin.nodes.rerun_bridge_node:main",
-        ],
+        "console_scripts": _interface().console_scripts(),
     },
 )

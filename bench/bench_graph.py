@@ -24,15 +24,15 @@ DOMAIN = 77
 import rclpy  # noqa: E402
 from rclpy.experimental import EventsExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
 
 from sommer_twin.cosim.run import cosimulate  # noqa: E402
-from sommer_twin.ros import interface as itf  # noqa: E402
-from sommer_twin.ros.cdr import decode_stamp_ns  # noqa: E402
-from sommer_twin.ros.graph import InProcessTwin  # noqa: E402
+from sommer_twin.interface import topics as itf  # noqa: E402
+from sommer_twin.interface.cdr import decode_stamp_ns  # noqa: E402
+from sommer_twin.nodes.graph import InProcessTwin  # noqa: E402
+from sommer_twin.ros.topics import create_subscription  # noqa: E402
 from sommer_twin.simulation.scenario import load_scenario  # noqa: E402
 from sommer_twin.simulation.transient import simulate  # noqa: E402
-from sommer_twin.tools.launch import TwinProcesses, graph_environment, write_params_file  # noqa: E402
+from sommer_twin.tools.launch import TwinProcesses, graph_environment, twin_params_file  # noqa: E402
 
 
 def cpu_seconds(pid: int) -> float:
@@ -42,7 +42,7 @@ def cpu_seconds(pid: int) -> float:
 
 def three_processes(sim_seconds: float, rtf: float, wall_limit: float = 300.0):
     tmp = tempfile.mkdtemp(prefix="bench_graph_p_")
-    params = write_params_file(Path(tmp) / "p.yaml", "second_kind", None,
+    params = twin_params_file(Path(tmp) / "p.yaml", "second_kind", None,
                                {"voltage_profile": [0.0, 60.0], "real_time_factor": rtf, "stop_time": sim_seconds})
     env = graph_environment(DOMAIN, True, tmp)
     context = rclpy.Context()
@@ -58,7 +58,7 @@ def three_processes(sim_seconds: float, rtf: float, wall_limit: float = 300.0):
         if ns > seen["last"]:
             seen["last"], seen["t_last"] = ns, now
 
-    node.create_subscription(JointState, itf.ROTOR_STATE, on_rotor, itf.STATE_QOS, raw=True)
+    create_subscription(node, itf.ROTOR_STATE, on_rotor, raw=True)
     ex = EventsExecutor(context=context)
     ex.add_node(node)
     target = int(round(sim_seconds * 1e9))

@@ -22,7 +22,7 @@ def per_message_rate(bag, limit: int = 20000) -> float:
     import rerun as rr
     from rosbags.rosbag2 import Reader
 
-    from sommer_twin.logging.topics import typestore
+    from sommer_twin.recording.topics import typestore
 
     ts = typestore()
     rec = rr.RecordingStream("bench_naive")
@@ -48,7 +48,7 @@ def main(argv=None):
     ap.add_argument("--keep", help="directory to keep the bag and .rrd in")
     args = ap.parse_args(argv)
     os.environ.setdefault("HOME", tempfile.mkdtemp())  # rerun writes its analytics config there
-    from sommer_twin.logging.synthetic import synthetic_bag
+    from sommer_twin.recording.synthetic import synthetic_bag
     from sommer_twin.viz.replay import replay
 
     work = Path(args.keep or tempfile.mkdtemp(prefix="bench_replay_"))

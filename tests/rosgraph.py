@@ -10,10 +10,10 @@ from pathlib import Path
 
 import rclpy
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
 
-from sommer_twin.ros import interface as itf
-from sommer_twin.ros.cdr import decode_joint_state
+from sommer_twin.interface import topics as itf
+from sommer_twin.interface.cdr import decode_joint_state
+from sommer_twin.ros.topics import create_subscription
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -27,7 +27,7 @@ def isolate(domain_id: int):
 
 
 class Collector(Node):
-    """Records decoded (stamp ns, position, velocity, effort) of the twin's topics.
+    """Records decoded (stamp ns, position, velocity, effort) of the twin's topics (by spec).
 
     ``typed`` topics go through rclpy's own deserialisation (slow at 1 kHz, but proves
     ordinary subscribers read the twin's messages); the rest are decoded from raw CDR
@@ -41,12 +41,10 @@ class Collector(Node):
         self.diagnostics = []
         for t in topics:
             if t in typed:
-                self.create_subscription(JointState, t, lambda m, t=t: self._on(t, m), itf.STATE_QOS)
+                create_subscription(self, t, lambda m, t=t: self._on(t, m))
             else:
-                self.create_subscription(JointState, t, lambda b, t=t: self._on_raw(t, b), itf.STATE_QOS, raw=True)
-        from diagnostic_msgs.msg import DiagnosticArray
-
-        self.create_subscription(DiagnosticArray, itf.DIAGNOSTICS, self.diagnostics.append, 10)
+                create_subscription(self, t, lambda b, t=t: self._on_raw(t, b), raw=True)
+        create_subscription(self, itf.DIAGNOSTICS, self.diagnostics.append)
 
     def _on_raw(self, topic, raw):
         ns, _, pos, vel, eff = decode_joint_state(raw)

@@ -1,5 +1,5 @@
 """Reproduction rows of the analyses: every acceptance number passes, figures are saved."""
-from sommer_twin.analyses.checks import analysis_checks
+from sommer_twin.reproduce.analyses import analysis_checks
 from sommer_twin.reproduce.report import Check
 
 

@@ -4,7 +4,8 @@ import json
 
 import pytest
 
-from sommer_twin.analyses.cli import main, register
+from sommer_twin.cli import main
+from sommer_twin.cli.analyze import register
 
 RUNS = [
     ("campbell", ["--points", "150"], ["critical_speeds_rad_s"]),
@@ -77,6 +78,7 @@ def test_register_into_foreign_parser():
 
 
 def test_unwritable_output_exit_code_2(capsys, tmp_path):
-    assert main(["analyze", "ujoint", "--json", str(tmp_path / "missing" / "u.json")]) == 2
+    (tmp_path / "a_file").write_text("")
+    assert main(["analyze", "ujoint", "--json", str(tmp_path / "a_file" / "u.json")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: cannot write") and len(err.strip().splitlines()) == 1

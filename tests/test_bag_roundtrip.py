@@ -31,7 +31,7 @@ class Probe:
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState
 
-        from sommer_twin.logging.recorder import subscription_qos
+        from sommer_twin.recording.recorder import subscription_qos
 
         self.node = Node("probe", context=ctx)
         self.got = {t: [] for t in self.TOPICS}
@@ -48,9 +48,9 @@ def _stamp(msg):
 def test_lockstep_run_round_trips(ros_env):
     from rosbags.rosbag2 import Reader
 
-    from sommer_twin.logging.topics import typestore
+    from sommer_twin.recording.topics import typestore
     from sommer_twin.nodes.recorder_node import RecorderNode
-    from sommer_twin.ros.graph import InProcessTwin
+    from sommer_twin.nodes.graph import InProcessTwin
 
     bag = ros_env / "run"
     made = {}
@@ -100,12 +100,12 @@ def test_lockstep_run_round_trips(ros_env):
 def test_kill_9_recorder_loses_at_most_one_second(ros_env):
     from rosbags.rosbag2 import Reader
 
-    from sommer_twin.logging.recovery import recover
-    from sommer_twin.ros.graph import InProcessTwin
+    from sommer_twin.recording.recovery import recover
+    from sommer_twin.nodes.graph import InProcessTwin
 
     bag = ros_env / "killed"
     env = dict(os.environ, ROS_DOMAIN_ID="61", PYTHONPATH=str(ROOT), HOME=str(ros_env))
-    proc = subprocess.Popen([sys.executable, "-m", "sommer_twin.logging.cli", "record", "--out", str(bag),
+    proc = subprocess.Popen([sys.executable, "-m", "sommer_twin.cli", "record", "--out", str(bag),
                              "--scenario", "second_kind"], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.DEVNULL, text=True)
     try:

@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
 
-from sommer_twin.logging.bag_writer import BagWriter, custom_data_for
-from sommer_twin.logging.mcap_scan import McapScan
-from sommer_twin.logging.recovery import needs_recovery, recover
-from sommer_twin.logging.synthetic import synthetic_bag, synthetic_streams
-from sommer_twin.logging.topics import msgdef, typestore
-from sommer_twin.viz.decode import decode_joint_states
+from sommer_twin.recording.bag_writer import BagWriter, custom_data_for
+from sommer_twin.recording.mcap_scan import McapScan
+from sommer_twin.recording.recovery import needs_recovery, recover
+from sommer_twin.recording.synthetic import synthetic_bag, synthetic_streams
+from sommer_twin.recording.topics import msgdef, typestore
+from sommer_twin.interface.cdr import decode_joint_states
 
 from conftest import RERUN
 

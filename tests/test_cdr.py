@@ -7,7 +7,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from sommer_twin.ros.cdr import JointStateEncoder, decode_joint_state, decode_stamp_ns, encode_clock
+from sommer_twin.interface.cdr import JointStateEncoder, decode_joint_state, decode_stamp_ns, encode_clock
 
 LAYOUTS = [(["x", "yy", "phi_x"], "ab"), (["spin"], ""), (["armature", "shaft"], "frame"),
            (["input_shaft", "output_shaft"], ""), (["ab", "c"], ""), (["a", "bc"], ""), ([], "")]

@@ -119,8 +119,27 @@ def test_divergence_keeps_the_last_good_state():
     rotor.state[2] = 50.0
     good = rotor.state.copy()
     with pytest.raises(SimulationDiverged, match="whirl_limit"):
-        rotor.step(MotorSample(0, 0.0, 0.0, 0.0, 0.0, 0.0, 60.0, 0.0))
+        rotor.step(0, MotorSample(0, 0.0, 0.0, 0.0, 0.0, 0.0, 60.0, 0.0))
     assert np.array_equal(rotor.state, good) and rotor.k == 0
     rotor.state[1] = float("nan")
     with pytest.raises(SimulationDiverged, match="non-finite"):
-        rotor.step(MotorSample(0, 0.0, 0.0, 0.0, 0.0, 0.0, 60.0, 0.0))
+        rotor.step(0, MotorSample(0, 0.0, 0.0, 0.0, 0.0, 0.0, 60.0, 0.0))
+
+
+def test_motor_divergence_raises_and_keeps_the_last_good_state():
+    """Both steppers keep one contract: a non-finite armature state raises, k stays."""
+    from sommer_twin.cosim.steppers import MotorStepper, ShaftSample, SimulationDiverged
+
+    sc = load_scenario("second_kind")
+    clock = ExchangeClock.from_rate(1000)
+    motor = MotorStepper(sc, clock)
+    motor.supply.schedule([0.0], [60.0])
+    first = motor.start()
+    sample = motor.step(0, ShaftSample(0, 0.0, 0.0))
+    assert sample.k == 1 and np.isfinite(sample.current)
+    with pytest.raises(SimulationDiverged, match="armature"):
+        motor.step(1, ShaftSample(1, 0.001, float("inf")))
+    assert motor.k == 1 and motor.sample() == sample and first.k == 0
+    # and the plain co-simulation loop stops on it like the node does
+    res = cosimulate(sc.replace(["initial.spin_speed=1e308", "drive.inductance=1e-9"]), 60.0, duration=0.01)
+    assert res.status == 1 and np.all(np.isfinite(res.states))

@@ -66,7 +66,7 @@ def test_jeffcott_load_torque_is_eq24_without_material_damping():
 def test_jeffcott_energy_conserved_without_damping():
     """c = 0, lambda = 0, no drive torque: whirl + spin energy is an invariant."""
     p = JeffcottParameters(external_damping=0.0)
-    run = get_model("jeffcott_shaft").kernels[0]
+    run = get_model("jeffcott_shaft").kernels.run
     s0 = np.array([0.01, -0.004, 0.05, 0.1, 0.2, 100.0, 0.0])
 
     def energy(s):
@@ -114,7 +114,7 @@ def test_cardan_straight_line_oscillates_at_omega_n0():
     """beta = 0: free twist oscillation at sqrt(k_t (1/J_m + 1/J_d)) = 176.21 rad/s."""
     p = CardanParameters(joint_angle=0.0, material_damping=0.0, load_damping=0.0)
     assert p.natural_frequency == pytest.approx(176.21, abs=0.01)
-    run = get_model("cardan_driveline").kernels[0]
+    run = get_model("cardan_driveline").kernels.run
     s0 = np.array([0.0, 1.0, 0.0, 0.0, 0.0, 0.0])
     t, s, *_, n, status = run(s0, 0.0, 1e-5, 200000, 1, np.array([0.0]), np.array([0.0]), p.to_array(), drive_array(None))
     twist = s[:n, 4]
@@ -149,7 +149,7 @@ def test_split_kernels_follow_polynomial_inputs():
     the same torque as a finely sampled schedule (torque source)."""
     sc = load_scenario("first_kind_torsional")
     _, advance_structure, _ = sc.model.kernels
-    run = sc.model.kernels[0]
+    run = sc.model.kernels.run
     ps = sc.structure.to_array()
     c0, c1, c2 = 300.0, 50.0, -20.0
     s = sc.initial_state()[:-1].copy()

@@ -13,11 +13,12 @@ from rclpy.experimental import EventsExecutor
 
 from rosgraph import Collector, isolate, node_process, spin_until
 from sommer_twin.cosim.run import cosimulate
-from sommer_twin.ros import interface as itf
-from sommer_twin.ros.graph import InProcessTwin
+from sommer_twin.interface import topics as itf
+from sommer_twin.nodes.graph import InProcessTwin
+from sommer_twin.ros.topics import create_subscription
 from sommer_twin.simulation.scenario import load_scenario
 from sommer_twin.simulation.transient import simulate
-from sommer_twin.tools.launch import write_params_file
+from sommer_twin.tools.launch import twin_params_file
 
 DOMAIN = 31
 
@@ -109,7 +110,7 @@ def test_three_processes_equal_one_process(tmp_path):
     duration = 2.0
     one, _ = run_graph("second_kind", 60.0, duration)
     env = isolate(32)
-    params = write_params_file(tmp_path / "p.yaml", "second_kind", None,
+    params = twin_params_file(tmp_path / "p.yaml", "second_kind", None,
                                {"voltage_profile": [0.0, 60.0], "stop_time": duration})
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=32)
@@ -120,10 +121,8 @@ def test_three_processes_equal_one_process(tmp_path):
         ex = EventsExecutor(context=context)
         ex.add_node(collector)
         clock_seen = []
-        from rosgraph_msgs.msg import Clock
 
-        collector.create_subscription(Clock, itf.CLOCK, lambda m: clock_seen.append(m.clock.sec + m.clock.nanosec * 1e-9),
-                                      itf.CLOCK_QOS)
+        create_subscription(collector, itf.CLOCK, lambda m: clock_seen.append(m.clock.sec + m.clock.nanosec * 1e-9))
         for mod in ("sommer_twin.nodes.clock_node", "sommer_twin.nodes.motor_node", "sommer_twin.nodes.rotor_node"):
             procs.append(node_process(mod, params, env))
         n = int(round(duration * 1000)) + 1

@@ -14,9 +14,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy
 from std_msgs.msg import Float64
 
 from rosgraph import ROOT, Collector, isolate, node_process, spin_until
-from sommer_twin.ros import interface as itf
-from sommer_twin.ros.graph import InProcessTwin
-from sommer_twin.tools.launch import write_params_file
+from sommer_twin.interface import topics as itf
+from sommer_twin.nodes.graph import InProcessTwin
+from sommer_twin.tools.launch import twin_params_file
 
 DOMAIN = 34
 
@@ -32,7 +32,7 @@ def _commander(context):
     node = Node("test_commander", context=context)
     # the QoS `ros2 topic pub` uses by default: reliable, volatile, depth 1
     qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-    node.pub = node.create_publisher(Float64, itf.VOLTAGE_CMD, qos)
+    node.pub = node.create_publisher(Float64, itf.VOLTAGE_CMD.name, qos)
     return node
 
 
@@ -117,7 +117,7 @@ def test_divergence_stops_with_error_and_no_nan():
 
 def test_missing_peer_warns_and_never_steps(tmp_path):
     env = isolate(35)
-    params = write_params_file(tmp_path / "p.yaml", "second_kind", None, {"peer_timeout": 0.5})
+    params = twin_params_file(tmp_path / "p.yaml", "second_kind", None, {"peer_timeout": 0.5})
     proc = node_process("sommer_twin.nodes.motor_node", params, env)
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=35)
@@ -153,7 +153,7 @@ def test_missing_peer_warns_and_never_steps(tmp_path):
 ])
 def test_invalid_parameters_exit_nonzero_with_one_line(tmp_path, module, args, words):
     env = isolate(35)
-    params = write_params_file(tmp_path / "p.yaml", "second_kind")
+    params = twin_params_file(tmp_path / "p.yaml", "second_kind")
     proc = node_process(module, params, env, *args)
     out, err = proc.finish(timeout=60)
     isolate(DOMAIN)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from rosgraph import ROOT, isolate
-from sommer_twin.ros.graph import InProcessTwin
+from sommer_twin.nodes.graph import InProcessTwin
 
 
 ENTRY_POINTS = {

@@ -16,7 +16,7 @@ def test_bridge_writes_live_views_to_an_rrd(ros_env):
     import rerun as rr
 
     from sommer_twin.nodes.rerun_bridge_node import RerunBridgeNode
-    from sommer_twin.ros.graph import InProcessTwin
+    from sommer_twin.nodes.graph import InProcessTwin
 
     rrd = ros_env / "live.rrd"
     made = {}

@@ -6,8 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from sommer_twin.logging.cli import SAMPLE_BAGS, main
-from sommer_twin.logging.mcap_scan import McapScan
+from sommer_twin.cli import main
+from sommer_twin.tools.sample_bags import SAMPLE_BAGS
+from sommer_twin.recording.mcap_scan import McapScan
 
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / "bags"
@@ -90,29 +91,34 @@ def test_replay_save_writes_the_expected_entities(name, whirl, tmp_path, rerun_e
     assert reader.blueprints(), "the blueprint is stored with the recording"
 
 
-def test_replay_reads_a_crashed_bag_and_detector_events(tmp_path, rerun_env):
-    from sommer_twin.logging.bag_writer import BagWriter
-    from sommer_twin.logging.synthetic import synthetic_streams
-    from sommer_twin.logging.topics import typestore
+def test_replay_reads_a_crashed_bag_and_diagnostics(tmp_path, rerun_env):
+    from sommer_twin.recording.bag_writer import BagWriter
+    from sommer_twin.recording.synthetic import synthetic_streams
+    from sommer_twin.recording.topics import TOPIC_TYPES, typestore
     from sommer_twin.viz.replay import replay
 
     ts = typestore()
-    String = ts.types["std_msgs/msg/String"]
+    T = ts.types
     streams = synthetic_streams(1200)
     w = BagWriter(tmp_path / "b")
     for topic in streams:
-        w.add_topic(topic, "rosgraph_msgs/msg/Clock" if topic == "/clock" else "sensor_msgs/msg/JointState")
-    w.add_topic("/detector/events", "std_msgs/msg/String")
+        w.add_topic(topic, TOPIC_TYPES[topic])
+    w.add_topic("/diagnostics", TOPIC_TYPES["/diagnostics"])
     for i in range(1200):
         for topic, (ns, payloads) in streams.items():
             w.write(topic, int(ns[i]), payloads[i])
         if i in (300, 900):
-            w.write("/detector/events", int(streams["/clock"][0][i]),
-                    ts.serialize_cdr(String(data=f"captured at step {i}"), "std_msgs/msg/String"))
+            stamp = T["builtin_interfaces/msg/Time"](sec=0, nanosec=int(streams["/clock"][0][i]))
+            status = T["diagnostic_msgs/msg/DiagnosticStatus"](level=2, name="rotor_node", message=f"step {i}",
+                                                              hardware_id="", values=[])
+            msg = T["diagnostic_msgs/msg/DiagnosticArray"](header=T["std_msgs/msg/Header"](stamp=stamp, frame_id=""),
+                                                           status=[status])
+            w.write("/diagnostics", int(streams["/clock"][0][i]),
+                    ts.serialize_cdr(msg, "diagnostic_msgs/msg/DiagnosticArray"))
     w.flush()
     w.abort()  # unterminated: no summary, no metadata.yaml
     stats = replay(tmp_path / "b", save=tmp_path / "b.rrd", scenario="second_kind")
     rows = _rows(tmp_path / "b.rrd")
-    assert rows["/events/detector"] == 2
+    assert rows["/events/diagnostics"] == 2
     assert rows["/drive/voltage"] == 1200
     assert stats.scenario == "second_kind"

@@ -11,7 +11,7 @@ import time
 import pytest
 
 from rosgraph import ROOT, isolate
-from sommer_twin.ros.graph import InProcessTwin
+from sommer_twin.nodes.graph import InProcessTwin
 
 
 def _leftover_nodes(marker: str) -> list[str]:

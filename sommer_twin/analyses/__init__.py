@@ -14,8 +14,8 @@ result dataclass with ``summary()``, ``to_dict()`` (JSON-ready) and ``plot(path)
 * :func:`ujoint_spectrum` -- Fourier coefficients of the Cardan speed ratio (Eq. 18),
   omega_n0 and the Zone A / Zone B speeds, Section 4.
 
-The command line (``sommer-twin analyze ...``) is in :mod:`sommer_twin.analyses.cli`;
-reproduction-report rows in :mod:`sommer_twin.analyses.checks`.
+The command line (``sommer-twin analyze ...``) is in :mod:`sommer_twin.cli.analyze`;
+reproduction-report rows in :mod:`sommer_twin.reproduce.analyses`.
 """
 from .campbell import CampbellResult, CriticalSpeed, campbell_diagram, critical_speeds, whirl_modes
 from .response import ResponseResult, complex_amplitudes, dissipated_power, unbalance_response

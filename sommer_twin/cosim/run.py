@@ -34,8 +34,7 @@ def cosimulate(scenario: Scenario, profile: InputProfile | float | None = None, 
     motor = MotorStepper(scenario, clock, limits, extrapolation_order)
     motor.supply.schedule(profile.times, profile.values)
     rotor = StructureStepper(scenario, clock, extrapolation_order)
-    m = motor.start()
-    rotor.start()
+    m, r = motor.start(), rotor.start()
     n_states = len(scenario.state_names)
     states = np.empty((n + 1, n_states))
     time = np.empty(n + 1)
@@ -43,23 +42,24 @@ def cosimulate(scenario: Scenario, profile: InputProfile | float | None = None, 
     torque = np.empty(n + 1)
     load = np.empty(n + 1)
 
-    def record(j, m):
-        time[j] = clock.time(rotor.k)
-        states[j, :-1] = rotor.state
+    def record(j, m, r):
+        time[j] = r.time
+        states[j, :-1] = r.state
         states[j, -1] = m.current
         command[j] = m.voltage
         torque[j] = m.torque
-        load[j] = rotor.load_torque
+        load[j] = r.load_torque
 
-    record(0, m)
+    record(0, m, r)
     status = 0
     j = 0
     try:
         for j in range(1, n + 1):
-            m_next = motor.step(rotor.k, rotor.spin_speed)
-            rotor.step(m)
+            k = j - 1
+            m_next = motor.step(k, r)  # Jacobi: both step from the samples of exchange k
+            r = rotor.step(k, m)
             m = m_next
-            record(j, m)
+            record(j, m, r)
     except SimulationDiverged:
         status = 1
         j -= 1

@@ -3,25 +3,29 @@
 The motor and the rotor structure are advanced separately over exchange intervals
 [t_k, t_k+1] of length h = 1/exchange_rate_hz; each holds its peer's coupling variable
 only at the exchange instants.  The coupling scheme (Jacobi, both sides step k -> k+1
-from the values exchanged at t_k):
+from the values exchanged at t_k), with an :class:`Extrapolator` of order
+``extrapolation_order`` (2, quadratic through the last three exchanged values, by
+default; 1 linear; 0 a zero-order hold):
 
 * **motor side** integrates the armature circuit with the shaft speed extrapolated
-  linearly from the rotor's last two exchanged values, omega_k + (omega_k -
-  omega_k-1)(t - t_k)/h, and the terminal voltage linear between its applied values
-  at t_k and t_k+1;
-* **structure side** sees the drive torque extrapolated linearly from the motor's last
-  two torques, tau_k + (tau_k - tau_k-1)(t - t_k)/h.  For the static circuit (L = 0)
-  the torque is an algebraic function of speed, so the structure uses the motor's
-  Norton form instead, tau_k + (k_m/R)(V(t) - V_k) - (k_m^2/R)(omega - omega_hat_k),
-  which is exact;
+  from the rotor's exchanged values, and the terminal voltage linear between its
+  applied values at t_k and t_k+1;
+* **structure side** sees the drive torque extrapolated from the motor's exchanged
+  torques.  For the static circuit (L = 0) the torque is an algebraic function of
+  speed, so the structure uses the motor's Norton form instead,
+  tau_k + (k_m/R)(V(t) - V_k) - (k_m^2/R)(omega - omega_hat_k), which is exact (the
+  voltage is extrapolated the same way);
 * for an ideal torque source the "motor" is the command itself.
 
-A zero-order hold of the same variables every 1 ms was measured ~2 % off on the
-Section 4 motor-driven escape (physics notes); the first-order extrapolation above
-keeps every scenario's thresholds and mean speeds within 0.5 % of the monolithic
-kernel (see tests/test_cosim.py and ``sommer-twin`` fidelity rows).
+A zero-order hold of the same variables every 1 ms was measured ~1 % off on the
+Section 4 motor-driven escapes; quadratic extrapolation keeps every scenario's
+thresholds within 0.06 % of the monolithic kernel (README, tests/test_cosim.py).
 
-Both steppers are plain Python over the compiled kernels and import no ROS; the nodes
+The contract both steppers keep (:class:`Stepper`): ``start() -> sample`` gives the
+outputs at t_0; ``step(k, peer_sample) -> sample`` advances t_k -> t_k+1 from the peer's
+sample of exchange k and returns the outputs at t_k+1; a non-finite or (structure)
+over-limit state raises :class:`SimulationDiverged` and keeps the last good state and
+instant.  Both are plain Python over the compiled kernels and import no ROS; the nodes
 call exactly these methods, so a co-simulated run here and on the ROS graph produce
 identical numbers.
 """
@@ -29,6 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -39,11 +44,12 @@ from ..simulation.scenario import Scenario
 from .voltage import SupplyLimits, VoltageSupply
 
 __all__ = ["Extrapolator", "ExchangeClock", "MotorStepper", "StructureStepper", "MotorSample", "RotorSample",
-           "SimulationDiverged"]
+           "ShaftSample", "SimulationDiverged", "Stepper"]
 
 
 class SimulationDiverged(RuntimeError):
-    """The structure state became non-finite or exceeded the whirl limit."""
+    """A stepper's state became non-finite (or the whirl exceeded its limit); the
+    stepper keeps its last good state and instant."""
 
 
 @dataclass(frozen=True)
@@ -113,7 +119,7 @@ def _substeps(scenario: Scenario, h: float) -> int:
 
 @dataclass(frozen=True)
 class MotorSample:
-    """Motor outputs at one exchange instant (SI)."""
+    """Motor outputs at one exchange instant (SI): what ``motor/state`` carries."""
 
     k: int
     time: float
@@ -126,16 +132,45 @@ class MotorSample:
 
 
 @dataclass(frozen=True)
-class RotorSample:
-    """Structure outputs at one exchange instant (SI)."""
+class ShaftSample:
+    """What the motor needs of the rotor at one exchange instant: the drive-shaft speed
+    (the first joint of ``rotor/state``)."""
 
     k: int
     time: float
-    state: tuple  #: structure state in the model's STATE_NAMES order
-    load_torque: float  #: N·m
+    shaft_speed: float  #: rad/s
 
-    def speed(self, index: int) -> float:
-        return self.state[index]
+
+@dataclass(frozen=True)
+class RotorSample:
+    """Structure outputs at one exchange instant (SI): what ``rotor/state`` and
+    ``rotor/whirl`` carry, plus the full state."""
+
+    k: int
+    time: float
+    state: tuple  #: structure state in the model's ``state_names`` order
+    load_torque: float  #: N·m
+    joint_position: tuple  #: rad, spin joints of ``rotor/state``
+    joint_velocity: tuple  #: rad/s
+    joint_effort: tuple  #: N·m
+    whirl_position: tuple  #: m or rad, the whirl coordinates of ``rotor/whirl``
+    whirl_velocity: tuple  #: m/s or rad/s
+    whirl_magnitude: float  #: m (radius) or rad (|twist|)
+
+    @property
+    def shaft_speed(self) -> float:
+        """Drive-shaft speed in rad/s (the first spin joint)."""
+        return self.joint_velocity[0]
+
+
+class Stepper(Protocol):
+    """The stepping contract of both sides of the lockstep pair."""
+
+    k: int
+
+    def start(self): ...
+
+    def step(self, k: int, peer_sample): ...
 
 
 class MotorStepper:
@@ -155,8 +190,7 @@ class MotorStepper:
         self.k = 0
         self.current = float(init[-1])
         self.charge = 0.0
-        # every model stores the drive-shaft angle just before its speed
-        self.shaft_angle = float(init[scenario.model.spin_index - 1])
+        self.shaft_angle = float(init[scenario.model.shaft_angle_index])
         self.speed = float(init[scenario.model.spin_index])
         self.voltage = 0.0
         self.torque = 0.0
@@ -182,15 +216,21 @@ class MotorStepper:
         return MotorSample(self.k, self.clock.time(self.k), self.charge, self.shaft_angle, self.current,
                            self.speed, self.voltage, self.torque)
 
-    def step(self, k: int, shaft_speed: float) -> MotorSample:
-        """Advance t_k -> t_k+1 holding the rotor's exchanged shaft speed at t_k (rad/s)."""
-        if k != self.k:
-            raise ValueError(f"motor at exchange {self.k} got the rotor's speed for exchange {k}")
+    def step(self, k: int, rotor) -> MotorSample:
+        """Advance t_k -> t_k+1 from the rotor's sample of exchange k (anything with
+        ``k`` and ``shaft_speed`` in rad/s: a :class:`RotorSample` or :class:`ShaftSample`).
+
+        Raises :class:`SimulationDiverged` (keeping the last good state and instant) if
+        the armature current or torque turns non-finite.
+        """
+        if k != self.k or rotor.k != k:
+            raise ValueError(f"motor at exchange {self.k} got the rotor's sample {rotor.k} for exchange {k}")
         h = self.clock.step
         t0 = self.clock.time(self.k)
-        self._speed.push(shaft_speed)
+        self._speed.push(rotor.shaft_speed)
         omega, rate, curvature = self._speed.coefficients()
         v0 = self.voltage
+        applied = self.supply.applied
         v1 = self.supply.advance(t0 + h, h)
         i0 = self.current
         if self.kind == INDUCTIVE_MOTOR:
@@ -204,6 +244,10 @@ class MotorStepper:
             speed_end = omega + (rate + curvature * h) * h
             torque = self._torque(i0, v1, speed_end)
             i1 = (v1 - self.pd[1] * speed_end) / self.pd[2] if self.kind == STATIC_MOTOR else 0.0
+        if not (math.isfinite(i1) and math.isfinite(torque)):
+            self._speed.history.pop(0)  # forget this step's speed: the state stays at t_k
+            self.supply.applied = applied
+            raise SimulationDiverged(f"armature state became non-finite at t = {self.clock.time(self.k + 1):.6f} s")
         # charge by the trapezoid rule, shaft angle exactly for the speed polynomial
         self.charge += 0.5 * (i0 + i1) * h
         self.shaft_angle += omega * h + rate * h * h / 2.0 + curvature * h**3 / 3.0
@@ -227,7 +271,7 @@ class StructureStepper:
         self.ps = scenario.structure.to_array()
         self.pd = drive_array(scenario.drive)
         self.kind = int(self.pd[0])
-        self._advance = self.model.kernels[1]
+        self._advance = self.model.kernels.advance_structure
         self.n_sub = _substeps(scenario, clock.step)
         self.dt_sub = clock.step / self.n_sub
         self.state = np.array(scenario.initial_state()[:-1], dtype=np.float64)
@@ -238,68 +282,51 @@ class StructureStepper:
 
     def start(self) -> RotorSample:
         """Outputs at t_0 (the load torque does not depend on the drive torque)."""
-        ds = np.zeros_like(self.state)
-        self.load_torque = float(self.model.module.derivative(0.0, self.state, 0.0, self.ps, ds))
         return self.sample()
 
     def sample(self) -> RotorSample:
-        return RotorSample(self.k, self.clock.time(self.k), tuple(float(v) for v in self.state), self.load_torque)
+        """The outputs at the present instant t_k (also fills the load torque)."""
+        model, s = self.model, self.state
+        ds = self._ds
+        self.load_torque = float(model.derivative(0.0, s, 0.0, self.ps, ds))
+        pos, vel, eff = model.joint_state(s, self.load_torque, self.scenario.structure)
+        wpos, wvel = model.whirl_state(s, ds)
+        return RotorSample(self.k, self.clock.time(self.k), tuple(float(v) for v in s), self.load_torque,
+                           pos, vel, eff, wpos, wvel, float(model.whirl_magnitude(s)))
 
     @property
     def spin_speed(self) -> float:
         """Drive-shaft speed in rad/s (what the motor needs)."""
         return float(self.state[self.model.spin_index])
 
-    def whirl(self) -> tuple[list, list]:
-        """Generalised whirl coordinates and their rates (m, rad; m/s, rad/s)."""
-        ds = self._ds
-        self.model.module.derivative(0.0, self.state, 0.0, self.ps, ds)
-        idx = self.model.whirl_index
-        return [float(self.state[i]) for i in idx], [float(ds[i]) for i in idx]
-
-    def spin_joints(self) -> tuple[list, list, list]:
-        """Spin joints (position rad, velocity rad/s, effort N·m) for ``rotor/state``."""
-        s = self.state
-        if self.model.name == "cardan_driveline":
-            rd = self.scenario.structure.load_damping
-            return [float(s[0]), float(s[2])], [float(s[1]), float(s[3])], [self.load_torque, rd * float(s[3])]
-        i = self.model.spin_index
-        return [float(s[i - 1])], [float(s[i])], [self.load_torque]
-
-    def whirl_magnitude(self) -> float:
-        """Whirl radius (m) or |twist| (rad) from the whirl coordinates' first two."""
-        idx = self.model.whirl_index
-        s = self.state
-        if len(idx) == 1:
-            return abs(float(s[idx[0]]))
-        return math.hypot(float(s[idx[0]]), float(s[idx[1]]))
-
-    def step(self, motor: MotorSample) -> None:
-        """Advance t_k -> t_k+1 holding the motor's exchanged outputs at t_k (``motor.k == k``).
+    def step(self, k: int, motor: MotorSample) -> RotorSample:
+        """Advance t_k -> t_k+1 from the motor's sample of exchange k.
 
         Raises :class:`SimulationDiverged`, keeping the last good state and instant.
         """
-        if motor.k != self.k:
-            raise ValueError(f"rotor at exchange {self.k} got motor sample {motor.k}")
+        if k != self.k or motor.k != k:
+            raise ValueError(f"rotor at exchange {self.k} got motor sample {motor.k} for exchange {k}")
         h = self.clock.step
         t0 = self.clock.time(self.k)
         if self.kind == STATIC_MOTOR:
             # Norton form of the static circuit: exact speed dependence, voltage extrapolated
             km, r = self.pd[1], self.pd[2]
-            self._voltage.push(motor.voltage)
-            _, v_rate, v_curv = self._voltage.coefficients()
+            history = self._voltage
+            history.push(motor.voltage)
+            _, v_rate, v_curv = history.coefficients()
             torque_rate, torque_curv = km / r * v_rate, km / r * v_curv
             admittance = km * km / r
             speed_ref = motor.shaft_speed
         else:
-            self._torque.push(motor.torque)
-            _, torque_rate, torque_curv = self._torque.coefficients()
+            history = self._torque
+            history.push(motor.torque)
+            _, torque_rate, torque_curv = history.coefficients()
             admittance = 0.0
             speed_ref = 0.0
         last_good = self.state.copy()
         load = self._advance(self.state, t0, self.dt_sub, self.n_sub, motor.torque, torque_rate, torque_curv,
                              admittance, speed_ref, self.ps)
-        mag = self.whirl_magnitude()
+        mag = float(self.model.whirl_magnitude(self.state))
         problem = None
         if not (math.isfinite(mag) and math.isfinite(load)):  # load is NaN for any non-finite state
             problem = f"structure state became non-finite at t = {self.clock.time(self.k + 1):.6f} s"
@@ -308,6 +335,7 @@ class StructureStepper:
                        f"at t = {self.clock.time(self.k + 1):.6f} s")
         if problem:
             self.state[:] = last_good  # keep the last good state; k stays at the last good instant
+            history.history.pop(0)
             raise SimulationDiverged(problem)
         self.k += 1
-        self.load_torque = float(load)
+        return self.sample()

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..physics.integrator import schedule_value
 from ..physics.parameter_set import ParameterError
 
 __all__ = ["VoltageSupply", "SupplyLimits"]
@@ -106,17 +107,9 @@ class VoltageSupply:
         return v
 
     def target(self, t: float) -> float:
-        """Target voltage at simulated time ``t`` (held outside the schedule)."""
-        times, values = self._times, self._values
-        if t <= times[0]:
-            return float(values[0])
-        if t >= times[-1]:
-            return float(values[-1])
-        k = int(np.searchsorted(times, t, side="right")) - 1
-        span = times[k + 1] - times[k]
-        if span <= 0:
-            return float(values[k + 1])
-        return float(values[k] + (values[k + 1] - values[k]) * (t - times[k]) / span)
+        """Target voltage at simulated time ``t`` (held outside the schedule; the kernels'
+        own piecewise-linear evaluation)."""
+        return float(schedule_value(self._times, self._values, float(t)))
 
     def advance(self, t_next: float, step: float) -> float:
         """Applied voltage at exchange instant ``t_next`` after an interval ``step`` s."""

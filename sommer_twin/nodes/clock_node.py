@@ -12,14 +12,14 @@ import sys
 
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import JointState
 
 from ..cosim.steppers import ExchangeClock
-from ..ros import interface as itf
-from ..ros.cdr import decode_stamp_ns, encode_clock
-from ..ros.codec import exchange_index_ns
-from .common import declare, node_main
+from ..interface import topics as itf
+from ..interface.cdr import decode_stamp_ns, encode_clock
+from ..interface.samples import exchange_index_ns
+from ..ros.params import declare
+from ..ros.session import node_main
+from ..ros.topics import create_publisher, create_subscription
 
 __all__ = ["ClockNode", "main"]
 
@@ -30,9 +30,9 @@ class ClockNode(Node):
         super().__init__(name, **kwargs)
         self.exit_code = 0
         self.grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz", 1000.0)))
-        self.pub = self.create_publisher(ClockMsg, itf.CLOCK, itf.CLOCK_QOS)
+        self.pub = create_publisher(self, itf.CLOCK)
         self.published = -1
-        self.create_subscription(JointState, itf.ROTOR_STATE, self._on_rotor, itf.STATE_QOS, raw=True)
+        create_subscription(self, itf.ROTOR_STATE, self._on_rotor, raw=True)
 
     def _on_rotor(self, raw: bytes):
         k = exchange_index_ns(decode_stamp_ns(raw), self.grid.period_ns)

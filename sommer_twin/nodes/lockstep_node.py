@@ -4,24 +4,28 @@ Declares the timing parameters, buffers the peer's samples in a
 :class:`~sommer_twin.cosim.lockstep.Lockstep`, steps whenever the rule allows (on each
 peer message, and on a steady-clock timer when paced to the wall clock), warns
 periodically while the peer is missing, and stops with an ERROR on ``diagnostics``.
-Subclasses implement ``_step(sample) -> bool`` (False: the simulation stopped).
+Subclasses provide ``self.stepper`` (a :class:`~sommer_twin.cosim.steppers.Stepper`) and
+``_publish(sample)``; every step is ``sample = stepper.step(k, peer_sample)`` then
+``_publish(sample)``, and a :class:`~sommer_twin.cosim.steppers.SimulationDiverged`
+stops the node with an ERROR (the last good state is kept, nothing non-finite is sent).
 """
 from __future__ import annotations
 
 import math
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 
 from ..cosim.lockstep import Lockstep
+from ..cosim.steppers import ExchangeClock, SimulationDiverged
+from ..interface import topics as itf
 from ..physics.parameter_set import ParameterError
-from ..cosim.steppers import ExchangeClock
-from ..ros import interface as itf
-from .common import declare, diagnostic, scenario_from_parameters
+from ..ros.diagnostics import ERROR, diagnostic
+from ..ros.params import declare, scenario_from_parameters
+from ..ros.topics import create_publisher
 
 __all__ = ["LockstepNode"]
 
@@ -37,13 +41,15 @@ def _seconds(name: str, value) -> float:
 class LockstepNode(Node):
     """A node that advances in lockstep with one peer topic."""
 
-    def __init__(self, name: str, peer_topic: str, peer_node: str, **kwargs):
+    def __init__(self, name: str, peer: itf.TopicSpec, **kwargs):
         kwargs.setdefault("automatically_declare_parameters_from_overrides", True)
         super().__init__(name, **kwargs)
         self.exit_code = 0
         #: messages published so far, by fully qualified topic
         self.published: dict[str, int] = {}
-        self.peer_topic, self.peer_node = peer_topic, peer_node
+        self.peer_topic, self.peer_node = peer.name, peer.publisher
+        #: optional hook called with (k, t) after each publish, t None when the simulation stops
+        self.on_step = None
         self.scenario = scenario_from_parameters(self)
         self.clock_grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz", 1000.0)))
         self.extrapolation_order = int(declare(self, "extrapolation_order", 2))
@@ -52,7 +58,7 @@ class LockstepNode(Node):
                                  stop if stop > 0 else math.inf)
         self.peer_timeout = _seconds("peer_timeout", declare(self, "peer_timeout", 2.0))
         self.shutdown_ack_timeout = _seconds("shutdown_ack_timeout", declare(self, "shutdown_ack_timeout", 2.0))
-        self.diag_pub = self.create_publisher(DiagnosticArray, itf.DIAGNOSTICS, 10)
+        self.diag_pub = create_publisher(self, itf.DIAGNOSTICS)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._warn_timer = self.create_timer(max(0.1, self.peer_timeout), self._check_peer, clock=steady)
         self._pace_timer = None
@@ -93,8 +99,23 @@ class LockstepNode(Node):
             self.wait_for_subscribers(self.shutdown_ack_timeout)
         return super().destroy_node()
 
-    def _step(self, sample) -> bool:  # pragma: no cover - abstract
+    def _publish(self, sample) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
+
+    def _step(self, peer_sample) -> bool:
+        """One exchange: step from the peer's sample, publish the result (False: stopped)."""
+        try:
+            sample = self.stepper.step(self.lockstep.k, peer_sample)
+        except SimulationDiverged as exc:
+            self._fail(str(exc))
+            if self.on_step is not None:
+                self.on_step(self.stepper.k, None)
+            return False
+        self.lockstep.advanced()
+        self._publish(sample)
+        if self.on_step is not None:
+            self.on_step(sample.k, sample.time)
+        return True
 
     def _receive(self, got):
         """Store a decoded ``(k, sample)`` from the peer (None: malformed) and step."""
@@ -116,7 +137,7 @@ class LockstepNode(Node):
 
     def _fail(self, text: str, values: dict | None = None):
         self.get_logger().error(f"simulation stopped: {text}")
-        self.diag_pub.publish(diagnostic(self.get_name(), 2, f"simulation stopped: {text}",
+        self.diag_pub.publish(diagnostic(self.get_name(), ERROR, f"simulation stopped: {text}",
                                          {"scenario": self.scenario.name, **(values or {})}))
         self.lockstep.stop_time = self.clock_grid.time(self.lockstep.k) - self.clock_grid.step
         self.exit_code = 1

@@ -14,18 +14,16 @@ such as a recorder to acknowledge every message).
 """
 from __future__ import annotations
 
-import math
 import sys
-
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray
 
 from ..cosim.steppers import MotorStepper
 from ..cosim.voltage import SupplyLimits
+from ..interface import topics as itf
+from ..interface.samples import MotorStateCodec, decode_shaft_speed
 from ..physics.parameter_set import ParameterError
-from ..ros import interface as itf
-from ..ros.codec import decode_shaft_speed, encode_motor_state, motor_state_encoder
-from .common import declare, node_main
+from ..ros.params import declare
+from ..ros.session import node_main
+from ..ros.topics import create_publisher, create_subscription
 from .lockstep_node import LockstepNode
 
 __all__ = ["MotorNode", "main"]
@@ -33,21 +31,21 @@ __all__ = ["MotorNode", "main"]
 
 class MotorNode(LockstepNode):
     def __init__(self, name: str = "motor_node", **kwargs):
-        super().__init__(name, itf.ROTOR_STATE, "rotor_node", **kwargs)
+        super().__init__(name, itf.ROTOR_STATE, **kwargs)
         limits = SupplyLimits(float(declare(self, "max_voltage", 5000.0)),
                               float(declare(self, "max_slew_v_per_s", 1.0e5)))
-        self.motor = MotorStepper(self.scenario, self.clock_grid, limits, self.extrapolation_order)
+        self.motor = self.stepper = MotorStepper(self.scenario, self.clock_grid, limits, self.extrapolation_order)
         profile = list(declare(self, "voltage_profile", [0.0, 0.0]))
         if len(profile) % 2 or not profile:
             raise ParameterError("voltage_profile must be [t0, v0, t1, v1, ...]")
         self.motor.supply.schedule(profile[0::2], profile[1::2])
-        self._encoder = motor_state_encoder()
-        self.state_pub = self.create_publisher(JointState, itf.MOTOR_STATE, itf.STATE_QOS)
-        self.create_subscription(JointState, itf.ROTOR_STATE,
-                                 lambda raw: self._receive(decode_shaft_speed(raw, self.clock_grid.period_ns)),
-                                 itf.STATE_QOS, raw=True)
-        self.create_subscription(Float64, itf.VOLTAGE_CMD, self._on_voltage, itf.COMMAND_QOS)
-        self.create_subscription(Float64MultiArray, itf.VOLTAGE_PROFILE, self._on_profile, itf.COMMAND_QOS)
+        self._codec = MotorStateCodec()
+        self.state_pub = create_publisher(self, itf.MOTOR_STATE)
+        period = self.clock_grid.period_ns
+        create_subscription(self, itf.ROTOR_STATE, lambda raw: self._receive(decode_shaft_speed(raw, period)),
+                            raw=True)
+        create_subscription(self, itf.VOLTAGE_CMD, self._on_voltage)
+        create_subscription(self, itf.VOLTAGE_PROFILE, self._on_profile)
         self._publish(self.motor.start())
         self._flush_warnings()
         self.get_logger().info(
@@ -55,28 +53,19 @@ class MotorNode(LockstepNode):
             f"{self.clock_grid.rate_hz:g} Hz, real-time factor {self.lockstep.rtf:g}"
         )
 
-    def _on_voltage(self, msg: Float64):
-        self.motor.supply.command(msg.data, itf.VOLTAGE_CMD, self.motor.clock.time(self.motor.k))
+    def _on_voltage(self, msg):
+        self.motor.supply.command(msg.data, itf.VOLTAGE_CMD.name, self.motor.clock.time(self.motor.k))
         self._flush_warnings()
 
-    def _on_profile(self, msg: Float64MultiArray):
-        self.motor.supply.profile(msg.data, itf.VOLTAGE_PROFILE, self.motor.clock.time(self.motor.k))
+    def _on_profile(self, msg):
+        self.motor.supply.profile(msg.data, itf.VOLTAGE_PROFILE.name, self.motor.clock.time(self.motor.k))
         self._flush_warnings()
-
-    def _step(self, shaft_speed) -> bool:
-        sample = self.motor.step(self.lockstep.k, shaft_speed)
-        self.lockstep.advanced()
-        if not (math.isfinite(sample.current) and math.isfinite(sample.torque)):
-            self._fail(f"armature state became non-finite at t = {sample.time:.6f} s")
-            return False
-        self._publish(sample)
-        if self.motor.supply.warnings:
-            self._flush_warnings()
-        return True
 
     def _publish(self, sample):
-        self.state_pub.publish(encode_motor_state(self._encoder, sample, self.clock_grid.ns(sample.k)))
+        self.state_pub.publish(self._codec.encode(sample, self.clock_grid.ns(sample.k)))
         self._count(self.state_pub)
+        if self.motor.supply.warnings:
+            self._flush_warnings()
 
     def _flush_warnings(self):
         for text in self.motor.supply.warnings:

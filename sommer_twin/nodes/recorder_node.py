@@ -17,15 +17,16 @@ import time
 
 from rclpy.node import Node
 
-from ..logging.bag_writer import BagWriter, custom_data_for
-from ..logging.recorder import Recorder
-from ..logging.topics import DEFAULT_TOPICS
+from ..interface.topics import RECORDED_TOPICS
+from ..recording.bag_writer import BagWriter, custom_data_for
+from ..recording.recorder import Recorder
+from ..ros.params import declare
 
 __all__ = ["RecorderNode", "main"]
 
 
 class RecorderNode(Node):
-    """Thin node around :class:`~sommer_twin.logging.recorder.Recorder`.
+    """Thin node around :class:`~sommer_twin.recording.recorder.Recorder`.
 
     Keyword arguments ``out``, ``topics``, ``scenario``, ``overrides`` give defaults for
     the parameters of the same names (used by in-process runners); the rest goes to Node.
@@ -36,14 +37,14 @@ class RecorderNode(Node):
                  message_index: bool = True, node_name: str = "recorder",
                  **node_kwargs):
         super().__init__(node_name, **node_kwargs)
-        out = self._param("out", out)
-        topics = list(self._param("topics", list(topics or DEFAULT_TOPICS)))
-        scenario = self._param("scenario", scenario)
-        overrides = [o for o in self._param("overrides", list(overrides or [""])) if o]
-        chunk_interval = float(self._param("chunk_interval", float(chunk_interval)))
-        flush_period = float(self._param("flush_period", float(flush_period)))
-        level = int(self._param("compression_level", int(compression_level)))
-        message_index = bool(self._param("message_index", bool(message_index)))
+        out = declare(self, "out", out)
+        topics = list(declare(self, "topics", list(topics or RECORDED_TOPICS)))
+        scenario = declare(self, "scenario", scenario)
+        overrides = [o for o in declare(self, "overrides", list(overrides or [""])) if o]
+        chunk_interval = float(declare(self, "chunk_interval", float(chunk_interval)))
+        flush_period = float(declare(self, "flush_period", float(flush_period)))
+        level = int(declare(self, "compression_level", int(compression_level)))
+        message_index = bool(declare(self, "message_index", bool(message_index)))
         if not out:
             out = time.strftime("sommer_twin_%Y%m%d_%H%M%S")
         extra = {"recorded_by": "sommer_twin recorder"}
@@ -52,23 +53,19 @@ class RecorderNode(Node):
         self.recorder = Recorder(self, self.writer, topics, flush_period=flush_period)
         self.get_logger().info(f"recording {len(topics)} topics to {self.writer.path}")
 
-    def _param(self, name, default):
-        if not self.has_parameter(name):
-            self.declare_parameter(name, default)
-        return self.get_parameter(name).value
-
-    def drain(self, executor, quiet: float = 0.1, timeout: float = 1.0) -> int:
+    def drain(self, session, quiet: float = 0.1, timeout: float = 1.0) -> int:
         """Write what DDS has already delivered before the bag is closed.
 
-        Spins ``executor`` until no message has arrived for ``quiet`` s (at most
-        ``timeout`` s) and returns the number of messages taken meanwhile, so a recorder
-        stopped while behind a fast run still writes the run's tail.
+        Spins the :class:`~sommer_twin.ros.session.RosSession` until no message has
+        arrived for ``quiet`` s (at most ``timeout`` s) and returns the number of messages
+        taken meanwhile, so a recorder stopped while behind a fast run still writes the
+        run's tail.
         """
         start = self.recorder.message_count
         end = time.monotonic() + timeout
         last_count, last_change = start, time.monotonic()
         while time.monotonic() < end and time.monotonic() - last_change < quiet:
-            executor.spin_once(timeout_sec=quiet / 2)
+            session.spin_once(quiet / 2)
             if self.recorder.message_count != last_count:
                 last_count, last_change = self.recorder.message_count, time.monotonic()
         return self.recorder.message_count - start
@@ -83,10 +80,13 @@ class RecorderNode(Node):
 
 
 def main(args=None) -> int:
-    """Spin until Ctrl-C / SIGTERM, then finalise (see :func:`~sommer_twin.nodes.common.node_main`)."""
-    from .common import node_main
+    """Spin until Ctrl-C / SIGTERM, then finalise (see :func:`~sommer_twin.ros.session.node_main`)."""
+    from ..ros.session import node_main
 
-    return node_main(RecorderNode, args, errors=(Exception,), after=lambda node: print(f"recorded {node.recorder.message_count} messages to {node.writer.path}", file=sys.stderr))
+    def report(node):
+        print(f"recorded {node.recorder.message_count} messages to {node.writer.path}", file=sys.stderr)
+
+    return node_main(RecorderNode, args, errors=(Exception,), after=report)
 
 
 if __name__ == "__main__":  # pragma: no cover

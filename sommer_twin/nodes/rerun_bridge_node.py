@@ -14,6 +14,7 @@ import sys
 
 from rclpy.node import Node
 
+from ..ros.params import declare
 from ..viz.bridge import RerunBridge
 
 __all__ = ["RerunBridgeNode", "main"]
@@ -23,12 +24,12 @@ class RerunBridgeNode(Node):
     def __init__(self, save: str = "", connect: str = "", spawn: bool = False, scenario: str = "",
                  overrides=None, period: float = 0.1, node_name: str = "rerun_bridge", **node_kwargs):
         super().__init__(node_name, **node_kwargs)
-        save = self._param("save", save)
-        connect = self._param("connect", connect)
-        spawn = bool(self._param("spawn", bool(spawn)))
-        scenario = self._param("scenario", scenario)
-        overrides = [o for o in self._param("overrides", list(overrides or [""])) if o]
-        period = float(self._param("period", float(period)))
+        save = declare(self, "save", save)
+        connect = declare(self, "connect", connect)
+        spawn = bool(declare(self, "spawn", bool(spawn)))
+        scenario = declare(self, "scenario", scenario)
+        overrides = [o for o in declare(self, "overrides", list(overrides or [""])) if o]
+        period = float(declare(self, "period", float(period)))
         sc = None
         if scenario:
             from ..simulation.scenario import load_scenario
@@ -39,11 +40,6 @@ class RerunBridgeNode(Node):
         self.bridge = RerunBridge(self, save=save or None, connect=connect or None, spawn=spawn, scenario=sc,
                                   period=period)
         self._closed = False
-
-    def _param(self, name, default):
-        if not self.has_parameter(name):
-            self.declare_parameter(name, default)
-        return self.get_parameter(name).value
 
     def close(self):
         if not self._closed:
@@ -56,8 +52,8 @@ class RerunBridgeNode(Node):
 
 
 def main(args=None) -> int:
-    """Spin until Ctrl-C / SIGTERM, then finalise (see :func:`~sommer_twin.nodes.common.node_main`)."""
-    from .common import node_main
+    """Spin until Ctrl-C / SIGTERM, then finalise (see :func:`~sommer_twin.ros.session.node_main`)."""
+    from ..ros.session import node_main
 
     return node_main(RerunBridgeNode, args, errors=(Exception,), after=None)
 

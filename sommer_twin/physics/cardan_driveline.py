@@ -25,17 +25,11 @@ from dataclasses import dataclass
 import numpy as np
 from .compile import kernel
 
+from .structure import StructureModel
 from .parameter_set import check, param
 
-__all__ = ["CardanParameters", "STATE_NAMES", "SPIN_INDEX", "derivative", "speed_ratio"]
+__all__ = ["CardanParameters", "derivative", "speed_ratio", "MODEL"]
 
-STATE_NAMES = ("input_angle", "input_speed", "output_angle", "output_speed", "twist")
-SPIN_INDEX = 1
-#: the chapter's headline speed is the (mean) output shaft speed
-OUTPUT_SPEED_INDEX = 3
-WHIRL_NAMES = ("twist",)
-WHIRL_INDEX = (4,)
-SPIN_JOINTS = ("input_shaft", "output_shaft")
 
 
 @dataclass(frozen=True)
@@ -100,3 +94,19 @@ def derivative(t, s, drive_torque, p, ds):
     ds[3] = (go * tc - rd * s[3]) / jd
     ds[4] = twist_rate
     return load
+
+
+def _joint_efforts(state, load, structure):
+    """Input shaft: the load torque g(theta_i) T_c; output shaft: its load damping R_d theta_o_dot."""
+    return (load, structure.load_damping * float(state[3]))
+
+
+#: the chapter's headline speed is the (mean) output shaft speed (state 3)
+MODEL = StructureModel(
+    name="cardan_driveline", parameters=CardanParameters, derivative=derivative,
+    state_names=("input_angle", "input_speed", "output_angle", "output_speed", "twist"),
+    spin_index=1, reported_speed_index=3,
+    spin_joints=("input_shaft", "output_shaft"), spin_joint_index=((0, 1), (2, 3)),
+    joint_efforts=_joint_efforts,
+    whirl_names=("twist",), whirl_index=(4,), whirl_rate_index=(None,),
+)

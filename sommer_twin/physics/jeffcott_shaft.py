@@ -26,15 +26,11 @@ from dataclasses import dataclass
 import numpy as np
 from .compile import kernel
 
+from .structure import StructureModel
 from .parameter_set import ParameterError, check, param
 
-__all__ = ["JeffcottParameters", "STATE_NAMES", "SPIN_INDEX", "derivative"]
+__all__ = ["JeffcottParameters", "derivative", "MODEL"]
 
-STATE_NAMES = ("x", "y", "x_dot", "y_dot", "spin_angle", "spin_speed")
-SPIN_INDEX = 5
-WHIRL_NAMES = ("x", "y")
-WHIRL_INDEX = (0, 1)
-SPIN_JOINTS = ("spin",)
 
 
 @dataclass(frozen=True)
@@ -121,3 +117,13 @@ def derivative(t, s, drive_torque, p, ds):
     ds[4] = thd
     ds[5] = (drive_torque - load) / jspin
     return load
+
+
+MODEL = StructureModel(
+    name="jeffcott_shaft", parameters=JeffcottParameters, derivative=derivative,
+    state_names=("x", "y", "x_dot", "y_dot", "spin_angle", "spin_speed"),
+    spin_index=5, reported_speed_index=5,
+    spin_joints=("spin",), spin_joint_index=((4, 5),),
+    joint_efforts=lambda state, load, structure: (load,),
+    whirl_names=("x", "y"), whirl_index=(0, 1), whirl_rate_index=(2, 3),
+)

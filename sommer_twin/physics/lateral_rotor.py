@@ -24,21 +24,11 @@ from dataclasses import dataclass
 import numpy as np
 from .compile import kernel
 
+from .structure import StructureModel
 from .parameter_set import check, param
 
-__all__ = ["LateralRotorParameters", "STATE_NAMES", "SPIN_INDEX", "derivative", "WHIRL_NAMES"]
+__all__ = ["LateralRotorParameters", "derivative", "MODEL"]
 
-STATE_NAMES = (
-    "x", "y", "phi_x", "phi_y",
-    "x_dot", "y_dot", "phi_x_dot", "phi_y_dot",
-    "spin_angle", "spin_speed",
-)
-#: index of the driven shaft speed in the state vector
-SPIN_INDEX = 9
-#: generalised whirl coordinates and the index of their velocities
-WHIRL_NAMES = ("x", "y", "phi_x", "phi_y")
-WHIRL_INDEX = (0, 1, 2, 3)
-SPIN_JOINTS = ("spin",)
 
 
 @dataclass(frozen=True)
@@ -153,3 +143,13 @@ def derivative(t, s, drive_torque, p, ds):
     ds[8] = thd
     ds[9] = thdd
     return load
+
+
+MODEL = StructureModel(
+    name="lateral_rotor", parameters=LateralRotorParameters, derivative=derivative,
+    state_names=("x", "y", "phi_x", "phi_y", "x_dot", "y_dot", "phi_x_dot", "phi_y_dot", "spin_angle", "spin_speed"),
+    spin_index=9, reported_speed_index=9,
+    spin_joints=("spin",), spin_joint_index=((8, 9),),
+    joint_efforts=lambda state, load, structure: (load,),
+    whirl_names=("x", "y", "phi_x", "phi_y"), whirl_index=(0, 1, 2, 3), whirl_rate_index=(4, 5, 6, 7),
+)

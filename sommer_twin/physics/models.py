@@ -1,72 +1,19 @@
-"""Registry of structure models: names, state layout and their compiled kernels."""
+"""Registry of the structure models (each module's ``MODEL``, see :mod:`.structure`)."""
 from __future__ import annotations
 
-from dataclasses import dataclass
-from functools import cached_property
-from types import ModuleType
-
 from . import cardan_driveline, jeffcott_shaft, lateral_rotor
-from .integrator import make_kernels
+from .parameter_set import ParameterError
+from .structure import StructureModel
 
 __all__ = ["StructureModel", "MODELS", "get_model"]
 
-
-@dataclass(frozen=True)
-class StructureModel:
-    """One structure model: its module, parameter class and state layout."""
-
-    name: str
-    module: ModuleType
-    parameters: type
-    #: index of the speed the chapter reports (output shaft for the Cardan line)
-    reported_speed_index: int
-
-    @property
-    def state_names(self) -> tuple[str, ...]:
-        return self.module.STATE_NAMES
-
-    @property
-    def n_states(self) -> int:
-        return len(self.module.STATE_NAMES)
-
-    @property
-    def spin_index(self) -> int:
-        return self.module.SPIN_INDEX
-
-    @property
-    def whirl_names(self) -> tuple[str, ...]:
-        return self.module.WHIRL_NAMES
-
-    @property
-    def whirl_index(self) -> tuple[int, ...]:
-        return self.module.WHIRL_INDEX
-
-    @property
-    def spin_joints(self) -> tuple[str, ...]:
-        return self.module.SPIN_JOINTS
-
-    @cached_property
-    def kernels(self):
-        """(run, advance_structure, advance_motor), compiled on first use."""
-        return make_kernels(self.module.derivative, self.n_states, self.spin_index)
-
-    def __hash__(self):
-        return hash(self.name)
-
-
-MODELS = {
-    "lateral_rotor": StructureModel("lateral_rotor", lateral_rotor, lateral_rotor.LateralRotorParameters, 9),
-    "cardan_driveline": StructureModel(
-        "cardan_driveline", cardan_driveline, cardan_driveline.CardanParameters,
-        cardan_driveline.OUTPUT_SPEED_INDEX,
-    ),
-    "jeffcott_shaft": StructureModel("jeffcott_shaft", jeffcott_shaft, jeffcott_shaft.JeffcottParameters, 5),
+MODELS: dict[str, StructureModel] = {
+    m.name: m for m in (lateral_rotor.MODEL, cardan_driveline.MODEL, jeffcott_shaft.MODEL)
 }
 
 
 def get_model(name: str) -> StructureModel:
-    from .parameter_set import ParameterError
-
+    """The model of ``structure.model`` = ``name``; a one-line ParameterError if unknown."""
     try:
         return MODELS[name]
     except KeyError:

@@ -20,7 +20,7 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int = 2) -> tuple[lis
     out_dir.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     checks = []
-    from ..analyses.checks import analysis_checks
+    from .analyses import analysis_checks
 
     checks += analysis_checks(out_dir, quick=quick)
     checks += transient_checks(out_dir, quick=quick, workers=workers)

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from ..physics.integrator import schedule_value
 from ..physics.parameter_set import ParameterError
 
 __all__ = ["InputProfile"]
@@ -112,8 +113,9 @@ class InputProfile:
 
     # -- queries --------------------------------------------------------------------
     def value(self, t: float) -> float:
-        """Command at time ``t`` in s."""
-        return float(np.interp(t, self.times, self.values))
+        """Command at time ``t`` in s: the kernels' own schedule evaluation (a repeated
+        time is a step; the later value applies at that instant)."""
+        return float(schedule_value(self.times, self.values, float(t)))
 
     @property
     def end_time(self) -> float:

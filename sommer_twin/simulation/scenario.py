@@ -38,6 +38,8 @@ __all__ = [
     "scenario_names",
     "parse_overrides",
     "CONFIG_DIR",
+    "SECTIONS",
+    "build_scenario",
 ]
 
 def _config_dir() -> Path:
@@ -66,7 +68,7 @@ def _config_dir() -> Path:
 
 
 CONFIG_DIR = _config_dir()
-_SECTIONS = ("scenario", "structure", "drive", "input", "initial", "simulation")
+SECTIONS = ("scenario", "structure", "drive", "input", "initial", "simulation")
 
 
 @dataclass(frozen=True)
@@ -141,7 +143,7 @@ class Scenario:
         """A new scenario with dotted-key overrides applied (and re-validated)."""
         values = dict(self.values)
         values.update(_normalise_overrides(overrides))
-        return _build(values, self.source)
+        return build_scenario(values, self.source)
 
 
 def scenario_names() -> list[str]:
@@ -208,10 +210,10 @@ def _section(values: dict, name: str) -> dict:
     return {k[len(name) + 1:]: v for k, v in values.items() if k.startswith(name + ".")}
 
 
-def _build(values: dict, source: str) -> Scenario:
+def build_scenario(values: dict, source: str) -> Scenario:
     for key in values:
-        if key.split(".", 1)[0] not in _SECTIONS or "." not in key:
-            raise ParameterError(f"unknown key '{key}' (sections: {', '.join(_SECTIONS)})")
+        if key.split(".", 1)[0] not in SECTIONS or "." not in key:
+            raise ParameterError(f"unknown key '{key}' (sections: {', '.join(SECTIONS)})")
     meta = _section(values, "scenario")
     for key in meta:
         if key not in ("name", "description"):
@@ -286,7 +288,7 @@ def load_scenario(name_or_path: str | Path, overrides: dict | Iterable[str] | No
         )
     values = _read(path)
     values.update(_normalise_overrides(overrides))
-    return _build(values, str(path))
+    return build_scenario(values, str(path))
 
 
 def dataclass_values(record) -> dict:

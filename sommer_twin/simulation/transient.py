@@ -5,11 +5,9 @@
 knows its summary (mean speed, whirl amplitude, captured or escaped, escape time) and
 how to plot itself.
 
-Capture criterion (one rule for every kind): a run is *captured* when the mean of the
-reported speed over the final ``summary_window`` is below ``capture_ratio`` times the
-vibration-free speed the drive would reach if no power went into vibration
-(:meth:`Scenario.vibration_free_speed`).  The escape time is the first time the
-smoothed speed reaches ``capture_ratio`` times its final mean.
+Captured or escaped is decided by the one capture rule of
+:mod:`sommer_twin.simulation.capture`.  The escape time is the first time the smoothed
+speed reaches ``capture_ratio`` times its final mean.
 """
 from __future__ import annotations
 
@@ -21,6 +19,7 @@ import numpy as np
 from ..physics.integrator import STATUS_NONFINITE
 from ..physics.motor import drive_array
 from ..physics.parameter_set import ParameterError
+from .capture import CaptureRule
 from .profiles import InputProfile
 from .scenario import Scenario
 
@@ -107,10 +106,7 @@ class TransientResult:
     @property
     def whirl_amplitude(self) -> np.ndarray:
         """Whirl radius sqrt(x^2 + y^2) in m, or |twist| in rad for the Cardan line."""
-        idx = self.scenario.model.whirl_index
-        if len(idx) == 1:
-            return np.abs(self.states[:, idx[0]])
-        return np.hypot(self.states[:, idx[0]], self.states[:, idx[1]])
+        return self.scenario.model.whirl_magnitude(self.states[:, :self.scenario.model.n_states])
 
     def smoothed_speed(self, span: float = 0.5) -> np.ndarray:
         """Reported speed under a centred moving average of ``span`` s."""
@@ -132,17 +128,16 @@ class TransientResult:
         sc = self.scenario
         settings = sc.settings
         window = self.window if self.window is not None else min(settings.summary_window, 0.5 * self.time[-1])
+        rule = CaptureRule(settings.capture_ratio, window)
         last = self.time >= self.time[-1] - window
-        speed = self.reported_speed
-        mean_speed = float(np.mean(speed[last]))
         smooth = self.smoothed_speed()
         ripple = float(np.ptp(smooth[last]))
         amp = self.whirl_amplitude
         final_command = float(self.command[-1])
-        free = sc.vibration_free_speed(final_command)
-        ratio = mean_speed / free if free not in (0.0, math.inf) else math.nan
+        verdict = rule.verdict(float(np.mean(self.reported_speed[last])), sc.vibration_free_speed(final_command))
+        mean_speed, free, ratio, captured = (verdict.mean_speed, verdict.vibration_free_speed, verdict.speed_ratio,
+                                             verdict.captured)
         diverged = self.status == STATUS_NONFINITE or float(np.max(amp)) > settings.whirl_limit
-        captured = bool(ratio < settings.capture_ratio) if math.isfinite(ratio) else False
         escape_time = None
         if not captured and mean_speed > 0:
             above = np.nonzero(smooth >= settings.capture_ratio * mean_speed)[0]
@@ -260,7 +255,7 @@ def simulate(scenario: Scenario, profile: InputProfile | float | None = None,
         raise ParameterError(f"time step must be in (0, duration], got {dt!r}")
     n_steps = int(round(duration / dt))
     record_every = max(1, int(round(1.0 / (scenario.settings.record_rate_hz * dt))))
-    run = scenario.model.kernels[0]
+    run = scenario.model.kernels.run
     t, s, u, tq, ld, n, status = run(
         scenario.initial_state(), 0.0, dt, n_steps, record_every,
         profile.times, profile.values, scenario.structure.to_array(), drive_array(scenario.drive),

@@ -10,50 +10,40 @@ the second kind, and the voltage manoeuvre that escapes it.
 """
 from __future__ import annotations
 
-import math
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-from .launch import TwinProcesses, _Status, graph_environment, write_params_file
+from .launch import StatusMonitor, TwinProcesses, graph_environment, twin_params_file
 
 __all__ = ["demo"]
 
 
 def demo(domain_id: int | None = None, real_time_factor: float = 10.0, out=sys.stdout) -> int:
-    import rclpy
-    from rclpy.experimental import EventsExecutor
     from std_msgs.msg import Float64, Float64MultiArray
 
-    from ..ros import interface as itf
+    from ..interface import topics as itf
+    from ..ros.session import RosSession
+    from ..ros.topics import create_publisher
 
     tmp = tempfile.TemporaryDirectory(prefix="sommer_twin_demo_")
-    params = write_params_file(Path(tmp.name) / "params.yaml", "second_kind", None,
-                               {"real_time_factor": float(real_time_factor), "stop_time": 60.0})
+    params = twin_params_file(Path(tmp.name) / "params.yaml", "second_kind", None,
+                              {"real_time_factor": float(real_time_factor), "stop_time": 60.0})
     env = graph_environment(domain_id if domain_id is not None else 0, True, tmp.name)
     dom = int(env["ROS_DOMAIN_ID"])
     print(f"sommer_twin demo: second kind (Section 5), three node processes, ROS_DOMAIN_ID={dom}, "
           f"localhost discovery, real-time factor {real_time_factor:g}", file=out, flush=True)
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=dom, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     code = 0
-    with TwinProcesses(params, env, stdout=None, stderr=None):
-        mon = _Status(context, "")
-        cmd = mon.node.create_publisher(Float64, itf.VOLTAGE_CMD, itf.COMMAND_QOS)
-        prof = mon.node.create_publisher(Float64MultiArray, itf.VOLTAGE_PROFILE, itf.COMMAND_QOS)
-        ex = EventsExecutor(context=context)
-        ex.add_node(mon.node)
+    with TwinProcesses(params, env, stdout=None, stderr=None), RosSession(domain_id=dom) as ros:
+        mon = StatusMonitor(ros.context, "")
+        ros.add(mon.node)
+        cmd = create_publisher(mon.node, itf.VOLTAGE_CMD)
+        prof = create_publisher(mon.node, itf.VOLTAGE_PROFILE)
 
         def wait_until(sim_t, wall_limit=120.0):
-            end = time.monotonic() + wall_limit
-            while not (mon.values["t"] >= sim_t) and time.monotonic() < end:
-                ex.spin_once(timeout_sec=0.05)
-            return mon.values["t"] >= sim_t
+            return ros.spin_until(lambda: mon.values["t"] >= sim_t, wall_limit)
 
-        end = time.monotonic() + 60
-        while cmd.get_subscription_count() == 0 and time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
+        ros.spin_until(lambda: cmd.get_subscription_count() > 0, 60.0)
         cmd.publish(Float64(data=60.0))
         print("  t =  0 s: motor/voltage_cmd 60 V (step from rest)", file=out, flush=True)
         ok = wait_until(20.0)
@@ -71,9 +61,6 @@ def demo(domain_id: int | None = None, real_time_factor: float = 10.0, out=sys.s
               f"{'ESCAPED, running at V/k_m' if escaped else 'still captured'}", file=out, flush=True)
         if not (ok and captured and escaped):
             code = 1
-        ex.shutdown()
-        mon.node.destroy_node()
-    rclpy.shutdown(context=context)
     tmp.cleanup()
     print(f"sommer_twin demo: {'done' if code == 0 else 'FAILED'}; all node processes stopped", file=out, flush=True)
     return code

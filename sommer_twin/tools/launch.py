@@ -18,40 +18,15 @@ import tempfile
 import time
 from pathlib import Path
 
-import yaml
+from ..interface import topics as itf
+from ..ros.params import scenario_parameter_values, write_params_file
 
-from ..simulation.scenario import load_scenario
-
-__all__ = ["write_params_file", "TwinProcesses", "graph_environment", "NODE_MODULES"]
-
-NODE_MODULES = {
-    "clock_node": "sommer_twin.nodes.clock_node",
-    "motor_node": "sommer_twin.nodes.motor_node",
-    "rotor_node": "sommer_twin.nodes.rotor_node",
-}
+__all__ = ["TwinProcesses", "graph_environment", "twin_params_file"]
 
 
-def _nest(flat: dict) -> dict:
-    tree: dict = {}
-    for key, value in flat.items():
-        node = tree
-        parts = key.split(".")
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-        if isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        node[parts[-1]] = value
-    return tree
-
-
-def write_params_file(path: Path, scenario: str, overrides=None, node_parameters: dict | None = None) -> Path:
-    """A ``/**: ros__parameters`` file with the validated scenario and node parameters."""
-    sc = load_scenario(scenario, overrides)  # validates before anything starts
-    flat = dict(sc.values)
-    flat["scenario_file"] = str(Path(sc.source).resolve())
-    flat.update(node_parameters or {})
-    Path(path).write_text(yaml.safe_dump({"/**": {"ros__parameters": _nest(flat)}}, sort_keys=False))
-    return Path(path)
+def twin_params_file(path: Path, scenario: str, overrides=None, node_parameters: dict | None = None) -> Path:
+    """Validate the scenario and write the one parameter file every node process reads."""
+    return write_params_file(path, scenario_parameter_values(scenario, overrides, node_parameters))
 
 
 def graph_environment(domain_id: int | None = None, localhost_only: bool = True, log_dir: str | None = None) -> dict:
@@ -71,18 +46,18 @@ def graph_environment(domain_id: int | None = None, localhost_only: bool = True,
 class TwinProcesses:
     """The node set as child processes; a context manager that always cleans up."""
 
-    def __init__(self, params_file: Path, env: dict, namespace: str = "", nodes=("clock_node", "motor_node", "rotor_node"),
-                 stdout=None, stderr=None):
+    def __init__(self, params_file: Path, env: dict, namespace: str = "", nodes=None, stdout=None, stderr=None):
         self.params_file = Path(params_file)
         self.env = env
         self.namespace = namespace
-        self.names = list(nodes)
+        self.specs = {n.executable: n for n in itf.NODES}
+        self.names = [n.executable for n in itf.GRAPH_NODES] if nodes is None else list(nodes)
         self.procs: dict[str, subprocess.Popen] = {}
         self.stdout = stdout
         self.stderr = stderr
 
     def command(self, name: str) -> list[str]:
-        cmd = [sys.executable, "-m", NODE_MODULES[name], "--ros-args", "--params-file", str(self.params_file)]
+        cmd = [sys.executable, "-m", self.specs[name].module, "--ros-args", "--params-file", str(self.params_file)]
         if self.namespace:
             cmd += ["-r", f"__ns:=/{self.namespace.strip('/')}"]
         return cmd
@@ -123,22 +98,21 @@ class TwinProcesses:
         return False
 
 
-class _Status:
-    """A small in-launcher subscriber that keeps the latest values for the status line."""
+class StatusMonitor:
+    """A small subscriber node that keeps the twin's latest values for a status line."""
 
     def __init__(self, context, namespace: str):
         from rclpy.node import Node
-        from sensor_msgs.msg import JointState
 
-        from ..ros import interface as itf
-        from ..ros.cdr import decode_joint_state
+        from ..interface.cdr import decode_joint_state
+        from ..ros.topics import create_subscription
 
         self.decode = decode_joint_state
         self.node = Node("sommer_twin_status", context=context, namespace=namespace or None)
         self.values = {"t": math.nan, "V": math.nan, "i": math.nan, "w": math.nan, "whirl": math.nan}
-        self.node.create_subscription(JointState, itf.MOTOR_STATE, self._motor, itf.STATE_QOS, raw=True)
-        self.node.create_subscription(JointState, itf.ROTOR_STATE, self._rotor, itf.STATE_QOS, raw=True)
-        self.node.create_subscription(JointState, itf.ROTOR_WHIRL, self._whirl, itf.STATE_QOS, raw=True)
+        create_subscription(self.node, itf.MOTOR_STATE, self._motor, raw=True)
+        create_subscription(self.node, itf.ROTOR_STATE, self._rotor, raw=True)
+        create_subscription(self.node, itf.ROTOR_WHIRL, self._whirl, raw=True)
 
     def _motor(self, raw):
         _, _, _, vel, eff = self.decode(raw)
@@ -149,8 +123,10 @@ class _Status:
         self.values["t"], self.values["w"] = ns * 1e-9, vel[-1]
 
     def _whirl(self, raw):
+        from ..physics.structure import whirl_magnitude
+
         _, _, pos, _, _ = self.decode(raw)
-        self.values["whirl"] = math.hypot(*pos[:2]) if len(pos) > 1 else abs(pos[0])
+        self.values["whirl"] = float(whirl_magnitude(pos))
 
     def line(self) -> str:
         v = self.values
@@ -162,66 +138,52 @@ def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None
        real_time_factor: float = 1.0, exchange_rate_hz: float = 1000.0, duration: float = 0.0,
        voltage: float | None = None, status: bool = True, out=sys.stdout) -> int:
     """Run the twin until Ctrl-C / SIGTERM / ``duration`` (simulated s, 0 = forever)."""
-    import rclpy
-    from rclpy.experimental import EventsExecutor
+    from ..ros.session import RosSession
 
     tmp = tempfile.TemporaryDirectory(prefix="sommer_twin_up_")
     node_params = {"real_time_factor": float(real_time_factor), "exchange_rate_hz": float(exchange_rate_hz),
                    "stop_time": float(duration)}
     if voltage is not None:
         node_params["voltage_profile"] = [0.0, float(voltage)]
-    params = write_params_file(Path(tmp.name) / "params.yaml", scenario, overrides, node_params)
+    params = twin_params_file(Path(tmp.name) / "params.yaml", scenario, overrides, node_params)
     env = graph_environment(domain_id, localhost_only)
     dom = env["ROS_DOMAIN_ID"]
     print(f"sommer_twin up: scenario {scenario}, ROS_DOMAIN_ID={dom}, discovery "
           f"{'LOCALHOST' if localhost_only else env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'default')}, "
           f"namespace '/{namespace.strip('/')}', real-time factor {real_time_factor:g}, "
           f"exchange {exchange_rate_hz:g} Hz; Ctrl-C to stop", file=out, flush=True)
-
-    stopping = {"why": None}
-
-    def on_signal(signum, frame):
-        stopping["why"] = signal.Signals(signum).name
-
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     code = 0
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(dom), signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    why = None
     procs = TwinProcesses(params, env, namespace)
     try:
-        procs.start()
-        mon = _Status(context, namespace)
-        executor = EventsExecutor(context=context)
-        executor.add_node(mon.node)
-        last = 0.0
-        while stopping["why"] is None:
-            executor.spin_once(timeout_sec=0.05)
-            dead = procs.exited()
-            if dead:
-                bad = {n: c for n, c in dead.items() if c != 0}
-                if bad:
-                    stopping["why"] = "child exit " + ", ".join(f"{n}={c}" for n, c in bad.items())
-                    code = 1
-                else:
-                    stopping["why"] = "finished"
-                break
-            if duration > 0 and mon.values["t"] >= duration - 1e-9:
-                stopping["why"] = "duration reached"
-                break
-            now = time.monotonic()
-            if status and now - last > 0.2:
-                last = now
-                print("\r" + mon.line(), end="", file=out, flush=True)
-        if status:
-            print("\r" + mon.line(), file=out, flush=True)
-        executor.shutdown()
-        mon.node.destroy_node()
+        with RosSession(domain_id=int(dom)) as ros:
+            procs.start()
+            mon = StatusMonitor(ros.context, namespace)
+            ros.add(mon.node)
+            last = 0.0
+            while not ros.stopped:
+                ros.spin_once(0.05)
+                dead = procs.exited()
+                if dead:
+                    bad = {n: c for n, c in dead.items() if c != 0}
+                    if bad:
+                        why = "child exit " + ", ".join(f"{n}={c}" for n, c in bad.items())
+                        code = 1
+                    else:
+                        why = "finished"
+                    break
+                if duration > 0 and mon.values["t"] >= duration - 1e-9:
+                    why = "duration reached"
+                    break
+                now = time.monotonic()
+                if status and now - last > 0.2:
+                    last = now
+                    print("\r" + mon.line(), end="", file=out, flush=True)
+            why = why or ros.stop_reason
+            if status:
+                print("\r" + mon.line(), file=out, flush=True)
     finally:
         procs.stop()
-        if context.ok():
-            rclpy.shutdown(context=context)
-        for s, h in old.items():
-            signal.signal(s, h)
         tmp.cleanup()
-    print(f"sommer_twin up: stopped ({stopping['why']}); all node processes ended", file=out, flush=True)
+    print(f"sommer_twin up: stopped ({why}); all node processes ended", file=out, flush=True)
     return code

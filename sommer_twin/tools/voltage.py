@@ -33,13 +33,13 @@ def send_voltage(action: str, value=None, rate: float | None = None, start: floa
                  profile_file: str | None = None, namespace: str = "", domain_id: int | None = None,
                  timeout: float = 10.0, out=print) -> int:
     """Publish a command to a running twin; waits for the motor node to be matched."""
-    import rclpy
-    from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
-    from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64, Float64MultiArray
 
-    from ..ros import interface as itf
+    from ..interface import topics as itf
+    from ..interface.cdr import decode_joint_state
+    from ..ros.session import RosSession
+    from ..ros.topics import create_publisher, create_subscription
 
     if action == "set" and not math.isfinite(float(value)):
         raise ParameterError(f"voltage must be finite, got {value!r}")
@@ -47,32 +47,24 @@ def send_voltage(action: str, value=None, rate: float | None = None, start: floa
     if action == "profile":
         prof = InputProfile.from_file(profile_file)
         points = [x for t, v in zip(prof.times, prof.values) for x in (float(t - prof.times[0]), float(v))]
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    node = Node("sommer_twin_voltage", context=context, namespace=namespace or None)
-    executor = EventsExecutor(context=context)
-    executor.add_node(node)
-    try:
+    with RosSession(domain_id=domain_id) as ros:
+        node = ros.add(Node("sommer_twin_voltage", context=ros.context, namespace=namespace or None))
         if action == "set":
-            pub = node.create_publisher(Float64, itf.VOLTAGE_CMD, itf.COMMAND_QOS)
+            pub = create_publisher(node, itf.VOLTAGE_CMD)
             msg = Float64(data=float(value))
         else:
-            pub = node.create_publisher(Float64MultiArray, itf.VOLTAGE_PROFILE, itf.COMMAND_QOS)
+            pub = create_publisher(node, itf.VOLTAGE_PROFILE)
             msg = Float64MultiArray()
         deadline = time.monotonic() + timeout
-        while pub.get_subscription_count() == 0:
-            if time.monotonic() > deadline:
-                raise ParameterError(f"no motor node subscribed to {pub.topic_name} within {timeout:g} s")
-            executor.spin_once(timeout_sec=0.05)
+        if not ros.spin_until(lambda: pub.get_subscription_count() > 0, timeout):
+            raise ParameterError(f"no motor node subscribed to {pub.topic_name} within {timeout:g} s")
         if action == "ramp":
             if start is None:
                 got = {}
-                node.create_subscription(JointState, itf.MOTOR_STATE,
-                                         lambda m: got.setdefault("v", m.effort[0]), itf.STATE_QOS)
-                while "v" not in got:
-                    if time.monotonic() > deadline:
-                        raise ParameterError(f"no {itf.MOTOR_STATE} within {timeout:g} s to start the ramp from")
-                    executor.spin_once(timeout_sec=0.05)
+                create_subscription(node, itf.MOTOR_STATE, lambda raw: got.setdefault("v", decode_joint_state(raw)[4][0]),
+                                    raw=True)
+                if not ros.spin_until(lambda: "v" in got, max(0.0, deadline - time.monotonic())):
+                    raise ParameterError(f"no {itf.MOTOR_STATE.name} within {timeout:g} s to start the ramp from")
                 start = got["v"]
             points = ramp_profile(float(start), float(value), float(rate))
         if points is not None:
@@ -80,12 +72,7 @@ def send_voltage(action: str, value=None, rate: float | None = None, start: floa
         pub.publish(msg)
         # give the reliable transport a moment to deliver before the process exits
         end = time.monotonic() + 0.3
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
+        ros.spin_until(lambda: time.monotonic() >= end)
         what = f"{value:g} V" if action == "set" else f"profile {points}"
         out(f"sent {what} on {pub.topic_name}")
         return 0
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=context)

@@ -10,15 +10,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..logging.recorder import message_class, subscription_qos
-from ..logging.topics import EVENTS_TOPIC, STAMPED_TYPES, TOPIC_TYPES, stamp_ns
+from ..interface.cdr import decode_joint_states
+from ..interface.topics import BRIDGED_TOPICS, STATE_TOPICS, topic_spec
+from ..recording.recorder import subscription_qos
+from ..recording.topics import stamp_ns
+from ..ros.topics import message_class
 from .blueprint import ENTITIES, make_blueprint
-from .decode import decode_joint_states
-from .replay import APPLICATION_ID, TwinLogger, diagnostics_text, make_sinks, string_text
+from .replay import APPLICATION_ID, TwinLogger, diagnostics_text, make_sinks
 
 __all__ = ["RerunBridge", "BRIDGED_TOPICS"]
 
-BRIDGED_TOPICS = ("/motor/state", "/rotor/state", "/rotor/whirl", "/diagnostics", EVENTS_TOPIC)
+_STATE_TOPICS = frozenset(t.qualified for t in STATE_TOPICS)
 
 
 class RerunBridge:
@@ -38,9 +40,9 @@ class RerunBridge:
         self._blueprint_sent = None
         self._subs = []
         for topic in BRIDGED_TOPICS:
-            msgtype = TOPIC_TYPES[topic]
+            spec = topic_spec(topic)
             self._subs.append(node.create_subscription(
-                message_class(msgtype), topic, self._callback(topic, msgtype in STAMPED_TYPES),
+                message_class(spec.msgtype), topic, self._callback(topic, spec.stamped),
                 subscription_qos(topic), raw=True))
         self._timer = node.create_timer(period, self.flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.received = 0
@@ -66,13 +68,11 @@ class RerunBridge:
             items, buf[:] = list(buf), []
             times = np.array([t for t, _ in items], dtype=np.int64)
             payloads = [p for _, p in items]
-            if topic in ("/motor/state", "/rotor/state", "/rotor/whirl"):
+            if topic in _STATE_TOPICS:
                 self.logger.joint_states(topic, decode_joint_states(payloads))
-            elif topic == "/diagnostics":
+            else:  # diagnostics
                 texts, levels, index = diagnostics_text(payloads)
                 self.logger.text(ENTITIES["diagnostics"], times[index] if index else [], texts, levels)
-            else:
-                self.logger.text(ENTITIES["detector"], times, string_text(payloads), ["INFO"] * len(payloads))
         kind = self.logger.whirl_kind
         if kind is not None and kind != self._blueprint_sent:
             self.rec.send_blueprint(make_blueprint(kind, "rotor/orbit" in self.logger.samples))

@@ -14,16 +14,20 @@ from pathlib import Path
 
 import numpy as np
 
-from ..logging.bag_writer import TWIN_METADATA
-from ..logging.mcap_scan import McapScan
-from ..logging.recovery import find_mcap
-from .blueprint import ENTITIES, TIMELINE, make_blueprint, reference_speeds, scenario_from_custom_data
-from .decode import JointColumns, decode_joint_states
+from ..analyses.zones import reference_speeds
+from ..interface.cdr import JointColumns, decode_joint_states
+from ..interface.topics import MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL, STATE_TOPICS
+from ..physics.structure import whirl_magnitude
+from ..recording.bag_writer import TWIN_METADATA
+from ..recording.mcap_scan import McapScan
+from ..recording.recovery import find_mcap
+from .blueprint import ENTITIES, TIMELINE, make_blueprint, scenario_from_custom_data
 
 __all__ = ["BagData", "load_bag", "TwinLogger", "replay", "ReplayStats", "APPLICATION_ID"]
 
 APPLICATION_ID = "sommer_twin"
 JOINT_STATE = "sensor_msgs/msg/JointState"
+_STATE_TOPICS = frozenset(t.qualified for t in STATE_TOPICS)
 _LEVELS = {0: "INFO", 1: "WARN", 2: "ERROR", 3: "DEBUG"}
 _COLORS = [(230, 97, 0), (93, 58, 155), (0, 158, 115), (204, 121, 167), (86, 180, 233), (213, 94, 0)]
 
@@ -106,7 +110,7 @@ class TwinLogger:
         if not len(cols):
             return
         t = _seconds(cols.stamp_ns)
-        if topic == "/motor/state":
+        if topic == MOTOR_STATE.qualified:
             names = cols.names
             if "armature" in names:
                 j = names.index("armature")
@@ -114,19 +118,19 @@ class TwinLogger:
                 self._scalars(ENTITIES["voltage"], t, cols.effort[:, j])
             if "shaft" in names:
                 self._scalars(ENTITIES["torque"], t, cols.effort[:, names.index("shaft")])
-        elif topic == "/rotor/state":
+        elif topic == ROTOR_STATE.qualified:
             for j, name in enumerate(cols.names):
                 path = f"{ENTITIES['speed']}/{name}"
                 self._style(path, f"{name} speed", _COLORS[(3 + j) % len(_COLORS)])
                 self._scalars(path, t, cols.velocity[:, j])
             self._reference_points(t)
-        elif topic == "/rotor/whirl":
+        elif topic == ROTOR_WHIRL.qualified:
             names = cols.names
             if "x" in names and "y" in names:
                 x, y = cols.position[:, names.index("x")], cols.position[:, names.index("y")]
                 self.whirl_kind = "amplitude"
                 self._style(ENTITIES["amplitude"], "whirl amplitude sqrt(x²+y²) [m]", _COLORS[4])
-                self._scalars(ENTITIES["amplitude"], t, np.hypot(x, y))
+                self._scalars(ENTITIES["amplitude"], t, whirl_magnitude(np.column_stack([x, y])))
                 rr = self.rr
                 rr.send_columns(ENTITIES["orbit"], indexes=[rr.TimeColumn(TIMELINE, duration=t)],
                                 columns=rr.Points2D.columns(positions=np.column_stack([x, y])),
@@ -156,7 +160,7 @@ class TwinLogger:
 
 def diagnostics_text(payloads):
     """(text, level) per DiagnosticStatus of raw DiagnosticArray payloads."""
-    from ..logging.topics import typestore
+    from ..recording.topics import typestore
 
     ts = typestore()
     texts, levels, index = [], [], []
@@ -171,13 +175,6 @@ def diagnostics_text(payloads):
     return texts, levels, index
 
 
-def string_text(payloads):
-    from ..logging.topics import typestore
-
-    ts = typestore()
-    return [ts.deserialize_cdr(p, "std_msgs/msg/String").data for p in payloads]
-
-
 def log_bag_data(logger: TwinLogger, data: BagData) -> int:
     """Send every recognised topic of ``data``; returns the number of messages consumed."""
     n = 0
@@ -185,13 +182,11 @@ def log_bag_data(logger: TwinLogger, data: BagData) -> int:
         n += len(payloads)
         if msgtype != JOINT_STATE and isinstance(payloads, np.ndarray):
             payloads = [r.tobytes() for r in payloads]
-        if msgtype == JOINT_STATE and topic in ("/motor/state", "/rotor/state", "/rotor/whirl"):
+        if msgtype == JOINT_STATE and topic in _STATE_TOPICS:
             logger.joint_states(topic, decode_joint_states(payloads))
         elif msgtype == "diagnostic_msgs/msg/DiagnosticArray":
             texts, levels, index = diagnostics_text(payloads)
             logger.text(ENTITIES["diagnostics"], np.asarray(times)[index] if index else [], texts, levels)
-        elif msgtype == "std_msgs/msg/String" and topic.endswith("detector/events"):
-            logger.text(ENTITIES["detector"], times, string_text(payloads), ["INFO"] * len(payloads))
     return n
 
 

@@ -1,9 +1,6 @@
 """``sommer-twin analyze <analysis>``: the analyses from the command line.
 
-The main CLI calls :func:`register` with its subparsers and runs ``args.func(args)``,
-using the int it returns as exit code.  :func:`main` runs the same parser standalone::
-
-    python -m sommer_twin.analyses.cli analyze campbell --scenario first_kind_lateral --json c.json
+    sommer-twin analyze campbell --scenario first_kind_lateral --json c.json --plot fig3.png
 
 Every analysis takes ``--scenario NAME``, ``--set KEY=VALUE`` (repeatable dotted
 overrides, see :func:`~sommer_twin.simulation.scenario.load_scenario`), ``--json FILE``
@@ -21,8 +18,9 @@ import numpy as np
 
 from ..physics.parameter_set import ParameterError
 from ..simulation.scenario import load_scenario
+from .common import write_json
 
-__all__ = ["register", "main", "run_analysis", "ANALYSES", "write_json"]
+__all__ = ["register", "run_analysis", "ANALYSES"]
 
 #: analysis name -> default scenario
 ANALYSES = {
@@ -42,28 +40,6 @@ _HELP = {
     "stability-map": "unstable region over (kappa, Omega*) or (kappa, xi, Omega*) (Figs. 17-19, 25-26)",
     "ujoint": "Fourier coefficients of the Cardan speed ratio, omega_n0, Zone A/B (Eq. 18)",
 }
-
-
-def _json_default(obj):
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
-
-
-def write_json(data: dict, path) -> None:
-    """Write a result dict as JSON (NaN/inf become null)."""
-    def clean(v):
-        if isinstance(v, float) and not np.isfinite(v):
-            return None
-        if isinstance(v, dict):
-            return {k: clean(x) for k, x in v.items()}
-        if isinstance(v, (list, tuple)):
-            return [clean(x) for x in v]
-        return v
-
-    Path(path).write_text(json.dumps(clean(data), indent=1, default=_json_default))
 
 
 def _read_path(file) -> tuple:
@@ -102,7 +78,7 @@ def _speeds(args, default_points):
 
 def run_analysis(name: str, scenario, args) -> object:
     """Compute one analysis for a loaded scenario with the parsed CLI options."""
-    from . import (campbell_diagram, stability, stability_map_for, steady_state, unbalance_response,
+    from ..analyses import (campbell_diagram, stability, stability_map_for, steady_state, unbalance_response,
                    ujoint_spectrum)
 
     st = scenario.structure
@@ -151,7 +127,7 @@ def _handler(name):
             print(f"error: {exc}", file=sys.stderr)
             return 2
         print(result.summary())
-        for target, write in ((args.json, lambda f: write_json(result.to_dict(), f)),
+        for target, write in ((args.json, lambda f: write_json(f, result.to_dict())),
                               (args.plot, result.plot)):
             if not target:
                 continue
@@ -224,17 +200,3 @@ def register(subparsers) -> argparse.ArgumentParser:
             p.add_argument("--harmonics", type=int, default=4, help="number of even harmonics a_2..a_2n (default 4)")
         p.set_defaults(func=_handler(name))
     return parser
-
-
-def main(argv=None) -> int:
-    """Standalone entry point: ``python -m sommer_twin.analyses.cli analyze ...``."""
-    parser = argparse.ArgumentParser(prog="sommer-twin")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    sub.required = True
-    register(sub)
-    args = parser.parse_args(argv)
-    return args.func(args)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,7 +1,8 @@
-"""The twin's recorded topics: types, message definitions, QoS and log-time stamps.
+"""The bags' view of the interface: message definitions, offered QoS, log-time stamps.
 
-ROS-free (rosbags only), so readers, recovery and the replay run without rclpy.
-Topic names here are fully qualified (leading ``/``) as ``ros2 bag`` stores them.
+ROS-free (rosbags only), so readers, recovery and the replay run without rclpy.  Topic
+names here are fully qualified (leading ``/``) as ``ros2 bag`` stores them; every type,
+QoS and topic set comes from :mod:`sommer_twin.interface.topics`.
 """
 from __future__ import annotations
 
@@ -10,44 +11,21 @@ from functools import lru_cache
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
+from ..interface.topics import RECORDED_TOPICS, STAMPED_TYPES, TOPICS, QosSpec, qualified, topic_spec
+
 __all__ = [
-    "DEFAULT_TOPICS", "TOPIC_TYPES", "EVENTS_TOPIC", "typestore", "msgdef", "default_qos", "qualified",
-    "stamp_ns", "STAMPED_TYPES", "INFINITE_DURATION",
+    "DEFAULT_TOPICS", "TOPIC_TYPES", "typestore", "msgdef", "bag_qos", "default_qos", "qualified",
+    "stamp_ns", "STAMPED_TYPES", "INFINITE_DURATION", "qos_from_rclpy",
 ]
 
-#: the detector's capture events (std_msgs/String) — shown as a text log when present
-EVENTS_TOPIC = "/detector/events"
-
-#: every topic of the interface (sommer_twin.ros.interface) with its message type
-TOPIC_TYPES = {
-    "/motor/state": "sensor_msgs/msg/JointState",
-    "/rotor/state": "sensor_msgs/msg/JointState",
-    "/rotor/whirl": "sensor_msgs/msg/JointState",
-    "/clock": "rosgraph_msgs/msg/Clock",
-    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
-    "/motor/voltage_cmd": "std_msgs/msg/Float64",
-    "/motor/voltage_profile": "std_msgs/msg/Float64MultiArray",
-    EVENTS_TOPIC: "std_msgs/msg/String",
-}
-
-#: recorded by default: the state streams, the clock, diagnostics, commands and events
-DEFAULT_TOPICS = tuple(TOPIC_TYPES)
-
-#: types whose CDR payload starts with a builtin_interfaces/Time (directly or as
-#: std_msgs/Header.stamp): their log time is that stamp
-STAMPED_TYPES = frozenset({
-    "sensor_msgs/msg/JointState", "rosgraph_msgs/msg/Clock", "diagnostic_msgs/msg/DiagnosticArray",
-    "std_msgs/msg/Header",
-})
+#: every topic of the interface with its message type
+TOPIC_TYPES = {t.qualified: t.msgtype for t in TOPICS}
+#: recorded by default
+DEFAULT_TOPICS = RECORDED_TOPICS
 
 #: rosbag2's spelling of an infinite QoS duration
 INFINITE_DURATION = QosTime(2147483647, 4294967295)
 _ZERO = QosTime(0, 0)
-
-
-def qualified(topic: str) -> str:
-    """Fully qualified topic name in the root namespace (``motor/state`` -> ``/motor/state``)."""
-    return topic if topic.startswith("/") else "/" + topic
 
 
 @lru_cache(maxsize=1)
@@ -66,23 +44,24 @@ def msgdef(msgtype: str) -> tuple[str, str]:
     return text, ts.hash_rihs01(msgtype)
 
 
-def _qos(depth: int, reliable: bool, transient_local: bool) -> Qos:
+def bag_qos(qos: QosSpec) -> Qos:
+    """rosbags' Qos record of an interface QoS (what ``offered_qos_profiles`` stores)."""
     return Qos(
-        QosHistory.KEEP_LAST, depth,
-        QosReliability.RELIABLE if reliable else QosReliability.BEST_EFFORT,
-        QosDurability.TRANSIENT_LOCAL if transient_local else QosDurability.VOLATILE,
+        QosHistory.KEEP_LAST, qos.depth,
+        QosReliability.RELIABLE if qos.reliable else QosReliability.BEST_EFFORT,
+        QosDurability.TRANSIENT_LOCAL if qos.transient_local else QosDurability.VOLATILE,
         INFINITE_DURATION, INFINITE_DURATION, QosLiveliness.AUTOMATIC, INFINITE_DURATION, False,
     )
 
 
+#: offered QoS assumed for a topic outside the interface with no discovered publisher
+_UNKNOWN_QOS = QosSpec(depth=100, reliable=True, transient_local=False)
+
+
 def default_qos(topic: str) -> Qos:
     """The interface's offered QoS of ``topic`` (used when no publisher is discovered)."""
-    topic = qualified(topic)
-    if topic in ("/motor/state", "/rotor/state", "/rotor/whirl"):
-        return _qos(1000, True, True)  # interface.STATE_QOS
-    if topic == "/clock":
-        return _qos(100, True, False)  # interface.CLOCK_QOS
-    return _qos(100, True, False)       # interface.COMMAND_QOS and the rest
+    spec = topic_spec(topic)
+    return bag_qos(spec.qos if spec is not None else _UNKNOWN_QOS)
 
 
 _TIME = struct.Struct("<iI")

@@ -9,7 +9,7 @@ full dependency chain, ``cdr`` channels carrying ``offered_qos_profiles``, and t
   whenever it spans ``chunk_interval`` of log time (default 0.25 s of simulated
   time) or exceeds 1 MiB, and every closed chunk is flushed to the OS at once.  A
   SIGKILLed recorder therefore loses at most the open chunk plus the reorder window;
-  :func:`~sommer_twin.logging.recovery.recover` turns the unterminated file back into
+  :func:`~sommer_twin.recording.recovery.recover` turns the unterminated file back into
   a finalised bag.  :meth:`BagWriter.flush` closes the open chunk early (the recorder
   calls it on a wall-clock timer so a stalled or slow twin is flushed too);
 * **ordering** — messages of different topics arrive slightly out of log-time order;
@@ -33,7 +33,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.rosbag2.storage_mcap import McapWriter, write_record, write_string, write_uint32
 
-from .topics import default_qos, msgdef, qualified
+from ..interface.topics import qualified
+from .topics import default_qos, msgdef
 
 __all__ = ["BagWriter", "ROSBAG2_VERSION", "TWIN_METADATA", "CHUNK_BYTES", "custom_data_for"]
 

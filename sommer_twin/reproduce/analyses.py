@@ -12,14 +12,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..reproduce.report import Check
+from ..analyses.campbell import campbell_diagram
+from ..analyses.response import unbalance_response
+from ..analyses.stability import stability
+from ..analyses.stability_map import critical_damping_ratio, stability_map, stability_map_for
+from ..analyses.steady_state import steady_state
+from ..analyses.ujoint import ujoint_spectrum
 from ..simulation.scenario import load_scenario
-from .campbell import campbell_diagram
-from .response import unbalance_response
-from .stability import stability
-from .stability_map import critical_damping_ratio, stability_map, stability_map_for
-from .steady_state import steady_state
-from .ujoint import ujoint_spectrum
+from .report import Check
 
 __all__ = ["analysis_checks"]
 

@@ -3,7 +3,7 @@
 Messages are never deserialised: each subscription is ``raw=True`` and its bytes go
 to the bag as they came off the wire.  Log time is the simulated time of the message
 (its header stamp, ``clock.clock`` for ``/clock``); an unstamped message (commands,
-``detector/events``) is logged at the latest simulated time seen.
+diagnostics without a stamp) is logged at the latest simulated time seen.
 
 QoS: reliable, KEEP_LAST with depth 10000 (10 s at 1 kHz) so a busy executor loses
 nothing; transient-local on the state topics (as the interface offers them) so a
@@ -13,32 +13,24 @@ disk too.
 """
 from __future__ import annotations
 
-import importlib
 from typing import Iterable
 
+from ..interface.topics import RECORDED_TOPICS, STATE_TOPICS, qualified, topic_spec
 from .bag_writer import BagWriter
-from .topics import DEFAULT_TOPICS, STAMPED_TYPES, TOPIC_TYPES, default_qos, qos_from_rclpy, qualified, stamp_ns
+from .topics import STAMPED_TYPES, default_qos, qos_from_rclpy, stamp_ns
 
-__all__ = ["Recorder", "message_class", "SUBSCRIPTION_DEPTH"]
+__all__ = ["Recorder", "subscription_qos"]
 
-SUBSCRIPTION_DEPTH = 10000
-_TRANSIENT_LOCAL_TOPICS = frozenset({"/motor/state", "/rotor/state", "/rotor/whirl"})
-
-
-def message_class(msgtype: str):
-    """The rclpy message class of ``pkg/msg/Type``."""
-    pkg, kind, name = msgtype.split("/")
-    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+_DURABLE = frozenset(t.qualified for t in STATE_TOPICS)
 
 
 def subscription_qos(topic: str):
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    """The recorder's (and the live bridge's) QoS: reliable, 10 s deep, transient-local on
+    the state topics only (a late recorder gets their history; a transient-local /clock
+    would hand it the present time ahead of that history)."""
+    from ..ros.topics import subscriber_qos
 
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=SUBSCRIPTION_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
-        durability=(DurabilityPolicy.TRANSIENT_LOCAL if qualified(topic) in _TRANSIENT_LOCAL_TOPICS
-                    else DurabilityPolicy.VOLATILE),
-    )
+    return subscriber_qos(qualified(topic) in _DURABLE)
 
 
 class Recorder:
@@ -47,7 +39,7 @@ class Recorder:
     Topics not in the interface are subscribed once discovery tells their type.
     """
 
-    def __init__(self, node, writer: BagWriter, topics: Iterable[str] = DEFAULT_TOPICS,
+    def __init__(self, node, writer: BagWriter, topics: Iterable[str] = RECORDED_TOPICS,
                  flush_period: float = 0.25):
         from rclpy.clock import Clock, ClockType
 
@@ -59,8 +51,9 @@ class Recorder:
         self._subs = {}
         self._pending = []
         for topic in self.topics:
-            if topic in TOPIC_TYPES:
-                self._subscribe(topic, TOPIC_TYPES[topic])
+            spec = topic_spec(topic)
+            if spec is not None:
+                self._subscribe(topic, spec.msgtype)
             else:
                 self._pending.append(topic)
         self._resolve_pending()
@@ -69,6 +62,8 @@ class Recorder:
 
     # -- subscriptions -------------------------------------------------------------------------
     def _subscribe(self, topic: str, msgtype: str):
+        from ..ros.topics import message_class
+
         stamped = msgtype in STAMPED_TYPES
 
         def callback(data, topic=topic, msgtype=msgtype, stamped=stamped):

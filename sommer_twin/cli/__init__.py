@@ -1,0 +1,56 @@
+"""``sommer-twin``: the command line of the twin, one module per command group.
+
+=============  ==========================================================================
+``simulate``   one transient of a scenario (step, ramp or profile input) and its summary
+``threshold``  least step input that escapes a capture zone, by bisection on transients
+``reproduce``  the chapter reproduction report (report.md, report.json, figures)
+``analyze``    Campbell, response, steady-state, stability, stability-map, ujoint
+``up``         the node set as separate processes, with a live status line
+``voltage``    commands to a running twin's motor
+``demo``       the twin up, a capture of the second kind and its escape
+``record``     a running twin into a rosbag2/MCAP bag (``--recover`` a killed recorder's)
+``replay``     a bag into Rerun with the twin's blueprint
+``bags``       the sample bags in ``bags/``
+=============  ==========================================================================
+
+Every scenario command takes ``--scenario NAME`` (a file in ``config/`` or a path) and
+``--set KEY=VALUE`` overrides with the dotted keys of the scenario file.  Bad input
+prints one ``error: ...`` line and exits with status 2.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..physics.parameter_set import ParameterError
+from . import analyze, record, reproduce, simulate, twin
+
+__all__ = ["main", "build_parser"]
+
+#: command groups in the order ``--help`` lists them
+GROUPS = (simulate, reproduce, twin, analyze, record)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sommer-twin", description="Digital twin of non-ideally driven rotors (Sommerfeld effect)."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    for group in GROUPS:
+        group.register(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ParameterError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,67 @@
+"""``sommer-twin up``, ``voltage`` and ``demo``: the node set as processes, and commands to it."""
+from __future__ import annotations
+
+from .common import add_scenario_args, domain_id, finite, positive
+
+__all__ = ["register"]
+
+
+def _cmd_demo(args) -> int:
+    from ..tools.demo import demo
+
+    return demo(domain_id=args.domain_id, real_time_factor=args.real_time_factor)
+
+
+def _cmd_up(args) -> int:
+    from ..tools.launch import up
+
+    return up(args.scenario, args.overrides, namespace=args.namespace, domain_id=args.domain_id,
+              localhost_only=not args.any_host, real_time_factor=args.real_time_factor,
+              exchange_rate_hz=args.exchange_rate_hz, duration=args.duration or 0.0, voltage=args.voltage,
+              status=not args.quiet)
+
+
+def _cmd_voltage(args) -> int:
+    from ..tools.voltage import send_voltage
+
+    value = args.value if args.action == "set" else getattr(args, "to", None)
+    return send_voltage(args.action, value=value, rate=getattr(args, "rate", None), start=getattr(args, "start", None),
+                        profile_file=getattr(args, "file", None), namespace=args.namespace,
+                        domain_id=args.domain_id, timeout=args.timeout)
+
+
+def register(sub) -> None:
+    p = sub.add_parser("demo", help="the twin up as three processes: a capture and its escape")
+    p.add_argument("--domain-id", type=domain_id, default=None, help="ROS_DOMAIN_ID (default: env or 0)")
+    p.add_argument("--real-time-factor", type=positive("--real-time-factor"), default=10.0)
+    p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("up", help="bring the node set up as separate processes")
+    add_scenario_args(p)
+    p.add_argument("--namespace", default="", help="namespace of the twin's topics (default: root)")
+    p.add_argument("--domain-id", type=domain_id, default=None, help="ROS_DOMAIN_ID (default: env or 0)")
+    p.add_argument("--any-host", action="store_true", help="do not restrict discovery to localhost")
+    p.add_argument("--real-time-factor", type=float, default=1.0, help="1 = wall-clock pace, 0 = as fast as possible")
+    p.add_argument("--exchange-rate-hz", type=positive("--exchange-rate-hz"), default=1000.0)
+    p.add_argument("--duration", type=positive("--duration"), help="stop after this simulated time in s")
+    p.add_argument("--voltage", type=finite("--voltage"), help="initial voltage command in V (default 0)")
+    p.add_argument("--quiet", action="store_true", help="no live status line")
+    p.set_defaults(func=_cmd_up)
+
+    p = sub.add_parser("voltage", help="command a running twin's motor voltage")
+    vsub = p.add_subparsers(dest="action", required=True)
+    for name, helptext in (("set", "one voltage command (V)"), ("ramp", "a ramp from the present voltage"),
+                           ("profile", "a YAML/CSV profile, times relative to now")):
+        q = vsub.add_parser(name, help=helptext)
+        q.add_argument("--namespace", default="")
+        q.add_argument("--domain-id", type=domain_id, default=None)
+        q.add_argument("--timeout", type=positive("--timeout"), default=10.0, help="s to wait for the motor node")
+        if name == "set":
+            q.add_argument("value", type=finite("voltage"), help="V")
+        elif name == "ramp":
+            q.add_argument("--rate", type=positive("--rate"), required=True, help="V/s")
+            q.add_argument("--to", type=finite("--to"), required=True, help="target V")
+            q.add_argument("--from", dest="start", type=finite("--from"), help="start V (default: present)")
+        else:
+            q.add_argument("file", help="profile file")
+        q.set_defaults(func=_cmd_voltage)

@@ -1,0 +1,295 @@
+"""The one CDR codec of the twin's messages (XCDR1; no ROS, no per-message objects).
+
+The lockstep pair exchanges a ``sensor_msgs/JointState`` per node per millisecond of
+simulated time.  Building rclpy message objects costs ~100 us per exchange in Python;
+this fixed-layout codec does the same in a few microseconds and lets nodes publish and
+subscribe raw bytes, while every other subscriber still receives ordinary JointStates
+(tests check the bytes against ``rclpy.serialization``).  The same layout parser serves
+
+* :class:`JointStateEncoder` -- the nodes' publishers (fixed names and array lengths),
+* :func:`decode_joint_state` -- one message (the nodes' subscriptions, status lines),
+* :func:`decode_joint_states` -- a batch, column-wise in numpy (replay, live bridge),
+* :func:`joint_state_payloads` -- a batch built from arrays (synthetic bags, benchmarks).
+
+Layout (alignment relative to the byte after the 4-byte encapsulation header):
+``header.stamp`` (int32 sec, uint32 nanosec), ``header.frame_id`` (string),
+``name`` (sequence<string>), then ``position``, ``velocity``, ``effort``
+(sequence<float64>, 8-aligned).
+"""
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "JointStateEncoder", "JointLayout", "JointColumns", "joint_state_layout", "decode_joint_state",
+    "decode_joint_states", "decode_stamp_ns", "encode_clock", "joint_state_payloads", "clock_payloads",
+]
+
+_ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR_LE, no options
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+
+
+def _pad(offset: int, align: int) -> int:
+    return (-offset) % align
+
+
+def _string(text: str, offset: int) -> bytes:
+    data = text.encode() + b"\x00"
+    return b"\x00" * _pad(offset, 4) + _U32.pack(len(data)) + data
+
+
+class JointStateEncoder:
+    """Encoder for JointStates with fixed names and array lengths (one per publisher)."""
+
+    def __init__(self, names, n_position: int, n_velocity: int, n_effort: int, frame_id: str = ""):
+        offset = 8  # after the stamp
+        body = b""
+        chunk = _string(frame_id, offset)
+        body += chunk
+        offset += len(chunk)
+        chunk = b"\x00" * _pad(offset, 4) + _U32.pack(len(names))
+        body += chunk
+        offset += len(chunk)
+        for n in names:
+            chunk = _string(n, offset)
+            body += chunk
+            offset += len(chunk)
+        self._prefix = body
+        fmt = "<"
+        self._lengths = (n_position, n_velocity, n_effort)
+        for count in self._lengths:
+            fmt += "x" * _pad(offset, 4) + "I"
+            offset += _pad(offset, 4) + 4
+            if count:
+                fmt += "x" * _pad(offset, 8) + f"{count}d"
+                offset += _pad(offset, 8) + 8 * count
+        fmt += "x" * _pad(offset, 4)
+        self._arrays = struct.Struct(fmt)
+
+    def encode(self, stamp_ns: int, position, velocity, effort=()) -> bytes:
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        np_, nv, ne = self._lengths
+        return b"".join((
+            _ENCAPSULATION, _STAMP.pack(sec, nsec), self._prefix,
+            self._arrays.pack(np_, *position, nv, *velocity, ne, *effort),
+        ))
+
+
+@dataclass(frozen=True)
+class JointLayout:
+    """Where a JointState payload keeps its arrays.
+
+    ``arrays`` holds ``(byte offset, count)`` of position, velocity and effort (offsets
+    from the start of the payload, encapsulation header included); ``header_end`` is the
+    offset of the first array's length field, so ``payload[12:header_end]`` (frame id and
+    names) identifies payloads of one layout.
+    """
+
+    endian: str
+    names: tuple
+    arrays: tuple
+    header_end: int
+    end: int
+
+
+def joint_state_layout(data) -> JointLayout:
+    """Parse the variable-length header of one JointState payload."""
+    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
+        raise ValueError("not a CDR payload")
+    e = "<" if data[1] & 1 else ">"
+    u32 = struct.Struct(e + "I")
+
+    def align(pos, n):  # CDR alignment is relative to the end of the 4-byte header
+        return pos + ((-(pos - 4)) % n)
+
+    pos = 12  # encapsulation (4) + stamp (8)
+    (n,) = u32.unpack_from(data, pos)
+    pos += 4 + n  # frame_id
+    pos = align(pos, 4)
+    (count,) = u32.unpack_from(data, pos)
+    pos += 4
+    names = []
+    for _ in range(count):
+        pos = align(pos, 4)
+        (n,) = u32.unpack_from(data, pos)
+        names.append(bytes(data[pos + 4:pos + 4 + n - 1]).decode())
+        pos += 4 + n
+    header_end = align(pos, 4)
+    arrays = []
+    for _ in range(3):
+        pos = align(pos, 4)
+        (count,) = u32.unpack_from(data, pos)
+        pos += 4
+        if count:
+            pos = align(pos, 8)
+        arrays.append((pos, count))
+        pos += 8 * count
+    if pos > len(data):
+        raise ValueError("truncated JointState payload")
+    return JointLayout(e, tuple(names), tuple(arrays), header_end, pos)
+
+
+def decode_stamp_ns(buf) -> int:
+    """Header stamp of any stamped little-endian message, in ns."""
+    sec, nsec = _STAMP.unpack_from(buf, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+#: layouts seen before, by payload length: (layout, header bytes, arrays Struct)
+_LAYOUTS: dict = {}
+
+
+def decode_joint_state(buf):
+    """``(stamp_ns, n_names, position, velocity, effort)`` of a little-endian CDR JointState.
+
+    Names are skipped (their count is returned): the exchange only needs the arrays.
+    A payload whose length and frame-id/name bytes equal an earlier one's has the same
+    layout, so its arrays are unpacked with that layout's precompiled Struct (~1 us).
+    """
+    if buf[:2] != b"\x00\x01":
+        raise ValueError("not a little-endian CDR payload")
+    known = _LAYOUTS.get(len(buf))
+    if known is not None and buf[12:known[0].header_end] == known[1]:
+        layout, _, arrays, counts = known
+        v = arrays.unpack_from(buf, layout.header_end)
+        np_, nv, ne = counts
+        if (v[0], v[1 + np_], v[2 + np_ + nv]) != counts:
+            known = None
+    else:
+        known = None
+    if known is None:
+        layout = joint_state_layout(buf)
+        fmt, pos = "<", layout.header_end
+        for off, count in layout.arrays:
+            pad = _pad(pos - 4, 4)  # the 4-aligned length field
+            fmt += "x" * pad + "I"
+            pos += pad + 4
+            if count:  # then the 8-aligned doubles
+                fmt += "x" * (off - pos) + f"{count}d"
+                pos = off + 8 * count
+        counts = tuple(c for _, c in layout.arrays)
+        arrays = struct.Struct(fmt)
+        _LAYOUTS[len(buf)] = (layout, bytes(buf[12:layout.header_end]), arrays, counts)
+        v = arrays.unpack_from(buf, layout.header_end)
+        np_, nv, ne = counts
+    return (decode_stamp_ns(buf), len(layout.names), v[1:1 + np_], v[2 + np_:2 + np_ + nv],
+            v[3 + np_ + nv:3 + np_ + nv + ne])
+
+
+def encode_clock(stamp_ns: int) -> bytes:
+    """rosgraph_msgs/Clock."""
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    return _ENCAPSULATION + _STAMP.pack(sec, nsec)
+
+
+# -- batches ------------------------------------------------------------------------------------
+@dataclass
+class JointColumns:
+    """Decoded JointStates of one topic: stamps (ns) and (n_msgs, n_joints) arrays."""
+
+    stamp_ns: np.ndarray
+    names: list
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
+    def __len__(self):
+        return self.stamp_ns.size
+
+    def column(self, field: str, joint: str) -> np.ndarray:
+        arr = getattr(self, field)
+        return arr[:, self.names.index(joint)]
+
+
+def decode_joint_states(payloads) -> JointColumns:
+    """Decode raw sensor_msgs/JointState payloads (a list, or an (N, size) uint8 array)
+    into columns.  Missing fields (e.g. an empty ``effort``) come back as NaN columns.
+
+    Payloads of one layout stack into a 2-D byte array and each field is a strided view
+    (~1 us per message where a full deserialisation costs ~20 us); payloads that do not
+    share the first one's layout are decoded one by one (same result).
+    """
+    if isinstance(payloads, np.ndarray):
+        return _decode_block(payloads)
+    if not payloads:
+        empty = np.zeros((0, 0))
+        return JointColumns(np.zeros(0, dtype=np.int64), [], empty, empty, empty)
+    size = len(payloads[0])
+    if all(len(p) == size for p in payloads):
+        return _decode_block(np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(len(payloads), size))
+    return _decode_each(payloads, list(joint_state_layout(payloads[0]).names))
+
+
+def _decode_block(raw: np.ndarray) -> JointColumns:
+    """Decode an (N, size) uint8 array of equal-size payloads."""
+    if not raw.shape[0]:
+        return decode_joint_states([])
+    layout = joint_state_layout(raw[0].tobytes())
+    e, names = layout.endian, list(layout.names)
+    n = len(names)
+    head_end = layout.header_end
+    if head_end > 12 and not np.all(raw[:, 12:head_end] == raw[0, 12:head_end]):
+        return _decode_each([r.tobytes() for r in raw], names)
+    sec = raw[:, 4:8].copy().view(e + "i4").ravel().astype(np.int64)
+    nsec = raw[:, 8:12].copy().view(e + "u4").ravel().astype(np.int64)
+    out = []
+    for off, count in layout.arrays:
+        if count == n and n:
+            out.append(raw[:, off:off + 8 * n].copy().view(e + "f8").astype(np.float64))
+        else:
+            out.append(np.full((raw.shape[0], n), np.nan))
+    return JointColumns(sec * 1_000_000_000 + nsec, names, *out)
+
+
+def _decode_each(payloads, names) -> JointColumns:
+    n = len(names)
+    stamps = np.empty(len(payloads), dtype=np.int64)
+    cols = [np.full((len(payloads), n), np.nan) for _ in range(3)]
+    for i, p in enumerate(payloads):
+        layout = joint_state_layout(p)
+        e = layout.endian
+        sec, nsec = struct.unpack_from(e + "iI", p, 4)
+        stamps[i] = sec * 1_000_000_000 + nsec
+        for j, (off, count) in enumerate(layout.arrays):
+            values = np.frombuffer(p, dtype=e + "f8", count=count, offset=off) if count else ()
+            for name, x in zip(layout.names, values):
+                if name in names:
+                    cols[j][i, names.index(name)] = x
+    return JointColumns(stamps, names, *cols)
+
+
+def joint_state_payloads(stamp_ns, names, position, velocity, effort=None) -> list[bytes]:
+    """Raw little-endian CDR JointStates, one per row of the (N, n_joints) arrays.
+
+    One payload is encoded by :class:`JointStateEncoder`; the rest are copies with the
+    stamps and values patched in numpy.
+    """
+    stamp_ns = np.asarray(stamp_ns, dtype=np.int64)
+    n = len(names)
+    n_eff = n if effort is not None else 0
+    template = JointStateEncoder(names, n, n, n_eff).encode(0, [0.0] * n, [0.0] * n, [0.0] * n_eff)
+    layout = joint_state_layout(template)
+    raw = np.tile(np.frombuffer(template, dtype=np.uint8), (stamp_ns.size, 1))
+    sec, nsec = np.divmod(stamp_ns, 1_000_000_000)
+    raw[:, 4:8] = sec.astype("<i4").view(np.uint8).reshape(-1, 4)
+    raw[:, 8:12] = nsec.astype("<u4").view(np.uint8).reshape(-1, 4)
+    for (off, count), values in zip(layout.arrays, (position, velocity, effort)):
+        if count:
+            v = np.ascontiguousarray(np.asarray(values, dtype="<f8").reshape(stamp_ns.size, count))
+            raw[:, off:off + 8 * count] = v.view(np.uint8).reshape(stamp_ns.size, 8 * count)
+    return [r.tobytes() for r in raw]
+
+
+def clock_payloads(stamp_ns) -> list[bytes]:
+    """Raw rosgraph_msgs/Clock payloads for an array of stamps (ns)."""
+    stamp_ns = np.asarray(stamp_ns, dtype=np.int64)
+    sec, nsec = np.divmod(stamp_ns, 1_000_000_000)
+    raw = np.zeros((stamp_ns.size, 12), dtype=np.uint8)
+    raw[:, 1] = 1  # CDR_LE
+    raw[:, 4:8] = sec.astype("<i4").view(np.uint8).reshape(-1, 4)
+    raw[:, 8:12] = nsec.astype("<u4").view(np.uint8).reshape(-1, 4)
+    return [r.tobytes() for r in raw]

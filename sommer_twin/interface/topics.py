@@ -1,0 +1,159 @@
+"""The twin's ROS 2 interface, written down once: topics, types, QoS, joints, executables.
+
+Everything else is derived from these tables: the nodes' publishers and subscriptions
+(:mod:`sommer_twin.ros.topics`), the recorder's topic set and the bags'
+``offered_qos_profiles`` (:mod:`sommer_twin.recording.topics`), the Rerun bridge's
+topics, the launcher's node list and the console scripts (``setup.py`` reads
+:data:`NODES` from this file).  Adding a topic or a node is an edit here.
+
+This module imports no ROS (and nothing outside the standard library), so bag readers,
+``setup.py`` and documentation tools can use it anywhere.  Topic names without a leading
+``/`` are relative: they follow a node's namespace (``sommer-twin up --namespace``).
+All messages are stamped with simulated time; values are SI.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = [
+    "QosSpec", "TopicSpec", "NodeSpec", "STATE_QOS", "COMMAND_QOS", "CLOCK_QOS", "EVENT_QOS",
+    "VOLTAGE_CMD", "VOLTAGE_PROFILE", "MOTOR_STATE", "ROTOR_STATE", "ROTOR_WHIRL", "CLOCK", "DIAGNOSTICS",
+    "TOPICS", "STATE_TOPICS", "RECORDED_TOPICS", "BRIDGED_TOPICS", "MOTOR_JOINTS", "STAMPED_TYPES",
+    "NODES", "GRAPH_NODES", "topic_spec", "qualified", "console_scripts",
+]
+
+
+def qualified(topic: str) -> str:
+    """Fully qualified topic name in the root namespace (``motor/state`` -> ``/motor/state``)."""
+    return topic if topic.startswith("/") else "/" + topic
+
+
+@dataclass(frozen=True)
+class QosSpec:
+    """A QoS profile as plain data: KEEP_LAST ``depth``, reliability and durability."""
+
+    depth: int
+    reliable: bool = True
+    transient_local: bool = False
+
+    def describe(self) -> str:
+        return (f"{'reliable' if self.reliable else 'best effort'}, "
+                f"{'transient-local' if self.transient_local else 'volatile'}, depth {self.depth}")
+
+
+#: state topics: reliable, and transient-local so a late-joining peer still receives
+#: the start of a run; depth covers 10 s of simulated time at the default 1 kHz exchange
+STATE_QOS = QosSpec(depth=10000, reliable=True, transient_local=True)
+#: commands: reliable, volatile (a command is for now, not for late joiners); the
+#: default QoS of ``ros2 topic pub`` matches
+COMMAND_QOS = QosSpec(depth=100, reliable=True, transient_local=False)
+#: /clock: reliable and transient-local with depth 1, so a late joiner learns the present
+#: simulated time at once (compatible with rclpy's best-effort, volatile TimeSource)
+CLOCK_QOS = QosSpec(depth=1, reliable=True, transient_local=True)
+#: events (diagnostics): reliable, volatile, a short queue
+EVENT_QOS = QosSpec(depth=10, reliable=True, transient_local=False)
+
+#: message types whose CDR payload starts with a builtin_interfaces/Time (directly or as
+#: std_msgs/Header.stamp): their log time in a bag is that stamp
+STAMPED_TYPES = frozenset({
+    "sensor_msgs/msg/JointState", "rosgraph_msgs/msg/Clock", "diagnostic_msgs/msg/DiagnosticArray",
+    "std_msgs/msg/Header",
+})
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """One topic of the interface.
+
+    ``name`` is relative (namespaced) unless it starts with ``/``; ``publisher`` names
+    the executable that publishes it (``"tools"``: any tool, e.g. ``ros2 topic pub``).
+    """
+
+    name: str
+    msgtype: str
+    qos: QosSpec
+    publisher: str
+    content: str
+
+    @property
+    def qualified(self) -> str:
+        """The name in the root namespace, as a bag stores it (``/motor/state``)."""
+        return qualified(self.name)
+
+    @property
+    def stamped(self) -> bool:
+        return self.msgtype in STAMPED_TYPES
+
+
+VOLTAGE_CMD = TopicSpec(
+    "motor/voltage_cmd", "std_msgs/msg/Float64", COMMAND_QOS, "tools",
+    "terminal voltage command, V (N·m for a torque drive); applies at the next exchange")
+VOLTAGE_PROFILE = TopicSpec(
+    "motor/voltage_profile", "std_msgs/msg/Float64MultiArray", COMMAND_QOS, "tools",
+    "[t0, v0, t1, v1, ...], s relative to the next exchange; executed exactly in simulated time")
+MOTOR_STATE = TopicSpec(
+    "motor/state", "sensor_msgs/msg/JointState", STATE_QOS, "motor_node",
+    'names ["armature", "shaft"]; position = [charge C, shaft angle rad]; velocity = [current A, '
+    "shaft speed rad/s]; effort = [terminal voltage V, electromagnetic torque N·m]")
+ROTOR_STATE = TopicSpec(
+    "rotor/state", "sensor_msgs/msg/JointState", STATE_QOS, "rotor_node",
+    "spin joints (spin; or input_shaft, output_shaft): position rad, velocity rad/s, effort = load "
+    "torque N·m (output shaft: its load-damping torque)")
+ROTOR_WHIRL = TopicSpec(
+    "rotor/whirl", "sensor_msgs/msg/JointState", STATE_QOS, "rotor_node",
+    "generalised whirl coordinates (x, y, phi_x, phi_y; x, y; or twist): position m or rad, "
+    "velocity m/s or rad/s")
+CLOCK = TopicSpec("/clock", "rosgraph_msgs/msg/Clock", CLOCK_QOS, "clock_node",
+                  "simulated time (tools use use_sim_time)")
+DIAGNOSTICS = TopicSpec("diagnostics", "diagnostic_msgs/msg/DiagnosticArray", EVENT_QOS, "motor_node, rotor_node",
+                        "ERROR when a simulation stops (divergence)")
+
+#: every topic, in the order the README lists them
+TOPICS = (VOLTAGE_CMD, VOLTAGE_PROFILE, MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL, CLOCK, DIAGNOSTICS)
+#: the lockstep state streams (JointState, one per exchange)
+STATE_TOPICS = (MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL)
+#: what the recorder takes by default (fully qualified names)
+RECORDED_TOPICS = tuple(t.qualified for t in TOPICS)
+#: what the live Rerun bridge draws
+BRIDGED_TOPICS = tuple(t.qualified for t in (*STATE_TOPICS, DIAGNOSTICS))
+
+#: joint names of ``motor/state`` (the rotor's joints come from its structure model)
+MOTOR_JOINTS = ("armature", "shaft")
+
+_BY_NAME = {t.qualified: t for t in TOPICS}
+
+
+def topic_spec(topic: str) -> TopicSpec | None:
+    """The interface's spec of ``topic`` (relative or qualified), None if not ours."""
+    return _BY_NAME.get(qualified(topic))
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One executable of the package (``ros2 run sommer_twin <executable>``)."""
+
+    executable: str
+    module: str
+    summary: str
+    #: started by ``sommer-twin up`` (the lockstep node set)
+    in_graph: bool = False
+
+    @property
+    def entry_point(self) -> str:
+        return f"{self.executable} = {self.module}:main"
+
+
+NODES = (
+    NodeSpec("clock_node", "sommer_twin.nodes.clock_node", "/clock from the rotor's exchange instants", True),
+    NodeSpec("motor_node", "sommer_twin.nodes.motor_node", "PMDC motor (or torque source) and its supply", True),
+    NodeSpec("rotor_node", "sommer_twin.nodes.rotor_node", "the rotor structure of the scenario", True),
+    NodeSpec("recorder", "sommer_twin.nodes.recorder_node", "rosbag2/MCAP recorder of the interface topics"),
+    NodeSpec("rerun_bridge", "sommer_twin.nodes.rerun_bridge_node", "live Rerun views of the twin"),
+)
+#: the node set ``sommer-twin up`` starts, in start order
+GRAPH_NODES = tuple(n for n in NODES if n.in_graph)
+
+
+def console_scripts() -> list[str]:
+    """``console_scripts`` entry points of ``setup.py``: the CLI and every node."""
+    return ["sommer-twin = sommer_twin.cli:main", *(n.entry_point for n in NODES)]

@@ -1,0 +1,131 @@
+"""Run the twin's node set in one process (tests, benchmarks, bag making, supervised runs).
+
+:class:`InProcessTwin` builds ``motor_node``, ``rotor_node`` and ``clock_node`` (plus any
+extra nodes) in one :class:`~sommer_twin.ros.session.RosSession` (a private rclpy context
+on one ``EventsExecutor``), with the scenario's parameters passed as parameter overrides
+exactly as ``--params-file`` would.  Isolate it from other graphs with ``domain_id`` (and
+localhost-only discovery, set in the environment of the process).
+"""
+from __future__ import annotations
+
+import os
+import time
+
+from ..ros.params import rclpy_parameters, scenario_parameter_values
+from ..ros.session import RosSession
+
+__all__ = ["InProcessTwin"]
+
+
+class InProcessTwin:
+    """Context manager: the lockstep node set in one process.
+
+    Parameters
+    ----------
+    scenario : str
+        Scenario name or path.
+    overrides : list of str or dict, optional
+        Dotted-key overrides of the scenario.
+    node_parameters : dict, optional
+        Extra parameters for the motor and rotor nodes (``exchange_rate_hz``,
+        ``real_time_factor``, ``voltage_profile``, ``max_voltage``, ...).
+    extra_nodes : list of callables, optional
+        Factories ``f(context) -> Node`` for nodes to add to the same executor.
+    domain_id : int, optional
+        ROS domain of the private context (default: ``ROS_DOMAIN_ID`` or 0).
+    """
+
+    def __init__(self, scenario: str, overrides=None, node_parameters: dict | None = None,
+                 extra_nodes=(), domain_id: int | None = None, namespace: str = ""):
+        self.scenario_name = scenario
+        self.overrides = overrides
+        self.node_parameters = dict(node_parameters or {})
+        self.extra_factories = list(extra_nodes)
+        self.domain_id = int(os.environ.get("ROS_DOMAIN_ID", "0")) if domain_id is None else int(domain_id)
+        self.namespace = namespace
+        self.session = None
+        self.nodes = []
+        self.latest_time = 0.0
+        self.failed = False
+
+    @property
+    def context(self):
+        return self.session.context
+
+    @property
+    def executor(self):
+        return self.session.executor
+
+    def __enter__(self):
+        from rclpy.task import Future
+
+        from .clock_node import ClockNode
+        from .motor_node import MotorNode
+        from .rotor_node import RotorNode
+
+        values = scenario_parameter_values(self.scenario_name, self.overrides, self.node_parameters)
+        self.session = RosSession(domain_id=self.domain_id, handle_signals=False).__enter__()
+        params = rclpy_parameters(values)
+        rate = rclpy_parameters({k: v for k, v in values.items() if k == "exchange_rate_hz"})
+        common = dict(context=self.context, parameter_overrides=params, namespace=self.namespace)
+        try:
+            self.motor = self.session.add(MotorNode(**common))
+            self.rotor = self.session.add(RotorNode(**common))
+            self.clock = self.session.add(ClockNode(context=self.context, parameter_overrides=rate,
+                                                    namespace=self.namespace))
+            self.extra = [self.session.add(f(self.context)) for f in self.extra_factories]
+        except BaseException:
+            self.session.__exit__(None, None, None)
+            raise
+        self.nodes = [self.motor, self.rotor, self.clock, *self.extra]
+        self.rotor.on_step = self._on_step
+        self._future_class = Future
+        self._future = None
+        self._target = None
+        return self
+
+    def _on_step(self, k, t):
+        if t is None:
+            self.failed = True
+        else:
+            self.latest_time = t
+        if self._future is not None and not self._future.done() and (
+                t is None or t >= self._target - 1e-12):
+            self._future.set_result(t)
+
+    def run_until(self, sim_time: float, timeout: float | None = None) -> float:
+        """Spin until the rotor has published simulated time ``sim_time`` (s)."""
+        if self.latest_time >= sim_time - 1e-12 or self.failed:
+            return self.latest_time
+        self._future = self._future_class()
+        self._target = sim_time
+        self.session.spin_until_future(self._future, timeout)
+        return self.latest_time
+
+    def spin_for(self, wall_seconds: float):
+        """Spin for a wall-clock duration (to let tools' messages arrive)."""
+        end = time.monotonic() + wall_seconds
+        while time.monotonic() < end:
+            self.session.spin_once(max(0.0, min(0.05, end - time.monotonic())))
+
+    def spin_until(self, condition, timeout: float = 30.0) -> bool:
+        """Spin until ``condition()`` is true (checked every 50 ms at most) or ``timeout`` s pass."""
+        return self.session.spin_until(condition, timeout)
+
+    def published(self) -> dict[str, int]:
+        """Messages the motor and rotor nodes have published, by fully qualified topic."""
+        return {**self.motor.published, **self.rotor.published}
+
+    def wait_until_recorded(self, recorder, timeout: float = 30.0) -> bool:
+        """Spin until an in-process :class:`~sommer_twin.recording.recorder.Recorder` has taken
+        every message published on the state topics it records (the run's tail included)."""
+        def caught_up():
+            sent = self.published()
+            return all(recorder.received[t] >= n for t, n in sent.items() if t in recorder.received)
+
+        return self.spin_until(caught_up, timeout)
+
+    def __exit__(self, *exc):
+        self.session.__exit__(*exc)
+        self.nodes = []
+        return False

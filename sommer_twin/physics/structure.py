@@ -1,0 +1,150 @@
+"""What a structure model provides, written down once (:class:`StructureModel`).
+
+Each model module (``lateral_rotor``, ``cardan_driveline``, ``jeffcott_shaft``) ends with
+``MODEL = StructureModel(...)``; :mod:`sommer_twin.physics.models` is the registry.  The
+simulation, the co-simulation steppers, the nodes and the views use only what is here,
+never the model's name: its state layout, its compiled kernels, the spin joints it
+publishes on ``rotor/state`` and the generalised whirl coordinates of ``rotor/whirl``.
+(The reference speeds drawn in the views and used by the capture detector depend on
+analyses of the model's parameters: :mod:`sommer_twin.analyses.zones`.)
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any, Callable, NamedTuple
+
+import numpy as np
+
+__all__ = ["StructureModel", "Kernels", "whirl_magnitude"]
+
+
+class Kernels(NamedTuple):
+    """The compiled kernels of one structure model (see :mod:`sommer_twin.physics.integrator`)."""
+
+    run: Callable
+    advance_structure: Callable
+    advance_motor: Callable
+
+
+def whirl_magnitude(positions):
+    """Whirl magnitude from generalised whirl coordinates (last axis, in topic order).
+
+    The radius sqrt(x^2 + y^2) in m from the first two coordinates (x, y), or |twist|
+    in rad for a single (torsional) coordinate.  Works on scalars' tuples and on
+    (N, n) arrays alike.
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    if p.shape[-1] == 1:
+        return np.abs(p[..., 0])
+    return np.hypot(p[..., 0], p[..., 1])
+
+
+@dataclass(frozen=True, eq=False)
+class StructureModel:
+    """One structure model: parameters, state layout, kernels and published joints.
+
+    Parameters
+    ----------
+    name : str
+        ``structure.model`` value in scenario files.
+    parameters : type
+        Frozen parameter dataclass (SI units in its field metadata).
+    derivative : numba dispatcher
+        ``derivative(t, s, drive_torque, p, ds) -> load_torque``: fills ``ds`` (state
+        derivative) and returns the load torque on the drive shaft in N·m.
+    state_names : tuple of str
+        Structure states in order (m, rad, m/s, rad/s).
+    spin_index : int
+        Index of the drive-shaft speed (rad/s): what the motor sees.
+    reported_speed_index : int
+        Index of the speed the chapter reports (the output shaft of a driveline).
+    spin_joints : tuple of str
+        Joint names of ``rotor/state``, drive shaft first.
+    spin_joint_index : tuple of (int, int)
+        (angle, speed) state indices of each spin joint.
+    joint_efforts : callable
+        ``joint_efforts(state, load_torque, structure) -> tuple`` of N·m, one per joint.
+    whirl_names : tuple of str
+        Generalised whirl coordinates of ``rotor/whirl``.
+    whirl_index : tuple of int
+        State index of each whirl coordinate.
+    whirl_rate_index : tuple of int or None
+        State index of each coordinate's rate, None where the rate is not a state (the
+        coupler twist rate follows from the shaft speeds).
+    """
+
+    name: str
+    parameters: type
+    derivative: Callable
+    state_names: tuple
+    spin_index: int
+    reported_speed_index: int
+    spin_joints: tuple
+    spin_joint_index: tuple
+    joint_efforts: Callable
+    whirl_names: tuple
+    whirl_index: tuple
+    whirl_rate_index: tuple
+
+    def __post_init__(self):
+        n = len(self.state_names)
+        if len(self.spin_joints) != len(self.spin_joint_index) or self.spin_joint_index[0][1] != self.spin_index:
+            raise ValueError(f"{self.name}: spin joints must list the drive shaft first")
+        if len(self.whirl_names) != len(self.whirl_index) or len(self.whirl_index) != len(self.whirl_rate_index):
+            raise ValueError(f"{self.name}: whirl names, indices and rate indices must match")
+        for i in (self.spin_index, self.reported_speed_index, *self.whirl_index):
+            if not 0 <= i < n:
+                raise ValueError(f"{self.name}: state index {i} out of range")
+
+    @property
+    def n_states(self) -> int:
+        return len(self.state_names)
+
+    @property
+    def shaft_angle_index(self) -> int:
+        """State index of the drive-shaft angle (rad)."""
+        return self.spin_joint_index[0][0]
+
+    @cached_property
+    def kernels(self) -> Kernels:
+        """(run, advance_structure, advance_motor), compiled on first use."""
+        from .integrator import make_kernels
+
+        return Kernels(*make_kernels(self.derivative, self.n_states, self.spin_index))
+
+    # -- what the rotor node publishes -----------------------------------------------------------
+    def joint_state(self, state, load_torque: float, structure) -> tuple[tuple, tuple, tuple]:
+        """``rotor/state`` arrays: (angles rad, speeds rad/s, efforts N·m) of the spin joints."""
+        pos = tuple(float(state[a]) for a, _ in self.spin_joint_index)
+        vel = tuple(float(state[w]) for _, w in self.spin_joint_index)
+        return pos, vel, tuple(float(e) for e in self.joint_efforts(state, load_torque, structure))
+
+    def whirl_state(self, state, state_rate) -> tuple[tuple, tuple]:
+        """``rotor/whirl`` arrays: coordinates (m, rad) and their rates (m/s, rad/s)."""
+        return (tuple(float(state[i]) for i in self.whirl_index),
+                tuple(float(state_rate[i]) for i in self.whirl_index))
+
+    def whirl_magnitude(self, state) -> float:
+        """Whirl radius (m) or |twist| (rad) of a structure state (or of (N, n) states)."""
+        s = np.asarray(state, dtype=np.float64)
+        return whirl_magnitude(s[..., list(self.whirl_index)])
+
+    def state_from_topics(self, joint_position, joint_velocity, whirl_position, whirl_velocity) -> np.ndarray:
+        """The full structure state from ``rotor/state`` and ``rotor/whirl`` (a node rejoining a run).
+
+        Exact for every state the topics carry: spin angles and speeds, whirl coordinates
+        and, where they are states, their rates.
+        """
+        s = np.zeros(self.n_states)
+        for (a, w), p, v in zip(self.spin_joint_index, joint_position, joint_velocity, strict=True):
+            s[a], s[w] = p, v
+        for i, r, p, v in zip(self.whirl_index, self.whirl_rate_index, whirl_position, whirl_velocity, strict=True):
+            s[i] = p
+            if r is not None:
+                s[r] = v
+        return s
+
+    def describe(self) -> dict[str, Any]:
+        return {"model": self.name, "states": list(self.state_names), "spin_joints": list(self.spin_joints),
+                "whirl": list(self.whirl_names)}

@@ -1,0 +1,171 @@
+"""One way to run rclpy here: a private context, an EventsExecutor, signals as a stop request.
+
+Every executable (``node_main``) and every tool (``up``, ``voltage``, ``record``, the demo,
+the in-process runners) goes through :class:`RosSession`:
+
+* ``rclpy.init`` on a context of its own (optionally with ``--ros-args`` and a domain id),
+  with rclpy's signal handlers off;
+* SIGINT/SIGTERM (when ``handle_signals``) only complete :attr:`RosSession.stop`, a
+  future the spin loops wait on, so no exception is thrown into a running callback and a
+  node finishes its present exchange before it exits;
+* the ``EventsExecutor`` (6-8x faster than ``SingleThreadedExecutor`` here).  Its
+  ``spin()`` busy-waits and ignores shutdown in these wheels (measured), so the loops
+  spin on futures with a timeout instead;
+* on exit: executor shutdown, every added node destroyed, the context shut down, the
+  previous signal handlers restored.
+"""
+from __future__ import annotations
+
+import signal
+import sys
+import time
+
+__all__ = ["RosSession", "node_main"]
+
+
+class RosSession:
+    """Context manager: ``with RosSession(domain_id=37) as ros: ros.add(node); ros.spin_until(...)``."""
+
+    def __init__(self, domain_id: int | None = None, args=None, handle_signals: bool = True):
+        self.domain_id = domain_id
+        self.args = args
+        self.handle_signals = handle_signals
+        self.context = None
+        self.executor = None
+        self.stop = None
+        self.nodes: list = []
+        self._previous: dict = {}
+
+    # -- lifetime ------------------------------------------------------------------------------
+    def __enter__(self) -> "RosSession":
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+        from rclpy.signals import SignalHandlerOptions
+        from rclpy.task import Future
+
+        self.context = rclpy.Context()
+        rclpy.init(args=self.args, context=self.context, domain_id=self.domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.stop = Future()
+        if self.handle_signals:
+            def request_stop(signum, frame):
+                if not self.stop.done():
+                    self.stop.set_result(signal.Signals(signum).name)
+
+            self._previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+        self.executor = EventsExecutor(context=self.context)
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        import rclpy
+
+        try:
+            if self.executor is not None:
+                self.executor.shutdown(timeout_sec=1.0)
+        finally:
+            for node in reversed(self.nodes):
+                try:
+                    node.destroy_node()
+                except Exception:  # pragma: no cover - best effort at teardown
+                    pass
+            self.nodes = []
+            if self.context is not None and self.context.ok():
+                rclpy.shutdown(context=self.context)
+            for s, h in self._previous.items():
+                signal.signal(s, h)
+            self._previous = {}
+        return False
+
+    # -- nodes ---------------------------------------------------------------------------------
+    def add(self, node):
+        """Spin ``node`` in this session (and destroy it at exit); returns it."""
+        self.executor.add_node(node)
+        self.nodes.append(node)
+        return node
+
+    def remove(self, node) -> None:
+        """Stop spinning and destroy ``node`` now (e.g. to report what it wrote)."""
+        self.executor.remove_node(node)
+        if node in self.nodes:
+            self.nodes.remove(node)
+        node.destroy_node()
+
+    # -- spinning ------------------------------------------------------------------------------
+    @property
+    def ok(self) -> bool:
+        return self.context is not None and self.context.ok()
+
+    @property
+    def stopped(self) -> bool:
+        """A signal asked to stop (``stop_reason`` names it)."""
+        return self.stop is not None and self.stop.done()
+
+    @property
+    def stop_reason(self) -> str | None:
+        return self.stop.result() if self.stopped else None
+
+    def spin_once(self, timeout: float = 0.05) -> None:
+        from rclpy.executors import ExternalShutdownException
+
+        try:
+            self.executor.spin_once(timeout_sec=timeout)
+        except ExternalShutdownException:  # pragma: no cover - context shut down meanwhile
+            pass
+
+    def spin_until(self, condition, timeout: float | None = None, poll: float = 0.05) -> bool:
+        """Spin until ``condition()`` holds, a stop is requested or ``timeout`` s pass;
+        returns ``condition()``."""
+        end = None if timeout is None else time.monotonic() + timeout
+        while not condition():
+            if self.stopped or not self.ok or (end is not None and time.monotonic() >= end):
+                return bool(condition())
+            self.spin_once(poll if end is None else max(0.0, min(poll, end - time.monotonic())))
+        return True
+
+    def spin_until_future(self, future, timeout: float | None = None) -> None:
+        """Spin until ``future`` is done, a stop is requested or ``timeout`` s pass."""
+        from rclpy.executors import ExternalShutdownException
+
+        end = None if timeout is None else time.monotonic() + timeout
+        while not future.done() and not self.stopped and self.ok:
+            left = 1.0 if end is None else end - time.monotonic()
+            if left <= 0:
+                return
+            try:
+                self.executor.spin_until_future_complete(future, timeout_sec=min(1.0, left))
+            except ExternalShutdownException:  # pragma: no cover
+                return
+
+    def spin_until_stopped(self) -> None:
+        """Spin until a signal asks to stop (waking at least once a second)."""
+        self.spin_until_future(self.stop)
+
+
+def node_main(node_class, args=None, errors=None, after=None) -> int:
+    """``main()`` of every executable: build the node, spin until Ctrl-C/SIGTERM, clean up.
+
+    Construction errors of the types in ``errors`` (default: ParameterError) print one
+    ``error: ...`` line and return 2.  A node with a ``drain(session)`` method runs it
+    between the stop request and the shutdown (the recorder takes what DDS already
+    delivered); ``after(node)`` runs once the node is destroyed.  Returns the node's
+    ``exit_code`` (0 unless its simulation stopped on an error).
+    """
+    from ..physics.parameter_set import ParameterError
+
+    errors = errors or (ParameterError,)
+    with RosSession(args=args if args is not None else sys.argv) as ros:
+        try:
+            node = node_class(context=ros.context)
+        except errors as exc:
+            print(f"error: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}", file=sys.stderr)
+            return 2
+        ros.add(node)
+        ros.spin_until_stopped()
+        drain = getattr(node, "drain", None)
+        if drain is not None and ros.ok:
+            drain(ros)
+        code = getattr(node, "exit_code", 0)
+        ros.remove(node)
+        if after is not None:
+            after(node)
+    return code
