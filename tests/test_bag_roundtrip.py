@@ -48,7 +48,7 @@ def _stamp(msg):
 def test_lockstep_run_round_trips(ros_env):
     from rosbags.rosbag2 import Reader
 
-    from sommer_twin.recording.topics import typestore
+    from sommer_twin.recording.topics import qos_from_rclpy, typestore
     from sommer_twin.nodes.recorder_node import RecorderNode
     from sommer_twin.nodes.graph import InProcessTwin
 
@@ -72,6 +72,8 @@ def test_lockstep_run_round_trips(ros_env):
         assert twin.spin_until(lambda: all(len(made["probe"].got[t]) >= n for t, n in twin.published().items()),
                                timeout=60)
         twin.spin_for(0.2)  # /clock (not counted by the lockstep nodes)
+        offered = {t: [qos_from_rclpy(i.qos_profile) for i in made["rec"].get_publishers_info_by_topic(t)]
+                   for t in Probe.TOPICS}
         made["rec"].close()
     limit = int(t_end * 1e9)
     published = {t: [m for m in msgs if _stamp(m) <= limit] for t, msgs in made["probe"].got.items()}
@@ -95,6 +97,25 @@ def test_lockstep_run_round_trips(ros_env):
                     np.testing.assert_array_equal(b.effort, np.asarray(m.effort))
             qos = conns[topic].ext.offered_qos_profiles
             assert qos and qos[0].reliability.name == "RELIABLE"
+    _assert_bag_qos_is_what_publishers_offer(bag, offered)
+
+
+def _assert_bag_qos_is_what_publishers_offer(bag, offered):
+    """metadata.yaml's offered_qos_profiles of every topic equal the live publishers' QoS
+    and the interface's spec (one source: sommer_twin.interface.topics)."""
+    import yaml
+    from rosbags.rosbag2.metadata import parse_qos
+
+    from sommer_twin.interface.topics import topic_spec
+    from sommer_twin.recording.topics import bag_qos
+
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    stored = {t["topic_metadata"]["name"]: parse_qos(t["topic_metadata"]["offered_qos_profiles"])
+              for t in info["topics_with_message_count"]}
+    for topic, live in offered.items():
+        assert live, f"no publisher seen on {topic}"
+        assert stored[topic] == live, topic
+        assert stored[topic] == [bag_qos(topic_spec(topic).qos)], topic
 
 
 def test_kill_9_recorder_loses_at_most_one_second(ros_env):

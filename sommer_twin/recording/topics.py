@@ -45,9 +45,16 @@ def msgdef(msgtype: str) -> tuple[str, str]:
 
 
 def bag_qos(qos: QosSpec) -> Qos:
-    """rosbags' Qos record of an interface QoS (what ``offered_qos_profiles`` stores)."""
+    """The ``offered_qos_profiles`` entry of an interface QoS, as discovery reports it.
+
+    A writer's history and depth are local to it and not announced, so DDS discovery
+    (and ``ros2 bag record``) gives history UNKNOWN and depth 0 with the announced
+    reliability, durability and (infinite) deadline, lifespan and lease.  A bag
+    therefore stores the same profile whether the recorder discovered the publisher
+    before its first message or fell back on the interface.
+    """
     return Qos(
-        QosHistory.KEEP_LAST, qos.depth,
+        QosHistory.UNKNOWN, 0,
         QosReliability.RELIABLE if qos.reliable else QosReliability.BEST_EFFORT,
         QosDurability.TRANSIENT_LOCAL if qos.transient_local else QosDurability.VOLATILE,
         INFINITE_DURATION, INFINITE_DURATION, QosLiveliness.AUTOMATIC, INFINITE_DURATION, False,
