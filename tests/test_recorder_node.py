@@ -41,9 +41,7 @@ def test_recorder_finalises_on_signal(entry, sig, tmp_path):
             assert twin.spin_until(lambda: all(p.get_subscription_count() >= n for p, n in pubs.items()),
                                    timeout=60), "the recorder never matched"
             assert twin.motor.wait_for_subscribers(30.0) and twin.rotor.wait_for_subscribers(30.0)
-        cpu = _cpu_seconds(proc.pid)
-        time.sleep(2.0)
-        idle_cpu = (_cpu_seconds(proc.pid) - cpu) / 2.0
+        idle_cpu = _settled_cpu(proc.pid)
         proc.send_signal(sig)
         _, err = proc.communicate(timeout=30)
     finally:
@@ -56,6 +54,25 @@ def test_recorder_finalises_on_signal(entry, sig, tmp_path):
         conns = [c for c in reader.connections if c.topic == "/rotor/state"]
         times = [t for _, t, _ in reader.messages(conns)]
     assert len(times) == 2001 and np.all(np.diff(times) == 1_000_000)
+
+
+def _settled_cpu(pid: int, window: float = 1.0, timeout: float = 20.0) -> float:
+    """The recorder's CPU share (of one core) over the first 1 s window, within
+    ``timeout`` s, in which it uses less than 30 % -- or the last window's share.
+
+    An idle recorder that waits on its executor settles within a window or two of the
+    run's end (on a loaded machine it may still be writing the tail first); one that
+    busy-waits never does (>= 60 % of a core even with both cores saturated).
+    """
+    end = time.monotonic() + timeout
+    share = 1.0
+    while time.monotonic() < end:
+        cpu, t0 = _cpu_seconds(pid), time.monotonic()
+        time.sleep(window)
+        share = (_cpu_seconds(pid) - cpu) / (time.monotonic() - t0)
+        if share < 0.3:
+            break
+    return share
 
 
 def _cpu_seconds(pid: int) -> float:

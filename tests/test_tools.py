@@ -3,10 +3,12 @@
 ROS domains 36 and 37; localhost discovery; temp logs.
 """
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -14,9 +16,13 @@ from rosgraph import ROOT, isolate
 from sommer_twin.nodes.graph import InProcessTwin
 
 
-def _leftover_nodes(marker: str) -> list[str]:
-    out = subprocess.run(["ps", "-eo", "pid,args"], capture_output=True, text=True).stdout
-    return [l for l in out.splitlines() if marker in l and "sommer_twin.nodes" in l]
+def _leftover_nodes(out: str) -> list[str]:
+    """Node processes `up` reported starting (its "pid" line) that still exist."""
+    line = next(l for l in out.splitlines() if " pid " in l and l.startswith("sommer_twin up:"))
+    pids = {name: int(pid) for name, pid in re.findall(r"(\w+) pid (\d+)", line)}
+    assert set(pids) == {"clock_node", "motor_node", "rotor_node"}, line
+    return [name for name, pid in pids.items() if Path(f"/proc/{pid}").exists()
+            and "sommer_twin.nodes" in Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")]
 
 
 def test_up_runs_for_a_duration_and_leaves_nothing():
@@ -29,7 +35,7 @@ def test_up_runs_for_a_duration_and_leaves_nothing():
     status = [l for l in proc.stdout.replace("\r", "\n").splitlines() if l.startswith("t ")]
     assert status and "omega" in status[-1]
     assert "duration reached" in proc.stdout and "all node processes ended" in proc.stdout
-    assert not _leftover_nodes("sommer_twin_up_")
+    assert not _leftover_nodes(proc.stdout)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
@@ -47,7 +53,7 @@ def test_up_stops_cleanly_on_signals(sig):
     status = [l for l in out.replace("\r", "\n").splitlines() if l.startswith("t ")]
     t_last = float(status[-1].split()[1])
     assert t_last > 1.0  # it really ran, paced at about real time
-    assert not _leftover_nodes("sommer_twin_up_")
+    assert not _leftover_nodes(out)
 
 
 def _status_time(text: str) -> float:

@@ -15,7 +15,10 @@ class Check:
 
     ``chapter`` and ``twin`` are numbers (or short strings for qualitative checks);
     ``tolerance`` is a number (absolute, in ``unit``) or a short text such as
-    ``"755-775"`` or ``"3 %"``; ``passed`` is decided by the code that computed it.
+    ``"755-775"`` or ``"3 %"``; ``passed`` is the report's verdict.  ``measured`` holds
+    the raw measured values behind a qualitative row (captured flags, amplitudes, zone
+    times) so that the test suite can judge every row against numbers of its own
+    (``tests/chapter_values.yaml``) rather than trusting ``passed``.
     """
 
     id: str
@@ -28,6 +31,7 @@ class Check:
     unit: str = ""
     note: str = ""
     figure: str = ""
+    measured: dict = field(default_factory=dict)
 
     @property
     def error(self):

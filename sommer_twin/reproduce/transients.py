@@ -60,7 +60,8 @@ def _half_step_check(cid, section, scenario, commands, expected_captured, dt, du
     ok = got == list(expected_captured)
     text = ", ".join(f"{c:g} {unit} {'captured' if g else 'escapes'}" for c, g in zip(commands, got))
     want = ", ".join(f"{c:g} {unit} {'captured' if g else 'escapes'}" for c, g in zip(commands, expected_captured))
-    return Check(cid, section, f"knife-edge unchanged at dt = {dt / 2:g} s", want, text, "same", ok)
+    return Check(cid, section, f"knife-edge unchanged at dt = {dt / 2:g} s", want, text, "same", ok,
+                 measured={"commands": [float(c) for c in commands], "captured": got})
 
 
 # -- Section 3 -----------------------------------------------------------------------
@@ -84,7 +85,8 @@ def section3(out: Path, quick: bool, workers: int) -> list[Check]:
                             "captured / escapes",
                             f"{'captured' if s_cap.captured else 'escapes'} ({s_cap.mean_speed:.2f}) / "
                             f"{'captured' if s_esc.captured else 'escapes'} ({s_esc.mean_speed:.2f})",
-                            "exact", s_cap.captured and not s_esc.captured))
+                            "exact", s_cap.captured and not s_esc.captured,
+                            measured={"captured": [s_cap.captured, s_esc.captured]}))
         # dominant whirl coordinates while captured (x, phi_y at 1BW; y, phi_x at 1FW)
         last = r_cap.time > r_cap.time[-1] - 10
         amp = {n: float(np.max(np.abs(r_cap.state(n)[last]))) for n in ("x", "y", "phi_x", "phi_y")}
@@ -95,7 +97,7 @@ def section3(out: Path, quick: bool, workers: int) -> list[Check]:
             ok = amp["y"] > amp["x"] and amp["phi_x"] > amp["phi_y"]
             want = "y > x, phi_x > phi_y"
         checks.append(Check(f"s3_dominant_whirl_{tag}", "3.3", f"dominant whirl coordinates captured at {tag.upper()}",
-                            want, ", ".join(f"{k}={v:.2e}" for k, v in amp.items()), "order", ok))
+                            want, ", ".join(f"{k}={v:.2e}" for k, v in amp.items()), "order", ok, measured=amp))
         figs[tag] = (r_cap, r_esc, v_cap, v_esc)
         if not quick:
             checks.append(_half_step_check(f"s3_convergence_{tag}", "3.3", sc, [v_cap, v_esc], [True, False],
@@ -155,11 +157,13 @@ def section4(out: Path, quick: bool, workers: int) -> list[Check]:
     checks.append(Check("s4_zone_a_capture_escape", "4.2", "Zone A: 474 N·m captured, 480 N·m escapes",
                         "captured / escapes",
                         f"{'captured' if s474.captured else 'escapes'} / {'captured' if s480.captured else 'escapes'}",
-                        "exact", s474.captured and not s480.captured))
+                        "exact", s474.captured and not s480.captured,
+                        measured={"captured": [s474.captured, s480.captured]}))
     checks.append(Check("s4_peak_twist_474", "4.2", "peak twist at 474 N·m", 0.38,
                         round(s474.peak_whirl, 3), 0.03, _near(s474.peak_whirl, 0.38, 0.03), "rad"))
     checks.append(Check("s4_zone_b_capture_540", "4.2", "540 N·m captured in Zone B", "captured",
-                        "captured" if s540.captured else "escapes", "exact", s540.captured))
+                        "captured" if s540.captured else "escapes", "exact", s540.captured,
+                        measured={"captured": [s540.captured]}))
     esc = runs[480]
     t_escape = esc.summary().escape_time
     checks.append(Check("s4_escape_time_480", "4.2", "escape time at 480 N·m", 20.0,
@@ -191,7 +195,8 @@ def section4(out: Path, quick: bool, workers: int) -> list[Check]:
     path = out / "fig13_s4_motor_ramp.png"
     ramp.plot(path, title="Fig. 13: motor ramp 50 V/s to 4 kV, hold 40 s, down 50 V/s")
     checks.append(Check("s4_motor_ramp_zones", "4.2", "motor ramp shows zones A, B1, B2, C, D in order",
-                        "A, B1, B2, C, D", text, "all five, in order", ok, figure=path.name))
+                        "A, B1, B2, C, D", text, "all five, in order", ok, figure=path.name,
+                        measured={"zones": found, "times": times}))
     return checks
 
 
@@ -216,7 +221,7 @@ def section5(out: Path, quick: bool, workers: int) -> list[Check]:
     dev = max(abs(w - 89.66) for w in speeds)
     checks.append(Check("s5_capture_speed", "5.4", "captured speed from 45 to 83.0 V (worst case)",
                         89.66, round(speeds[int(np.argmax([abs(w - 89.66) for w in speeds]))], 3), 0.1,
-                        dev <= 0.1, "rad/s"))
+                        dev <= 0.1, "rad/s", measured={"speeds": speeds}))
     th = escape_threshold(sc, 82.0, 84.0, tol=0.05 if quick else 0.01, duration=40.0, workers=workers)
     checks.append(Check("s5_escape_threshold", "5.4", "step-from-rest escape voltage", 83.1,
                         round(th.threshold, 3), 0.3, _near(th.threshold, 83.1, 0.3), "V"))
@@ -252,7 +257,8 @@ def section5(out: Path, quick: bool, workers: int) -> list[Check]:
     k4 = load_scenario("second_kind_kappa04")
     cap = simulate(k4, 40.0, duration=60.0).summary()
     checks.append(Check("s5_kappa04_capture_speed", "5.5", "kappa = 0.4: captured speed at 40 V", 69.28,
-                        round(cap.mean_speed, 3), 0.1, _near(cap.mean_speed, 69.28, 0.1) and cap.captured, "rad/s"))
+                        round(cap.mean_speed, 3), 0.1, _near(cap.mean_speed, 69.28, 0.1) and cap.captured, "rad/s",
+                        measured={"captured": [cap.captured]}))
     th4 = escape_threshold(k4, 95.0, 110.0, tol=0.5 if quick else 0.1, duration=60.0, workers=workers)
     note = f"escapes to {th4.upper.mean_speed:.1f} rad/s (chapter: about 204)"
     if not quick:
@@ -277,7 +283,8 @@ def section6(out: Path, quick: bool, workers: int) -> list[Check]:
     speeds = [r.summary().mean_speed for _, r in runs]
     ok = all(abs(w - 89.65) <= 0.1 for w in speeds)
     checks.append(Check("s6_c60_never_escapes", "6.3", f"c = 60: speed for {volts[0]:g}-{volts[-1]:g} V (max)", 89.65,
-                        round(max(speeds), 3), 0.1, ok, "rad/s", figure="fig29_32_s6.png"))
+                        round(max(speeds), 3), 0.1, ok, "rad/s", figure="fig29_32_s6.png",
+                        measured={"speeds": speeds}))
     c100 = load_scenario("third_kind_c100")
     th = escape_threshold(c100, 68.5, 71.0, tol=0.05 if quick else 0.01, duration=40.0, workers=workers)
     checks.append(Check("s6_c100_escape_threshold", "6.3", "c = 100: escape voltage", 69.9,
@@ -292,7 +299,8 @@ def section6(out: Path, quick: bool, workers: int) -> list[Check]:
     checks.append(Check("s6_c100_permanent_capture", "6.3",
                         f"c = 100: speed at {perm[0][0]:g}-{perm[-1][0]:g} V (worst), whirl growing with V", 151.9,
                         round(p_speeds[int(np.argmax([abs(w - 151.9) for w in p_speeds]))], 3), 1.0, ok, "rad/s",
-                        note="whirl amplitudes " + ", ".join(f"{a:.3g} m" for a in amps), figure="fig29_32_s6.png"))
+                        note="whirl amplitudes " + ", ".join(f"{a:.3g} m" for a in amps), figure="fig29_32_s6.png",
+                        measured={"speeds": p_speeds, "whirl_amplitudes": amps}))
     if not quick:
         checks.append(_half_step_check("s6_c100_convergence", "6.3", c100, [69.8, 69.9], [True, False],
                                        c100.settings.time_step, 40.0, "V"))

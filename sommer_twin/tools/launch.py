@@ -158,6 +158,8 @@ def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None
     try:
         with RosSession(domain_id=int(dom)) as ros:
             procs.start()
+            print("sommer_twin up: " + ", ".join(f"{n} pid {p.pid}" for n, p in procs.procs.items()),
+                  file=out, flush=True)
             mon = StatusMonitor(ros.context, namespace)
             ros.add(mon.node)
             last = 0.0
