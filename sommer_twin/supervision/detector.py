@@ -1,0 +1,377 @@
+"""Online detection of resonance capture: the logic of the ``capture_detector`` node.
+
+The detector takes the samples of the twin's state topics (``motor/state``,
+``rotor/state``, ``rotor/whirl``) one control period at a time (:class:`SampleBlock`)
+and keeps a :class:`CaptureStatus`: a state, the kind of Sommerfeld effect and the
+zone, with the evidence that decided them.
+
+Evidence (all from the block history, SI units)
+
+* **speed deficit**: the measured (reported) speed against a vibration-free twin of the
+  drive (:class:`~sommer_twin.supervision.reference.FreeRunningModel`) fed the same
+  applied command.  ``speed_ratio`` = speed / free speed; captured runs sit below the
+  capture rule's ``capture_ratio`` (0.9);
+* **stagnation**: the speed's rate of change (a 1 s regression) against the rate at
+  which the free twin would close the gap, (free - speed) / tau: a rotor that is held
+  does not close it (``closing`` near 0), one that is merely slow does (near 1);
+* **whirl amplitude and growth**: radius (m) or |twist| (rad) and d ln(amplitude)/dt
+  (1/s) over 1 s;
+* **whirl frequency against spin**: the precession rate of the (x, y) orbit (or the
+  oscillation frequency of the twist) over the drive-shaft speed: ~1 for a synchronous
+  (first-kind, forced or second-kind parametric) whirl, ~omega_n/Omega < 1 for the
+  sub-synchronous whirl of the third kind, 2 in the Cardan line's Zone A;
+* **power balance**: the electromagnetic power k_m i w (T w for a torque drive) minus the
+  drive's own losses (spin damping b w^2 and the rotor's kinetic-energy change): the
+  power the vibration swallows, as a fraction of the input power V i.
+
+States and what decides them (the README has the reasoning)
+
+``captured``    the speed is held: below ``capture_ratio`` x the free speed, or sitting
+                at a predicted zone's capture speed while the drive asks for more; *and*
+                not closing the gap (stagnant) *and* the vibration takes a real share of
+                the power -- for ``confirm_time`` s without a break.  The zone is the
+                predicted one that holds the speed; its kind is the zone's.
+``escaping``    after ``captured`` (or ``approaching``): the speed rises out of the zone
+                closing the gap at more than ``escape_closing`` of the free rate.
+``escaped``     after ``escaping``: above the zone with the deficit gone.
+``approaching`` the free speed lies in or past a zone the measured speed has not
+                reached yet and the speed is within ``approach_margin`` below it (or the
+                whirl grows near a zone): a capture is possible.
+``none``        otherwise.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..analyses.zones import ZonePrediction, predict_zones
+from ..physics.parameter_set import ParameterError
+from ..physics.structure import whirl_magnitude
+from .reference import FreeRunningModel
+
+__all__ = ["DetectorSettings", "SampleBlock", "CaptureStatus", "CaptureDetector", "STATES", "LEVELS"]
+
+STATES = ("none", "approaching", "captured", "escaping", "escaped")
+#: DiagnosticStatus level of each state (0 OK, 1 WARN, 2 ERROR)
+LEVELS = {"none": 0, "approaching": 1, "captured": 2, "escaping": 1, "escaped": 0}
+
+
+@dataclass(frozen=True)
+class DetectorSettings:
+    """Thresholds of the detector (dimensionless unless a unit is given)."""
+
+    capture_ratio: float = 0.9   #: speed / free speed below this is a deficit (the capture rule's)
+    at_zone: float = 0.02        #: |speed - zone capture speed| / capture speed counted as "at the zone"
+    stagnant_closing: float = 0.15  #: closing rate (fraction of the free rate) below which the speed is held
+    escape_closing: float = 0.4  #: closing rate above which a held rotor is escaping
+    vibration_power: float = 0.1  #: share of the input power the vibration must take
+    confirm_time: float = 0.6    #: s the capture conditions must hold
+    window: float = 1.0          #: s of history for rates, growth and frequency (at least tau/4)
+    approach_margin: float = 0.12  #: fraction below a zone's speed that counts as approaching
+    growth_rate: float = 0.5     #: 1/s whirl growth that counts as an instability near a zone
+
+    def __post_init__(self):
+        for name in ("capture_ratio", "at_zone", "stagnant_closing", "escape_closing", "vibration_power",
+                     "approach_margin"):
+            v = getattr(self, name)
+            if not (0.0 < v < 1.0):
+                raise ParameterError(f"detector {name} must be in (0, 1), got {v!r}")
+        for name in ("confirm_time", "window", "growth_rate"):
+            v = getattr(self, name)
+            if not (v > 0 and math.isfinite(v)):
+                raise ParameterError(f"detector {name} must be > 0, got {v!r}")
+
+
+@dataclass
+class SampleBlock:
+    """The samples of one control period, one row per exchange instant (SI).
+
+    ``joint_speed`` has one column per spin joint of ``rotor/state`` (drive shaft first);
+    ``whirl`` one column per whirl coordinate of ``rotor/whirl``.
+    """
+
+    time: np.ndarray        #: s
+    command: np.ndarray     #: V (or N·m for a torque drive), the applied command
+    current: np.ndarray     #: A (0 for a torque drive)
+    torque: np.ndarray      #: N·m, electromagnetic (drive) torque
+    joint_speed: np.ndarray  #: rad/s, (n, n_joints)
+    whirl: np.ndarray       #: m or rad, (n, n_whirl)
+
+    def __len__(self):
+        return self.time.size
+
+    def noisy(self, fraction: float, rng) -> "SampleBlock":
+        """A copy with multiplicative Gaussian noise (``fraction`` = 1-sigma) on speed and whirl."""
+        if fraction <= 0:
+            return self
+        return SampleBlock(self.time, self.command, self.current, self.torque,
+                           self.joint_speed * (1.0 + fraction * rng.standard_normal(self.joint_speed.shape)),
+                           self.whirl * (1.0 + fraction * rng.standard_normal(self.whirl.shape)))
+
+
+@dataclass
+class CaptureStatus:
+    """What the detector says at one instant (its evidence included; SI units)."""
+
+    time: float
+    state: str = "none"
+    kind: str = ""              #: "first", "second", "third" or "" (no zone)
+    zone: str = ""              #: zone name, e.g. "1BW", "parametric", "B"
+    zone_low: float = math.nan  #: rad/s
+    zone_high: float = math.nan  #: rad/s (inf: unbounded)
+    speed: float = math.nan     #: rad/s, reported speed (block mean)
+    free_speed: float = math.nan  #: rad/s, vibration-free twin
+    speed_ratio: float = math.nan
+    closing: float = math.nan   #: speed rate / free rate of closing the gap
+    acceleration: float = math.nan  #: rad/s^2
+    whirl: float = math.nan     #: m or rad, amplitude over the block
+    whirl_growth: float = math.nan  #: 1/s
+    whirl_frequency_ratio: float = math.nan  #: whirl (precession) frequency / drive-shaft speed
+    input_power: float = math.nan  #: W
+    vibration_power: float = math.nan  #: W
+    reason: str = ""
+    since: float = 0.0          #: s, when the present state began
+
+    @property
+    def level(self) -> int:
+        return LEVELS[self.state]
+
+    def values(self) -> dict:
+        """Key values for diagnostic_msgs/KeyValue (strings, SI units in the keys)."""
+        def f(x, fmt="{:.6g}"):
+            return "nan" if x is None or (isinstance(x, float) and math.isnan(x)) else fmt.format(x)
+
+        return {
+            "state": self.state, "kind": self.kind, "zone": self.zone,
+            "zone_low_rad_s": f(self.zone_low), "zone_high_rad_s": f(self.zone_high),
+            "speed_rad_s": f(self.speed), "free_speed_rad_s": f(self.free_speed),
+            "speed_ratio": f(self.speed_ratio), "closing": f(self.closing),
+            "acceleration_rad_s2": f(self.acceleration), "whirl": f(self.whirl),
+            "whirl_growth_1_s": f(self.whirl_growth), "whirl_frequency_ratio": f(self.whirl_frequency_ratio),
+            "input_power_w": f(self.input_power), "vibration_power_w": f(self.vibration_power),
+            "since_s": f(self.since), "reason": self.reason,
+        }
+
+    def to_dict(self) -> dict:
+        d = {k: v for k, v in self.__dict__.items()}
+        for k, v in d.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                d[k] = None if math.isnan(v) else ("inf" if v > 0 else "-inf")
+        return d
+
+
+@dataclass
+class _Point:
+    """One block's summary in the history."""
+
+    t: float
+    speed: float
+    free: float
+    whirl: float
+    angle: float      # unwrapped whirl precession angle (rad) or twist zero-crossing count
+    drive_speed: float
+    p_in: float
+    p_em: float
+
+
+class CaptureDetector:
+    """Feed :meth:`update` one :class:`SampleBlock` per control period; read the status.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The twin's scenario (its own parameters give the zones and the free twin).
+    exchange_step : float
+        Exchange interval h in s (sample spacing).
+    settings : DetectorSettings, optional
+    zones : ZonePrediction, optional
+        Precomputed :func:`~sommer_twin.analyses.zones.predict_zones` of ``scenario``.
+    """
+
+    def __init__(self, scenario, exchange_step: float, settings: DetectorSettings | None = None,
+                 zones: ZonePrediction | None = None):
+        self.scenario = scenario
+        self.settings = settings or DetectorSettings(capture_ratio=scenario.settings.capture_ratio)
+        self.zones = zones if zones is not None else predict_zones(scenario)
+        self.reference = FreeRunningModel(scenario, exchange_step)
+        model = scenario.model
+        self.reported_joint = next(j for j, (_, w) in enumerate(model.spin_joint_index)
+                                   if w == model.reported_speed_index)
+        self.planar = len(model.whirl_names) >= 2
+        st = scenario.structure
+        self.inertia, self.damping = float(st.spin_inertia), float(st.spin_damping_coefficient)
+        #: s of history for the rates: the settings' window, longer for a slow drive (a
+        #: quarter of its time constant) so noise does not look like acceleration
+        self.window = max(self.settings.window, 0.25 * self.reference.time_constant)
+        self.status = CaptureStatus(time=0.0)
+        self.history: deque = deque()
+        self._started = False
+        self._angle = 0.0
+        self._last_xy = None
+        self._twist_sign = 0
+        self._hold_since = None
+        self._release_since = None
+        self._zone = None
+        self.transitions: list[CaptureStatus] = []
+
+    # -- evidence ----------------------------------------------------------------------------
+    def _angle_advance(self, whirl: np.ndarray) -> None:
+        """Accumulate the precession angle of (x, y) (or half-cycles of the twist)."""
+        if self.planar:
+            x, y = whirl[:, 0], whirl[:, 1]
+            ang = np.arctan2(y, x)
+            if self._last_xy is not None:
+                ang = np.concatenate(([self._last_xy], ang))
+            steps = np.diff(ang)
+            steps = (steps + np.pi) % (2 * np.pi) - np.pi
+            self._angle += float(np.sum(steps))
+            self._last_xy = float(ang[-1])
+        else:
+            twist = whirl[:, 0]
+            mean = float(np.mean(twist))
+            signs = np.sign(twist - mean)
+            if self._twist_sign:
+                signs = np.concatenate(([self._twist_sign], signs))
+            signs = signs[signs != 0]
+            self._angle += math.pi * float(np.count_nonzero(np.diff(signs)))  # pi per zero crossing
+            if signs.size:
+                self._twist_sign = int(signs[-1])
+
+    def update(self, block: SampleBlock) -> CaptureStatus:
+        """Take one control period of samples; return the status at its last instant."""
+        if len(block) == 0:
+            return self.status
+        speed_all = block.joint_speed[:, self.reported_joint]
+        drive_all = block.joint_speed[:, 0]
+        if not self._started:
+            self.reference.reset(float(speed_all[0]), float(block.current[0]), float(block.command[0]))
+            self._started = True
+            free = self.reference.advance(block.command[1:])
+            free = np.concatenate(([speed_all[0]], free))
+        else:
+            free = self.reference.advance(block.command)
+        self._angle_advance(block.whirl)
+        mags = whirl_magnitude(block.whirl)
+        if self.scenario.drive is None:
+            p_in = float(np.mean(block.command * drive_all))
+        else:
+            p_in = float(np.mean(block.command * block.current))
+        point = _Point(float(block.time[-1]), float(np.mean(speed_all)), float(np.mean(free)),
+                       float(np.max(mags)), self._angle, float(np.mean(drive_all)), p_in,
+                       float(np.mean(block.torque * drive_all)))
+        h = self.history
+        h.append(point)
+        while h and h[0].t < point.t - self.window - 1e-9:
+            h.popleft()
+        self.status = self._decide(point)
+        return self.status
+
+    def _rates(self):
+        """(acceleration rad/s^2, whirl growth 1/s, whirl frequency ratio, vibration power W)."""
+        h = self.history
+        if len(h) < 3:
+            return math.nan, math.nan, math.nan, math.nan
+        t = np.array([p.t for p in h])
+        w = np.array([p.speed for p in h])
+        span = t[-1] - t[0]
+        acc = float(np.polyfit(t - t[-1], w, 1)[0]) if span > 0 else math.nan
+        a = np.array([max(p.whirl, 1e-300) for p in h])
+        growth = float(np.polyfit(t - t[-1], np.log(a), 1)[0]) if span > 0 else math.nan
+        rate = (h[-1].angle - h[0].angle) / span if span > 0 else math.nan
+        drive = np.mean([p.drive_speed for p in h])
+        freq_ratio = abs(rate) / drive if drive > 1e-6 else math.nan
+        kinetic = self.inertia * float(np.mean(w)) * acc
+        p_vib = float(np.mean([p.p_em for p in h])) - self.damping * float(np.mean(w ** 2)) - kinetic
+        return acc, growth, freq_ratio, p_vib
+
+    def _decide(self, p: _Point) -> CaptureStatus:
+        s, z = self.settings, self.zones
+        acc, growth, freq_ratio, p_vib = self._rates()
+        ratio = p.speed / p.free if p.free > 1e-9 else math.nan
+        tau = self.reference.time_constant
+        gap = p.free - p.speed
+        closing = acc * tau / gap if abs(gap) > 1e-9 and math.isfinite(acc) else math.nan
+        vib_share = p_vib / p.p_in if p.p_in > 1e-9 and math.isfinite(p_vib) else math.nan
+        prev = self.status
+        state, reason, zone = prev.state, prev.reason, self._zone
+
+        # where is the speed, and which zone could hold it
+        at = None
+        for zz in z.zones:
+            if abs(p.speed - zz.capture_speed) <= s.at_zone * zz.capture_speed and p.free > zz.capture_speed * (1 + s.at_zone):
+                at = zz
+        holding = z.zone_at(p.speed, s.at_zone)
+        deficit = math.isfinite(ratio) and ratio < s.capture_ratio
+        held = (deficit or at is not None) and math.isfinite(closing) and closing < s.stagnant_closing
+        swallowing = math.isfinite(vib_share) and vib_share > s.vibration_power
+        full = len(self.history) >= 3 and self.history[-1].t - self.history[0].t >= self.window * 0.95
+        capture_now = full and held and swallowing
+
+        if capture_now:
+            if self._hold_since is None:
+                self._hold_since = p.t
+        else:
+            self._hold_since = None
+
+        rising = math.isfinite(closing) and acc > 0 and closing > s.stagnant_closing
+        ahead = [zz for zz in z.zones if p.free >= zz.low * (1 - s.at_zone)
+                 and zz.low * (1 - s.approach_margin) <= p.speed <= zz.high]
+        unstable = holding is not None and math.isfinite(growth) and growth > s.growth_rate and p.whirl > 0
+        if capture_now and p.t - self._hold_since >= s.confirm_time - 1e-9:
+            self._release_since = None
+            if state != "captured":
+                zone = at or holding
+                why = f"speed ratio {ratio:.3f}" if deficit else f"held at {zone.capture_speed:.1f} rad/s"
+                state = "captured"
+                reason = (f"{why}, closing {closing:.2f} of the free rate, vibration takes "
+                          f"{vib_share:.0%} of {p.p_in:.0f} W")
+        elif state == "captured":
+            out_of_hold = zone is None or p.speed > zone.capture_speed * (1 + s.at_zone)
+            if rising and closing > s.escape_closing and out_of_hold:
+                state, reason = "escaping", f"speed rising at {acc:.1f} rad/s^2 ({closing:.2f} of the free rate)"
+            elif not held and not rising:
+                # released (e.g. a voltage dip): only once it lasts, so noise does not toggle it
+                if self._release_since is None:
+                    self._release_since = p.t
+                elif p.t - self._release_since >= s.confirm_time - 1e-9:
+                    state, reason, zone = "none", "speed released", None
+            else:
+                self._release_since = None
+        elif state == "escaping":
+            past = zone is None or p.speed > zone.high or (math.isfinite(ratio) and ratio >= s.capture_ratio)
+            if past:
+                state, reason = "escaped", f"past {zone.name if zone else 'the zone'} at {p.speed:.1f} rad/s, " \
+                                           f"speed ratio {ratio:.3f}"
+            elif math.isfinite(acc) and acc < 0:
+                state, reason, zone = "none", "fell back", None
+        if state not in ("captured", "escaping") and not (capture_now and state == "captured"):
+            if state == "escaped":  # a zone left behind is not ahead any more
+                ahead = [zz for zz in ahead if zz is not zone]
+            if state == "escaped" and zone is not None and not ahead and p.speed > zone.low * (1 - s.approach_margin):
+                pass  # stays escaped while past (or just around) the zone it left
+            elif ahead or unstable:
+                new_zone = ahead[0] if ahead else holding
+                if state != "approaching" or new_zone is not zone:
+                    reason = (f"free speed {p.free:.1f} rad/s beyond {new_zone.name} at {new_zone.low:.1f} rad/s"
+                              if ahead else f"whirl growing at {growth:.2f}/s in {new_zone.name}")
+                state, zone = "approaching", new_zone
+            elif state != "none":
+                state, reason, zone = "none", "", None
+
+        self._zone = zone if state != "none" else None
+        since = prev.since if state == prev.state else p.t
+        status = CaptureStatus(
+            time=p.t, state=state,
+            kind=zone.kind if zone is not None and state != "none" else "",
+            zone=zone.name if zone is not None and state != "none" else "",
+            zone_low=zone.low if zone is not None and state != "none" else math.nan,
+            zone_high=zone.high if zone is not None and state != "none" else math.nan,
+            speed=p.speed, free_speed=p.free, speed_ratio=ratio, closing=closing, acceleration=acc,
+            whirl=p.whirl, whirl_growth=growth, whirl_frequency_ratio=freq_ratio, input_power=p.p_in,
+            vibration_power=p_vib, reason=reason, since=since)
+        if state != prev.state:
+            self.transitions.append(status)
+        return status
