@@ -11,9 +11,12 @@ Evidence (all from the block history, SI units)
   drive (:class:`~sommer_twin.supervision.reference.FreeRunningModel`) fed the same
   applied command.  ``speed_ratio`` = speed / free speed; captured runs sit below the
   capture rule's ``capture_ratio`` (0.9);
-* **stagnation**: the speed's rate of change (a 1 s regression) against the rate at
-  which the free twin would close the gap, (free - speed) / tau: a rotor that is held
-  does not close it (``closing`` near 0), one that is merely slow does (near 1);
+* **stagnation** (``closing``): the speed's rate of change (a regression over the
+  window) against the acceleration the drive's own torque would give a rigid rotor at
+  this speed, (T - b w) / J from the measured electromagnetic torque T: the fraction of
+  the net drive torque that still accelerates the rotor.  A held rotor is near 0 (the
+  vibration takes the rest), a free or merely slow one near 1; no lag, whatever the
+  drive's time constant;
 * **whirl amplitude and growth**: radius (m) or |twist| (rad) and d ln(amplitude)/dt
   (1/s) over 1 s;
 * **whirl frequency against spin**: the precession rate of the (x, y) orbit (or the
@@ -42,7 +45,6 @@ States and what decides them (the README has the reasoning)
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -65,10 +67,10 @@ class DetectorSettings:
 
     capture_ratio: float = 0.9   #: speed / free speed below this is a deficit (the capture rule's)
     at_zone: float = 0.02        #: |speed - zone capture speed| / capture speed counted as "at the zone"
-    stagnant_closing: float = 0.15  #: closing rate (fraction of the free rate) below which the speed is held
-    escape_closing: float = 0.4  #: closing rate above which a held rotor is escaping
+    stagnant_closing: float = 0.15  #: closing (fraction of the drive's free acceleration) below which the speed is held
+    escape_closing: float = 0.4  #: closing above which a held rotor is escaping
     vibration_power: float = 0.1  #: share of the input power the vibration must take
-    confirm_time: float = 0.6    #: s the capture conditions must hold
+    confirm_time: float = 0.4    #: s the capture conditions must hold
     window: float = 1.0          #: s of history for rates, growth and frequency (at least tau/4)
     approach_margin: float = 0.12  #: fraction below a zone's speed that counts as approaching
     growth_rate: float = 0.5     #: 1/s whirl growth that counts as an instability near a zone
@@ -123,9 +125,10 @@ class CaptureStatus:
     zone_low: float = math.nan  #: rad/s
     zone_high: float = math.nan  #: rad/s (inf: unbounded)
     speed: float = math.nan     #: rad/s, reported speed (block mean)
+    mean_speed: float = math.nan  #: rad/s, reported speed over the detector's window
     free_speed: float = math.nan  #: rad/s, vibration-free twin
     speed_ratio: float = math.nan
-    closing: float = math.nan   #: speed rate / free rate of closing the gap
+    closing: float = math.nan   #: speed rate / the drive's free acceleration (T - b w) / J
     acceleration: float = math.nan  #: rad/s^2
     whirl: float = math.nan     #: m or rad, amplitude over the block
     whirl_growth: float = math.nan  #: 1/s
@@ -147,7 +150,8 @@ class CaptureStatus:
         return {
             "state": self.state, "kind": self.kind, "zone": self.zone,
             "zone_low_rad_s": f(self.zone_low), "zone_high_rad_s": f(self.zone_high),
-            "speed_rad_s": f(self.speed), "free_speed_rad_s": f(self.free_speed),
+            "speed_rad_s": f(self.speed), "mean_speed_rad_s": f(self.mean_speed),
+            "free_speed_rad_s": f(self.free_speed),
             "speed_ratio": f(self.speed_ratio), "closing": f(self.closing),
             "acceleration_rad_s2": f(self.acceleration), "whirl": f(self.whirl),
             "whirl_growth_1_s": f(self.whirl_growth), "whirl_frequency_ratio": f(self.whirl_frequency_ratio),
@@ -163,18 +167,25 @@ class CaptureStatus:
         return d
 
 
-@dataclass
-class _Point:
-    """One block's summary in the history."""
+#: columns of the detector's history: one row per control period
+_T, _SPEED, _FREE, _LOGWHIRL, _ANGLE, _DRIVE, _PIN, _PEM, _TORQUE = range(9)
 
-    t: float
-    speed: float
-    free: float
-    whirl: float
-    angle: float      # unwrapped whirl precession angle (rad) or twist zero-crossing count
-    drive_speed: float
-    p_in: float
-    p_em: float
+
+class _Now:
+    """Named view of the newest history row."""
+
+    __slots__ = ("t", "speed", "free", "whirl", "p_in")
+
+    def __init__(self, row):
+        self.t, self.speed, self.free = float(row[_T]), float(row[_SPEED]), float(row[_FREE])
+        self.whirl, self.p_in = math.exp(row[_LOGWHIRL]), float(row[_PIN])
+
+
+def _slope(t: np.ndarray, y: np.ndarray) -> float:
+    """Least-squares slope of y(t)."""
+    tt = t - t.mean()
+    den = float(tt @ tt)
+    return float(tt @ (y - y.mean())) / den if den > 0 else math.nan
 
 
 class CaptureDetector:
@@ -204,10 +215,11 @@ class CaptureDetector:
         st = scenario.structure
         self.inertia, self.damping = float(st.spin_inertia), float(st.spin_damping_coefficient)
         #: s of history for the rates: the settings' window, longer for a slow drive (a
-        #: quarter of its time constant) so noise does not look like acceleration
-        self.window = max(self.settings.window, 0.25 * self.reference.time_constant)
+        #: eighth of its time constant) so noise does not look like acceleration
+        self.window = max(self.settings.window, 0.125 * self.reference.time_constant)
         self.status = CaptureStatus(time=0.0)
-        self.history: deque = deque()
+        self._hist = None  # block summaries of the window, oldest first (grows as needed)
+        self._rows = 0
         self._started = False
         self._angle = 0.0
         self._last_xy = None
@@ -259,41 +271,57 @@ class CaptureDetector:
             p_in = float(np.mean(block.command * drive_all))
         else:
             p_in = float(np.mean(block.command * block.current))
-        point = _Point(float(block.time[-1]), float(np.mean(speed_all)), float(np.mean(free)),
-                       float(np.max(mags)), self._angle, float(np.mean(drive_all)), p_in,
-                       float(np.mean(block.torque * drive_all)))
-        h = self.history
-        h.append(point)
-        while h and h[0].t < point.t - self.window - 1e-9:
-            h.popleft()
-        self.status = self._decide(point)
+        row = (float(block.time[-1]), float(np.mean(speed_all)), float(np.mean(free)),
+               math.log(max(float(np.max(mags)), 1e-300)), self._angle, float(np.mean(drive_all)), p_in,
+               float(np.mean(block.torque * drive_all)), float(np.mean(block.torque)))
+        if self._hist is None:
+            self._hist = np.empty((256, 9))
+        h = self._hist
+        start = 0  # drop the rows that left the window (time-based: blocks may differ in length)
+        while start < self._rows and h[start, _T] < row[_T] - self.window - 1e-9:
+            start += 1
+        if start:
+            h[:self._rows - start] = h[start:self._rows]
+            self._rows -= start
+        if self._rows == h.shape[0]:
+            self._hist = h = np.concatenate([h, np.empty_like(h)])
+        h[self._rows] = row
+        self._rows += 1
+        self.status = self._decide(h[self._rows - 1])
         return self.status
 
-    def _rates(self):
-        """(acceleration rad/s^2, whirl growth 1/s, whirl frequency ratio, vibration power W)."""
-        h = self.history
-        if len(h) < 3:
-            return math.nan, math.nan, math.nan, math.nan
-        t = np.array([p.t for p in h])
-        w = np.array([p.speed for p in h])
-        span = t[-1] - t[0]
-        acc = float(np.polyfit(t - t[-1], w, 1)[0]) if span > 0 else math.nan
-        a = np.array([max(p.whirl, 1e-300) for p in h])
-        growth = float(np.polyfit(t - t[-1], np.log(a), 1)[0]) if span > 0 else math.nan
-        rate = (h[-1].angle - h[0].angle) / span if span > 0 else math.nan
-        drive = np.mean([p.drive_speed for p in h])
-        freq_ratio = abs(rate) / drive if drive > 1e-6 else math.nan
-        kinetic = self.inertia * float(np.mean(w)) * acc
-        p_vib = float(np.mean([p.p_em for p in h])) - self.damping * float(np.mean(w ** 2)) - kinetic
-        return acc, growth, freq_ratio, p_vib
+    @property
+    def history(self) -> np.ndarray:
+        """Block summaries in the window (rows: t, speed, free speed, log whirl, angle,
+        drive speed, input power, electromagnetic power, torque)."""
+        return self._hist[:self._rows] if self._hist is not None else np.empty((0, 9))
 
-    def _decide(self, p: _Point) -> CaptureStatus:
+    def _rates(self):
+        """(acceleration rad/s^2, free acceleration rad/s^2, whirl growth 1/s, whirl frequency
+        ratio, vibration power W) over the window."""
+        h = self.history
+        if h.shape[0] < 3:
+            return math.nan, math.nan, math.nan, math.nan, math.nan
+        t, w = h[:, _T], h[:, _SPEED]
+        span = t[-1] - t[0]
+        acc = _slope(t, w)
+        growth = _slope(t, h[:, _LOGWHIRL])
+        rate = (h[-1, _ANGLE] - h[0, _ANGLE]) / span if span > 0 else math.nan
+        drive = float(h[:, _DRIVE].mean())
+        freq_ratio = abs(rate) / drive if drive > 1e-6 else math.nan
+        w_mean = float(w.mean())
+        p_em = float(h[:, _PEM].mean())
+        p_vib = p_em - self.damping * float((w * w).mean()) - self.inertia * w_mean * acc
+        torque = p_em / drive if drive > 1e-6 else float(h[:, _TORQUE].mean())
+        free_acc = (torque - self.damping * w_mean) / self.inertia
+        return acc, free_acc, growth, freq_ratio, p_vib
+
+    def _decide(self, row: np.ndarray) -> CaptureStatus:
         s, z = self.settings, self.zones
-        acc, growth, freq_ratio, p_vib = self._rates()
+        acc, free_acc, growth, freq_ratio, p_vib = self._rates()
+        p = _Now(row)
         ratio = p.speed / p.free if p.free > 1e-9 else math.nan
-        tau = self.reference.time_constant
-        gap = p.free - p.speed
-        closing = acc * tau / gap if abs(gap) > 1e-9 and math.isfinite(acc) else math.nan
+        closing = acc / free_acc if math.isfinite(acc) and math.isfinite(free_acc) and free_acc > 1e-9 else math.nan
         vib_share = p_vib / p.p_in if p.p_in > 1e-9 and math.isfinite(p_vib) else math.nan
         prev = self.status
         state, reason, zone = prev.state, prev.reason, self._zone
@@ -305,9 +333,12 @@ class CaptureDetector:
                 at = zz
         holding = z.zone_at(p.speed, s.at_zone)
         deficit = math.isfinite(ratio) and ratio < s.capture_ratio
-        held = (deficit or at is not None) and math.isfinite(closing) and closing < s.stagnant_closing
+        # at a predicted capture speed the analyses back the evidence: a looser stagnation bound
+        bound = s.stagnant_closing * (1.6 if at is not None else 1.0)
+        held = (deficit or at is not None) and math.isfinite(closing) and closing < bound
         swallowing = math.isfinite(vib_share) and vib_share > s.vibration_power
-        full = len(self.history) >= 3 and self.history[-1].t - self.history[0].t >= self.window * 0.95
+        h = self.history
+        full = h.shape[0] >= 3 and h[-1, _T] - h[0, _T] >= self.window * 0.95
         capture_now = full and held and swallowing
 
         if capture_now:
@@ -323,15 +354,15 @@ class CaptureDetector:
         if capture_now and p.t - self._hold_since >= s.confirm_time - 1e-9:
             self._release_since = None
             if state != "captured":
-                zone = at or holding
+                zone = at or holding or z.zone_at(p.speed, 0.1)  # a violent whirl moves the mean speed
                 why = f"speed ratio {ratio:.3f}" if deficit else f"held at {zone.capture_speed:.1f} rad/s"
                 state = "captured"
-                reason = (f"{why}, closing {closing:.2f} of the free rate, vibration takes "
+                reason = (f"{why}, accelerating at {closing:.2f} of the drive's free rate, vibration takes "
                           f"{vib_share:.0%} of {p.p_in:.0f} W")
         elif state == "captured":
             out_of_hold = zone is None or p.speed > zone.capture_speed * (1 + s.at_zone)
             if rising and closing > s.escape_closing and out_of_hold:
-                state, reason = "escaping", f"speed rising at {acc:.1f} rad/s^2 ({closing:.2f} of the free rate)"
+                state, reason = "escaping", f"speed rising at {acc:.1f} rad/s^2 ({closing:.2f} of the drive's free rate)"
             elif not held and not rising:
                 # released (e.g. a voltage dip): only once it lasts, so noise does not toggle it
                 if self._release_since is None:
@@ -369,7 +400,7 @@ class CaptureDetector:
             zone=zone.name if zone is not None and state != "none" else "",
             zone_low=zone.low if zone is not None and state != "none" else math.nan,
             zone_high=zone.high if zone is not None and state != "none" else math.nan,
-            speed=p.speed, free_speed=p.free, speed_ratio=ratio, closing=closing, acceleration=acc,
+            speed=p.speed, mean_speed=float(h[:, _SPEED].mean()), free_speed=p.free, speed_ratio=ratio, closing=closing, acceleration=acc,
             whirl=p.whirl, whirl_growth=growth, whirl_frequency_ratio=freq_ratio, input_power=p.p_in,
             vibration_power=p_vib, reason=reason, since=since)
         if state != prev.state:

@@ -24,7 +24,29 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
+from ..physics.compile import kernel
+
 __all__ = ["FreeRunningModel"]
+
+
+@kernel
+def _foh_steps(x, phi, g0, g1, u_prev, commands, out):
+    """x_{k+1} = phi x_k + g0 u_k + g1 (u_{k+1} - u_k) over ``commands``; speeds into ``out``."""
+    n = x.shape[0]
+    tmp = np.empty(n)
+    u0 = u_prev
+    for k in range(commands.shape[0]):
+        u1 = commands[k]
+        for i in range(n):
+            acc = g0[i] * u0 + g1[i] * (u1 - u0)
+            for j in range(n):
+                acc += phi[i, j] * x[j]
+            tmp[i] = acc
+        for i in range(n):
+            x[i] = tmp[i]
+        out[k] = x[0]
+        u0 = u1
+    return u0
 
 
 class FreeRunningModel:
@@ -62,9 +84,9 @@ class FreeRunningModel:
         m[:n, n:n + 1] = bu * step
         m[n, n + 1] = 1.0
         e = expm(m)
-        self.phi = e[:n, :n]
-        self.gamma0 = e[:n, n]
-        self.gamma1 = e[:n, n + 1]
+        self.phi = np.ascontiguousarray(e[:n, :n])
+        self.gamma0 = np.ascontiguousarray(e[:n, n])
+        self.gamma1 = np.ascontiguousarray(e[:n, n + 1])
         self.step = step
         #: slowest time constant of the drive + rotor in s (how fast it closes a speed gap)
         self.time_constant = float(1.0 / min(abs(np.linalg.eigvals(a).real)))
@@ -88,17 +110,12 @@ class FreeRunningModel:
 
         Returns the reference speed (rad/s) at each of them.
         """
-        out = np.empty(len(commands))
-        x, phi, g0, g1 = self.x, self.phi, self.gamma0, self.gamma1
-        u0 = self._u
-        for k, u1 in enumerate(commands):
-            u1 = float(u1)
-            if u0 is None:
-                u0 = u1
-            x = phi @ x + g0 * u0 + g1 * (u1 - u0)
-            out[k] = x[0]
-            u0 = u1
-        self.x, self._u = x, u0
+        commands = np.ascontiguousarray(commands, dtype=np.float64)
+        out = np.empty(commands.size)
+        if commands.size == 0:
+            return out
+        u0 = float(commands[0]) if self._u is None else self._u
+        self._u = float(_foh_steps(self.x, self.phi, self.gamma0, self.gamma1, u0, commands, out))
         if not np.all(np.isfinite(out)):
             raise FloatingPointError("reference model became non-finite")
         return out

@@ -1,0 +1,131 @@
+"""Escape plans from the analyses and from the twin's own transients.
+
+The zones (:mod:`sommer_twin.analyses.zones`) say where the rotor gets stuck and, for the
+lateral rotor, the quasi-static jump voltages.  How high a step must go to carry the
+rotor *through* a zone is a transient property, and it is not one threshold: with
+``structure.external_damping`` 80 in Section 5, steps of 73.8-75.5 V escape, 75.6-81.3 V
+are captured and from 81.4 V on every step escapes.  :func:`escape_windows` therefore
+scans step commands from rest on the monolithic kernel, bisects **every**
+captured/escaped edge, and returns all escaping windows; :func:`choose_boost` picks a
+command well inside the widest one.  Speeds rad/s, commands V (or N·m), times s.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from ..simulation.scenario import load_scenario
+from ..simulation.transient import simulate
+
+__all__ = ["EscapeWindow", "escape_windows", "choose_boost", "crossing_duration"]
+
+
+@dataclass(frozen=True)
+class EscapeWindow:
+    """Step commands [low, high] (V or N·m) that carry the rotor from rest past a zone;
+    ``open`` when the window reaches the top of the scan."""
+
+    low: float
+    high: float
+    open: bool = False
+
+    @property
+    def width(self) -> float:
+        return self.high - self.low
+
+    def to_dict(self) -> dict:
+        return {"low": self.low, "high": self.high, "open": self.open}
+
+
+def crossing_duration(scenario) -> float:
+    """Simulated time (s) a step transient needs to settle: 12 drive time constants, 40-200 s
+    (Section 4's driveline recaptures a rotor in Zone B up to ~30 s after a near-edge step)."""
+    from .reference import FreeRunningModel
+
+    tau = FreeRunningModel(scenario, scenario.settings.time_step).time_constant
+    return float(min(200.0, max(40.0, 12.0 * tau)))
+
+
+def _past(scenario, command: float, above: float, below: float, duration: float) -> bool:
+    """Does a step from rest to ``command`` end with the mean speed in (above, below)?"""
+    s = simulate(scenario, float(command), duration=duration, window=min(5.0, 0.25 * duration)).summary()
+    return (not s.diverged) and above < s.mean_speed < below
+
+
+def escape_windows(scenario, above: float, below: float, lo: float, hi: float, points: int = 24,
+                   tol: float | None = None, duration: float | None = None) -> list[EscapeWindow]:
+    """Every window of step commands in [lo, hi] that ends past a zone.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Steps start from its initial state (the chapter's "step from rest").
+    above, below : float
+        rad/s: a step escapes when its final mean speed lies in (above, below): past
+        the zone's band, short of the next zone.
+    lo, hi : float
+        Command range (V or N·m) of the coarse scan, ``points`` values.
+    tol : float, optional
+        Bisection tolerance of each edge (default 0.2 % of ``hi``).
+    """
+    duration = crossing_duration(scenario) if duration is None else duration
+    tol = 2e-3 * hi if tol is None else tol
+    grid = np.linspace(lo, hi, points)
+    flags = [_past(scenario, c, above, below, duration) for c in grid]
+    edges = []
+    for a, b, fa, fb in zip(grid[:-1], grid[1:], flags[:-1], flags[1:]):
+        if fa == fb:
+            continue
+        while b - a > tol:  # bisect this edge (fa != fb)
+            m = 0.5 * (a + b)
+            if _past(scenario, m, above, below, duration) == fa:
+                a = m
+            else:
+                b = m
+        edges.append((a, b, fb))  # fb: escaping above the edge
+    windows, start = [], (float(grid[0]) if flags[0] else None)
+    for a, b, rising in edges:
+        if rising:
+            start = b
+        elif start is not None:
+            windows.append(EscapeWindow(start, a))
+            start = None
+    if start is not None:
+        windows.append(EscapeWindow(start, float(grid[-1]), open=True))
+    return windows
+
+
+def choose_boost(windows: list, margin: float, attempt: int = 0) -> float | None:
+    """A boost command well inside an escaping window (None if there is none).
+
+    Attempt 0 takes the widest window (an open one counts as wide as it is plus its own
+    low end) ``margin`` above its low edge, but never past 40 % of its width; each
+    further attempt moves to the next window, or higher in the open one.
+    """
+    if not windows:
+        return None
+    ranked = sorted(windows, key=lambda w: -(w.width + (w.low if w.open else 0.0)))
+    w = ranked[min(attempt, len(ranked) - 1)]
+    extra = attempt - (len(ranked) - 1) if attempt >= len(ranked) else 0
+    step = margin * w.low
+    if not w.open:
+        step = min(step, 0.4 * w.width)
+    return float(w.low + step * (1 + extra))
+
+
+@lru_cache(maxsize=64)
+def _cached_windows(source, values, above, below, lo, hi, points):
+    sc = load_scenario(source, dict(values))
+    return tuple(escape_windows(sc, above, below, lo, hi, points))
+
+
+def cached_escape_windows(scenario, above: float, below: float, lo: float, hi: float, points: int = 24):
+    """:func:`escape_windows`, computed once per scenario and band in a process."""
+    key = tuple(sorted((k, v if not isinstance(v, list) else tuple(v)) for k, v in scenario.values.items()))
+    if not math.isfinite(below):
+        below = 1e300
+    return list(_cached_windows(scenario.source, key, round(above, 9), round(below, 9), round(lo, 9),
+                                round(hi, 9), points))
