@@ -8,6 +8,8 @@
 ``up``         the node set as separate processes, with a live status line
 ``voltage``    commands to a running twin's motor
 ``demo``       the twin up, a capture of the second kind and its escape
+``supervise``  the five-node graph (detector and supervisor included) on a speed target
+``evaluate``   the detector's and supervisor's evaluation suite
 ``record``     a running twin into a rosbag2/MCAP bag (``--recover`` a killed recorder's)
 ``replay``     a bag into Rerun with the twin's blueprint
 ``bags``       the sample bags in ``bags/``
@@ -23,12 +25,12 @@ import argparse
 import sys
 
 from ..physics.parameter_set import ParameterError
-from . import analyze, record, reproduce, simulate, twin
+from . import analyze, record, reproduce, simulate, supervise, twin
 
 __all__ = ["main", "build_parser"]
 
 #: command groups in the order ``--help`` lists them
-GROUPS = (simulate, reproduce, twin, analyze, record)
+GROUPS = (simulate, reproduce, twin, supervise, analyze, record)
 
 
 def build_parser() -> argparse.ArgumentParser:

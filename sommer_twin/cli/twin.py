@@ -18,7 +18,7 @@ def _cmd_up(args) -> int:
     return up(args.scenario, args.overrides, namespace=args.namespace, domain_id=args.domain_id,
               localhost_only=not args.any_host, real_time_factor=args.real_time_factor,
               exchange_rate_hz=args.exchange_rate_hz, duration=args.duration or 0.0, voltage=args.voltage,
-              status=not args.quiet)
+              status=not args.quiet, supervised=args.supervised)
 
 
 def _cmd_voltage(args) -> int:
@@ -28,6 +28,12 @@ def _cmd_voltage(args) -> int:
     return send_voltage(args.action, value=value, rate=getattr(args, "rate", None), start=getattr(args, "start", None),
                         profile_file=getattr(args, "file", None), namespace=args.namespace,
                         domain_id=args.domain_id, timeout=args.timeout)
+
+
+def _cmd_target(args) -> int:
+    from ..tools.target import send_target
+
+    return send_target(args.value, namespace=args.namespace, domain_id=args.domain_id, timeout=args.timeout)
 
 
 def register(sub) -> None:
@@ -46,6 +52,9 @@ def register(sub) -> None:
     p.add_argument("--duration", type=positive("--duration"), help="stop after this simulated time in s")
     p.add_argument("--voltage", type=finite("--voltage"), help="initial voltage command in V (default 0)")
     p.add_argument("--quiet", action="store_true", help="no live status line")
+    p.add_argument("--supervised", action="store_true",
+                   help="also start capture_detector and supervisor (then: ros2 topic pub supervisor/speed_target "
+                        "std_msgs/msg/Float64 \"{data: 130.0}\")")
     p.set_defaults(func=_cmd_up)
 
     p = sub.add_parser("voltage", help="command a running twin's motor voltage")
@@ -65,3 +74,10 @@ def register(sub) -> None:
         else:
             q.add_argument("file", help="profile file")
         q.set_defaults(func=_cmd_voltage)
+
+    p = sub.add_parser("target", help="give a supervised twin a speed target (confirmed by the supervisor)")
+    p.add_argument("value", type=finite("target"), help="rad/s")
+    p.add_argument("--namespace", default="")
+    p.add_argument("--domain-id", type=domain_id, default=None)
+    p.add_argument("--timeout", type=positive("--timeout"), default=10.0, help="s to wait for the supervisor")
+    p.set_defaults(func=_cmd_target)

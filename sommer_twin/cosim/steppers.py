@@ -284,15 +284,16 @@ class StructureStepper:
         """Outputs at t_0 (the load torque does not depend on the drive torque)."""
         return self.sample()
 
-    def sample(self) -> RotorSample:
+    def sample(self, whirl_magnitude: float | None = None) -> RotorSample:
         """The outputs at the present instant t_k (also fills the load torque)."""
         model, s = self.model, self.state
         ds = self._ds
         self.load_torque = float(model.derivative(0.0, s, 0.0, self.ps, ds))
         pos, vel, eff = model.joint_state(s, self.load_torque, self.scenario.structure)
         wpos, wvel = model.whirl_state(s, ds)
-        return RotorSample(self.k, self.clock.time(self.k), tuple(float(v) for v in s), self.load_torque,
-                           pos, vel, eff, wpos, wvel, float(model.whirl_magnitude(s)))
+        mag = model.whirl_magnitude(s) if whirl_magnitude is None else whirl_magnitude
+        return RotorSample(self.k, self.clock.time(self.k), tuple(s.tolist()), self.load_torque,
+                           pos, vel, eff, wpos, wvel, float(mag))
 
     @property
     def spin_speed(self) -> float:
@@ -338,4 +339,4 @@ class StructureStepper:
             history.history.pop(0)
             raise SimulationDiverged(problem)
         self.k += 1
-        return self.sample()
+        return self.sample(mag)

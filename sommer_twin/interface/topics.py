@@ -18,8 +18,9 @@ from dataclasses import dataclass
 __all__ = [
     "QosSpec", "TopicSpec", "NodeSpec", "STATE_QOS", "COMMAND_QOS", "CLOCK_QOS", "EVENT_QOS",
     "VOLTAGE_CMD", "VOLTAGE_PROFILE", "MOTOR_STATE", "ROTOR_STATE", "ROTOR_WHIRL", "CLOCK", "DIAGNOSTICS",
+    "SPEED_TARGET", "CAPTURE_STATUS", "SUPERVISOR_STATUS", "STATUS_QOS", "STATUS_TOPICS",
     "TOPICS", "STATE_TOPICS", "RECORDED_TOPICS", "BRIDGED_TOPICS", "MOTOR_JOINTS", "STAMPED_TYPES",
-    "NODES", "GRAPH_NODES", "topic_spec", "qualified", "console_scripts",
+    "NODES", "GRAPH_NODES", "SUPERVISION_NODES", "topic_spec", "qualified", "console_scripts",
 ]
 
 
@@ -52,6 +53,11 @@ COMMAND_QOS = QosSpec(depth=100, reliable=True, transient_local=False)
 CLOCK_QOS = QosSpec(depth=1, reliable=True, transient_local=True)
 #: events (diagnostics): reliable, volatile, a short queue
 EVENT_QOS = QosSpec(depth=10, reliable=True, transient_local=False)
+#: the detector's and supervisor's per-control-period statuses: reliable, and transient-local
+#: with 20 s of history at 50 Hz, so that a consumer that joins late (a supervisor still
+#: computing its plan tables when the detector's first status went out) gets every status
+#: it missed -- the supervised lockstep waits on each of them
+STATUS_QOS = QosSpec(depth=1000, reliable=True, transient_local=True)
 
 #: message types whose CDR payload starts with a builtin_interfaces/Time (directly or as
 #: std_msgs/Header.stamp): their log time in a bag is that stamp
@@ -105,17 +111,34 @@ ROTOR_WHIRL = TopicSpec(
     "velocity m/s or rad/s")
 CLOCK = TopicSpec("/clock", "rosgraph_msgs/msg/Clock", CLOCK_QOS, "clock_node",
                   "simulated time (tools use use_sim_time)")
-DIAGNOSTICS = TopicSpec("diagnostics", "diagnostic_msgs/msg/DiagnosticArray", EVENT_QOS, "motor_node, rotor_node",
-                        "ERROR when a simulation stops (divergence)")
+DIAGNOSTICS = TopicSpec("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", EVENT_QOS,
+                        "motor_node, rotor_node, capture_detector, supervisor",
+                        "the nodes' DiagnosticStatus (ERROR when a simulation stops; the detector's and "
+                        "supervisor's status once a second of simulated time and on every change)")
+SPEED_TARGET = TopicSpec("supervisor/speed_target", "std_msgs/msg/Float64", COMMAND_QOS, "tools",
+                         "speed target for the supervisor, rad/s (of the reported speed)")
+CAPTURE_STATUS = TopicSpec(
+    "capture/status", "diagnostic_msgs/msg/DiagnosticArray", STATUS_QOS, "capture_detector",
+    "one DiagnosticStatus per control period, stamped with its instant: level OK/WARN/ERROR "
+    "(none, escaped / approaching, escaping / captured), message = state, kind and zone, values = "
+    "the evidence (speed_rad_s, free_speed_rad_s, speed_ratio, closing, whirl, whirl_growth_1_s, "
+    "whirl_frequency_ratio, input_power_w, vibration_power_w, zone bounds, reason)")
+SUPERVISOR_STATUS = TopicSpec(
+    "supervisor/status", "diagnostic_msgs/msg/DiagnosticArray", STATUS_QOS, "supervisor",
+    "one DiagnosticStatus per control period, stamped with its instant: values mode, target_rad_s, "
+    "goal_rad_s, outcome, plan, reason, command, attempt, commands_sent")
 
 #: every topic, in the order the README lists them
-TOPICS = (VOLTAGE_CMD, VOLTAGE_PROFILE, MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL, CLOCK, DIAGNOSTICS)
+TOPICS = (VOLTAGE_CMD, VOLTAGE_PROFILE, MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL, CLOCK, DIAGNOSTICS, SPEED_TARGET,
+          CAPTURE_STATUS, SUPERVISOR_STATUS)
 #: the lockstep state streams (JointState, one per exchange)
 STATE_TOPICS = (MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL)
 #: what the recorder takes by default (fully qualified names)
 RECORDED_TOPICS = tuple(t.qualified for t in TOPICS)
+#: the detector's and supervisor's statuses (DiagnosticArray, one per control period)
+STATUS_TOPICS = (CAPTURE_STATUS, SUPERVISOR_STATUS)
 #: what the live Rerun bridge draws
-BRIDGED_TOPICS = tuple(t.qualified for t in (*STATE_TOPICS, DIAGNOSTICS))
+BRIDGED_TOPICS = tuple(t.qualified for t in (*STATE_TOPICS, DIAGNOSTICS, *STATUS_TOPICS))
 
 #: joint names of ``motor/state`` (the rotor's joints come from its structure model)
 MOTOR_JOINTS = ("armature", "shaft")
@@ -137,6 +160,8 @@ class NodeSpec:
     summary: str
     #: started by ``sommer-twin up`` (the lockstep node set)
     in_graph: bool = False
+    #: started by ``sommer-twin up --supervised`` in addition
+    supervision: bool = False
 
     @property
     def entry_point(self) -> str:
@@ -147,11 +172,17 @@ NODES = (
     NodeSpec("clock_node", "sommer_twin.nodes.clock_node", "/clock from the rotor's exchange instants", True),
     NodeSpec("motor_node", "sommer_twin.nodes.motor_node", "PMDC motor (or torque source) and its supply", True),
     NodeSpec("rotor_node", "sommer_twin.nodes.rotor_node", "the rotor structure of the scenario", True),
+    NodeSpec("capture_detector", "sommer_twin.nodes.capture_detector_node",
+             "online resonance-capture detection (state, kind, zone, evidence)", supervision=True),
+    NodeSpec("supervisor", "sommer_twin.nodes.supervisor_node",
+             "speed targets through escape plans; refuses speeds the machine cannot hold", supervision=True),
     NodeSpec("recorder", "sommer_twin.nodes.recorder_node", "rosbag2/MCAP recorder of the interface topics"),
     NodeSpec("rerun_bridge", "sommer_twin.nodes.rerun_bridge_node", "live Rerun views of the twin"),
 )
 #: the node set ``sommer-twin up`` starts, in start order
 GRAPH_NODES = tuple(n for n in NODES if n.in_graph)
+#: what ``sommer-twin up --supervised`` adds
+SUPERVISION_NODES = tuple(n for n in NODES if n.supervision)
 
 
 def console_scripts() -> list[str]:

@@ -33,16 +33,23 @@ class InProcessTwin:
         Factories ``f(context) -> Node`` for nodes to add to the same executor.
     domain_id : int, optional
         ROS domain of the private context (default: ``ROS_DOMAIN_ID`` or 0).
+    supervised : bool
+        Also run ``capture_detector`` and ``supervisor``, the motor in supervised
+        lockstep (``supervised: true``); ``node_parameters`` reach them too
+        (``control_period``, ``speed_target``, ``measurement_noise``, ...).
     """
 
     def __init__(self, scenario: str, overrides=None, node_parameters: dict | None = None,
-                 extra_nodes=(), domain_id: int | None = None, namespace: str = ""):
+                 extra_nodes=(), domain_id: int | None = None, namespace: str = "", supervised: bool = False):
         self.scenario_name = scenario
         self.overrides = overrides
         self.node_parameters = dict(node_parameters or {})
         self.extra_factories = list(extra_nodes)
         self.domain_id = int(os.environ.get("ROS_DOMAIN_ID", "0")) if domain_id is None else int(domain_id)
         self.namespace = namespace
+        self.supervised = bool(supervised)
+        if self.supervised:
+            self.node_parameters.setdefault("supervised", True)
         self.session = None
         self.nodes = []
         self.latest_time = 0.0
@@ -73,11 +80,19 @@ class InProcessTwin:
             self.rotor = self.session.add(RotorNode(**common))
             self.clock = self.session.add(ClockNode(context=self.context, parameter_overrides=rate,
                                                     namespace=self.namespace))
+            self.detector = self.supervisor = None
+            if self.supervised:
+                from .capture_detector_node import CaptureDetectorNode
+                from .supervisor_node import SupervisorNode
+
+                self.detector = self.session.add(CaptureDetectorNode(**common))
+                self.supervisor = self.session.add(SupervisorNode(**common))
             self.extra = [self.session.add(f(self.context)) for f in self.extra_factories]
         except BaseException:
             self.session.__exit__(None, None, None)
             raise
-        self.nodes = [self.motor, self.rotor, self.clock, *self.extra]
+        self.nodes = [n for n in (self.motor, self.rotor, self.clock, self.detector, self.supervisor) if n is not None]
+        self.nodes += self.extra
         self.rotor.on_step = self._on_step
         self._future_class = Future
         self._future = None

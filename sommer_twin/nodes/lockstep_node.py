@@ -47,6 +47,7 @@ class LockstepNode(Node):
         self.exit_code = 0
         #: messages published so far, by fully qualified topic
         self.published: dict[str, int] = {}
+        self._topic_names: dict = {}
         self.peer_topic, self.peer_node = peer.name, peer.publisher
         #: optional hook called with (k, t) after each publish, t None when the simulation stops
         self.on_step = None
@@ -66,7 +67,10 @@ class LockstepNode(Node):
             self._pace_timer = self.create_timer(min(0.001, self.clock_grid.step), self._advance, clock=steady)
 
     def _count(self, pub):
-        self.published[pub.topic_name] = self.published.get(pub.topic_name, 0) + 1
+        name = self._topic_names.get(pub)
+        if name is None:
+            name = self._topic_names[pub] = pub.topic_name
+        self.published[name] = self.published.get(name, 0) + 1
 
     def state_publishers(self):
         """The reliable state publishers whose history subscribers must not lose."""
@@ -125,11 +129,20 @@ class LockstepNode(Node):
         self.lockstep.receive(*got)
         self._advance()
 
+    def _held_by(self) -> str | None:
+        """What, besides the peer, holds the node at its present exchange (None: nothing)."""
+        return None
+
+    def _ready(self, k: int) -> bool:
+        """May the node step from exchange ``k`` now?  (Beyond the peer rule; the motor's
+        supervised mode adds the supervisor's ticks.)"""
+        return True
+
     def _advance(self):
         try:
             while True:
                 sample = self.lockstep.next_step()
-                if sample is None or not self._step(sample):
+                if sample is None or not self._ready(self.lockstep.k) or not self._step(sample):
                     return
         except RCLError as exc:
             if self.context.ok() and "context is invalid" not in str(exc):
@@ -143,6 +156,10 @@ class LockstepNode(Node):
         self.exit_code = 1
 
     def _check_peer(self):
+        held = self._held_by()
+        if held and not self.lockstep.waiting_for_peer():
+            self.get_logger().warning(f"waiting for {held} at t = {self.clock_grid.time(self.lockstep.k):.3f} s")
+            return
         if self.lockstep.waiting_for_peer() and self.lockstep.seconds_since_peer() >= self.peer_timeout:
             t = self.clock_grid.time(self.lockstep.k)
             self.get_logger().warning(

@@ -10,7 +10,15 @@ Parameters (besides the scenario's, e.g. ``--params-file config/second_kind.yaml
 ``voltage_profile`` ([t0, v0, ...] absolute s; default: 0 V), ``stop_time`` (s, 0 = run
 forever), ``peer_timeout`` (s between warnings while waiting for ``rotor/state``),
 ``shutdown_ack_timeout`` (s, 2: at shutdown, wait this long for reliable subscribers
-such as a recorder to acknowledge every message).
+such as a recorder to acknowledge every message), ``supervised`` (false) and
+``control_period`` (s, 0.02).
+
+Supervised lockstep (``supervised: true``): the motor steps past a control instant
+t_k = t_c + control_period only once it holds the supervisor's ``supervisor/status``
+stamped t_c (or later) and has received every voltage command that status counts
+(``commands_sent``); voltage commands received meanwhile, from the supervisor or any
+tool, take effect at the next control instant (profile times relative to it).  The
+supervisor's decisions therefore land at the same simulated instant in every run.
 """
 from __future__ import annotations
 
@@ -46,6 +54,16 @@ class MotorNode(LockstepNode):
                             raw=True)
         create_subscription(self, itf.VOLTAGE_CMD, self._on_voltage)
         create_subscription(self, itf.VOLTAGE_PROFILE, self._on_profile)
+        self.supervised = bool(declare(self, "supervised", False))
+        self._queued: list = []          # commands waiting for the next control instant
+        self._commands_received = 0
+        self._supervisor_k = -1          # exchange index of the latest supervisor status
+        self._supervisor_sent = 0        # commands that status counts
+        if self.supervised:
+            from .capture_detector_node import control_exchanges
+
+            self.control_n = control_exchanges(self.clock_grid, float(declare(self, "control_period", 0.02)))
+            create_subscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor)
         self._publish(self.motor.start())
         self._flush_warnings()
         self.get_logger().info(
@@ -54,12 +72,56 @@ class MotorNode(LockstepNode):
         )
 
     def _on_voltage(self, msg):
-        self.motor.supply.command(msg.data, itf.VOLTAGE_CMD.name, self.motor.clock.time(self.motor.k))
-        self._flush_warnings()
+        self._command(self.motor.supply.command, msg.data, itf.VOLTAGE_CMD.name)
 
     def _on_profile(self, msg):
-        self.motor.supply.profile(msg.data, itf.VOLTAGE_PROFILE.name, self.motor.clock.time(self.motor.k))
+        self._command(self.motor.supply.profile, list(msg.data), itf.VOLTAGE_PROFILE.name)
+
+    def _command(self, apply, data, topic):
+        if self.supervised:
+            self._queued.append((apply, data, topic))
+            self._commands_received += 1
+            self._advance()  # the motor may be waiting for this command
+            return
+        apply(data, topic, self.motor.clock.time(self.motor.k))
         self._flush_warnings()
+
+    def _on_supervisor(self, msg):
+        from ..ros.diagnostics import read_status
+
+        stamp, _, _, _, values = read_status(msg)
+        k, rem = divmod(stamp, self.clock_grid.period_ns)
+        if rem or k <= self._supervisor_k:
+            return
+        self._supervisor_k = k
+        try:
+            self._supervisor_sent = int(values.get("commands_sent", "0"))
+        except ValueError:
+            self._supervisor_sent = 0
+        self._advance()
+
+    def _held_by(self) -> str | None:
+        k = self.lockstep.k
+        if (self.supervised and k % self.control_n == 0 and k >= self.control_n
+                and k in self.lockstep.peer and not self._ready_check(k)):
+            return (f"{itf.SUPERVISOR_STATUS.name} of t = {self.clock_grid.time(k - self.control_n):.3f} s "
+                    f"(is the supervisor running?)")
+        return None
+
+    def _ready_check(self, k: int) -> bool:
+        return not (self._supervisor_k < k - self.control_n or self._commands_received < self._supervisor_sent)
+
+    def _ready(self, k: int) -> bool:
+        if not self.supervised or k % self.control_n:
+            return True
+        if k >= self.control_n and not self._ready_check(k):
+            return False
+        now = self.motor.clock.time(k)
+        for apply, data, topic in self._queued:  # they take effect at this control instant
+            apply(data, topic, now)
+        self._queued.clear()
+        self._flush_warnings()
+        return True
 
     def _publish(self, sample):
         self.state_pub.publish(self._codec.encode(sample, self.clock_grid.ns(sample.k)))

@@ -10,6 +10,7 @@ analyses of the model's parameters: :mod:`sommer_twin.analyses.zones`.)
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any, Callable, NamedTuple
@@ -127,8 +128,13 @@ class StructureModel:
 
     def whirl_magnitude(self, state) -> float:
         """Whirl radius (m) or |twist| (rad) of a structure state (or of (N, n) states)."""
+        idx = self.whirl_index
+        if isinstance(state, np.ndarray) and state.ndim == 1:  # one state: the steppers' hot path
+            if len(idx) == 1:
+                return abs(float(state[idx[0]]))
+            return math.hypot(float(state[idx[0]]), float(state[idx[1]]))
         s = np.asarray(state, dtype=np.float64)
-        return whirl_magnitude(s[..., list(self.whirl_index)])
+        return whirl_magnitude(s[..., list(idx)])
 
     def state_from_topics(self, joint_position, joint_velocity, whirl_position, whirl_velocity) -> np.ndarray:
         """The full structure state from ``rotor/state`` and ``rotor/whirl`` (a node rejoining a run).

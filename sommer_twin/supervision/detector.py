@@ -133,6 +133,7 @@ class CaptureStatus:
     whirl: float = math.nan     #: m or rad, amplitude over the block
     whirl_growth: float = math.nan  #: 1/s
     whirl_frequency_ratio: float = math.nan  #: whirl (precession) frequency / drive-shaft speed
+    command: float = math.nan   #: V (or N·m), the applied command at the instant
     input_power: float = math.nan  #: W
     vibration_power: float = math.nan  #: W
     reason: str = ""
@@ -155,9 +156,36 @@ class CaptureStatus:
             "speed_ratio": f(self.speed_ratio), "closing": f(self.closing),
             "acceleration_rad_s2": f(self.acceleration), "whirl": f(self.whirl),
             "whirl_growth_1_s": f(self.whirl_growth), "whirl_frequency_ratio": f(self.whirl_frequency_ratio),
-            "input_power_w": f(self.input_power), "vibration_power_w": f(self.vibration_power),
+            "command": f(self.command), "input_power_w": f(self.input_power),
+            "vibration_power_w": f(self.vibration_power),
             "since_s": f(self.since), "reason": self.reason,
         }
+
+    @property
+    def message(self) -> str:
+        """One line: state, kind and zone (the DiagnosticStatus message)."""
+        if not self.zone:
+            return self.state
+        hi = "inf" if math.isinf(self.zone_high) else f"{self.zone_high:.1f}"
+        return f"{self.state}: {self.kind} kind, {self.zone} {self.zone_low:.1f}-{hi} rad/s"
+
+    @classmethod
+    def from_values(cls, time: float, values: dict) -> "CaptureStatus":
+        """Rebuild a status from its :meth:`values` (as ``capture/status`` carries them)."""
+        def num(key):
+            try:
+                return float(values.get(key, "nan"))
+            except ValueError:
+                return math.nan
+
+        return cls(time=time, state=values.get("state", "none"), kind=values.get("kind", ""),
+                   zone=values.get("zone", ""), zone_low=num("zone_low_rad_s"), zone_high=num("zone_high_rad_s"),
+                   speed=num("speed_rad_s"), mean_speed=num("mean_speed_rad_s"), free_speed=num("free_speed_rad_s"),
+                   speed_ratio=num("speed_ratio"), closing=num("closing"), acceleration=num("acceleration_rad_s2"),
+                   whirl=num("whirl"), whirl_growth=num("whirl_growth_1_s"),
+                   whirl_frequency_ratio=num("whirl_frequency_ratio"), command=num("command"),
+                   input_power=num("input_power_w"),
+                   vibration_power=num("vibration_power_w"), reason=values.get("reason", ""), since=num("since_s"))
 
     def to_dict(self) -> dict:
         d = {k: v for k, v in self.__dict__.items()}
@@ -288,6 +316,7 @@ class CaptureDetector:
         h[self._rows] = row
         self._rows += 1
         self.status = self._decide(h[self._rows - 1])
+        self.status.command = float(block.command[-1])
         return self.status
 
     @property

@@ -166,6 +166,15 @@ class Supervisor:
         s = self.settings
         self.max_speed = self._free_speed(s.max_voltage)
 
+    def prepare(self) -> "Supervisor":
+        """Compute every escape plan table now (step scans of the monolithic kernel, a few
+        seconds on a cold cache) instead of at the first target."""
+        for z in self.zones.zones:
+            if math.isfinite(z.high):
+                self._windows_past(z)
+        self._descent_time()
+        return self
+
     # -- analyses -----------------------------------------------------------------------------
     def _free_speed(self, command: float) -> float:
         return float(self.scenario.vibration_free_speed(command))

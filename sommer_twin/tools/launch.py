@@ -46,12 +46,14 @@ def graph_environment(domain_id: int | None = None, localhost_only: bool = True,
 class TwinProcesses:
     """The node set as child processes; a context manager that always cleans up."""
 
-    def __init__(self, params_file: Path, env: dict, namespace: str = "", nodes=None, stdout=None, stderr=None):
+    def __init__(self, params_file: Path, env: dict, namespace: str = "", nodes=None, stdout=None, stderr=None,
+                 supervised: bool = False):
         self.params_file = Path(params_file)
         self.env = env
         self.namespace = namespace
         self.specs = {n.executable: n for n in itf.NODES}
-        self.names = [n.executable for n in itf.GRAPH_NODES] if nodes is None else list(nodes)
+        default = itf.GRAPH_NODES + (itf.SUPERVISION_NODES if supervised else ())
+        self.names = [n.executable for n in default] if nodes is None else list(nodes)
         self.procs: dict[str, subprocess.Popen] = {}
         self.stdout = stdout
         self.stderr = stderr
@@ -99,9 +101,10 @@ class TwinProcesses:
 
 
 class StatusMonitor:
-    """A small subscriber node that keeps the twin's latest values for a status line."""
+    """A small subscriber node that keeps the twin's latest values for a status line
+    (with the detector's state and the supervisor's mode when they run)."""
 
-    def __init__(self, context, namespace: str):
+    def __init__(self, context, namespace: str, supervised: bool = False):
         from rclpy.node import Node
 
         from ..interface.cdr import decode_joint_state
@@ -109,10 +112,15 @@ class StatusMonitor:
 
         self.decode = decode_joint_state
         self.node = Node("sommer_twin_status", context=context, namespace=namespace or None)
-        self.values = {"t": math.nan, "V": math.nan, "i": math.nan, "w": math.nan, "whirl": math.nan}
+        self.values = {"t": math.nan, "V": math.nan, "i": math.nan, "w": math.nan, "whirl": math.nan,
+                       "capture": "-", "mode": "-"}
+        self.supervised = supervised
         create_subscription(self.node, itf.MOTOR_STATE, self._motor, raw=True)
         create_subscription(self.node, itf.ROTOR_STATE, self._rotor, raw=True)
         create_subscription(self.node, itf.ROTOR_WHIRL, self._whirl, raw=True)
+        if supervised:
+            create_subscription(self.node, itf.CAPTURE_STATUS, self._capture)
+            create_subscription(self.node, itf.SUPERVISOR_STATUS, self._supervisor)
 
     def _motor(self, raw):
         _, _, _, vel, eff = self.decode(raw)
@@ -128,15 +136,32 @@ class StatusMonitor:
         _, _, pos, _, _ = self.decode(raw)
         self.values["whirl"] = float(whirl_magnitude(pos))
 
+    def _capture(self, msg):
+        self.values["capture"] = msg.status[0].message if msg.status else "-"
+
+    def _supervisor(self, msg):
+        if msg.status:
+            kv = {k.key: k.value for k in msg.status[0].values}
+            self.values["mode"] = f"{kv.get('mode', '-')} -> {kv.get('goal_rad_s', '-')} rad/s ({kv.get('outcome', '')})"
+
+    @property
+    def started(self) -> bool:
+        return not math.isnan(self.values["t"])
+
     def line(self) -> str:
         v = self.values
-        return (f"t {v['t']:9.3f} s | V {v['V']:8.2f} V | i {v['i']:7.3f} A | "
+        if not self.started:
+            return "waiting for the twin's first state messages ..."
+        text = (f"t {v['t']:9.3f} s | V {v['V']:8.2f} V | i {v['i']:7.3f} A | "
                 f"omega {v['w']:8.3f} rad/s | whirl {v['whirl']:.4g}")
+        if self.supervised:
+            text += f" | {v['capture']} | supervisor {v['mode']}"
+        return text
 
 
 def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None = None, localhost_only: bool = True,
        real_time_factor: float = 1.0, exchange_rate_hz: float = 1000.0, duration: float = 0.0,
-       voltage: float | None = None, status: bool = True, out=sys.stdout) -> int:
+       voltage: float | None = None, status: bool = True, out=sys.stdout, supervised: bool = False) -> int:
     """Run the twin until Ctrl-C / SIGTERM / ``duration`` (simulated s, 0 = forever)."""
     from ..ros.session import RosSession
 
@@ -145,22 +170,25 @@ def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None
                    "stop_time": float(duration)}
     if voltage is not None:
         node_params["voltage_profile"] = [0.0, float(voltage)]
+    if supervised:
+        node_params["supervised"] = True
     params = twin_params_file(Path(tmp.name) / "params.yaml", scenario, overrides, node_params)
     env = graph_environment(domain_id, localhost_only)
     dom = env["ROS_DOMAIN_ID"]
     print(f"sommer_twin up: scenario {scenario}, ROS_DOMAIN_ID={dom}, discovery "
           f"{'LOCALHOST' if localhost_only else env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'default')}, "
           f"namespace '/{namespace.strip('/')}', real-time factor {real_time_factor:g}, "
-          f"exchange {exchange_rate_hz:g} Hz; Ctrl-C to stop", file=out, flush=True)
+          f"exchange {exchange_rate_hz:g} Hz{', supervised (capture_detector, supervisor)' if supervised else ''}; "
+          f"Ctrl-C to stop", file=out, flush=True)
     code = 0
     why = None
-    procs = TwinProcesses(params, env, namespace)
+    procs = TwinProcesses(params, env, namespace, supervised=supervised)
     try:
         with RosSession(domain_id=int(dom)) as ros:
             procs.start()
             print("sommer_twin up: " + ", ".join(f"{n} pid {p.pid}" for n, p in procs.procs.items()),
                   file=out, flush=True)
-            mon = StatusMonitor(ros.context, namespace)
+            mon = StatusMonitor(ros.context, namespace, supervised)
             ros.add(mon.node)
             last = 0.0
             while not ros.stopped:

@@ -1,0 +1,118 @@
+"""``capture_detector``: online resonance-capture detection of the running twin.
+
+Subscribes ``motor/state``, ``rotor/state`` and ``rotor/whirl``; every control period
+(``control_period`` s of simulated time, on the exchange grid) it hands the period's
+samples to :class:`~sommer_twin.supervision.detector.CaptureDetector` and publishes the
+status stamped with the control instant on ``capture/status`` (a DiagnosticArray: level
+OK/WARN/ERROR, message ``state: kind, zone bounds``, the evidence as key values), and
+on ``/diagnostics`` once a second of simulated time and on every change of state.  At
+start it logs the zones it predicts from the scenario's own parameters.
+
+Parameters (besides the scenario's): ``exchange_rate_hz`` (1000), ``control_period``
+(s, 0.02), ``measurement_noise`` (fraction, 0: multiplicative noise on the speeds and
+whirl it measures, to test robustness).
+
+    ros2 run sommer_twin capture_detector --ros-args --params-file config/second_kind.yaml
+"""
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+from rclpy.node import Node
+
+from ..cosim.steppers import ExchangeClock
+from ..interface import topics as itf
+from ..interface.cdr import decode_joint_state
+from ..interface.samples import exchange_index_ns
+from ..physics.parameter_set import ParameterError
+from ..ros.diagnostics import diagnostic
+from ..ros.params import declare, scenario_from_parameters
+from ..ros.session import node_main
+from ..ros.topics import create_publisher, create_subscription
+from ..supervision.detector import CaptureDetector
+from ..supervision.stream import BlockAssembler
+
+__all__ = ["CaptureDetectorNode", "main", "control_exchanges"]
+
+
+def control_exchanges(grid: ExchangeClock, period: float) -> int:
+    """Exchanges per control period; a ParameterError unless it is a whole number >= 1."""
+    n = round(float(period) / grid.step)
+    if not (math.isfinite(period) and n >= 1 and abs(n * grid.step - period) <= 1e-9 * max(1.0, period)):
+        raise ParameterError(f"control_period must be a whole number (>= 1) of exchange intervals "
+                             f"({grid.step:g} s), got {period!r}")
+    return int(n)
+
+
+class CaptureDetectorNode(Node):
+    def __init__(self, name: str = "capture_detector", **kwargs):
+        kwargs.setdefault("automatically_declare_parameters_from_overrides", True)
+        super().__init__(name, **kwargs)
+        self.exit_code = 0
+        self.scenario = scenario_from_parameters(self)
+        self.grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz", 1000.0)))
+        self.period_n = control_exchanges(self.grid, float(declare(self, "control_period", 0.02)))
+        noise = float(declare(self, "measurement_noise", 0.0))
+        if not (math.isfinite(noise) and 0.0 <= noise < 0.5):
+            raise ParameterError(f"measurement_noise must be a fraction in [0, 0.5), got {noise!r}")
+        self.noise = noise
+        self._rng = np.random.default_rng(0)
+        self.detector = CaptureDetector(self.scenario, self.grid.step)
+        model = self.scenario.model
+        self.assembler = BlockAssembler(self.period_n, self.grid.step, len(model.spin_joints), len(model.whirl_names))
+        self.status_pub = create_publisher(self, itf.CAPTURE_STATUS)
+        self.diag_pub = create_publisher(self, itf.DIAGNOSTICS)
+        self.published = 0
+        self._last_diag = -math.inf
+        self._last_state = None
+        period = self.grid.period_ns
+        create_subscription(self, itf.MOTOR_STATE, lambda raw: self._on(raw, period, self._motor), raw=True)
+        create_subscription(self, itf.ROTOR_STATE, lambda raw: self._on(raw, period, self._rotor), raw=True)
+        create_subscription(self, itf.ROTOR_WHIRL, lambda raw: self._on(raw, period, self._whirl), raw=True)
+        self.get_logger().info(self.detector.zones.summary().replace("\n", "; "))
+
+    def _on(self, raw, period_ns, store):
+        try:
+            stamp, _, pos, vel, eff = decode_joint_state(raw)
+        except Exception:
+            self.get_logger().warning("ignoring a malformed state message")
+            return
+        k = exchange_index_ns(stamp, period_ns)
+        if k is None:
+            return
+        store(k, pos, vel, eff)
+        for block in self.assembler.blocks():
+            self._publish(self.detector.update(block.noisy(self.noise, self._rng)))
+
+    def _motor(self, k, pos, vel, eff):
+        if len(vel) >= 2 and len(eff) >= 2:
+            self.assembler.add_motor(k, eff[0], vel[0], eff[1])
+
+    def _rotor(self, k, pos, vel, eff):
+        self.assembler.add_rotor(k, vel)
+
+    def _whirl(self, k, pos, vel, eff):
+        self.assembler.add_whirl(k, pos)
+
+    def _publish(self, status):
+        stamp = int(round(status.time / self.grid.step)) * self.grid.period_ns
+        msg = diagnostic(self.get_name(), status.level, status.message, status.values(), stamp_ns=stamp)
+        self.status_pub.publish(msg)
+        self.published += 1
+        if status.state != self._last_state or status.time - self._last_diag >= 1.0 - 1e-9:
+            self.diag_pub.publish(msg)
+            self._last_diag = status.time
+            if status.state != self._last_state:
+                self.get_logger().info(f"t = {status.time:.3f} s: {status.message}"
+                                       + (f" ({status.reason})" if status.reason else ""))
+            self._last_state = status.state
+
+
+def main(args=None):
+    sys.exit(node_main(CaptureDetectorNode, args))
+
+
+if __name__ == "__main__":
+    main()

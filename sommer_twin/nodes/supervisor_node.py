@@ -1,0 +1,169 @@
+"""``supervisor``: speed targets through escape plans, on top of the capture detector.
+
+Subscribes ``supervisor/speed_target`` (std_msgs/Float64, rad/s) and ``capture/status``
+(which carries the motor's applied command at each instant), and ``motor/state`` while
+the detector is missing.  Each detector status (one per control period, stamped t_c) is a tick
+of :class:`~sommer_twin.supervision.supervisor.Supervisor`; a command it decides goes out
+on ``motor/voltage_profile`` (times relative to the instant it takes effect), then its
+status, stamped t_c, on ``supervisor/status`` (mode, target, plan, reason,
+commands_sent) and on ``/diagnostics`` (once a second and on every change).  The motor
+node, with ``supervised: true``, waits at t_c + control_period for this status and
+applies the command there: the supervised graph is deterministic in simulated time.
+
+With no detector status for ``detector_timeout`` s (wall clock) the supervisor stops any
+ramp, holds the present voltage with an ERROR, and keeps the motor going by ticking on
+``motor/state`` itself until the detector is back.
+
+Parameters (besides the scenario's): ``exchange_rate_hz`` (1000), ``control_period``
+(s, 0.02), ``max_voltage`` (V, 5000) and ``max_slew_v_per_s`` (V/s, 1e5) -- the motor's,
+from the same parameter file --, ``detector_timeout`` (s, 2), ``speed_target`` (rad/s,
+NaN: none until one is published) and ``speed_target_time`` (s of simulated time at
+which that target takes effect, 0).
+
+    ros2 run sommer_twin supervisor --ros-args --params-file config/second_kind.yaml
+    ros2 topic pub --once supervisor/speed_target std_msgs/msg/Float64 "{data: 130.0}"
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from ..cosim.steppers import ExchangeClock
+from ..interface import topics as itf
+from ..interface.cdr import decode_joint_state
+from ..interface.samples import exchange_index_ns
+from ..physics.parameter_set import ParameterError
+from ..ros.diagnostics import diagnostic, read_status
+from ..ros.params import declare, scenario_from_parameters
+from ..ros.session import node_main
+from ..ros.topics import create_publisher, create_subscription
+from ..supervision.detector import CaptureStatus
+from ..supervision.supervisor import Supervisor, SupervisorSettings
+from .capture_detector_node import control_exchanges
+
+__all__ = ["SupervisorNode", "main"]
+
+
+class SupervisorNode(Node):
+    def __init__(self, name: str = "supervisor", **kwargs):
+        kwargs.setdefault("automatically_declare_parameters_from_overrides", True)
+        super().__init__(name, **kwargs)
+        self.exit_code = 0
+        self.scenario = scenario_from_parameters(self)
+        self.grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz", 1000.0)))
+        self.period_n = control_exchanges(self.grid, float(declare(self, "control_period", 0.02)))
+        timeout = float(declare(self, "detector_timeout", 2.0))
+        settings = SupervisorSettings(max_voltage=float(declare(self, "max_voltage", 5000.0)),
+                                      max_slew_v_per_s=float(declare(self, "max_slew_v_per_s", 1.0e5)),
+                                      detector_timeout=timeout)
+        self.supervisor = Supervisor(self.scenario, settings).prepare()  # plan tables before the first tick
+        self.profile_pub = create_publisher(self, itf.VOLTAGE_PROFILE)
+        self.status_pub = create_publisher(self, itf.SUPERVISOR_STATUS)
+        self.diag_pub = create_publisher(self, itf.DIAGNOSTICS)
+        self._applied = 0.0                    # the motor's applied command, as last reported
+        self._latest_k = -1
+        self._ticked_k = -1                    # the last control instant a status went out for
+        self._last_detector_wall = time.monotonic()
+        self._last_diag = -math.inf
+        self._last_mode = None
+        self.ticks = 0
+        create_subscription(self, itf.SPEED_TARGET, self._on_target)
+        create_subscription(self, itf.CAPTURE_STATUS, self._on_capture)
+        self._motor_sub = None  # motor/state, only while the detector is stale
+        self.create_timer(0.1, self._check_detector, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._scheduled = None
+        initial = float(declare(self, "speed_target", float("nan")))
+        at = float(declare(self, "speed_target_time", 0.0))
+        if not (math.isfinite(at) and at >= 0):
+            raise ParameterError(f"speed_target_time must be a finite time >= 0 s, got {at!r}")
+        if not math.isnan(initial):
+            self._scheduled = (at, initial)
+        zones = self.supervisor.zones.summary().replace("\n", "; ")
+        self.get_logger().info(f"control period {self.period_n * self.grid.step:g} s; {zones}")
+
+    # -- inputs --------------------------------------------------------------------------------
+    def _on_target(self, msg):
+        self._on_target_value(msg.data, itf.SPEED_TARGET.name)
+
+    def _on_target_value(self, value, source):
+        warning = self.supervisor.set_target(value, source)
+        if warning:
+            self.get_logger().warning(warning)
+        else:
+            self.get_logger().info(f"speed target {float(value):g} rad/s from {source}")
+
+    def _on_motor(self, raw):
+        try:
+            stamp, _, _, _, eff = decode_joint_state(raw)
+        except Exception:
+            return
+        k = exchange_index_ns(stamp, self.grid.period_ns)
+        if k is None or not eff:
+            return
+        self._applied, self._latest_k = eff[0], max(self._latest_k, k)
+        if self.supervisor.status.mode == "stale" and k % self.period_n == 0 and k > self._ticked_k:
+            self._tick(k, None)  # keep the motor going while the detector is missing
+
+    def _on_capture(self, msg):
+        stamp, _, _, _, values = read_status(msg)
+        k = exchange_index_ns(stamp, self.grid.period_ns)
+        if k is None:
+            return
+        self._last_detector_wall = time.monotonic()
+        status = CaptureStatus.from_values(k * self.grid.step, values)
+        if math.isfinite(status.command):
+            self._applied = status.command
+        self._latest_k = max(self._latest_k, k)
+        if self._motor_sub is not None:  # the detector is back
+            self.destroy_subscription(self._motor_sub)
+            self._motor_sub = None
+        self._tick(k, status)
+
+    def _check_detector(self):
+        if (self.supervisor.status.mode != "stale"
+                and time.monotonic() - self._last_detector_wall > self.supervisor.settings.detector_timeout
+                and self._latest_k >= 0):
+            # follow the motor ourselves, and release it from the control instant it waits at
+            self._motor_sub = create_subscription(self, itf.MOTOR_STATE, self._on_motor, raw=True)
+            self._tick(max((self._latest_k // self.period_n) * self.period_n, self._ticked_k), None)
+
+    # -- the control step ---------------------------------------------------------------------
+    def _tick(self, k, detector_status):
+        if self._scheduled is not None and k * self.grid.step >= self._scheduled[0] - 1e-9:
+            self._on_target_value(self._scheduled[1], "parameter speed_target")
+            self._scheduled = None
+        cmd = self.supervisor.tick(k * self.grid.step, detector_status, self._applied)
+        if cmd is not None:
+            from std_msgs.msg import Float64MultiArray
+
+            self.profile_pub.publish(Float64MultiArray(data=[float(x) for x in cmd.points]))
+        st = self.supervisor.status
+        stamp = k * self.grid.period_ns
+        text = f"{st.mode}: {st.plan}" if st.plan else st.mode
+        msg = diagnostic(self.get_name(), st.level, text, st.values(), stamp_ns=stamp)
+        self.status_pub.publish(msg)
+        self._ticked_k = max(self._ticked_k, k)
+        self.ticks += 1
+        t = k * self.grid.step
+        if st.mode != self._last_mode or t - self._last_diag >= 1.0 - 1e-9:
+            self.diag_pub.publish(msg)
+            self._last_diag = t
+            if st.mode != self._last_mode:
+                line = f"t = {t:.3f} s: {text} ({st.reason})"
+                if st.level >= 2:
+                    self.get_logger().error(line)
+                else:
+                    self.get_logger().info(line)
+            self._last_mode = st.mode
+
+
+def main(args=None):
+    sys.exit(node_main(SupervisorNode, args))
+
+
+if __name__ == "__main__":
+    main()

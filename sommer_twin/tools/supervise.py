@@ -1,0 +1,145 @@
+"""``sommer-twin supervise``: motor, rotor, clock, detector and supervisor in one process.
+
+The five nodes run in lockstep on one executor as fast as they go (the motor in
+supervised mode), the target is the supervisor's ``speed_target`` parameter (taking
+effect at ``--at`` s of simulated time), and a small probe node keeps what the outcome
+needs: the reported speed, the whirl magnitude and the power drawn from the supply.
+With ``--bag`` an in-process recorder writes the run, detector and supervisor topics
+included.  Speeds rad/s, energy J, times s.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["supervise", "SupervisedGraphRun"]
+
+
+class _Probe:
+    """Raw-CDR subscriber keeping speed, whirl and supply power by exchange instant."""
+
+    def __init__(self, context, scenario, period_ns: int):
+        from rclpy.node import Node
+
+        from ..interface import topics as itf
+        from ..interface.cdr import decode_joint_state
+        from ..physics.structure import whirl_magnitude
+        from ..ros.topics import create_subscription
+
+        self.node = Node("sommer_twin_supervise_probe", context=context)
+        self.decode, self.mag = decode_joint_state, whirl_magnitude
+        model = scenario.model
+        self.joint = next(j for j, (_, w) in enumerate(model.spin_joint_index) if w == model.reported_speed_index)
+        self.torque_drive = scenario.drive is None
+        self.period = period_ns
+        self.speed, self.whirl, self.power = {}, {}, {}
+        create_subscription(self.node, itf.ROTOR_STATE, self._rotor, raw=True)
+        create_subscription(self.node, itf.ROTOR_WHIRL, self._whirl, raw=True)
+        create_subscription(self.node, itf.MOTOR_STATE, self._motor, raw=True)
+
+    def _k(self, stamp):
+        k, rem = divmod(stamp, self.period)
+        return None if rem else k
+
+    def _rotor(self, raw):
+        stamp, _, _, vel, _ = self.decode(raw)
+        k = self._k(stamp)
+        if k is not None:
+            self.speed[k] = vel[self.joint]
+
+    def _whirl(self, raw):
+        stamp, _, pos, _, _ = self.decode(raw)
+        k = self._k(stamp)
+        if k is not None:
+            self.whirl[k] = float(self.mag(pos))
+
+    def _motor(self, raw):
+        stamp, _, _, vel, eff = self.decode(raw)
+        k = self._k(stamp)
+        if k is not None:
+            self.power[k] = eff[0] * (vel[1] if self.torque_drive else vel[0])
+
+    def arrays(self, step: float):
+        ks = sorted(set(self.speed) & set(self.whirl) & set(self.power))
+        t = np.array(ks, dtype=float) * step
+        return (t, np.array([self.speed[k] for k in ks]), np.array([self.whirl[k] for k in ks]),
+                np.array([self.power[k] for k in ks]))
+
+
+class SupervisedGraphRun(dict):
+    """The outcome of ``sommer-twin supervise`` (a JSON-ready dict)."""
+
+
+def supervise(scenario: str, overrides=None, target: float = math.nan, duration: float = 40.0,
+              target_time: float = 0.0, voltage: float | None = None, noise: float = 0.0,
+              exchange_rate_hz: float = 1000.0, bag: str | None = None, domain_id: int | None = None,
+              timeout: float = 600.0) -> SupervisedGraphRun:
+    """Run the five-node graph for ``duration`` s of simulated time; returns the outcome."""
+    from ..nodes.graph import InProcessTwin
+    from ..physics.parameter_set import ParameterError
+    from ..simulation.scenario import load_scenario
+    from ..supervision.harness import outcome_of
+
+    sc = load_scenario(scenario, overrides)
+    for name, v in (("--target", target), ("--duration", duration), ("--at", target_time)):
+        if not math.isfinite(v):
+            raise ParameterError(f"{name} must be finite, got {v!r}")
+    if not duration > 0:
+        raise ParameterError(f"--duration must be > 0 s, got {duration!r}")
+    if not 0 <= target_time < duration:
+        raise ParameterError(f"--at must be in [0, duration), got {target_time!r}")
+    params = {"speed_target": float(target), "speed_target_time": float(target_time), "stop_time": float(duration),
+              "measurement_noise": float(noise), "exchange_rate_hz": float(exchange_rate_hz)}
+    if voltage is not None:
+        params["voltage_profile"] = [0.0, float(voltage)]
+    holder = {}
+
+    def probe(ctx):
+        from ..cosim.steppers import ExchangeClock
+
+        holder["probe"] = _Probe(ctx, sc, ExchangeClock.from_rate(exchange_rate_hz).period_ns)
+        return holder["probe"].node
+
+    def recorder(ctx):
+        from ..nodes.recorder_node import RecorderNode
+
+        if Path(bag).exists():
+            raise ParameterError(f"--bag {bag} exists already, not overwriting")
+        holder["recorder"] = RecorderNode(out=str(bag), scenario=scenario, overrides=list(overrides or []), context=ctx)
+        return holder["recorder"]
+
+    extra = [probe] + ([recorder] if bag else [])
+    with InProcessTwin(scenario, overrides, node_parameters=params, extra_nodes=extra, domain_id=domain_id,
+                       supervised=True) as twin:
+        twin.run_until(duration, timeout=timeout)
+        step = twin.motor.clock_grid.step
+        twin.spin_until(lambda: len(holder["probe"].speed) >= int(round(twin.latest_time / step)) + 1, 30.0)
+        if bag:
+            twin.wait_until_recorded(holder["recorder"].recorder, timeout=60)
+            holder["recorder"].close()
+        sup, det = twin.supervisor.supervisor, twin.detector.detector
+        t, w, a, p = holder["probe"].arrays(step)
+        st = sup.status
+        goal = st.goal if math.isfinite(st.goal) else target
+        reached, mean, settle = outcome_of(t, w, goal, sup.settings.speed_tolerance, target_time)
+        if st.outcome in ("refused", "failed"):
+            outcome = st.outcome
+        elif reached and abs(mean - target) <= max(sup.settings.speed_tolerance * target, 0.5):
+            outcome = "reached"
+        else:
+            outcome = "failed"
+        after = t >= target_time
+        result = SupervisedGraphRun(
+            scenario=sc.name, target_rad_s=target, outcome=outcome, reason=st.reason,
+            final_mean_speed_rad_s=mean, time_to_target_s=None if settle is None else settle - target_time,
+            peak_whirl=float(np.max(a[after])) if np.any(after) else None, energy_j=float(np.sum(p) * step),
+            simulated_s=float(twin.latest_time), diverged=bool(twin.failed),
+            plan=[{"time_s": tt, "mode": m, "plan": pl, "reason": r} for tt, m, pl, r in sup.history],
+            detections=[{"time_s": d.time, "state": d.state, "kind": d.kind, "zone": d.zone,
+                         "zone_low_rad_s": None if not math.isfinite(d.zone_low) else d.zone_low,
+                         "zone_high_rad_s": None if not math.isfinite(d.zone_high) else d.zone_high,
+                         "reason": d.reason} for d in det.transitions],
+            bag=str(bag) if bag else None)
+    return result

@@ -1,0 +1,57 @@
+"""``sommer-twin target RAD_S``: give a running supervised twin a speed target, confirmed.
+
+Publishes ``supervisor/speed_target`` (std_msgs/Float64, like ``ros2 topic pub``) and
+waits until ``supervisor/status`` reports it as its target -- a message published right
+after discovery can be lost (the writer may see the reader before the reader matched
+it), so it is re-sent until the supervisor confirms, within ``timeout`` s.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+from ..physics.parameter_set import ParameterError
+
+__all__ = ["send_target"]
+
+
+def send_target(value: float, namespace: str = "", domain_id: int | None = None, timeout: float = 10.0,
+                out=print) -> int:
+    from rclpy.node import Node
+    from std_msgs.msg import Float64
+
+    from ..interface import topics as itf
+    from ..ros.session import RosSession
+    from ..ros.topics import create_publisher, create_subscription
+
+    if not (math.isfinite(value) and value >= 0):
+        raise ParameterError(f"target must be a finite speed >= 0 rad/s, got {value!r}")
+    seen = {}
+
+    def on_status(msg):
+        if msg.status:
+            kv = {k.key: k.value for k in msg.status[0].values}
+            seen.update(kv)
+
+    with RosSession(domain_id=domain_id) as ros:
+        node = ros.add(Node("sommer_twin_target", context=ros.context, namespace=namespace or None))
+        pub = create_publisher(node, itf.SPEED_TARGET)
+        create_subscription(node, itf.SUPERVISOR_STATUS, on_status)
+        if not ros.spin_until(lambda: pub.get_subscription_count() > 0, timeout):
+            raise ParameterError(f"no supervisor subscribed to {pub.topic_name} within {timeout:g} s "
+                                 "(is the twin up with --supervised?)")
+        deadline = time.monotonic() + timeout
+
+        def confirmed():
+            try:
+                return abs(float(seen.get("target_rad_s", "nan")) - value) <= 1e-9 * max(1.0, value)
+            except ValueError:
+                return False
+
+        while not confirmed():
+            if time.monotonic() > deadline:
+                raise ParameterError(f"the supervisor did not confirm the target {value:g} rad/s within {timeout:g} s")
+            pub.publish(Float64(data=float(value)))
+            ros.spin_until(confirmed, 0.5)
+        out(f"target {value:g} rad/s confirmed by the supervisor on {pub.topic_name}: mode {seen.get('mode')}")
+        return 0
