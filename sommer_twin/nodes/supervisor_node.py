@@ -71,6 +71,7 @@ class SupervisorNode(Node):
         self._last_diag = -math.inf
         self._last_mode = None
         self.ticks = 0
+        self.targets_received = 0
         create_subscription(self, itf.SPEED_TARGET, self._on_target)
         create_subscription(self, itf.CAPTURE_STATUS, self._on_capture)
         self._motor_sub = None  # motor/state, only while the detector is stale
@@ -87,6 +88,7 @@ class SupervisorNode(Node):
 
     # -- inputs --------------------------------------------------------------------------------
     def _on_target(self, msg):
+        self.targets_received += 1
         self._on_target_value(msg.data, itf.SPEED_TARGET.name)
 
     def _on_target_value(self, value, source):

@@ -145,8 +145,8 @@ class CaptureStatus:
 
     def values(self) -> dict:
         """Key values for diagnostic_msgs/KeyValue (strings, SI units in the keys)."""
-        def f(x, fmt="{:.6g}"):
-            return "nan" if x is None or (isinstance(x, float) and math.isnan(x)) else fmt.format(x)
+        def f(x, fmt="{:.6g}"):  # not known yet: an empty value, never "nan"
+            return "" if x is None or (isinstance(x, float) and math.isnan(x)) else fmt.format(x)
 
         return {
             "state": self.state, "kind": self.kind, "zone": self.zone,
@@ -174,7 +174,7 @@ class CaptureStatus:
         """Rebuild a status from its :meth:`values` (as ``capture/status`` carries them)."""
         def num(key):
             try:
-                return float(values.get(key, "nan"))
+                return float(values.get(key) or "nan")
             except ValueError:
                 return math.nan
 

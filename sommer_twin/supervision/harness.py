@@ -86,7 +86,8 @@ def run_supervised(scenario, target: float | None, duration: float, target_time:
                    initial_command: float | None = None, exchange_rate_hz: float = 1000.0,
                    control_period: float = 0.02, noise: float = 0.0, seed: int = 0,
                    limits: SupplyLimits | None = None, detector: DetectorSettings | None = None,
-                   supervisor: SupervisorSettings | None = None, events=()) -> SupervisedRun:
+                   supervisor: SupervisorSettings | None = None, events=(),
+                   plan_windows: dict | None = None) -> SupervisedRun:
     """Run plant + detector + supervisor for ``duration`` s.
 
     Parameters
@@ -100,6 +101,9 @@ def run_supervised(scenario, target: float | None, duration: float, target_time:
         1-sigma multiplicative noise on the speeds and whirl fed to the detector.
     events : sequence of (time, command)
         Commands from "someone else" (a tool) at given times, e.g. a voltage dip.
+    plan_windows : dict, optional
+        Escape windows by zone name to plan with instead of the scanned ones (to test
+        the supervisor's retries on a wrong plan).
     """
     limits = limits or SupplyLimits()
     plant = MonolithicPlant(scenario, exchange_rate_hz, limits)
@@ -114,6 +118,8 @@ def run_supervised(scenario, target: float | None, duration: float, target_time:
     sup_settings = supervisor or SupervisorSettings(max_voltage=limits.max_voltage,
                                                     max_slew_v_per_s=limits.max_slew_v_per_s)
     sup = Supervisor(scenario, sup_settings, det.zones)
+    if plan_windows:
+        sup._windows.update(plan_windows)
     rng = np.random.default_rng(seed)
     status = det.update(plant.first_block.noisy(noise, rng))
     pending = None

@@ -121,8 +121,8 @@ class SupervisorStatus:
     commands_sent: int = 0
 
     def values(self) -> dict:
-        def f(x):
-            return "nan" if isinstance(x, float) and math.isnan(x) else f"{x:.6g}" if isinstance(x, float) else str(x)
+        def f(x):  # not known: an empty value, never "nan"
+            return "" if isinstance(x, float) and math.isnan(x) else f"{x:.6g}" if isinstance(x, float) else str(x)
 
         return {"mode": self.mode, "target_rad_s": f(self.target), "goal_rad_s": f(self.goal),
                 "outcome": self.outcome, "plan": self.plan, "reason": self.reason, "command": f(self.command),

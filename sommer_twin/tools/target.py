@@ -44,7 +44,7 @@ def send_target(value: float, namespace: str = "", domain_id: int | None = None,
 
         def confirmed():
             try:
-                return abs(float(seen.get("target_rad_s", "nan")) - value) <= 1e-9 * max(1.0, value)
+                return abs(float(seen.get("target_rad_s") or "nan") - value) <= 1e-5 * max(1.0, value)  # status values carry 6 digits
             except ValueError:
                 return False
 

@@ -1,0 +1,148 @@
+"""The five-node graph (motor, rotor, clock, capture_detector, supervisor) on ROS: the
+supervise command, readable statuses, a stale detector, bad targets, up --supervised.
+
+ROS domains 70-74; localhost discovery; temp logs."""
+import json
+import math
+import re
+import subprocess
+import sys
+import time
+
+import pytest
+
+from rosgraph import ROOT, isolate
+from sommer_twin.interface import topics as itf
+from sommer_twin.nodes.graph import InProcessTwin
+
+
+def test_supervise_frees_a_captured_rotor_like_the_rosfree_loop(tmp_path):
+    from sommer_twin.cli import main
+    from sommer_twin.simulation.scenario import load_scenario
+    from sommer_twin.supervision.harness import run_supervised
+
+    isolate(70)
+    js = tmp_path / "run.json"
+    assert main(["supervise", "--scenario", "second_kind", "--voltage", "60", "--at", "15", "--target", "130",
+                 "--duration", "30", "--domain-id", "70", "--json", str(js)]) == 0
+    run = json.loads(js.read_text())
+    for key in ("outcome", "reason", "final_mean_speed_rad_s", "time_to_target_s", "peak_whirl", "energy_j",
+                "plan", "detections"):
+        assert key in run
+    assert run["outcome"] == "reached" and run["final_mean_speed_rad_s"] == pytest.approx(130.0, abs=1.3)
+    modes = [p["mode"] for p in run["plan"]]
+    assert modes[:5] == ["dip", "boost", "dwell", "descend", "hold"]
+    assert any(d["state"] == "captured" and d["kind"] == "second" and d["zone"] == "parametric"
+               for d in run["detections"])
+    # the node graph (co-simulated plant) acts at the instants of the ROS-free loop (monolithic plant)
+    ref = run_supervised(load_scenario("second_kind"), 130.0, 30.0, target_time=15.0, initial_command=60.0)
+    for a, b in zip(run["plan"][:5], ref.plan[:5]):
+        assert a["mode"] == b[1] and a["time_s"] == pytest.approx(b[0], abs=0.1)
+    assert run["energy_j"] == pytest.approx(ref.energy_j, rel=0.02)
+
+
+class _Statuses:
+    def __init__(self, ctx):
+        from rclpy.node import Node
+
+        from sommer_twin.ros.diagnostics import read_status
+        from sommer_twin.ros.topics import create_subscription
+
+        self.node = Node("status_probe", context=ctx)
+        self.read = read_status
+        self.got = {"capture": [], "supervisor": [], "diagnostics": []}
+        create_subscription(self.node, itf.CAPTURE_STATUS, lambda m: self.got["capture"].append(self.read(m)))
+        create_subscription(self.node, itf.SUPERVISOR_STATUS, lambda m: self.got["supervisor"].append(self.read(m)))
+        create_subscription(self.node, itf.DIAGNOSTICS, lambda m: self.got["diagnostics"].append(self.read(m)))
+
+
+def test_statuses_are_stamped_readable_diagnostics():
+    isolate(71)
+    holder = {}
+
+    def probe(ctx):
+        holder["p"] = _Statuses(ctx)
+        return holder["p"].node
+
+    with InProcessTwin("second_kind", node_parameters={"voltage_profile": [0.0, 60.0], "stop_time": 4.0},
+                       extra_nodes=[probe], domain_id=71, supervised=True) as twin:
+        twin.run_until(4.0, timeout=120)
+        got = holder["p"].got
+        assert twin.spin_until(lambda: len(got["capture"]) >= 201 and len(got["supervisor"]) >= 200, 30)
+    stamps = [s for s, *_ in got["capture"]]
+    assert stamps[:3] == [0, 20_000_000, 40_000_000] and all(s % 20_000_000 == 0 for s in stamps)
+    stamp, level, name, message, values = got["capture"][-1]
+    assert name == "capture_detector" and level == 2 and message.startswith("captured: second kind, parametric")
+    assert float(values["speed_rad_s"]) == pytest.approx(89.65, abs=0.5) and float(values["speed_ratio"]) < 0.9
+    assert all(v != "nan" for *_, vals in got["capture"] for v in vals.values())
+    assert {n for _, _, n, _, _ in got["diagnostics"]} >= {"capture_detector", "supervisor"}
+    assert got["supervisor"][-1][4]["mode"] == "idle"
+
+
+def test_a_stale_detector_makes_the_supervisor_hold_with_an_error():
+    isolate(72)
+    params = {"speed_target": 130.0, "detector_timeout": 0.5, "stop_time": 30.0}
+    with InProcessTwin("second_kind", node_parameters=params, domain_id=72, supervised=True) as twin:
+        twin.run_until(0.3, timeout=120)   # boosting towards the zone
+        sup = twin.supervisor.supervisor
+        assert sup.status.mode == "boost"
+        twin.session.remove(twin.detector)  # the detector dies
+        assert twin.spin_until(lambda: sup.status.mode == "stale", 10), sup.status
+        held = sup.status.command
+        t_stale = twin.latest_time
+        twin.run_until(t_stale + 2.0, timeout=30)  # the graph goes on, on the supervisor's own ticks
+        assert twin.latest_time >= t_stale + 2.0 - 1e-9
+        assert sup.status.level == 2 and "detector" in sup.status.reason
+        assert twin.motor.motor.supply.applied == pytest.approx(held)
+
+
+def test_bad_targets_on_the_topic_are_rejected_and_the_last_valid_kept():
+    from rclpy.node import Node
+    from std_msgs.msg import Float64
+
+    isolate(73)
+    holder = {}
+
+    def tool(ctx):
+        holder["n"] = Node("target_tool", context=ctx)
+        holder["pub"] = holder["n"].create_publisher(Float64, itf.SPEED_TARGET.name, 10)
+        return holder["n"]
+
+    with InProcessTwin("second_kind", node_parameters={"stop_time": 60.0}, extra_nodes=[tool], domain_id=73,
+                       supervised=True) as twin:
+        node = twin.supervisor
+        pub = holder["pub"]
+        assert twin.spin_until(lambda: pub.get_subscription_count() > 0, 20)
+        # confirm delivery from the state it changes (a first message can be lost): re-send until taken
+        deadline = time.monotonic() + 20
+        while node.supervisor.target != 120.0 and time.monotonic() < deadline:
+            pub.publish(Float64(data=120.0))
+            twin.spin_for(0.1)
+        assert node.supervisor.target == 120.0
+        before = node.targets_received
+        for bad in (float("nan"), -1.0, 1e9):
+            pub.publish(Float64(data=bad))
+        assert twin.spin_until(lambda: node.targets_received >= before + 3, 20)
+        assert node.supervisor.target == 120.0
+
+
+def test_up_supervised_follows_a_target_from_a_tool():
+    env = isolate(74)
+    up = subprocess.Popen([sys.executable, "-m", "sommer_twin.cli", "up", "--scenario", "second_kind", "--supervised",
+                           "--voltage", "60", "--real-time-factor", "2", "--duration", "12", "--domain-id", "74"],
+                          env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=str(ROOT))
+    try:
+        target = subprocess.run([sys.executable, "-m", "sommer_twin.cli", "target", "130", "--domain-id", "74",
+                                 "--timeout", "90"], env=env, capture_output=True, text=True, timeout=120,
+                                cwd=str(ROOT))
+        out, _ = up.communicate(timeout=180)
+    finally:
+        if up.poll() is None:
+            up.kill()
+    assert target.returncode == 0 and "confirmed by the supervisor" in target.stdout, target.stdout + target.stderr
+    assert up.returncode == 0, out[-3000:]
+    lines = [l for l in out.replace("\r", "\n").splitlines() if l.startswith("t ")]
+    assert any("captured: second kind" in l for l in lines)
+    assert any("supervisor " in l and "-> 130 rad/s" in l for l in lines)
+    names = re.findall(r"(\w+) pid \d+", next(l for l in out.splitlines() if " pid " in l))
+    assert set(names) == {"clock_node", "motor_node", "rotor_node", "capture_detector", "supervisor"}

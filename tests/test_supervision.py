@@ -1,0 +1,182 @@
+"""Capture detection and supervision without ROS: zones, the free twin, the detector's
+states, the supervisor's plans, refusals, limits, retries and stale detector."""
+import math
+
+import numpy as np
+import pytest
+
+from sommer_twin.analyses.zones import predict_zones
+from sommer_twin.physics import ParameterError
+from sommer_twin.simulation.scenario import load_scenario
+from sommer_twin.simulation.transient import simulate
+from sommer_twin.supervision.detector import CaptureDetector, CaptureStatus, SampleBlock
+from sommer_twin.supervision.harness import run_open_loop, run_supervised
+from sommer_twin.supervision.planning import EscapeWindow, choose_boost, escape_windows
+from sommer_twin.supervision.reference import FreeRunningModel
+from sommer_twin.supervision.stream import BlockAssembler
+from sommer_twin.supervision.supervisor import Supervisor, SupervisorSettings
+
+
+def test_zones_come_from_the_scenarios_own_parameters():
+    lat = predict_zones(load_scenario("first_kind_lateral"))
+    assert [z.name for z in lat.zones] == ["1BW", "1FW"] and {z.kind for z in lat.zones} == {"first"}
+    bw, fw = lat.zones
+    assert (bw.low, bw.high) == pytest.approx((48.86, 51.08), abs=0.05)   # unreachable band
+    assert (bw.escape_command, bw.drop_command) == pytest.approx((28.81, 26.43), abs=0.01)
+    assert (fw.escape_command, fw.drop_command) == pytest.approx((44.83, 37.77), abs=0.01)
+    s5 = predict_zones(load_scenario("second_kind")).zones
+    assert [(z.kind, round(z.low, 2), round(z.high, 2)) for z in s5] == [("second", 89.65, 126.2)]
+    s6 = predict_zones(load_scenario("third_kind")).zones
+    assert s6[-1].kind == "third" and s6[-1].low == pytest.approx(133.2, abs=0.05) and math.isinf(s6[-1].high)
+    # another damping, other zones: nothing is a chapter number written into the code
+    c100 = predict_zones(load_scenario("third_kind", ["structure.external_damping=100"])).zones
+    assert c100[-1].low == pytest.approx(151.9, abs=0.05)
+    cardan = predict_zones(load_scenario("first_kind_torsional"))
+    assert [z.name for z in cardan.zones] == ["A", "B"]
+    assert cardan.zones[1].resonance == pytest.approx(176.21, abs=0.01)
+    assert any("176.2 rad/s" in label for label, _ in cardan.references)
+
+
+def test_free_twin_matches_a_vibration_free_run():
+    """Below the zone the Jeffcott shaft has no whirl: the exact free twin equals the RK4 run."""
+    sc = load_scenario("second_kind", ["initial.x_dot=0"])
+    run = simulate(sc, 40.0, duration=5.0)
+    ref = FreeRunningModel(sc, 1e-3)
+    ref.reset(0.0, 0.0, 40.0)
+    speeds = ref.advance(np.full(5000, 40.0))
+    assert speeds[-1] == pytest.approx(run.reported_speed[-1], rel=1e-6)
+    assert ref.steady_speed(40.0) == pytest.approx(80.0, rel=1e-9)
+
+
+def _detect(name, command, duration, overrides=(), rate=1000.0):
+    return run_supervised(load_scenario(name, list(overrides)), None, duration, initial_command=command,
+                          exchange_rate_hz=rate).detections
+
+
+def test_detector_flags_a_capture_with_kind_and_zone_and_not_an_escape():
+    det = _detect("second_kind", 60.0, 6.0)
+    assert det[-1].state == "captured" and (det[-1].kind, det[-1].zone) == ("second", "parametric")
+    assert "speed ratio" in det[-1].reason
+    assert det[-1].time < 3.0
+    assert "captured" not in {d.state for d in _detect("second_kind", 85.0, 6.0)}
+
+
+def test_detector_sees_the_third_kind_by_its_threshold_not_the_ratio():
+    """At 80 V (c = 100) the speed is 95 % of free: the ratio alone says 'escaped'."""
+    det = _detect("third_kind_c100", 80.0, 12.0)
+    assert det[-1].state == "captured" and det[-1].kind == "third" and "held at 151.9" in det[-1].reason
+
+
+def test_capture_status_round_trips_through_its_key_values():
+    s = CaptureStatus(1.5, "captured", "third", "permanent", 151.9, math.inf, speed=152.0, free_speed=160.0,
+                      speed_ratio=0.95, command=80.0, reason="held")
+    back = CaptureStatus.from_values(1.5, s.values())
+    assert back.values() == s.values() and math.isinf(back.zone_high) and back.state == "captured"
+    assert s.message == "captured: third kind, permanent 151.9-inf rad/s" and s.level == 2
+
+
+def test_block_assembler_waits_for_every_topic_of_the_period():
+    a = BlockAssembler(period_exchanges=2, step=1e-3, n_joints=1, n_whirl=2)
+    a.add_motor(0, 60.0, 1.0, 0.5)
+    a.add_rotor(0, (0.0,))
+    assert list(a.blocks()) == []              # the whirl of instant 0 is missing
+    a.add_whirl(0, (0.0, 0.0))
+    (first,) = list(a.blocks())
+    assert first.time.tolist() == [0.0]
+    for k in (1, 2):
+        a.add_whirl(k, (1e-3 * k, 0.0))
+        a.add_rotor(k, (float(k),))
+    assert list(a.blocks()) == []              # motor samples of 1, 2 not yet in
+    a.add_motor(2, 60.0, 1.0, 0.5)
+    assert list(a.blocks()) == []              # 2 without 1: not complete
+    a.add_motor(1, 60.0, 1.0, 0.5)
+    (block,) = list(a.blocks())
+    assert block.time == pytest.approx([1e-3, 2e-3]) and block.joint_speed[:, 0].tolist() == [1.0, 2.0]
+    a.add_rotor(3, (1.0, 2.0))                  # wrong joint count: ignored
+    assert 3 not in a.rotor
+
+
+def test_several_escape_windows_are_all_found():
+    """Section 5, c = 80: 73.8-75.5 V escape, 75.6-81.3 V are captured, 81.4 V on escape."""
+    sc = load_scenario("second_kind", ["structure.external_damping=80"])
+    windows = escape_windows(sc, 126.0 * 1.01, math.inf, 70.0, 90.0, points=41, tol=0.02, duration=40.0)
+    assert len(windows) == 2
+    first, last = windows
+    assert (first.low, first.high) == pytest.approx((73.8, 75.5), abs=0.1)
+    assert last.low == pytest.approx(81.4, abs=0.1) and last.open
+    assert choose_boost(windows, 0.05) > 81.4  # the robust (open) window, not the narrow one
+
+
+def _status(t, state="none", speed=0.0, kind="", zone="", whirl=0.0, acc=0.0, command=0.0):
+    return CaptureStatus(t, state, kind, zone, speed=speed, mean_speed=speed, free_speed=speed,
+                         acceleration=acc, whirl=whirl, command=command)
+
+
+def test_bad_targets_are_rejected_and_the_last_valid_one_kept():
+    sup = Supervisor(load_scenario("second_kind"), SupervisorSettings(max_voltage=100.0))
+    assert sup.set_target(130.0) is None
+    for bad in (float("nan"), -5.0, float("inf"), "fast", 250.0):  # 250 rad/s needs 125 V > max_voltage
+        warning = sup.set_target(bad, "supervisor/speed_target")
+        assert "supervisor/speed_target" in warning and "keeping 130 rad/s" in warning
+    assert sup.target == 130.0
+
+
+def test_targets_the_machine_cannot_hold_are_refused_for_the_nearest_safe_speed():
+    sup = Supervisor(load_scenario("first_kind_lateral"))
+    sup.set_target(70.0)                         # inside the 1FW band
+    cmd = sup.tick(0.0, _status(0.0), 0.0)
+    st = sup.status
+    assert st.outcome == "refused" and "1FW" in st.reason and st.goal == pytest.approx(68.95 * 0.97, abs=0.1)
+    assert cmd is not None and cmd.final == pytest.approx(sup.hold_command(st.goal))
+    sup = Supervisor(load_scenario("third_kind"))
+    sup.set_target(140.0)                        # above the permanent threshold 133.2
+    sup.tick(0.0, _status(0.0), 0.0)
+    assert sup.status.outcome == "refused" and "third kind" in sup.status.reason
+    assert sup.status.goal == pytest.approx(89.65 * 0.97, abs=0.1)  # the only reachable safe speed
+
+
+def test_a_stale_detector_stops_the_plan_and_holds_the_present_voltage():
+    sup = Supervisor(load_scenario("second_kind"))
+    sup.set_target(130.0)
+    assert sup.tick(0.0, _status(0.0), 0.0).final > 83.0       # a boost past the escape voltage
+    cmd = sup.tick(0.2, None, 52.5)                              # no detector status
+    assert cmd.points == (0.0, 52.5) and sup.status.mode == "stale" and sup.status.level == 2
+    assert sup.tick(0.22, None, 52.5) is None                   # stays holding, once
+    sup.tick(0.24, _status(0.24, speed=100.0), 52.5)
+    assert sup.status.mode != "stale" and sup.status.level == 0
+
+
+def test_commands_respect_max_voltage():
+    sup = Supervisor(load_scenario("second_kind"), SupervisorSettings(max_voltage=70.0))
+    sup.set_target(130.0)
+    cmd = sup.tick(0.0, _status(0.0), 0.0)
+    st = sup.status
+    # no step under 70 V escapes the zone from rest: the target is refused, nothing above 70 V sent
+    assert st.outcome == "refused" and (cmd is None or max(cmd.points[1::2]) <= 70.0)
+
+
+def test_a_failed_boost_is_retried_with_a_changed_plan():
+    """Give the supervisor a wrong plan (a 'window' of 55-62 V, whose boost cannot carry the
+    rotor past the zone): the detector's capture makes it dip and try the next plan."""
+    sc = load_scenario("second_kind", ["structure.external_damping=80"])
+    run = run_supervised(sc, 130.0, 40.0, supervisor=SupervisorSettings(max_attempts=4),
+                         plan_windows={"parametric": [EscapeWindow(55.0, 62.0), EscapeWindow(95.0, 97.0)]})
+    modes = [m for _, m, _, _ in run.plan]
+    assert modes.count("boost") >= 2 and "dip" in modes
+    assert run.outcome == "reached" and run.final_mean_speed == pytest.approx(130.0, abs=1.3)
+    again = [d for d in run.detections if d.state == "captured"]
+    assert again, "the first (wrong) boost was captured, and the detector said so"
+
+
+def test_open_loop_ramping_never_reaches_130_in_section_5():
+    run = run_open_loop(load_scenario("second_kind"), [0.0, 0.0, 30.0, 65.0], 40.0, 130.0)
+    assert run.outcome == "not reached" and run.final_mean_speed == pytest.approx(89.65, abs=0.1)
+
+
+def test_detector_settings_are_validated():
+    from sommer_twin.supervision.detector import DetectorSettings
+
+    with pytest.raises(ParameterError, match="capture_ratio"):
+        DetectorSettings(capture_ratio=1.5)
+    with pytest.raises(ParameterError, match="dwell"):
+        SupervisorSettings(dwell=float("nan"))
