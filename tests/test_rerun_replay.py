@@ -85,10 +85,30 @@ def test_replay_save_writes_the_expected_entities(name, whirl, tmp_path, rerun_e
         assert rows["/rotor/whirl/amplitude"] == rows["/rotor/orbit"] == n_whirl
     else:
         assert rows["/rotor/whirl/twist"] == n_whirl and "/rotor/orbit" not in rows
-    if counts.get("/diagnostics"):
-        assert rows["/events/diagnostics"] >= counts["/diagnostics"]
+    # the detector ran in every sample bag: its state is on the timeline, its changes in the log
+    assert counts["/capture/status"] > 0 and rows["/capture/state"] == counts["/capture/status"]
+    assert rows["/events/capture"] >= 2
     reader = __import__("rerun").chunk.RrdReader(str(rrd))
     assert reader.blueprints(), "the blueprint is stored with the recording"
+
+
+def test_supervised_bag_shows_the_capture_and_the_supervisors_plan(tmp_path, rerun_env):
+    from sommer_twin.recording.topics import typestore
+    from sommer_twin.viz.replay import load_bag, status_records
+
+    rrd = tmp_path / "sup.rrd"
+    assert main(["replay", str(BAGS / "supervised_second_kind"), "--save", str(rrd)]) == 0
+    rows = _rows(rrd)
+    data = load_bag(BAGS / "supervised_second_kind")
+    capture = status_records(data.topics["/capture/status"][2])
+    supervisor = status_records(data.topics["/supervisor/status"][2])
+    states = [v["state"] for *_, v in capture]
+    assert "captured" in states and states[-1] in ("none", "escaped")
+    modes = [v["mode"] for *_, v in supervisor]
+    for mode in ("idle", "dip", "boost", "dwell", "descend", "hold"):
+        assert mode in modes
+    assert rows["/rotor/speed/goal"] > 0 and rows["/events/supervisor"] >= 6
+    assert typestore()  # (the bag's types resolve with the Kilted store)
 
 
 def test_replay_reads_a_crashed_bag_and_diagnostics(tmp_path, rerun_env):

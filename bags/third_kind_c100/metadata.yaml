@@ -6,15 +6,15 @@ rosbag2_bagfile_information:
     sommer_twin.recorded_by: sommer_twin recorder
     sommer_twin.scenario: third_kind_c100
   duration:
-    nanoseconds: 12550000000
+    nanoseconds: 12000000000
   files:
   - duration:
-      nanoseconds: 12550000000
-    message_count: 50200
+      nanoseconds: 12000000000
+    message_count: 49233
     path: third_kind_c100.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 50200
+  message_count: 49233
   relative_file_paths:
   - third_kind_c100.mcap
   ros_distro: rosbags
@@ -22,9 +22,55 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 12549
+  - message_count: 12001
     topic_metadata:
       name: /clock
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 4294967295
+          sec: 2147483647
+        depth: 0
+        durability: transient_local
+        history: unknown
+        lifespan:
+          nsec: 4294967295
+          sec: 2147483647
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 4294967295
+          sec: 2147483647
+        reliability: reliable
+      serialization_format: cdr
+      type: rosgraph_msgs/msg/Clock
+      type_description_hash: 
+        RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
+  - message_count: 601
+    topic_metadata:
+      name: /capture/status
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 4294967295
+          sec: 2147483647
+        depth: 0
+        durability: transient_local
+        history: unknown
+        lifespan:
+          nsec: 4294967295
+          sec: 2147483647
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 4294967295
+          sec: 2147483647
+        reliability: reliable
+      serialization_format: cdr
+      type: diagnostic_msgs/msg/DiagnosticArray
+      type_description_hash: 
+        RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
+  - message_count: 27
+    topic_metadata:
+      name: /diagnostics
       offered_qos_profiles:
       - avoid_ros_namespace_conventions: false
         deadline:
@@ -42,10 +88,33 @@ rosbag2_bagfile_information:
           sec: 2147483647
         reliability: reliable
       serialization_format: cdr
-      type: rosgraph_msgs/msg/Clock
+      type: diagnostic_msgs/msg/DiagnosticArray
       type_description_hash: 
-        RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-  - message_count: 12551
+        RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
+  - message_count: 601
+    topic_metadata:
+      name: /supervisor/status
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 4294967295
+          sec: 2147483647
+        depth: 0
+        durability: transient_local
+        history: unknown
+        lifespan:
+          nsec: 4294967295
+          sec: 2147483647
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 4294967295
+          sec: 2147483647
+        reliability: reliable
+      serialization_format: cdr
+      type: diagnostic_msgs/msg/DiagnosticArray
+      type_description_hash: 
+        RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
+  - message_count: 12001
     topic_metadata:
       name: /motor/state
       offered_qos_profiles:
@@ -68,7 +137,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 12550
+  - message_count: 12001
     topic_metadata:
       name: /rotor/state
       offered_qos_profiles:
@@ -91,7 +160,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 12550
+  - message_count: 12001
     topic_metadata:
       name: /rotor/whirl
       offered_qos_profiles:

@@ -124,7 +124,7 @@ def register(subparsers) -> None:
     p.set_defaults(func=_cmd_replay)
 
     p = subparsers.add_parser("bags", help="make the sample bags in bags/ from the twin",
-                              description="Sample bags: " + "; ".join(f"{k}: {v[4]}" for k, v in SAMPLE_BAGS.items()))
+                              description="Sample bags: " + "; ".join(f"{k}: {v.description}" for k, v in SAMPLE_BAGS.items()))
     sub = p.add_subparsers(dest="bags_command", required=True)
     m = sub.add_parser("make", help="run the twin for every sample bag and record it")
     m.add_argument("--out", default=str(Path(__file__).resolve().parents[2] / "bags"), help="directory (default bags/)")

@@ -37,6 +37,10 @@ from ..supervision.stream import BlockAssembler
 __all__ = ["CaptureDetectorNode", "main", "control_exchanges"]
 
 
+def _count(counts: dict, spec) -> None:
+    counts[spec.qualified] = counts.get(spec.qualified, 0) + 1
+
+
 def control_exchanges(grid: ExchangeClock, period: float) -> int:
     """Exchanges per control period; a ParameterError unless it is a whole number >= 1."""
     n = round(float(period) / grid.step)
@@ -64,7 +68,8 @@ class CaptureDetectorNode(Node):
         self.assembler = BlockAssembler(self.period_n, self.grid.step, len(model.spin_joints), len(model.whirl_names))
         self.status_pub = create_publisher(self, itf.CAPTURE_STATUS)
         self.diag_pub = create_publisher(self, itf.DIAGNOSTICS)
-        self.published = 0
+        #: messages published so far, by fully qualified topic
+        self.published: dict[str, int] = {}
         self._last_diag = -math.inf
         self._last_state = None
         period = self.grid.period_ns
@@ -100,9 +105,10 @@ class CaptureDetectorNode(Node):
         stamp = int(round(status.time / self.grid.step)) * self.grid.period_ns
         msg = diagnostic(self.get_name(), status.level, status.message, status.values(), stamp_ns=stamp)
         self.status_pub.publish(msg)
-        self.published += 1
+        _count(self.published, itf.CAPTURE_STATUS)
         if status.state != self._last_state or status.time - self._last_diag >= 1.0 - 1e-9:
             self.diag_pub.publish(msg)
+            _count(self.published, itf.DIAGNOSTICS)
             self._last_diag = status.time
             if status.state != self._last_state:
                 self.get_logger().info(f"t = {status.time:.3f} s: {status.message}"

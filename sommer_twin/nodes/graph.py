@@ -128,8 +128,13 @@ class InProcessTwin:
         return self.session.spin_until(condition, timeout)
 
     def published(self) -> dict[str, int]:
-        """Messages the motor and rotor nodes have published, by fully qualified topic."""
-        return {**self.motor.published, **self.rotor.published}
+        """Messages the twin's nodes have published, by fully qualified topic (the clock's
+        excepted: it follows the rotor)."""
+        total: dict[str, int] = {}
+        for node in (self.motor, self.rotor, self.detector, self.supervisor):
+            for topic, n in (getattr(node, "published", None) or {}).items():
+                total[topic] = total.get(topic, 0) + n
+        return total
 
     def wait_until_recorded(self, recorder, timeout: float = 30.0) -> bool:
         """Spin until an in-process :class:`~sommer_twin.recording.recorder.Recorder` has taken

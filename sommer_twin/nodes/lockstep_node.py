@@ -3,7 +3,7 @@
 Declares the timing parameters, buffers the peer's samples in a
 :class:`~sommer_twin.cosim.lockstep.Lockstep`, steps whenever the rule allows (on each
 peer message, and on a steady-clock timer when paced to the wall clock), warns
-periodically while the peer is missing, and stops with an ERROR on ``diagnostics``.
+periodically while the peer is missing, and stops with an ERROR on ``/diagnostics``.
 Subclasses provide ``self.stepper`` (a :class:`~sommer_twin.cosim.steppers.Stepper`) and
 ``_publish(sample)``; every step is ``sample = stepper.step(k, peer_sample)`` then
 ``_publish(sample)``, and a :class:`~sommer_twin.cosim.steppers.SimulationDiverged`
@@ -151,7 +151,9 @@ class LockstepNode(Node):
     def _fail(self, text: str, values: dict | None = None):
         self.get_logger().error(f"simulation stopped: {text}")
         self.diag_pub.publish(diagnostic(self.get_name(), ERROR, f"simulation stopped: {text}",
-                                         {"scenario": self.scenario.name, **(values or {})}))
+                                         {"scenario": self.scenario.name, **(values or {})},
+                                         stamp_ns=self.clock_grid.ns(self.lockstep.k)))
+        self._count(self.diag_pub)
         self.lockstep.stop_time = self.clock_grid.time(self.lockstep.k) - self.clock_grid.step
         self.exit_code = 1
 

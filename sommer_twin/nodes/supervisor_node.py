@@ -43,7 +43,7 @@ from ..ros.session import node_main
 from ..ros.topics import create_publisher, create_subscription
 from ..supervision.detector import CaptureStatus
 from ..supervision.supervisor import Supervisor, SupervisorSettings
-from .capture_detector_node import control_exchanges
+from .capture_detector_node import _count, control_exchanges
 
 __all__ = ["SupervisorNode", "main"]
 
@@ -72,6 +72,8 @@ class SupervisorNode(Node):
         self._last_mode = None
         self.ticks = 0
         self.targets_received = 0
+        #: messages published so far, by fully qualified topic
+        self.published: dict[str, int] = {}
         create_subscription(self, itf.SPEED_TARGET, self._on_target)
         create_subscription(self, itf.CAPTURE_STATUS, self._on_capture)
         self._motor_sub = None  # motor/state, only while the detector is stale
@@ -143,16 +145,19 @@ class SupervisorNode(Node):
             from std_msgs.msg import Float64MultiArray
 
             self.profile_pub.publish(Float64MultiArray(data=[float(x) for x in cmd.points]))
+            _count(self.published, itf.VOLTAGE_PROFILE)
         st = self.supervisor.status
         stamp = k * self.grid.period_ns
         text = f"{st.mode}: {st.plan}" if st.plan else st.mode
         msg = diagnostic(self.get_name(), st.level, text, st.values(), stamp_ns=stamp)
         self.status_pub.publish(msg)
+        _count(self.published, itf.SUPERVISOR_STATUS)
         self._ticked_k = max(self._ticked_k, k)
         self.ticks += 1
         t = k * self.grid.step
         if st.mode != self._last_mode or t - self._last_diag >= 1.0 - 1e-9:
             self.diag_pub.publish(msg)
+            _count(self.published, itf.DIAGNOSTICS)
             self._last_diag = t
             if st.mode != self._last_mode:
                 line = f"t = {t:.3f} s: {text} ({st.reason})"

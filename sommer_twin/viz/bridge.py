@@ -11,12 +11,12 @@ from __future__ import annotations
 import numpy as np
 
 from ..interface.cdr import decode_joint_states
-from ..interface.topics import BRIDGED_TOPICS, STATE_TOPICS, topic_spec
+from ..interface.topics import BRIDGED_TOPICS, CAPTURE_STATUS, STATE_TOPICS, SUPERVISOR_STATUS, topic_spec
 from ..recording.recorder import subscription_qos
 from ..recording.topics import stamp_ns
 from ..ros.topics import message_class
 from .blueprint import ENTITIES, make_blueprint
-from .replay import APPLICATION_ID, TwinLogger, diagnostics_text, make_sinks
+from .replay import APPLICATION_ID, TwinLogger, diagnostics_text, make_sinks, status_records
 
 __all__ = ["RerunBridge", "BRIDGED_TOPICS"]
 
@@ -70,12 +70,16 @@ class RerunBridge:
             payloads = [p for _, p in items]
             if topic in _STATE_TOPICS:
                 self.logger.joint_states(topic, decode_joint_states(payloads))
+            elif topic == CAPTURE_STATUS.qualified:
+                self.logger.capture_statuses(status_records(payloads))
+            elif topic == SUPERVISOR_STATUS.qualified:
+                self.logger.supervisor_statuses(status_records(payloads))
             else:  # diagnostics
-                texts, levels, index = diagnostics_text(payloads)
+                texts, levels, index = diagnostics_text(payloads, skip=("capture_detector", "supervisor"))
                 self.logger.text(ENTITIES["diagnostics"], times[index] if index else [], texts, levels)
-        kind = self.logger.whirl_kind
-        if kind is not None and kind != self._blueprint_sent:
-            self.rec.send_blueprint(make_blueprint(kind, "rotor/orbit" in self.logger.samples))
+        kind = (self.logger.whirl_kind, self.logger.has_capture)
+        if kind[0] is not None and kind != self._blueprint_sent:
+            self.rec.send_blueprint(make_blueprint(kind[0], "rotor/orbit" in self.logger.samples, kind[1]))
             self._blueprint_sent = kind
 
     def close(self):

@@ -16,7 +16,8 @@ import numpy as np
 
 from ..analyses.zones import reference_speeds
 from ..interface.cdr import JointColumns, decode_joint_states
-from ..interface.topics import MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL, STATE_TOPICS
+from ..interface.topics import (CAPTURE_STATUS, MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL, STATE_TOPICS,
+                                SUPERVISOR_STATUS)
 from ..physics.structure import whirl_magnitude
 from ..recording.bag_writer import TWIN_METADATA
 from ..recording.mcap_scan import McapScan
@@ -78,6 +79,8 @@ class TwinLogger:
         self.rec = rec
         self.references = reference_speeds(scenario)
         self.whirl_kind = None
+        self.has_capture = False
+        self._last_capture = self._last_mode = None  # across batches of the live bridge
         self.samples: dict[str, int] = {}
         self._styled = set()
         rr.log(ENTITIES["voltage"], rr.SeriesLines(names="voltage [V]", colors=_COLORS[0]), static=True, recording=rec)
@@ -149,6 +152,48 @@ class TwinLogger:
         for label, speed in self.references:
             self._scalars(self._ref_path(label), ends, np.full(ends.size, speed))
 
+    def capture_statuses(self, records):
+        """The detector's statuses: its state as a number on the timeline, and a text line
+        at every change of state (with kind, zone and the evidence that decided it)."""
+        from ..supervision.detector import STATES
+
+        if not records:
+            return
+        rr = self.rr
+        t = _seconds([r[0] for r in records])
+        codes = np.array([STATES.index(r[3].get("state", "none")) if r[3].get("state") in STATES else 0
+                          for r in records], dtype=np.float64)
+        self._style(ENTITIES["capture_state"], "capture state", _COLORS[5])
+        self._scalars(ENTITIES["capture_state"], t, codes)
+        self.has_capture = True
+        prev = [self._last_capture] + list(codes[:-1])
+        changes = [i for i in range(len(records)) if codes[i] != prev[i]]
+        self._last_capture = codes[-1]
+        texts = []
+        for i in changes:
+            _, level, message, values = records[i]
+            reason = values.get("reason", "")
+            texts.append(message + (f" ({reason})" if reason else ""))
+        self.text(ENTITIES["capture_events"], [records[i][0] for i in changes], texts,
+                  [_LEVELS.get(records[i][1], "INFO") for i in changes])
+
+    def supervisor_statuses(self, records):
+        """The supervisor's mode changes as text, its goal speed as a line on the speed plot."""
+        if not records:
+            return
+        goals = [(r[0], float(r[3]["goal_rad_s"])) for r in records if r[3].get("goal_rad_s")]
+        if goals:
+            self._style(ENTITIES["goal"], "supervisor goal speed", (0, 0, 0))
+            self._scalars(ENTITIES["goal"], _seconds([g[0] for g in goals]), np.array([g[1] for g in goals]))
+        modes = [r[3].get("mode") for r in records]
+        prev = [self._last_mode] + modes[:-1]
+        changes = [i for i in range(len(records)) if modes[i] != prev[i]]
+        self._last_mode = modes[-1]
+        texts = [f"supervisor {records[i][3].get('mode', '?')}: {records[i][3].get('plan', '')} "
+                 f"({records[i][3].get('reason', '')})" for i in changes]
+        self.text(ENTITIES["supervisor_events"], [records[i][0] for i in changes], texts,
+                  [_LEVELS.get(records[i][1], "INFO") for i in changes])
+
     def text(self, entity: str, t_ns, texts, levels):
         if not len(texts):
             return
@@ -158,8 +203,9 @@ class TwinLogger:
         self.samples[entity] = self.samples.get(entity, 0) + len(texts)
 
 
-def diagnostics_text(payloads):
-    """(text, level) per DiagnosticStatus of raw DiagnosticArray payloads."""
+def diagnostics_text(payloads, skip=()):
+    """(text, level, index) per DiagnosticStatus of raw DiagnosticArray payloads, but for
+    the statuses of the nodes named in ``skip`` (drawn from their own status topics)."""
     from ..recording.topics import typestore
 
     ts = typestore()
@@ -167,12 +213,37 @@ def diagnostics_text(payloads):
     for i, p in enumerate(payloads):
         msg = ts.deserialize_cdr(p, "diagnostic_msgs/msg/DiagnosticArray")
         for st in msg.status:
+            if st.name in skip:
+                continue
             level = int(st.level[0] if isinstance(st.level, (bytes, bytearray)) else st.level)
             kv = " ".join(f"{v.key}={v.value}" for v in st.values)
             texts.append(f"[{st.name}] {st.message}" + (f" ({kv})" if kv else ""))
             levels.append(_LEVELS.get(level, "INFO"))
             index.append(i)
     return texts, levels, index
+
+
+def status_records(payloads):
+    """(stamp ns, level, message, values) of raw DiagnosticArray payloads (first status each)."""
+    from ..recording.topics import typestore
+
+    ts = typestore()
+    out = []
+    for p in payloads:
+        msg = ts.deserialize_cdr(p, "diagnostic_msgs/msg/DiagnosticArray")
+        if not msg.status:
+            continue
+        st = msg.status[0]
+        level = int(st.level[0] if isinstance(st.level, (bytes, bytearray)) else st.level)
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        out.append((stamp, level, st.message, {kv.key: kv.value for kv in st.values}))
+    return out
+
+
+def _own_status_nodes(topics) -> tuple:
+    """Nodes whose /diagnostics entries repeat a status topic that is drawn anyway."""
+    own = {CAPTURE_STATUS.qualified: "capture_detector", SUPERVISOR_STATUS.qualified: "supervisor"}
+    return tuple(name for topic, name in own.items() if topic in topics)
 
 
 def log_bag_data(logger: TwinLogger, data: BagData) -> int:
@@ -184,8 +255,12 @@ def log_bag_data(logger: TwinLogger, data: BagData) -> int:
             payloads = [r.tobytes() for r in payloads]
         if msgtype == JOINT_STATE and topic in _STATE_TOPICS:
             logger.joint_states(topic, decode_joint_states(payloads))
+        elif topic == CAPTURE_STATUS.qualified:
+            logger.capture_statuses(status_records(payloads))
+        elif topic == SUPERVISOR_STATUS.qualified:
+            logger.supervisor_statuses(status_records(payloads))
         elif msgtype == "diagnostic_msgs/msg/DiagnosticArray":
-            texts, levels, index = diagnostics_text(payloads)
+            texts, levels, index = diagnostics_text(payloads, skip=_own_status_nodes(data.topics))
             logger.text(ENTITIES["diagnostics"], np.asarray(times)[index] if index else [], texts, levels)
     return n
 
@@ -240,7 +315,8 @@ def replay(bag, save=None, spawn: bool = False, serve_web: bool = False, connect
     rr.log("bag", rr.TextDocument(json.dumps({"bag": str(data.path), **data.custom_data}, indent=2)),
            static=True, recording=rec)
     n = log_bag_data(logger, data)
-    rec.send_blueprint(make_blueprint(logger.whirl_kind or "amplitude", "rotor/orbit" in logger.samples))
+    rec.send_blueprint(make_blueprint(logger.whirl_kind or "amplitude", "rotor/orbit" in logger.samples,
+                                      logger.has_capture))
     rec.flush()
     seconds = time.perf_counter() - t0
     if not serve_web:
