@@ -86,7 +86,7 @@ def test_a_stale_detector_makes_the_supervisor_hold_with_an_error():
         twin.run_until(0.3, timeout=120)   # boosting towards the zone
         sup = twin.supervisor.supervisor
         assert sup.status.mode == "boost"
-        twin.session.remove(twin.detector)  # the detector dies
+        twin.executor.remove_node(twin.detector)  # the detector dies (it no longer runs or publishes)
         assert twin.spin_until(lambda: sup.status.mode == "stale", 10), sup.status
         held = sup.status.command
         t_stale = twin.latest_time
