@@ -205,6 +205,25 @@ class MotorStepper:
             self.current = (self.voltage - self.pd[1] * self.speed) / self.pd[2]
         return self.sample()
 
+    def resume(self, sample: MotorSample, earlier_speeds=()) -> MotorSample:
+        """Continue from a published sample (a motor node rejoining a running twin).
+
+        ``earlier_speeds`` are the rotor's shaft speeds at the exchanges just before
+        ``sample.k`` (oldest first): with them the speed extrapolation carries on exactly
+        as if the stepper had never stopped.  The supply's applied voltage is the
+        sample's; its target schedule is whatever was set on it (the commands the lost
+        process had received are not on any topic).
+        """
+        self.k = int(sample.k)
+        self.charge, self.shaft_angle = float(sample.charge), float(sample.shaft_angle)
+        self.current, self.speed = float(sample.current), float(sample.shaft_speed)
+        self.voltage, self.torque = float(sample.voltage), float(sample.torque)
+        self.supply.applied = self.voltage
+        self._speed.history.clear()
+        for w in earlier_speeds:
+            self._speed.push(w)
+        return self.sample()
+
     def _torque(self, current, voltage, speed):
         if self.kind == TORQUE_SOURCE:
             return voltage
@@ -295,6 +314,24 @@ class StructureStepper:
         return RotorSample(self.k, self.clock.time(self.k), tuple(s.tolist()), self.load_torque,
                            pos, vel, eff, wpos, wvel, float(mag))
 
+    def resume(self, k: int, state, earlier_motor=()) -> RotorSample:
+        """Continue from a published state at exchange ``k`` (a rotor node rejoining).
+
+        ``state`` is the full structure state (exact: every state is on ``rotor/state`` and
+        ``rotor/whirl``); ``earlier_motor`` are the motor's samples just before ``k`` (oldest
+        first), which restore the torque (or voltage) extrapolation exactly.
+        """
+        self.k = int(k)
+        self.state[:] = np.asarray(state, dtype=np.float64)
+        self._torque.history.clear()
+        self._voltage.history.clear()
+        for m in earlier_motor:
+            if self.kind == STATIC_MOTOR:
+                self._voltage.push(m.voltage)
+            else:
+                self._torque.push(m.torque)
+        return self.sample()
+
     @property
     def spin_speed(self) -> float:
         """Drive-shaft speed in rad/s (what the motor needs)."""
@@ -307,7 +344,6 @@ class StructureStepper:
         """
         if k != self.k or motor.k != k:
             raise ValueError(f"rotor at exchange {self.k} got motor sample {motor.k} for exchange {k}")
-        h = self.clock.step
         t0 = self.clock.time(self.k)
         if self.kind == STATIC_MOTOR:
             # Norton form of the static circuit: exact speed dependence, voltage extrapolated

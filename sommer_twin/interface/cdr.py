@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
-    "JointStateEncoder", "JointLayout", "JointColumns", "joint_state_layout", "decode_joint_state",
+    "JointStateEncoder", "JointLayout", "JointColumns", "joint_state_layout", "decode_joint_state", "read_frame_id",
     "decode_joint_states", "decode_stamp_ns", "encode_clock", "joint_state_payloads", "clock_payloads",
 ]
 
@@ -131,6 +131,12 @@ def joint_state_layout(data) -> JointLayout:
     if pos > len(data):
         raise ValueError("truncated JointState payload")
     return JointLayout(e, tuple(names), tuple(arrays), header_end, pos)
+
+
+def read_frame_id(buf) -> str:
+    """``header.frame_id`` of a little-endian stamped message (the twin's publisher identity)."""
+    (n,) = _U32.unpack_from(buf, 12)
+    return bytes(buf[16:16 + max(n - 1, 0)]).decode(errors="replace")
 
 
 def decode_stamp_ns(buf) -> int:

@@ -3,16 +3,19 @@
 ``motor/state`` carries a :class:`~sommer_twin.cosim.steppers.MotorSample`; ``rotor/state``
 and ``rotor/whirl`` carry a :class:`~sommer_twin.cosim.steppers.RotorSample` (layouts in
 :mod:`sommer_twin.interface.topics`).  Stamps are the exchange instants in ns of simulated
-time; a message off the exchange grid or malformed decodes to None.
+time; ``header.frame_id`` is the publishing node's identity (``name/token``), so a peer
+takes one publisher's samples only.  A message off the exchange grid or malformed decodes
+to None.  The mirrors ``motor/last_state`` and ``rotor/last_state`` carry the same
+samples for a node that restarts into a running twin.
 """
 from __future__ import annotations
 
-from ..cosim.steppers import MotorSample, RotorSample, ShaftSample
-from .cdr import JointStateEncoder, decode_joint_state
+from ..cosim.steppers import MotorSample, ShaftSample
+from .cdr import JointStateEncoder, decode_joint_state, read_frame_id
 from .topics import MOTOR_JOINTS
 
-__all__ = ["exchange_index_ns", "MotorStateCodec", "RotorStateCodec", "decode_motor_state",
-           "decode_shaft_speed"]
+__all__ = ["exchange_index_ns", "MotorStateCodec", "RotorStateCodec", "decode_motor_state", "decode_shaft_speed",
+           "RotorMirror", "decode_rotor_mirror"]
 
 
 def exchange_index_ns(stamp_ns: int, period_ns: int) -> int | None:
@@ -25,8 +28,8 @@ class MotorStateCodec:
     """``motor/state``: position [charge C, angle rad], velocity [current A, speed rad/s],
     effort [terminal voltage V, torque N·m]."""
 
-    def __init__(self):
-        self._encoder = JointStateEncoder(MOTOR_JOINTS, 2, 2, 2)
+    def __init__(self, frame_id: str = ""):
+        self._encoder = JointStateEncoder(MOTOR_JOINTS, 2, 2, 2, frame_id=frame_id)
 
     def encode(self, sample: MotorSample, stamp_ns: int) -> bytes:
         return self._encoder.encode(stamp_ns, (sample.charge, sample.shaft_angle),
@@ -36,44 +39,73 @@ class MotorStateCodec:
 class RotorStateCodec:
     """``rotor/state`` (spin joints) and ``rotor/whirl`` (whirl coordinates) of one model."""
 
-    def __init__(self, model):
+    def __init__(self, model, frame_id: str = ""):
         spin, whirl = model.spin_joints, model.whirl_names
-        self._state = JointStateEncoder(spin, len(spin), len(spin), len(spin))
-        self._whirl = JointStateEncoder(whirl, len(whirl), len(whirl), 0)
+        self._state = JointStateEncoder(spin, len(spin), len(spin), len(spin), frame_id=frame_id)
+        self._whirl = JointStateEncoder(whirl, len(whirl), len(whirl), 0, frame_id=frame_id)
 
-    def encode(self, sample: RotorSample, stamp_ns: int) -> tuple[bytes, bytes]:
+    def encode(self, sample, stamp_ns: int) -> tuple[bytes, bytes]:
         """(``rotor/state`` payload, ``rotor/whirl`` payload)."""
         return (self._state.encode(stamp_ns, sample.joint_position, sample.joint_velocity, sample.joint_effort),
                 self._whirl.encode(stamp_ns, sample.whirl_position, sample.whirl_velocity))
 
 
 def _decode_on_grid(buf, period_ns: int):
-    """``(k, stamp_ns, position, velocity, effort)`` of a raw JointState on the exchange
-    grid, or None if it is malformed or its stamp is off-grid."""
+    """``(k, stamp_ns, position, velocity, effort, frame_id)`` of a raw JointState on the
+    exchange grid, or None if it is malformed or its stamp is off-grid."""
     try:
         stamp_ns, _, pos, vel, eff = decode_joint_state(buf)
+        frame = read_frame_id(buf)
     except Exception:
         return None
     k = exchange_index_ns(stamp_ns, period_ns)
-    return None if k is None else (k, stamp_ns, pos, vel, eff)
+    return None if k is None else (k, stamp_ns, pos, vel, eff, frame)
 
 
 def decode_motor_state(buf, period_ns: int):
-    """``(k, MotorSample)`` from raw ``motor/state``, or None if malformed or off-grid."""
+    """``(k, MotorSample, identity)`` from raw ``motor/state``, or None if malformed or off-grid."""
     got = _decode_on_grid(buf, period_ns)
     if got is None:
         return None
-    k, stamp_ns, pos, vel, eff = got
+    k, stamp_ns, pos, vel, eff, frame = got
     if len(pos) < 2 or len(vel) < 2 or len(eff) < 2:
         return None
     return k, MotorSample(k=k, time=stamp_ns * 1e-9, charge=pos[0], shaft_angle=pos[1], current=vel[0],
-                          shaft_speed=vel[1], voltage=eff[0], torque=eff[1])
+                          shaft_speed=vel[1], voltage=eff[0], torque=eff[1]), frame
 
 
 def decode_shaft_speed(buf, period_ns: int):
-    """``(k, ShaftSample)`` from raw ``rotor/state`` (its first joint), or None."""
+    """``(k, ShaftSample, identity)`` from raw ``rotor/state`` (its first joint), or None."""
     got = _decode_on_grid(buf, period_ns)
     if got is None or not got[3]:
         return None
-    k, stamp_ns, _, vel, _ = got
-    return k, ShaftSample(k, stamp_ns * 1e-9, vel[0])
+    k, stamp_ns, _, vel, _, frame = got
+    return k, ShaftSample(k, stamp_ns * 1e-9, vel[0]), frame
+
+
+class RotorMirror:
+    """``rotor/last_state``: one rotor sample, spin joints then whirl coordinates.
+
+    ``positions`` = joint angles + whirl coordinates, ``velocities`` = joint speeds + whirl
+    rates, ``efforts`` = joint efforts (the layout the motor offers a restarted rotor).
+    """
+
+    def __init__(self, model, frame_id: str = ""):
+        self.model = model
+        n_j, n_w = len(model.spin_joints), len(model.whirl_names)
+        self.n_joints = n_j
+        self._encoder = JointStateEncoder(tuple(model.spin_joints) + tuple(model.whirl_names), n_j + n_w, n_j + n_w,
+                                          n_j, frame_id=frame_id)
+
+    def encode(self, stamp_ns: int, joint_pos, joint_vel, joint_eff, whirl_pos, whirl_vel) -> bytes:
+        return self._encoder.encode(stamp_ns, tuple(joint_pos) + tuple(whirl_pos), tuple(joint_vel) + tuple(whirl_vel),
+                                    tuple(joint_eff))
+
+
+def decode_rotor_mirror(buf, period_ns: int, n_joints: int):
+    """``(k, joint_pos, joint_vel, whirl_pos, whirl_vel)`` of raw ``rotor/last_state``, or None."""
+    got = _decode_on_grid(buf, period_ns)
+    if got is None:
+        return None
+    k, _, pos, vel, _, _ = got
+    return k, pos[:n_joints], vel[:n_joints], pos[n_joints:], vel[n_joints:]

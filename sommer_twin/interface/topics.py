@@ -18,7 +18,8 @@ from dataclasses import dataclass
 __all__ = [
     "QosSpec", "TopicSpec", "NodeSpec", "STATE_QOS", "COMMAND_QOS", "CLOCK_QOS", "EVENT_QOS",
     "VOLTAGE_CMD", "VOLTAGE_PROFILE", "MOTOR_STATE", "ROTOR_STATE", "ROTOR_WHIRL", "CLOCK", "DIAGNOSTICS",
-    "SPEED_TARGET", "CAPTURE_STATUS", "SUPERVISOR_STATUS", "STATUS_QOS", "STATUS_TOPICS",
+    "SPEED_TARGET", "CAPTURE_STATUS", "SUPERVISOR_STATUS", "STATUS_QOS", "STATUS_TOPICS", "LATCHED_QOS",
+    "MOTOR_LAST", "ROTOR_LAST",
     "TOPICS", "STATE_TOPICS", "RECORDED_TOPICS", "BRIDGED_TOPICS", "MOTOR_JOINTS", "STAMPED_TYPES",
     "NODES", "GRAPH_NODES", "SUPERVISION_NODES", "topic_spec", "qualified", "console_scripts",
 ]
@@ -53,6 +54,8 @@ COMMAND_QOS = QosSpec(depth=100, reliable=True, transient_local=False)
 CLOCK_QOS = QosSpec(depth=1, reliable=True, transient_local=True)
 #: events (diagnostics): reliable, volatile, a short queue
 EVENT_QOS = QosSpec(depth=10, reliable=True, transient_local=False)
+#: the lockstep pair's mirrors of each other: the latest only, kept for a late joiner
+LATCHED_QOS = QosSpec(depth=1, reliable=True, transient_local=True)
 #: the detector's and supervisor's per-control-period statuses: reliable, and transient-local
 #: with 20 s of history at 50 Hz, so that a consumer that joins late (a supervisor still
 #: computing its plan tables when the detector's first status went out) gets every status
@@ -100,7 +103,8 @@ VOLTAGE_PROFILE = TopicSpec(
 MOTOR_STATE = TopicSpec(
     "motor/state", "sensor_msgs/msg/JointState", STATE_QOS, "motor_node",
     'names ["armature", "shaft"]; position = [charge C, shaft angle rad]; velocity = [current A, '
-    "shaft speed rad/s]; effort = [terminal voltage V, electromagnetic torque N·m]")
+    "shaft speed rad/s]; effort = [terminal voltage V, electromagnetic torque N·m]; header.frame_id = "
+    "the publishing node's identity (name/token): peers take one publisher's samples only")
 ROTOR_STATE = TopicSpec(
     "rotor/state", "sensor_msgs/msg/JointState", STATE_QOS, "rotor_node",
     "spin joints (spin; or input_shaft, output_shaft): position rad, velocity rad/s, effort = load "
@@ -115,6 +119,15 @@ DIAGNOSTICS = TopicSpec("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", E
                         "motor_node, rotor_node, capture_detector, supervisor",
                         "the nodes' DiagnosticStatus (ERROR when a simulation stops; the detector's and "
                         "supervisor's status once a second of simulated time and on every change)")
+MOTOR_LAST = TopicSpec(
+    "motor/last_state", "sensor_msgs/msg/JointState", LATCHED_QOS, "rotor_node",
+    "the last motor/state sample the rotor stepped with, offered while the rotor waits for the motor: "
+    "a restarted motor_node resumes from it")
+ROTOR_LAST = TopicSpec(
+    "rotor/last_state", "sensor_msgs/msg/JointState", LATCHED_QOS, "motor_node",
+    "the last rotor sample the motor stepped with (spin joints, then whirl coordinates: positions, "
+    "velocities; efforts of the spin joints), offered while the motor waits for the rotor: a "
+    "restarted rotor_node resumes from it")
 SPEED_TARGET = TopicSpec("supervisor/speed_target", "std_msgs/msg/Float64", COMMAND_QOS, "tools",
                          "speed target for the supervisor, rad/s (of the reported speed)")
 CAPTURE_STATUS = TopicSpec(
@@ -130,7 +143,7 @@ SUPERVISOR_STATUS = TopicSpec(
 
 #: every topic, in the order the README lists them
 TOPICS = (VOLTAGE_CMD, VOLTAGE_PROFILE, MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL, CLOCK, DIAGNOSTICS, SPEED_TARGET,
-          CAPTURE_STATUS, SUPERVISOR_STATUS)
+          CAPTURE_STATUS, SUPERVISOR_STATUS, MOTOR_LAST, ROTOR_LAST)
 #: the lockstep state streams (JointState, one per exchange)
 STATE_TOPICS = (MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL)
 #: what the recorder takes by default (fully qualified names)

@@ -9,13 +9,14 @@ it arrives.  Parameter ``exchange_rate_hz`` (1000) must match the pair's.
 from __future__ import annotations
 
 import sys
+import time
 
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
 
 from ..cosim.steppers import ExchangeClock
 from ..interface import topics as itf
-from ..interface.cdr import decode_stamp_ns, encode_clock
+from ..interface.cdr import decode_stamp_ns, encode_clock, read_frame_id
 from ..interface.samples import exchange_index_ns
 from ..ros.params import declare
 from ..ros.session import node_main
@@ -32,9 +33,17 @@ class ClockNode(Node):
         self.grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz", 1000.0)))
         self.pub = create_publisher(self, itf.CLOCK)
         self.published = -1
+        self._rotor = None  # the identity of the rotor_node followed (one twin's time only)
+        self._rotor_wall = time.monotonic()
         create_subscription(self, itf.ROTOR_STATE, self._on_rotor, raw=True)
 
     def _on_rotor(self, raw: bytes):
+        identity, now = read_frame_id(raw), time.monotonic()
+        if self._rotor is None or (identity != self._rotor and now - self._rotor_wall > 2.0):
+            self._rotor = identity  # the first rotor, or its restarted successor
+        if identity != self._rotor:
+            return  # another twin's rotor on this domain: not our time
+        self._rotor_wall = now
         k = exchange_index_ns(decode_stamp_ns(raw), self.grid.period_ns)
         if k is not None and k > self.published:
             self.published = k

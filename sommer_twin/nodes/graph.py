@@ -48,6 +48,7 @@ class InProcessTwin:
         self.domain_id = int(os.environ.get("ROS_DOMAIN_ID", "0")) if domain_id is None else int(domain_id)
         self.namespace = namespace
         self.supervised = bool(supervised)
+        self.node_parameters.setdefault("join_wait", 0.0)  # a new graph: no running twin to rejoin
         if self.supervised:
             self.node_parameters.setdefault("supervised", True)
         self.session = None

@@ -23,11 +23,13 @@ supervisor's decisions therefore land at the same simulated instant in every run
 from __future__ import annotations
 
 import sys
+import time
 
 from ..cosim.steppers import MotorStepper
 from ..cosim.voltage import SupplyLimits
 from ..interface import topics as itf
-from ..interface.samples import MotorStateCodec, decode_shaft_speed
+from ..interface.cdr import decode_joint_state
+from ..interface.samples import MotorStateCodec, RotorMirror, decode_motor_state, decode_shaft_speed
 from ..physics.parameter_set import ParameterError
 from ..ros.params import declare
 from ..ros.session import node_main
@@ -47,14 +49,21 @@ class MotorNode(LockstepNode):
         if len(profile) % 2 or not profile:
             raise ParameterError("voltage_profile must be [t0, v0, t1, v1, ...]")
         self.motor.supply.schedule(profile[0::2], profile[1::2])
-        self._codec = MotorStateCodec()
+        self._codec = MotorStateCodec(frame_id=self.identity)
         self.state_pub = create_publisher(self, itf.MOTOR_STATE)
-        period = self.clock_grid.period_ns
-        create_subscription(self, itf.ROTOR_STATE, lambda raw: self._receive(decode_shaft_speed(raw, period)),
-                            raw=True)
+        self.mirror_pub = create_publisher(self, itf.ROTOR_LAST)
+        self.own_mirror = itf.MOTOR_LAST
+        self._mirror = RotorMirror(self.scenario.model)
+        self._rotor_raw: dict = {}   # recent raw rotor/state and rotor/whirl, for the rotor's mirror
+        self._whirl_raw: dict = {}
+        create_subscription(self, itf.ROTOR_STATE, self._on_rotor, raw=True)
+        create_subscription(self, itf.ROTOR_WHIRL, lambda raw: self._keep(self._whirl_raw, raw), raw=True)
+        create_subscription(self, itf.MOTOR_LAST, self._on_mirror, raw=True)
         create_subscription(self, itf.VOLTAGE_CMD, self._on_voltage)
         create_subscription(self, itf.VOLTAGE_PROFILE, self._on_profile)
         self.supervised = bool(declare(self, "supervised", False))
+        self._resync_commands = False
+        self._warn_window, self._warned, self._suppressed = time.monotonic(), 0, 0
         self._queued: list = []          # commands waiting for the next control instant
         self._commands_received = 0
         self._supervisor_k = -1          # exchange index of the latest supervisor status
@@ -64,18 +73,51 @@ class MotorNode(LockstepNode):
 
             self.control_n = control_exchanges(self.clock_grid, float(declare(self, "control_period", 0.02)))
             create_subscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor)
-        self._publish(self.motor.start())
+        self._begin()
         self._flush_warnings()
         self.get_logger().info(
             f"scenario {self.scenario.name}: {self.scenario.command_kind} drive, exchange "
             f"{self.clock_grid.rate_hz:g} Hz, real-time factor {self.lockstep.rtf:g}"
         )
 
+    # -- the rotor's samples, and what a restarted rotor (or this node, restarted) needs ----------
+    def _keep(self, store: dict, raw) -> int | None:
+        from ..interface.cdr import decode_stamp_ns
+
+        k, rem = divmod(decode_stamp_ns(raw), self.clock_grid.period_ns)
+        if rem:
+            return None
+        store[k] = bytes(raw)
+        if len(store) > 8:
+            del store[min(store)]
+        return k
+
+    def _on_rotor(self, raw):
+        self._keep(self._rotor_raw, raw)
+        self._receive(decode_shaft_speed(raw, self.clock_grid.period_ns))
+
+    def _publish_mirror(self):
+        k = self.lockstep.k - 1
+        if k < 0 or k not in self._rotor_raw or k not in self._whirl_raw:
+            return
+        _, _, jp, jv, je = decode_joint_state(self._rotor_raw[k])
+        _, _, wp, wv, _ = decode_joint_state(self._whirl_raw[k])
+        self.mirror_pub.publish(self._mirror.encode(self.clock_grid.ns(k), jp, jv, je, wp, wv))
+
+    def _on_mirror(self, raw):
+        got = decode_motor_state(raw, self.clock_grid.period_ns)
+        if got is not None:
+            self._on_own_mirror(got[0], got[1])
+
+    def _resume_from(self, k, own, earlier):
+        self.motor.resume(own, [s.shaft_speed for s in earlier])
+        self._resync_commands = True
+
     def _on_voltage(self, msg):
         self._command(self.motor.supply.command, msg.data, itf.VOLTAGE_CMD.name)
 
     def _on_profile(self, msg):
-        self._command(self.motor.supply.profile, list(msg.data), itf.VOLTAGE_PROFILE.name)
+        self._command(self.motor.supply.profile, msg.data, itf.VOLTAGE_PROFILE.name)
 
     def _command(self, apply, data, topic):
         if self.supervised:
@@ -98,6 +140,9 @@ class MotorNode(LockstepNode):
             self._supervisor_sent = int(values.get("commands_sent", "0"))
         except ValueError:
             self._supervisor_sent = 0
+        if self._resync_commands:  # rejoined: the commands before now were the lost process's
+            self._commands_received = max(self._commands_received, self._supervisor_sent)
+            self._resync_commands = False
         self._advance()
 
     def _held_by(self) -> str | None:
@@ -129,9 +174,23 @@ class MotorNode(LockstepNode):
         if self.motor.supply.warnings:
             self._flush_warnings()
 
+    #: supply warnings logged per wall-clock second at most; the rest are counted
+    WARNINGS_PER_SECOND = 5
+
     def _flush_warnings(self):
+        """Log the supply's warnings, at most WARNINGS_PER_SECOND a second: a flood of bad
+        commands costs a counter, not a log line (and a blocked lockstep) each."""
+        now = time.monotonic()
+        if now - self._warn_window >= 1.0:
+            if self._suppressed:
+                self.get_logger().warning(f"... and {self._suppressed} more supply warnings in the last second")
+            self._warn_window, self._warned, self._suppressed = now, 0, 0
         for text in self.motor.supply.warnings:
-            self.get_logger().warning(text)
+            if self._warned < self.WARNINGS_PER_SECOND:
+                self.get_logger().warning(text)
+                self._warned += 1
+            else:
+                self._suppressed += 1
         self.motor.supply.warnings.clear()
 
 

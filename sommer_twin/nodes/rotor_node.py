@@ -17,7 +17,7 @@ import sys
 
 from ..cosim.steppers import StructureStepper
 from ..interface import topics as itf
-from ..interface.samples import RotorStateCodec, decode_motor_state
+from ..interface.samples import RotorStateCodec, decode_motor_state, decode_rotor_mirror
 from ..ros.params import declare
 from ..ros.session import node_main
 from ..ros.topics import create_publisher, create_subscription
@@ -33,14 +33,39 @@ class RotorNode(LockstepNode):
         if model != self.scenario.model.name:
             self.scenario = self.scenario.replace({"structure.model": model})
         self.rotor = self.stepper = StructureStepper(self.scenario, self.clock_grid, self.extrapolation_order)
-        self._codec = RotorStateCodec(self.scenario.model)
+        self._codec = RotorStateCodec(self.scenario.model, frame_id=self.identity)
         self.state_pub = create_publisher(self, itf.ROTOR_STATE)
         self.whirl_pub = create_publisher(self, itf.ROTOR_WHIRL)
-        period = self.clock_grid.period_ns
-        create_subscription(self, itf.MOTOR_STATE, lambda raw: self._receive(decode_motor_state(raw, period)),
-                            raw=True)
-        self._publish(self.rotor.start())
+        self.mirror_pub = create_publisher(self, itf.MOTOR_LAST)
+        self.own_mirror = itf.ROTOR_LAST
+        self._motor_raw: dict = {}  # recent raw motor/state, for the motor's mirror
+        create_subscription(self, itf.MOTOR_STATE, self._on_motor, raw=True)
+        create_subscription(self, itf.ROTOR_LAST, self._on_mirror, raw=True)
+        self._begin()
         self.get_logger().info(f"scenario {self.scenario.name}: model {self.scenario.model.name}")
+
+    def _on_motor(self, raw):
+        got = decode_motor_state(raw, self.clock_grid.period_ns)
+        if got is not None:
+            self._motor_raw[got[0]] = bytes(raw)
+            if len(self._motor_raw) > 8:
+                del self._motor_raw[min(self._motor_raw)]
+        self._receive(got)
+
+    def _publish_mirror(self):
+        k = self.lockstep.k - 1
+        if k in self._motor_raw:
+            self.mirror_pub.publish(self._motor_raw[k])
+
+    def _on_mirror(self, raw):
+        model = self.scenario.model
+        got = decode_rotor_mirror(raw, self.clock_grid.period_ns, len(model.spin_joints))
+        if got is not None:
+            k, jp, jv, wp, wv = got
+            self._on_own_mirror(k, model.state_from_topics(jp, jv, wp, wv))
+
+    def _resume_from(self, k, own, earlier):
+        self.rotor.resume(k, own, earlier)
 
     def _publish(self, sample):
         state, whirl = self._codec.encode(sample, self.clock_grid.ns(sample.k))
