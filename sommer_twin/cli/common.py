@@ -53,6 +53,14 @@ def write_json(path, payload) -> None:
         Path(path).write_text(json.dumps(_clean(payload), indent=2, default=json_default))
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with the twin's error convention: one ``error: ...`` line, exit status 2
+    (argparse's default prints the whole usage first).  Sub-commands inherit it."""
+
+    def error(self, message):
+        self.exit(2, f"error: {message} (see {self.prog} --help)\n")
+
+
 def number(name, check, requirement):
     """argparse type: a float passing ``check``, else a one-line error naming ``name``."""
     def parse(text):

@@ -1,7 +1,9 @@
 """``sommer-twin up``, ``voltage`` and ``demo``: the node set as processes, and commands to it."""
 from __future__ import annotations
 
-from .common import add_scenario_args, domain_id, finite, positive
+import math
+
+from .common import add_scenario_args, domain_id, finite, number, positive
 
 __all__ = ["register"]
 
@@ -18,7 +20,7 @@ def _cmd_up(args) -> int:
     return up(args.scenario, args.overrides, namespace=args.namespace, domain_id=args.domain_id,
               localhost_only=not args.any_host, real_time_factor=args.real_time_factor,
               exchange_rate_hz=args.exchange_rate_hz, duration=args.duration or 0.0, voltage=args.voltage,
-              status=not args.quiet, supervised=args.supervised)
+              status=not args.quiet, supervised=args.supervised, join=args.join)
 
 
 def _cmd_voltage(args) -> int:
@@ -37,7 +39,7 @@ def _cmd_target(args) -> int:
 
 
 def register(sub) -> None:
-    p = sub.add_parser("demo", help="the twin up as three processes: a capture and its escape")
+    p = sub.add_parser("demo", help="the twin up as five processes: a capture, its escape, and the supervisor freeing the rotor")
     p.add_argument("--domain-id", type=domain_id, default=None, help="ROS_DOMAIN_ID (default: env or 0)")
     p.add_argument("--real-time-factor", type=positive("--real-time-factor"), default=10.0)
     p.set_defaults(func=_cmd_demo)
@@ -47,11 +49,15 @@ def register(sub) -> None:
     p.add_argument("--namespace", default="", help="namespace of the twin's topics (default: root)")
     p.add_argument("--domain-id", type=domain_id, default=None, help="ROS_DOMAIN_ID (default: env or 0)")
     p.add_argument("--any-host", action="store_true", help="do not restrict discovery to localhost")
-    p.add_argument("--real-time-factor", type=float, default=1.0, help="1 = wall-clock pace, 0 = as fast as possible")
+    p.add_argument("--real-time-factor", type=number("--real-time-factor", lambda v: math.isfinite(v) and v >= 0, ">= 0"),
+                   default=1.0, help="1 = wall-clock pace, 0 = as fast as possible")
     p.add_argument("--exchange-rate-hz", type=positive("--exchange-rate-hz"), default=1000.0)
     p.add_argument("--duration", type=positive("--duration"), help="stop after this simulated time in s")
     p.add_argument("--voltage", type=finite("--voltage"), help="initial voltage command in V (default 0)")
     p.add_argument("--quiet", action="store_true", help="no live status line")
+    p.add_argument("--join", action="store_true",
+                   help="a twin already runs on this domain and namespace: start only the nodes it lacks "
+                        "(a restarted motor_node or rotor_node resumes from the present)")
     p.add_argument("--supervised", action="store_true",
                    help="also start capture_detector and supervisor (then: ros2 topic pub supervisor/speed_target "
                         "std_msgs/msg/Float64 \"{data: 130.0}\")")

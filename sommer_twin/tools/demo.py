@@ -17,27 +17,42 @@ Every command is confirmed from the state it changes (the motor's terminal volta
 from __future__ import annotations
 
 import sys
-import tempfile
 import time
-from pathlib import Path
 
-from .launch import StatusMonitor, TwinProcesses, graph_environment, twin_params_file
+from .launch import ParamsFile, StatusMonitor, TwinProcesses, check_domain_id, graph_environment, running_twin
 
 __all__ = ["demo"]
 
 
 def demo(domain_id: int | None = None, real_time_factor: float = 10.0, out=sys.stdout) -> int:
+    from ..physics.parameter_set import ParameterError
+    from ..ros.session import RosSession
+
+    env = graph_environment(domain_id, True)
+    dom = check_domain_id(env["ROS_DOMAIN_ID"])
+    with ParamsFile("second_kind", None, {"real_time_factor": float(real_time_factor), "stop_time": 120.0,
+                                          "supervised": True, "join_wait": 0.0}) as params, \
+            RosSession(domain_id=dom) as ros:
+        present = running_twin(ros, "", wait=2.0)
+        if present:
+            raise ParameterError(f"a twin is already running on ROS_DOMAIN_ID={dom} ({', '.join(present)}): "
+                                 f"stop it or run the demo with another --domain-id (0-232)")
+        try:
+            return _run(ros, params, env, dom, real_time_factor, out)
+        except _NotConfirmed as exc:
+            print(f"sommer_twin demo: FAILED: {exc}; all node processes stopped", file=out, flush=True)
+            return 1
+
+
+class _NotConfirmed(Exception):
+    """A command the twin did not take (the demo then fails with one line)."""
+
+
+def _run(ros, params, env, dom, real_time_factor, out) -> int:
     from std_msgs.msg import Float64, Float64MultiArray
 
     from ..interface import topics as itf
-    from ..ros.session import RosSession
     from ..ros.topics import create_publisher
-
-    tmp = tempfile.TemporaryDirectory(prefix="sommer_twin_demo_")
-    params = twin_params_file(Path(tmp.name) / "params.yaml", "second_kind", None,
-                              {"real_time_factor": float(real_time_factor), "stop_time": 120.0, "supervised": True})
-    env = graph_environment(domain_id if domain_id is not None else 0, True, tmp.name)
-    dom = int(env["ROS_DOMAIN_ID"])
 
     def say(text):
         print(text, file=out, flush=True)
@@ -45,7 +60,7 @@ def demo(domain_id: int | None = None, real_time_factor: float = 10.0, out=sys.s
     say(f"sommer_twin demo: second kind (Section 5), five node processes (motor, rotor, clock, capture detector, "
         f"supervisor), ROS_DOMAIN_ID={dom}, localhost discovery, real-time factor {real_time_factor:g}")
     code = 0
-    with TwinProcesses(params, env, stdout=None, stderr=None, supervised=True), RosSession(domain_id=dom) as ros:
+    with TwinProcesses(params, env, stdout=None, stderr=None, supervised=True):
         mon = StatusMonitor(ros.context, "", supervised=True)
         ros.add(mon.node)
         cmd = create_publisher(mon.node, itf.VOLTAGE_CMD)
@@ -61,7 +76,7 @@ def demo(domain_id: int | None = None, real_time_factor: float = 10.0, out=sys.s
             end = time.monotonic() + wall_limit
             while not check():
                 if time.monotonic() > end:
-                    raise RuntimeError(f"demo: {what} not confirmed within {wall_limit:g} s")
+                    raise _NotConfirmed(f"{what} not confirmed from the twin's state within {wall_limit:g} s")
                 publish()
                 ros.spin_until(check, 0.5)
 
@@ -95,6 +110,5 @@ def demo(domain_id: int | None = None, real_time_factor: float = 10.0, out=sys.s
         report(f"supervisor {v['mode']}" + (": FREED by the supervisor" if freed else ": not reached"))
         if not (ok and captured and escaped and recaptured and freed):
             code = 1
-    tmp.cleanup()
     say(f"sommer_twin demo: {'done' if code == 0 else 'FAILED'}; all node processes stopped")
     return code

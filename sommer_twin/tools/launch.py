@@ -5,7 +5,10 @@ Writes one ROS 2 parameter file (scenario + ``--set`` overrides + node parameter
 starts ``clock_node``, ``motor_node`` and ``rotor_node`` as child processes with
 ``--ros-args --params-file``, shows a one-line live status, and on Ctrl-C, SIGTERM,
 the end of ``--duration`` or a child's exit stops every child (SIGINT, then SIGKILL
-after a grace period) so that nothing is left behind.
+after a grace period) so that nothing is left behind.  Nothing is left behind when the
+launcher is killed either: each child gets SIGTERM from the kernel when its launcher
+dies (``PR_SET_PDEATHSIG``), and the parameter file is an anonymous in-memory file
+(``memfd``) the children inherit, not a file on disk.
 """
 from __future__ import annotations
 
@@ -21,12 +24,50 @@ from pathlib import Path
 from ..interface import topics as itf
 from ..ros.params import scenario_parameter_values, write_params_file
 
-__all__ = ["TwinProcesses", "graph_environment", "twin_params_file"]
+__all__ = ["TwinProcesses", "ParamsFile", "graph_environment", "twin_params_file", "running_twin", "check_domain_id", "up"]
 
 
 def twin_params_file(path: Path, scenario: str, overrides=None, node_parameters: dict | None = None) -> Path:
     """Validate the scenario and write the one parameter file every node process reads."""
     return write_params_file(path, scenario_parameter_values(scenario, overrides, node_parameters))
+
+
+class ParamsFile:
+    """The node processes' parameter file, leaving nothing on disk however the launcher ends.
+
+    On Linux an anonymous in-memory file (``memfd``): children inherit the descriptor
+    (``pass_fds``) and read ``/proc/self/fd/N``; it disappears with the last process that
+    holds it.  Elsewhere a temporary directory, removed by :meth:`close`.
+    """
+
+    def __init__(self, scenario: str, overrides=None, node_parameters: dict | None = None):
+        self.fd = None
+        self._tmp = None
+        if hasattr(os, "memfd_create"):
+            self.fd = os.memfd_create("sommer_twin_params", 0)  # no MFD_CLOEXEC: children inherit it
+            os.set_inheritable(self.fd, True)
+            self.path = twin_params_file(Path(f"/proc/self/fd/{self.fd}"), scenario, overrides, node_parameters)
+        else:  # pragma: no cover - not Linux
+            self._tmp = tempfile.TemporaryDirectory(prefix="sommer_twin_params_")
+            self.path = twin_params_file(Path(self._tmp.name) / "params.yaml", scenario, overrides, node_parameters)
+
+    @property
+    def pass_fds(self) -> tuple:
+        return () if self.fd is None else (self.fd,)
+
+    def close(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+        if self._tmp is not None:
+            self._tmp.cleanup()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
 
 
 def graph_environment(domain_id: int | None = None, localhost_only: bool = True, log_dir: str | None = None) -> dict:
@@ -43,12 +84,48 @@ def graph_environment(domain_id: int | None = None, localhost_only: bool = True,
     return env
 
 
+def _end_with_parent():
+    """In a child, before exec: SIGTERM when the launcher dies, however it dies (Linux
+    ``PR_SET_PDEATHSIG``; a launcher killed with SIGKILL cannot stop its children itself)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG = 1
+    except OSError:  # pragma: no cover - not Linux: the launcher's own cleanup still runs
+        pass
+
+
+def running_twin(ros, namespace: str = "", wait: float = 3.0) -> list[str]:
+    """Names of the twin's nodes already on the graph of ``ros`` in ``namespace`` (waits up
+    to ``wait`` s for discovery); empty when no twin runs there."""
+    from rclpy.node import Node
+
+    probe = ros.add(Node("sommer_twin_probe", context=ros.context))
+    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    ours = {n.executable for n in itf.NODES}
+    topics = [f"{ns}/{t.name}" for t in itf.STATE_TOPICS]
+
+    def found():
+        return [name for name, node_ns in probe.get_node_names_and_namespaces()
+                if name in ours and node_ns.rstrip("/") == ns]
+
+    graph = {n.executable for n in itf.GRAPH_NODES}
+    ros.spin_until(lambda: graph <= set(found()), wait)  # discovery: give every node its chance
+    names = sorted(set(found()))
+    if not names and any(probe.count_publishers(t) for t in topics):
+        names = ["(unnamed publishers of the twin's state topics)"]
+    ros.remove(probe)
+    return names
+
+
 class TwinProcesses:
     """The node set as child processes; a context manager that always cleans up."""
 
-    def __init__(self, params_file: Path, env: dict, namespace: str = "", nodes=None, stdout=None, stderr=None,
+    def __init__(self, params_file, env: dict, namespace: str = "", nodes=None, stdout=None, stderr=None,
                  supervised: bool = False):
-        self.params_file = Path(params_file)
+        """``params_file``: a :class:`ParamsFile` or a path."""
+        self.pass_fds = getattr(params_file, "pass_fds", ())
+        self.params_file = Path(getattr(params_file, "path", params_file))
         self.env = env
         self.namespace = namespace
         self.specs = {n.executable: n for n in itf.NODES}
@@ -67,7 +144,8 @@ class TwinProcesses:
     def start(self):
         for name in self.names:
             self.procs[name] = subprocess.Popen(self.command(name), env=self.env, stdout=self.stdout,
-                                                stderr=self.stderr, start_new_session=True)
+                                                stderr=self.stderr, start_new_session=True,
+                                                pass_fds=self.pass_fds, preexec_fn=_end_with_parent)
         return self
 
     def exited(self) -> dict:
@@ -142,7 +220,9 @@ class StatusMonitor:
     def _supervisor(self, msg):
         if msg.status:
             kv = {k.key: k.value for k in msg.status[0].values}
-            self.values["mode"] = f"{kv.get('mode', '-')} -> {kv.get('goal_rad_s', '-')} rad/s ({kv.get('outcome', '')})"
+            goal = kv.get("goal_rad_s", "")
+            self.values["mode"] = (f"{kv.get('mode', '-')} -> {goal} rad/s ({kv.get('outcome', '')})"
+                                   if goal not in ("", "nan") else f"{kv.get('mode', '-')} (no target)")
 
     @property
     def started(self) -> bool:
@@ -161,59 +241,89 @@ class StatusMonitor:
 
 def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None = None, localhost_only: bool = True,
        real_time_factor: float = 1.0, exchange_rate_hz: float = 1000.0, duration: float = 0.0,
-       voltage: float | None = None, status: bool = True, out=sys.stdout, supervised: bool = False) -> int:
-    """Run the twin until Ctrl-C / SIGTERM / ``duration`` (simulated s, 0 = forever)."""
+       voltage: float | None = None, status: bool = True, out=sys.stdout, supervised: bool = False,
+       join: bool = False) -> int:
+    """Run the twin until Ctrl-C / SIGTERM / ``duration`` (simulated s, 0 = forever).
+
+    Refuses (ParameterError) to start on a domain and namespace where a twin already
+    runs, unless ``join``: then it starts only the nodes that twin lacks, which rejoin it.
+    """
+    from ..physics.parameter_set import ParameterError
     from ..ros.session import RosSession
 
-    tmp = tempfile.TemporaryDirectory(prefix="sommer_twin_up_")
+    if not (math.isfinite(real_time_factor) and real_time_factor >= 0):
+        raise ParameterError(f"--real-time-factor must be a finite number >= 0, got {real_time_factor!r}")
+    env = graph_environment(domain_id, localhost_only)
+    dom = check_domain_id(env["ROS_DOMAIN_ID"])
     node_params = {"real_time_factor": float(real_time_factor), "exchange_rate_hz": float(exchange_rate_hz),
                    "stop_time": float(duration)}
+    if not join:
+        node_params["join_wait"] = 0.0  # a new graph: nothing to rejoin, start at once
     if voltage is not None:
         node_params["voltage_profile"] = [0.0, float(voltage)]
     if supervised:
         node_params["supervised"] = True
-    params = twin_params_file(Path(tmp.name) / "params.yaml", scenario, overrides, node_params)
-    env = graph_environment(domain_id, localhost_only)
-    dom = env["ROS_DOMAIN_ID"]
-    print(f"sommer_twin up: scenario {scenario}, ROS_DOMAIN_ID={dom}, discovery "
-          f"{'LOCALHOST' if localhost_only else env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'default')}, "
-          f"namespace '/{namespace.strip('/')}', real-time factor {real_time_factor:g}, "
-          f"exchange {exchange_rate_hz:g} Hz{', supervised (capture_detector, supervisor)' if supervised else ''}; "
-          f"Ctrl-C to stop", file=out, flush=True)
     code = 0
     why = None
-    procs = TwinProcesses(params, env, namespace, supervised=supervised)
-    try:
-        with RosSession(domain_id=int(dom)) as ros:
-            procs.start()
-            print("sommer_twin up: " + ", ".join(f"{n} pid {p.pid}" for n, p in procs.procs.items()),
-                  file=out, flush=True)
-            mon = StatusMonitor(ros.context, namespace, supervised)
-            ros.add(mon.node)
-            last = 0.0
-            while not ros.stopped:
-                ros.spin_once(0.05)
-                dead = procs.exited()
-                if dead:
-                    bad = {n: c for n, c in dead.items() if c != 0}
-                    if bad:
-                        why = "child exit " + ", ".join(f"{n}={c}" for n, c in bad.items())
-                        code = 1
-                    else:
-                        why = "finished"
-                    break
-                if duration > 0 and mon.values["t"] >= duration - 1e-9:
-                    why = "duration reached"
-                    break
-                now = time.monotonic()
-                if status and now - last > 0.2:
-                    last = now
-                    print("\r" + mon.line(), end="", file=out, flush=True)
-            why = why or ros.stop_reason
-            if status:
-                print("\r" + mon.line(), file=out, flush=True)
-    finally:
-        procs.stop()
-        tmp.cleanup()
+    with ParamsFile(scenario, overrides, node_params) as params:
+        with RosSession(domain_id=dom) as ros:
+            present = running_twin(ros, namespace)
+            wanted = [n.executable for n in itf.GRAPH_NODES + (itf.SUPERVISION_NODES if supervised else ())]
+            if present and not join:
+                raise ParameterError(
+                    f"a twin is already running on ROS_DOMAIN_ID={dom}, namespace '/{namespace.strip('/')}' "
+                    f"({', '.join(present)}): pick another --domain-id (0-232) or --namespace, or --join to "
+                    f"start only the nodes it lacks")
+            names = [n for n in wanted if n not in present]
+            print(f"sommer_twin up: scenario {scenario}, ROS_DOMAIN_ID={dom}, discovery "
+                  f"{'LOCALHOST' if localhost_only else env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'default')}, "
+                  f"namespace '/{namespace.strip('/')}', real-time factor {real_time_factor:g}, "
+                  f"exchange {exchange_rate_hz:g} Hz"
+                  f"{', supervised (capture_detector, supervisor)' if supervised else ''}"
+                  f"{', joining ' + ', '.join(present) if present else ''}; Ctrl-C to stop", file=out, flush=True)
+            procs = TwinProcesses(params, env, namespace, nodes=names)
+            try:
+                procs.start()
+                print("sommer_twin up: " + (", ".join(f"{n} pid {p.pid}" for n, p in procs.procs.items())
+                                            or "nothing to start"), file=out, flush=True)
+                mon = StatusMonitor(ros.context, namespace, supervised)
+                ros.add(mon.node)
+                last = 0.0
+                while not ros.stopped:
+                    ros.spin_once(0.05)
+                    dead = procs.exited()
+                    if dead:
+                        bad = {n: c for n, c in dead.items() if c != 0}
+                        if bad:
+                            why = "child exit " + ", ".join(f"{n}={c}" for n, c in bad.items())
+                            code = 1
+                        else:
+                            why = "finished"
+                        break
+                    if duration > 0 and mon.values["t"] >= duration - 1e-9:
+                        why = "duration reached"
+                        break
+                    now = time.monotonic()
+                    if status and now - last > 0.2:
+                        last = now
+                        print("\r" + mon.line(), end="", file=out, flush=True)
+                why = why or ros.stop_reason
+                if status:
+                    print("\r" + mon.line(), file=out, flush=True)
+            finally:
+                procs.stop()
     print(f"sommer_twin up: stopped ({why}); all node processes ended", file=out, flush=True)
     return code
+
+
+def check_domain_id(value) -> int:
+    """A ROS_DOMAIN_ID Fast DDS accepts (0-232, else its ports overflow), or a ParameterError."""
+    from ..physics.parameter_set import ParameterError
+
+    try:
+        v = int(str(value).strip())
+    except ValueError:
+        raise ParameterError(f"ROS_DOMAIN_ID must be an integer in 0-232, got {value!r}") from None
+    if not 0 <= v <= 232:
+        raise ParameterError(f"ROS_DOMAIN_ID must be in 0-232 (Fast DDS port range), got {v}")
+    return v
