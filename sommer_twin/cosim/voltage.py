@@ -8,7 +8,10 @@ the voltage applied at each exchange instant t_k (simulated time):
   which starts at the next exchange;
 * the applied voltage follows the target, clipped to ``+-max_voltage`` and slewed at
   most ``max_slew_v_per_s`` per second;
-* non-finite commands are rejected and the last valid target is kept.
+* non-finite commands are rejected and the last valid target is kept;
+* a profile longer than :data:`MAX_PROFILE_POINTS` points is rejected (one line), and
+  the limiting of a profile's values is one warning with a count, not one per value:
+  no single message costs more than a vectorised pass over it.
 
 Inside an exchange interval the voltage is linear between the applied values at its
 ends, so a profile whose breakpoints fall on exchange instants is reproduced exactly.
@@ -24,7 +27,10 @@ import numpy as np
 from ..physics.integrator import schedule_value
 from ..physics.parameter_set import ParameterError
 
-__all__ = ["VoltageSupply", "SupplyLimits"]
+__all__ = ["VoltageSupply", "SupplyLimits", "MAX_PROFILE_POINTS"]
+
+#: the longest voltage profile accepted, points (t, v): 10,000 (2.8 h at one point per second)
+MAX_PROFILE_POINTS = 10_000
 
 
 @dataclass(frozen=True)
@@ -72,7 +78,15 @@ class VoltageSupply:
 
     def profile(self, flat, source: str, now: float) -> bool:
         """Piecewise-linear target ``[t0, v0, t1, v1, ...]``, times relative to ``now``."""
-        arr = np.asarray(list(flat), dtype=np.float64)
+        try:
+            if len(flat) // 2 > MAX_PROFILE_POINTS:  # before any work on it
+                self._warn(f"rejected voltage profile from {source}: {len(flat) // 2} points, more than the "
+                           f"{MAX_PROFILE_POINTS} accepted; keeping {self.target(now):g} V")
+                return False
+            arr = np.asarray(flat, dtype=np.float64).ravel()
+        except (TypeError, ValueError):
+            self._warn(f"rejected voltage profile from {source}: not numbers")
+            return False
         if arr.size == 0 or arr.size % 2:
             self._warn(f"rejected voltage profile from {source}: expected [t0, v0, t1, v1, ...], got {arr.size} numbers")
             return False
@@ -83,11 +97,9 @@ class VoltageSupply:
         if np.any(np.diff(t) < 0) or t[0] < 0:
             self._warn(f"rejected voltage profile from {source}: times must be >= 0 and non-decreasing")
             return False
-        v = np.array([self._clip(x, source) for x in v])
         self._times = now + t
-        self._values = v
+        self._values = self._clip_all(v, source)
         return True
-
     def schedule(self, times, values):
         """Set an absolute-time target schedule (from parameters or the scenario)."""
         t = np.asarray(times, dtype=np.float64)
@@ -96,7 +108,19 @@ class VoltageSupply:
             raise ParameterError("voltage schedule needs matching finite times and values")
         if np.any(np.diff(t) < 0):
             raise ParameterError("voltage schedule times must be non-decreasing")
-        self._times, self._values = t, np.array([self._clip(x, "parameters") for x in v])
+        self._times, self._values = t, self._clip_all(v, "parameters")
+
+    def _clip_all(self, values: np.ndarray, source: str) -> np.ndarray:
+        """Limit an array of commands to +-max_voltage with one warning for all of them."""
+        vmax = self.limits.max_voltage
+        over = np.abs(values) > vmax
+        if not over.any():
+            return values.astype(np.float64, copy=True)
+        n = int(over.sum())
+        worst = float(values[over][np.argmax(np.abs(values[over]))])
+        self._warn(f"{n} voltage value{'s' if n > 1 else ''} from {source} beyond max_voltage {vmax:g} V "
+                   f"(up to {worst:g} V): limited to +-{vmax:g} V")
+        return np.clip(values, -vmax, vmax)
 
     def _clip(self, v: float, source: str) -> float:
         vmax = self.limits.max_voltage

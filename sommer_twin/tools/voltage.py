@@ -7,6 +7,11 @@
                      voltage (read from ``motor/state``) or ``--from``; the motor node
                      executes it exactly in simulated time, whatever the real-time factor
 ``profile FILE``     publish a YAML/CSV profile (times relative to the next exchange)
+
+Every command is confirmed from ``motor/state``: its terminal voltage takes the commanded
+value, or moves towards the profile's first new value, within a short simulated time; if
+not (a reliable, volatile message published right after discovery can be lost: the writer
+may see the reader before the reader has matched it), the command is sent again.
 """
 from __future__ import annotations
 
@@ -29,10 +34,30 @@ def ramp_profile(start: float, target: float, rate: float) -> list[float]:
     return [0.0, float(start), abs(target - start) / rate, float(target)]
 
 
+def _moved_towards(v, v0, goal) -> bool:
+    """The terminal voltage ``v`` (was ``v0``) has reached or moves towards ``goal``."""
+    if abs(v - goal) <= 1e-9 * max(1.0, abs(goal)):
+        return True
+    return abs(v - v0) > 1e-9 * max(1.0, abs(v0)) and (v - v0) * (goal - v0) > 0
+
+
+def _first_change(points, v0):
+    """(simulated s until the profile first differs from ``v0``, the value it heads to)."""
+    t = points[0::2]
+    v = points[1::2]
+    for i, (ti, vi) in enumerate(zip(t, v)):
+        if abs(vi - v0) > 1e-9 * max(1.0, abs(v0)):
+            return (t[i - 1] if i else 0.0), vi
+    return 0.0, v[-1]
+
+
 def send_voltage(action: str, value=None, rate: float | None = None, start: float | None = None,
                  profile_file: str | None = None, namespace: str = "", domain_id: int | None = None,
-                 timeout: float = 10.0, out=print) -> int:
-    """Publish a command to a running twin; waits for the motor node to be matched."""
+                 timeout: float = 10.0, out=print, wait_for_match: bool = True) -> int:
+    """Publish a command to a running twin and confirm it from ``motor/state`` (re-sent
+    until confirmed, within ``timeout`` s).  ``wait_for_match`` False (tests) does not wait
+    for the motor's subscription to match, and a ``set`` publishes once before any reader
+    can have matched: the lost first message of a loaded machine, made certain."""
     from rclpy.node import Node
     from std_msgs.msg import Float64, Float64MultiArray
 
@@ -49,30 +74,46 @@ def send_voltage(action: str, value=None, rate: float | None = None, start: floa
         points = [x for t, v in zip(prof.times, prof.values) for x in (float(t - prof.times[0]), float(v))]
     with RosSession(domain_id=domain_id) as ros:
         node = ros.add(Node("sommer_twin_voltage", context=ros.context, namespace=namespace or None))
-        if action == "set":
-            pub = create_publisher(node, itf.VOLTAGE_CMD)
-            msg = Float64(data=float(value))
-        else:
-            pub = create_publisher(node, itf.VOLTAGE_PROFILE)
-            msg = Float64MultiArray()
+        latest = {}
+
+        def on_motor(raw):
+            stamp, _, _, _, eff = decode_joint_state(raw)
+            if stamp >= latest.get("stamp", -1):
+                latest.update(stamp=stamp, v=eff[0])
+
+        create_subscription(node, itf.MOTOR_STATE, on_motor, raw=True)
+        pub = create_publisher(node, itf.VOLTAGE_CMD if action == "set" else itf.VOLTAGE_PROFILE)
+        sends = 0
+        if not wait_for_match and action == "set":
+            pub.publish(Float64(data=float(value)))  # before any reader can have matched: lost
+            sends += 1
         deadline = time.monotonic() + timeout
-        if not ros.spin_until(lambda: pub.get_subscription_count() > 0, timeout):
+        if not ros.spin_until(lambda: "v" in latest, timeout):
+            raise ParameterError(f"no {itf.MOTOR_STATE.name} within {timeout:g} s (is the twin running?)")
+        if wait_for_match and not ros.spin_until(lambda: pub.get_subscription_count() > 0,
+                                                 max(0.0, deadline - time.monotonic())):
             raise ParameterError(f"no motor node subscribed to {pub.topic_name} within {timeout:g} s")
-        if action == "ramp":
-            if start is None:
-                got = {}
-                create_subscription(node, itf.MOTOR_STATE, lambda raw: got.setdefault("v", decode_joint_state(raw)[4][0]),
-                                    raw=True)
-                if not ros.spin_until(lambda: "v" in got, max(0.0, deadline - time.monotonic())):
-                    raise ParameterError(f"no {itf.MOTOR_STATE.name} within {timeout:g} s to start the ramp from")
-                start = got["v"]
-            points = ramp_profile(float(start), float(value), float(rate))
-        if points is not None:
-            msg.data = points
-        pub.publish(msg)
-        # give the reliable transport a moment to deliver before the process exits
-        end = time.monotonic() + 0.3
-        ros.spin_until(lambda: time.monotonic() >= end)
+        v0 = latest["v"]
+        if action == "set":
+            msg, goal, wait_sim = Float64(data=float(value)), float(value), 0.05
+        else:
+            if action == "ramp":
+                points = ramp_profile(v0 if start is None else float(start), float(value), float(rate))
+            first, goal = _first_change(points, v0)
+            msg, wait_sim = Float64MultiArray(data=points), first + 0.05
+        while True:
+            t_sent = latest["stamp"]
+            pub.publish(msg)
+            sends += 1
+            confirmed = ros.spin_until(lambda: _moved_towards(latest["v"], v0, goal)
+                                       or latest["stamp"] > t_sent + int(wait_sim * 1e9),
+                                       max(0.0, deadline - time.monotonic()))
+            if _moved_towards(latest["v"], v0, goal):
+                break
+            if time.monotonic() >= deadline or not confirmed:
+                raise ParameterError(f"the motor did not take the command on {pub.topic_name} within {timeout:g} s "
+                                     f"(terminal voltage still {latest['v']:g} V after {sends} sends)")
         what = f"{value:g} V" if action == "set" else f"profile {points}"
-        out(f"sent {what} on {pub.topic_name}")
+        out(f"sent {what} on {pub.topic_name}; confirmed from {itf.MOTOR_STATE.name} "
+            f"(terminal voltage {latest['v']:g} V, {sends} send{'s' if sends > 1 else ''})")
         return 0
