@@ -25,6 +25,7 @@ import argparse
 import sys
 
 from ..physics.parameter_set import ParameterError
+from .common import OneLineParser
 from . import analyze, record, reproduce, simulate, supervise, twin
 
 __all__ = ["main", "build_parser"]
@@ -34,7 +35,7 @@ GROUPS = (simulate, reproduce, twin, supervise, analyze, record)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="sommer-twin", description="Digital twin of non-ideally driven rotors (Sommerfeld effect)."
     )
     sub = parser.add_subparsers(dest="command", required=True)
@@ -49,6 +50,10 @@ def main(argv=None) -> int:
         return int(args.func(args) or 0)
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file that is missing, unreadable or unwritable, a full disk
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130

@@ -9,13 +9,12 @@ bags     ``make [--out bags/] [--only KIND ...]``: the sample bags, from the twi
 """
 from __future__ import annotations
 
-import argparse
-import math
 import sys
 import time
 from pathlib import Path
 
 from ..tools.sample_bags import SAMPLE_BAGS, make_sample_bag
+from .common import positive
 
 __all__ = ["register"]
 
@@ -25,6 +24,9 @@ def _cmd_record(args) -> int:
     if args.recover:
         from ..recording.recovery import recover
 
+        if not Path(args.recover).is_dir():
+            print(f"error: --recover {args.recover}: no such bag directory", file=sys.stderr)
+            return 2
         rep = recover(args.recover, force=args.force)
         if rep.recovered:
             end = "-" if rep.end_time_ns is None else f"{rep.end_time_ns * 1e-9:.3f} s"
@@ -36,9 +38,6 @@ def _cmd_record(args) -> int:
     if not args.out:
         print("error: record needs --out DIR (or --recover DIR)", file=sys.stderr)
         return 2
-    if Path(args.out).exists():
-        print(f"error: {args.out} exists already, not overwriting", file=sys.stderr)
-        return 2
     from ..nodes.recorder_node import RecorderNode
     from ..recording.topics import DEFAULT_TOPICS
     from ..ros.session import RosSession
@@ -48,12 +47,22 @@ def _cmd_record(args) -> int:
                                     scenario=args.scenario or "", overrides=args.overrides,
                                     chunk_interval=args.chunk_interval, context=ros.context))
         print(f"recording to {args.out} (Ctrl-C to stop)", flush=True)
-        limit = math.inf if args.duration is None else int(round(args.duration * 1e9))
-        ros.spin_until(lambda: node.recorder.latest_ns >= limit)
-        if ros.stopped and ros.ok:
+        rec = node.recorder
+        span = None if args.duration is None else int(round(args.duration * 1e9))
+
+        def done() -> bool:  # --duration counts from the first message recorded
+            return node.finished or (span is not None and rec.first_ns is not None
+                                     and rec.latest_ns - rec.first_ns >= span)
+
+        ros.spin_until(done)
+        if ros.stopped and ros.ok and not node.finished:
             node.drain(ros)
         ros.remove(node)
-        print(f"recorded {node.recorder.message_count} messages ({node.recorder.latest_ns * 1e-9:.3f} s simulated) "
+        if rec.error:
+            print(f"error: {rec.error}", file=sys.stderr)
+            return 2
+        first = 0 if rec.first_ns is None else rec.first_ns
+        print(f"recorded {rec.message_count} messages ({first * 1e-9:.3f}-{rec.latest_ns * 1e-9:.3f} s simulated) "
               f"to {args.out}", flush=True)
     return 0
 
@@ -104,7 +113,8 @@ def register(subparsers) -> None:
     p.add_argument("--scenario", help="scenario of the run, stored in the bag for the replay's reference lines")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="scenario override of the run (stored with --scenario; repeatable)")
-    p.add_argument("--duration", type=float, help="stop after this much simulated time (s)")
+    p.add_argument("--duration", type=positive("--duration"),
+                   help="stop after this much simulated time (s), counted from the first message recorded")
     p.add_argument("--chunk-interval", type=float, default=0.25,
                    help="simulated seconds per MCAP chunk (crash loss bound; default 0.25)")
     p.add_argument("--recover", metavar="DIR", help="rebuild summary and metadata.yaml of a killed recorder's bag")

@@ -17,7 +17,10 @@ import time
 
 from rclpy.node import Node
 
+from pathlib import Path
+
 from ..interface.topics import RECORDED_TOPICS
+from ..physics.parameter_set import ParameterError
 from ..recording.bag_writer import BagWriter, custom_data_for
 from ..recording.recorder import Recorder
 from ..ros.params import declare
@@ -48,8 +51,14 @@ class RecorderNode(Node):
         if not out:
             out = time.strftime("sommer_twin_%Y%m%d_%H%M%S")
         extra = {"recorded_by": "sommer_twin recorder"}
-        self.writer = BagWriter(out, custom_data_for(scenario, overrides, **extra), chunk_interval=chunk_interval,
-                                compression_level=level, message_index=message_index)
+        self.recorder = None
+        if Path(out).exists():
+            raise ParameterError(f"out: {out} exists already, not overwriting")
+        try:
+            self.writer = BagWriter(out, custom_data_for(scenario, overrides, **extra), chunk_interval=chunk_interval,
+                                    compression_level=level, message_index=message_index)
+        except OSError as exc:
+            raise ParameterError(f"out: cannot create the bag {out}: {exc.strerror or exc}") from None
         self.recorder = Recorder(self, self.writer, topics, flush_period=flush_period)
         self.get_logger().info(f"recording {len(topics)} topics to {self.writer.path}")
 
@@ -70,9 +79,15 @@ class RecorderNode(Node):
                 last_count, last_change = self.recorder.message_count, time.monotonic()
         return self.recorder.message_count - start
 
+    @property
+    def finished(self) -> bool:
+        """Recording stopped by itself (a write failed): the executable ends."""
+        return self.recorder is not None and self.recorder.error is not None
+
     def close(self):
         """Finalise the bag (idempotent)."""
-        self.recorder.close()
+        if self.recorder is not None:
+            self.recorder.close()
 
     def destroy_node(self):
         self.close()
@@ -84,9 +99,12 @@ def main(args=None) -> int:
     from ..ros.session import node_main
 
     def report(node):
+        if node.recorder is not None and node.recorder.error:
+            print(f"error: {node.recorder.error}", file=sys.stderr)
+            return 2
         print(f"recorded {node.recorder.message_count} messages to {node.writer.path}", file=sys.stderr)
 
-    return node_main(RecorderNode, args, errors=(Exception,), after=report)
+    return node_main(RecorderNode, args, after=report)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -201,8 +201,11 @@ class BagWriter:
     def abort(self) -> None:
         """Stop without finalising (queued messages are dropped, as in a crash)."""
         if not self.closed:
-            self._writer.abort()
             self.closed = True
+            try:
+                self._writer.abort()
+            except OSError:  # the file cannot even be closed cleanly (a full disk): it is a crash
+                pass
 
     def __enter__(self):
         return self

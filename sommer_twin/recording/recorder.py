@@ -47,6 +47,8 @@ class Recorder:
         self.writer = writer
         self.topics = [qualified(t) for t in topics]
         self.latest_ns = 0
+        self.first_ns = None  # the first message's log time (``record --duration`` counts from it)
+        self.error = None     # one line, once a write has failed
         self.received: dict[str, int] = {t: 0 for t in self.topics}
         self._subs = {}
         self._pending = []
@@ -96,22 +98,44 @@ class Recorder:
 
     # -- data path -----------------------------------------------------------------------------
     def _on_message(self, topic, msgtype, stamped, data):
+        if self.error is not None:
+            return
         t = stamp_ns(data, stamped)
         if t is None:
             t = self.latest_ns
         elif t > self.latest_ns:
             self.latest_ns = t
-        if topic not in self.writer.connections:
-            self.writer.add_topic(topic, msgtype, self._offered_qos(topic))
-        self.writer.write(topic, t, data)
+        if self.first_ns is None:
+            self.first_ns = t
+        try:
+            if topic not in self.writer.connections:
+                self.writer.add_topic(topic, msgtype, self._offered_qos(topic))
+            self.writer.write(topic, t, data)
+        except OSError as exc:
+            self._failed(exc)
+            return
         self.received[topic] += 1
         self._unflushed = True
 
     def _on_timer(self):
+        if self.error is not None:
+            return
         self._resolve_pending()
         if self._unflushed:
-            self.writer.flush()
+            try:
+                self.writer.flush()
+            except OSError as exc:
+                self._failed(exc)
+                return
             self._unflushed = False
+
+    def _failed(self, exc: OSError):
+        """A write failed (a full disk, a removed directory): stop taking messages; what
+        was flushed before stays readable (``record --recover``)."""
+        self.error = f"writing {self.writer.path} failed: {exc.strerror or exc}; recording stopped " \
+                     f"({self.message_count} messages taken; 'sommer-twin record --recover {self.writer.path}' " \
+                     f"finalises what is on disk)"
+        self.node.get_logger().error(self.error)
 
     @property
     def message_count(self) -> int:
@@ -129,4 +153,11 @@ class Recorder:
             self.node.destroy_timer(self._timer)
         except Exception:  # pragma: no cover
             pass
-        self.writer.close()
+        if self.error is not None:
+            self.writer.abort()  # a full disk cannot take the summary: leave it to --recover
+            return
+        try:
+            self.writer.close()
+        except OSError as exc:
+            self._failed(exc)
+            self.writer.abort()

@@ -20,10 +20,29 @@ DEFAULT_SCENARIO = "second_kind"
 
 
 def declare(node, name: str, default):
-    """Declare ``name`` unless a parameter file already did; return its value."""
+    """Declare ``name`` unless a parameter file already did; return its value, which must
+    be of the default's kind (a number for a number, ...) -- else a one-line ParameterError
+    (``-p exchange_rate_hz:=abc`` reaches the node as a string)."""
+    from ..physics.parameter_set import ParameterError
+
     if not node.has_parameter(name):
         node.declare_parameter(name, default)
-    return node.get_parameter(name).value
+    value = node.get_parameter(name).value
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, (int, float)):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    elif isinstance(default, str):
+        ok = isinstance(value, str)
+    elif isinstance(default, (list, tuple)):
+        ok = isinstance(value, (list, tuple)) or hasattr(value, "__len__")
+    else:
+        ok = True
+    if not ok:
+        kind = {bool: "true or false", str: "a string"}.get(type(default), "a number" if isinstance(
+            default, (int, float)) else "a list")
+        raise ParameterError(f"parameter {name} must be {kind}, got {value!r}")
+    return value
 
 
 def scenario_from_parameters(node) -> Scenario:

@@ -141,31 +141,98 @@ class RosSession:
         self.spin_until_future(self.stop)
 
 
+def _check_arguments(args) -> None:
+    """What rclpy would take silently or with a traceback, as one ParameterError: a
+    ``--params-file`` that is missing, not YAML or not a mapping, and a ROS_DOMAIN_ID
+    outside Fast DDS's 0-232."""
+    import os
+
+    import yaml
+
+    from ..physics.parameter_set import ParameterError
+
+    dom = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    if dom:
+        try:
+            ok = 0 <= int(dom) <= 232
+        except ValueError:
+            ok = False
+        if not ok:
+            raise ParameterError(f"ROS_DOMAIN_ID must be an integer in 0-232 (Fast DDS port range), got {dom!r}")
+    args = list(args or [])
+    for i, a in enumerate(args):
+        if a == "--params-file":
+            if i + 1 >= len(args):
+                raise ParameterError("--params-file needs a file name")
+            path = args[i + 1]
+            try:
+                doc = yaml.safe_load(open(path).read())
+            except OSError as exc:
+                raise ParameterError(f"--params-file {path}: {exc.strerror or exc}") from None
+            except yaml.YAMLError as exc:
+                raise ParameterError(f"--params-file {path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+            if not isinstance(doc, dict) or not all(isinstance(v, dict) and "ros__parameters" in v
+                                                    for v in doc.values()):
+                raise ParameterError(f"--params-file {path}: expected a mapping of node names to "
+                                     "'ros__parameters:' sections (e.g. '/**: ros__parameters: ...')")
+
+
 def node_main(node_class, args=None, errors=None, after=None) -> int:
     """``main()`` of every executable: build the node, spin until Ctrl-C/SIGTERM, clean up.
 
-    Construction errors of the types in ``errors`` (default: ParameterError) print one
-    ``error: ...`` line and return 2.  A node with a ``drain(session)`` method runs it
-    between the stop request and the shutdown (the recorder takes what DDS already
-    delivered); ``after(node)`` runs once the node is destroyed.  Returns the node's
-    ``exit_code`` (0 unless its simulation stopped on an error).
+    Bad input -- a parameter file that is missing or not a mapping, a parameter of the
+    wrong type or out of range, an out-of-range ROS_DOMAIN_ID -- prints one ``error: ...``
+    line and returns 2 (``errors``: more exception types to treat so).  A node with a
+    ``drain(session)`` method runs it between the stop request and the shutdown (the
+    recorder takes what DDS already delivered); a node whose ``finished`` turns true ends
+    the spin itself; ``after(node)`` runs once the node is destroyed and may return the
+    exit code.  Otherwise returns the node's ``exit_code`` (0 unless its simulation
+    stopped on an error).
     """
+    from rclpy._rclpy_pybind11 import RCLError
+
     from ..physics.parameter_set import ParameterError
 
-    errors = errors or (ParameterError,)
-    with RosSession(args=args if args is not None else sys.argv) as ros:
+    errors = (ParameterError, ValueError, TypeError) + tuple(errors or ())
+    argv = args if args is not None else sys.argv
+    try:
+        _check_arguments(argv)
+        session = RosSession(args=argv).__enter__()
+    except (ParameterError, RCLError) as exc:
+        print(f"error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return 2
+    with _Closing(session) as ros:
         try:
             node = node_class(context=ros.context)
         except errors as exc:
-            print(f"error: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}", file=sys.stderr)
+            text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            print(f"error: {text}", file=sys.stderr)
             return 2
         ros.add(node)
-        ros.spin_until_stopped()
+        if hasattr(node, "finished"):
+            ros.spin_until(lambda: node.finished, poll=0.2)
+        else:
+            ros.spin_until_stopped()
         drain = getattr(node, "drain", None)
         if drain is not None and ros.ok:
             drain(ros)
         code = getattr(node, "exit_code", 0)
         ros.remove(node)
         if after is not None:
-            after(node)
+            result = after(node)
+            if result is not None:
+                code = result
     return code
+
+
+class _Closing:
+    """``with`` for an already entered session."""
+
+    def __init__(self, session):
+        self.session = session
+
+    def __enter__(self):
+        return self.session
+
+    def __exit__(self, *exc):
+        return self.session.__exit__(*exc)

@@ -83,6 +83,9 @@ class SimulationSettings:
         0.9, "-", "captured when mean speed < capture_ratio x vibration-free speed", "fraction"
     )
     whirl_limit: float = param(10.0, "m or rad", "whirl/twist magnitude treated as divergence", "positive")
+    max_command: float = param(
+        5000.0, "V or N·m", "largest |input| a transient accepts (the motor node's max_voltage default)", "positive"
+    )
 
     def __post_init__(self):
         check(self, "simulation.")

@@ -247,6 +247,12 @@ def simulate(scenario: Scenario, profile: InputProfile | float | None = None,
         if not math.isfinite(value):
             raise ParameterError(f"{scenario.command_kind} must be finite, got {profile!r}")
         profile = InputProfile.constant(value)
+    peak = float(np.max(np.abs(profile.values)))
+    if peak > scenario.settings.max_command:
+        unit = "N·m" if scenario.drive is None else "V"
+        raise ParameterError(f"{scenario.command_kind} {peak:g} {unit} is beyond simulation.max_command "
+                             f"{scenario.settings.max_command:g} {unit} (not a physical input for this twin; "
+                             f"--set simulation.max_command=... to allow it)")
     duration = scenario.settings.duration if duration is None else float(duration)
     dt = scenario.settings.time_step if time_step is None else float(time_step)
     if not (duration > 0 and math.isfinite(duration)):
