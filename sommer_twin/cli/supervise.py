@@ -1,9 +1,6 @@
 """``sommer-twin supervise`` (the five-node graph on a target) and ``sommer-twin evaluate``."""
 from __future__ import annotations
 
-import math
-import sys
-
 from .common import add_scenario_args, finite, positive, write_json
 
 __all__ = ["register"]

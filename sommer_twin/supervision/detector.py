@@ -45,7 +45,7 @@ States and what decides them (the README has the reasoning)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 

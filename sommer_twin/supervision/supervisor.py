@@ -43,7 +43,7 @@ Speeds rad/s, commands V (or N·m for a torque drive), times s.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from ..analyses.zones import ZonePrediction, predict_zones
 from ..physics.parameter_set import ParameterError
@@ -270,7 +270,7 @@ class Supervisor:
     def tick(self, now: float, detector: CaptureStatus | None, applied: float) -> Command | None:
         """One control period at simulated time ``now`` (s); ``applied`` is the motor's
         applied command.  ``detector`` None means no fresh detector status (stale)."""
-        s, st = self.settings, self.status
+        st = self.status
         st.time = now
         if detector is None:
             if st.mode != "stale":
@@ -285,13 +285,12 @@ class Supervisor:
             self.route = None  # replan from the present
         if self.target is None:
             return None
-        speed = detector.speed
         if self.route is None:
             return self._plan(now, detector, applied)
         return self._advance(now, detector, applied)
 
     def _plan(self, now, det: CaptureStatus, applied) -> Command | None:
-        s, st = self.settings, self.status
+        st = self.status
         goal, refused = self._safe_goal(self.target, det.speed)
         st.target = self.target
         if goal is None:

@@ -159,7 +159,6 @@ class TwinLogger:
 
         if not records:
             return
-        rr = self.rr
         t = _seconds([r[0] for r in records])
         codes = np.array([STATES.index(r[3].get("state", "none")) if r[3].get("state") in STATES else 0
                           for r in records], dtype=np.float64)
