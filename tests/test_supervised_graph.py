@@ -126,19 +126,26 @@ def test_bad_targets_on_the_topic_are_rejected_and_the_last_valid_kept():
         assert node.supervisor.target == 120.0
 
 
-def test_up_supervised_follows_a_target_from_a_tool():
+def test_up_supervised_follows_a_target_from_a_tool(tmp_path):
     env = isolate(74)
-    up = subprocess.Popen([sys.executable, "-m", "sommer_twin.cli", "up", "--scenario", "second_kind", "--supervised",
-                           "--voltage", "60", "--real-time-factor", "2", "--duration", "12", "--domain-id", "74"],
-                          env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=str(ROOT))
+    log = tmp_path / "up.log"
+    with open(log, "w") as out_file:
+        up = subprocess.Popen([sys.executable, "-m", "sommer_twin.cli", "up", "--scenario", "second_kind",
+                               "--supervised", "--voltage", "60", "--real-time-factor", "4", "--duration", "16",
+                               "--domain-id", "74"], env=env, stdout=out_file, stderr=subprocess.STDOUT, text=True,
+                              cwd=str(ROOT))
     try:
+        end = time.monotonic() + 90  # the target is given once the detector has seen the capture
+        while "captured: second kind" not in log.read_text() and up.poll() is None and time.monotonic() < end:
+            time.sleep(0.1)
         target = subprocess.run([sys.executable, "-m", "sommer_twin.cli", "target", "130", "--domain-id", "74",
                                  "--timeout", "90"], env=env, capture_output=True, text=True, timeout=120,
                                 cwd=str(ROOT))
-        out, _ = up.communicate(timeout=180)
+        up.wait(timeout=180)
     finally:
         if up.poll() is None:
             up.kill()
+    out = log.read_text()
     assert target.returncode == 0 and "confirmed by the supervisor" in target.stdout, target.stdout + target.stderr
     assert up.returncode == 0, out[-3000:]
     lines = [l for l in out.replace("\r", "\n").splitlines() if l.startswith("t ")]

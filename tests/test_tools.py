@@ -117,4 +117,4 @@ def test_voltage_tool_without_twin_fails_in_one_line():
     proc = subprocess.run([sys.executable, "-m", "sommer_twin.cli", "voltage", "set", "30", "--timeout", "1",
                            "--domain-id", "37"], env=env, capture_output=True, text=True, timeout=60, cwd=str(ROOT))
     assert proc.returncode == 2
-    assert "no motor node subscribed to /motor/voltage_cmd" in proc.stdout + proc.stderr
+    assert proc.stderr.strip() == "error: no motor/state within 1 s (is the twin running?)"
