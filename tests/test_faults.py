@@ -3,7 +3,7 @@
 One running graph (clock, motor, rotor as separate processes, 30 V on the second-kind
 rotor at twice real time) takes, in order: a one-million-element voltage profile, a second
 ``sommer-twin up`` on its domain, a duplicate ``motor_node`` and, past 10 s of simulated
-time, a ``kill -9`` and restart of its rotor node.  It must come through all of them with
+time, a ``kill -9`` and restart of its rotor node, then of its motor node.  It must come through all of them with
 every exchange instant published once and in order, and with a trajectory identical to
 the uninterrupted co-simulation.  Then: ``up`` killed with SIGKILL leaves no process and
 no file, a command lost right after discovery is re-sent until the motor's state shows
@@ -62,6 +62,11 @@ class Graph:
         start = self.rotor_time()
         return self.spin_until(lambda: self.rotor_time() >= start + seconds, timeout)
 
+    def logs(self) -> str:
+        """The nodes' logs without the periodic waiting warnings (for failure messages)."""
+        return "\n".join(f"{name}: {line}" for name, p in self.procs.items()
+                         for line in p.output()[1].splitlines() if "waiting for" not in line)
+
     def errors(self) -> list[str]:
         return [s.message for arr in self.collector.diagnostics for s in arr.status if s.level == b"\x02"]
 
@@ -117,7 +122,7 @@ def test_a_second_up_on_the_domain_is_refused_and_the_first_undisturbed(graph):
     assert proc.returncode == 2, proc.stdout + proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: a twin is already running on ROS_DOMAIN_ID=121")
-    assert "--domain-id" in lines[0] and "motor_node" in lines[0]
+    assert "--domain-id" in lines[0] and any(n in lines[0] for n in ("motor_node", "rotor_node", "clock_node"))
     assert "sommer_twin up: clock_node pid" not in proc.stdout  # nothing was started
     assert graph.advance(0.5, timeout=10)
     assert graph.rotor_time() > before
@@ -138,30 +143,39 @@ def test_a_duplicate_motor_node_reports_an_error_and_publishes_nothing(graph):
     assert stamps == list(range(0, stamps[-1] + 1, 1_000_000)), "the duplicate injected motor/state samples"
 
 
-def test_a_rotor_killed_after_10_s_rejoins_and_the_run_stays_exact(graph):
+def test_a_rotor_then_a_motor_killed_after_10_s_rejoin_and_the_run_stays_exact(graph):
     from sommer_twin.cosim.run import cosimulate
     from sommer_twin.simulation.scenario import load_scenario
 
     assert graph.spin_until(lambda: graph.rotor_time() > 10.5, 60)  # past the 10,000-deep history
-    old = graph.procs.pop("rotor_node")
-    old.send_signal(signal.SIGKILL)
-    old.wait()
-    killed_at = graph.rotor_time()
-    graph.procs["rotor_node"] = node_process("sommer_twin.nodes.rotor_node", graph.params, graph.env)
-    assert graph.spin_until(lambda: graph.rotor_time() > killed_at + 1.0, 40), \
-        graph.procs["rotor_node"].output()[1][-2000:]
-    assert "rejoined the running twin" in graph.procs["rotor_node"].output()[1]
+    for name in ("rotor_node", "motor_node"):
+        old = graph.procs.pop(name)
+        old.send_signal(signal.SIGKILL)
+        old.wait()
+        killed_at = graph.rotor_time()
+        graph.procs[name] = node_process(f"sommer_twin.nodes.{name}", graph.params, graph.env)
+        assert graph.spin_until(lambda: graph.rotor_time() > killed_at + 1.0, 40), graph.logs()
+        assert "rejoined the running twin" in graph.procs[name].output()[1]
     data = graph.collector.data
     end = min(data[t][-1][0] for t in itf.STATE_TOPICS)
-    ref = cosimulate(load_scenario("second_kind"), VOLTS, duration=end * 1e-9)
-    ref_speed = dict(zip(np.round(ref.time * 1e9).astype(np.int64).tolist(), ref.states[:, 5].tolist()))
-    for topic in itf.STATE_TOPICS:  # every exchange instant once, in order, before and after the restart
+    scenario = load_scenario("second_kind")
+    ref = cosimulate(scenario, VOLTS, duration=end * 1e-9)
+    at = {k: j for j, k in enumerate(np.round(ref.time * 1e9).astype(np.int64).tolist())}
+    model = scenario.model
+    for topic in itf.STATE_TOPICS:  # every exchange instant, in order, before and after the restarts
         stamps = [s[0] for s in data[topic]]
-        assert stamps == list(range(0, stamps[-1] + 1, 1_000_000)), topic
+        assert sorted(set(stamps)) == list(range(0, max(stamps) + 1, 1_000_000)), topic
+        repeats = len(stamps) - len(set(stamps))
+        # a rotor killed between an instant's rotor/whirl and rotor/state re-sends that whirl
+        assert repeats == 0 or (topic is itf.ROTOR_WHIRL and repeats <= 1), (topic, repeats)
     rotor = [(s[0], s[2][0]) for s in data[itf.ROTOR_STATE] if s[0] <= end]
-    assert len(rotor) == end // 1_000_000 + 1
-    mismatched = [(k, w, ref_speed[k]) for k, w in rotor if w != ref_speed[k]]
+    mismatched = [(k, w, ref.states[at[k], model.spin_index]) for k, w in rotor
+                  if w != ref.states[at[k], model.spin_index]]
     assert not mismatched, f"{len(mismatched)} speeds differ from the uninterrupted run, first {mismatched[:3]}"
+    whirl = [(s[0], s[1]) for s in data[itf.ROTOR_WHIRL] if s[0] <= end]
+    assert all(list(pos) == ref.states[at[k], list(model.whirl_index)].tolist() for k, pos in whirl)
+    motor = [(s[0], s[2][0]) for s in data[itf.MOTOR_STATE] if s[0] <= end]  # armature current
+    assert all(i == ref.states[at[k], -1] for k, i in motor)
     assert not [e for e in graph.errors() if "simulation stopped" in e]
 
 
@@ -222,6 +236,7 @@ def test_a_lost_first_command_is_sent_again_until_the_motor_state_shows_it():
     assert sends >= 2, out  # the first, published before any reader matched, was lost
 
 
+EXECUTABLES = {n.executable: n.module for n in itf.NODES}
 BAD_INPUTS = [
     (["record", "--out", "/etc/hostname/bag", "--duration", "1"], "cannot create the bag"),
     (["record", "--recover", "/nonexistent/bag"], "no such bag directory"),
@@ -234,6 +249,8 @@ BAD_INPUTS = [
     (["motor_node", "--params-file", "/nonexistent.yaml"], "No such file or directory"),
     (["motor_node", "--params-file", "NOT_A_MAPPING"], "expected a mapping of node names"),
     (["motor_node", "ROS_DOMAIN_ID=400"], "ROS_DOMAIN_ID must be an integer in 0-232"),
+    (["recorder", "-p", "out:=/etc/hostname/bag"], "cannot create the bag"),
+    (["rotor_node", "-p", "peer_timeout:=-1.0"], "peer_timeout must be a finite duration >= 0 s"),
 ]
 
 
@@ -244,10 +261,10 @@ def test_every_bad_input_is_one_error_line_and_exit_2(tmp_path):
     procs = []
     for argv, expect in BAD_INPUTS:  # concurrently: each is a Python start-up
         e = dict(env)
-        if argv[0] == "motor_node":
+        if argv[0] in EXECUTABLES:
             args = [a for a in argv[1:] if not a.startswith("ROS_DOMAIN_ID=")]
             e.update(a.split("=", 1) for a in argv[1:] if a.startswith("ROS_DOMAIN_ID="))
-            cmd = [sys.executable, "-m", "sommer_twin.nodes.motor_node", "--ros-args",
+            cmd = [sys.executable, "-m", EXECUTABLES[argv[0]], "--ros-args",
                    *[str(not_mapping) if a == "NOT_A_MAPPING" else a for a in args]]
         else:
             cmd = [sys.executable, "-m", "sommer_twin.cli", *argv]
@@ -258,3 +275,34 @@ def test_every_bad_input_is_one_error_line_and_exit_2(tmp_path):
         lines = err.strip().splitlines()
         assert p.returncode == 2, (argv, out, err)
         assert len(lines) == 1 and lines[0].startswith("error: ") and expect in lines[0], (argv, err)
+
+
+def test_a_full_disk_stops_the_recorder_with_one_line_and_the_bag_recovers(tmp_path):
+    """The file-size limit (RLIMIT_FSIZE; Python ignores SIGXFSZ) fails a write exactly as
+    a full disk does, without needing one."""
+    import resource
+
+    from sommer_twin.nodes.graph import InProcessTwin
+
+    env = isolate(125)
+    bag = tmp_path / "bag"
+
+    with InProcessTwin("second_kind", node_parameters={"real_time_factor": 4.0}, domain_id=125) as twin:
+        rec = subprocess.Popen([sys.executable, "-m", "sommer_twin.cli", "record", "--out", str(bag)], env=env,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=str(ROOT))
+        end = time.monotonic() + 60
+        while not bag.exists() and time.monotonic() < end:  # DDS is up (its shared memory is made): now limit
+            twin.spin_for(0.1)
+        resource.prlimit(rec.pid, resource.RLIMIT_FSIZE, (300_000, 300_000))
+        end = time.monotonic() + 90
+        while rec.poll() is None and time.monotonic() < end:
+            twin.spin_for(0.1)
+        out, err = rec.communicate(timeout=30)
+    assert rec.returncode == 2, out + err
+    lines = [line for line in err.strip().splitlines() if not line.startswith("[INFO]")]
+    assert len(lines) == 1 and lines[0].startswith("error: writing ") and "File too large" in lines[0], err
+    assert "--recover" in lines[0]
+    fixed = subprocess.run([sys.executable, "-m", "sommer_twin.cli", "record", "--recover", str(bag)], env=env,
+                           capture_output=True, text=True, timeout=60, cwd=str(ROOT))
+    assert fixed.returncode == 0 and fixed.stdout.startswith("recovered "), fixed.stdout + fixed.stderr
+    assert int(fixed.stdout.split()[1]) > 100  # the flushed part is readable

@@ -284,11 +284,11 @@ class LockstepNode(Node):
                 self._error(f"another publisher on {pub.topic_name}: a duplicate {self.get_name()} or a second "
                             f"twin on this domain (use another ROS_DOMAIN_ID or namespace)")
         if (self.lockstep.waiting_for_peer() and self.lockstep.seconds_since_peer() > 0.3
-                and self._mirrored_at != self.lockstep.k):
-            self._mirrored_at = self.lockstep.k
-            self._publish_mirror()  # what a restarted peer needs to resume
+                and self._mirrored_at != self.lockstep.k and self._publish_mirror()):
+            self._mirrored_at = self.lockstep.k  # what a restarted peer needs to resume, once per stall
 
-    def _publish_mirror(self):  # pragma: no cover - abstract
+    def _publish_mirror(self) -> bool:  # pragma: no cover - abstract
+        """Publish the peer's last state on its mirror topic (False: not all of it here yet)."""
         raise NotImplementedError
 
     def _held_by(self) -> str | None:

@@ -96,13 +96,14 @@ class MotorNode(LockstepNode):
         self._keep(self._rotor_raw, raw)
         self._receive(decode_shaft_speed(raw, self.clock_grid.period_ns))
 
-    def _publish_mirror(self):
+    def _publish_mirror(self) -> bool:
         k = self.lockstep.k - 1
         if k < 0 or k not in self._rotor_raw or k not in self._whirl_raw:
-            return
+            return False  # the whirl may still be on its way: tried again at the next check
         _, _, jp, jv, je = decode_joint_state(self._rotor_raw[k])
         _, _, wp, wv, _ = decode_joint_state(self._whirl_raw[k])
         self.mirror_pub.publish(self._mirror.encode(self.clock_grid.ns(k), jp, jv, je, wp, wv))
+        return True
 
     def _on_mirror(self, raw):
         got = decode_motor_state(raw, self.clock_grid.period_ns)
@@ -111,6 +112,8 @@ class MotorNode(LockstepNode):
 
     def _resume_from(self, k, own, earlier):
         self.motor.resume(own, [s.shaft_speed for s in earlier])
+        # the lost process's commands are on no topic: hold the terminal voltage it applied
+        self.motor.supply.command(own.voltage, "the rejoin", own.time)
         self._resync_commands = True
 
     def _on_voltage(self, msg):

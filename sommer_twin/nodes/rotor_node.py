@@ -52,10 +52,12 @@ class RotorNode(LockstepNode):
                 del self._motor_raw[min(self._motor_raw)]
         self._receive(got)
 
-    def _publish_mirror(self):
+    def _publish_mirror(self) -> bool:
         k = self.lockstep.k - 1
-        if k in self._motor_raw:
-            self.mirror_pub.publish(self._motor_raw[k])
+        if k not in self._motor_raw:
+            return False
+        self.mirror_pub.publish(self._motor_raw[k])
+        return True
 
     def _on_mirror(self, raw):
         model = self.scenario.model
@@ -69,10 +71,12 @@ class RotorNode(LockstepNode):
 
     def _publish(self, sample):
         state, whirl = self._codec.encode(sample, self.clock_grid.ns(sample.k))
-        self.state_pub.publish(state)
+        # whirl first: whoever holds an instant's rotor/state (the motor steps on it) has
+        # been sent its whirl too, so the motor can always mirror the full state
         self.whirl_pub.publish(whirl)
-        self._count(self.state_pub)
+        self.state_pub.publish(state)
         self._count(self.whirl_pub)
+        self._count(self.state_pub)
 
 
 def main(args=None):

@@ -131,11 +131,11 @@ class Recorder:
 
     def _failed(self, exc: OSError):
         """A write failed (a full disk, a removed directory): stop taking messages; what
-        was flushed before stays readable (``record --recover``)."""
+        was flushed before stays readable (``record --recover``).  The owner reports
+        ``error`` (one line: the executable's ``error:`` line, not a log line too)."""
         self.error = f"writing {self.writer.path} failed: {exc.strerror or exc}; recording stopped " \
                      f"({self.message_count} messages taken; 'sommer-twin record --recover {self.writer.path}' " \
                      f"finalises what is on disk)"
-        self.node.get_logger().error(self.error)
 
     @property
     def message_count(self) -> int:
