@@ -2,7 +2,7 @@
 
 Every structure module provides ``derivative(t, s, drive_torque, p, ds) -> load_torque``
 and every drive is :func:`~sommer_twin.physics.motor.motor_derivative`.  This module
-composes them into numba-compiled kernels, once per structure:
+composes them into numba-compiled kernels:
 
 ``run``
     Monolithic integration of structure + drive.  The composite state is the structure
@@ -23,15 +23,33 @@ composes them into numba-compiled kernels, once per structure:
 Why numba: the node set steps these models every millisecond and threshold searches
 need hundreds of transients; a compiled RK4 is ~50x faster than ``solve_ivp`` here
 (see ``bench/bench_kernel.py``).
+
+Why module-level kernels with a model id: numba caches compiled code on disk only for
+module-level functions, not for closures.  ``run`` and ``advance_structure`` therefore
+take ``(model, n, spin)`` -- the structure's index in :data:`STRUCTURES`, its number of
+states and the index of its spin speed -- and :func:`structure_derivative` dispatches
+on ``model`` to that module's ``derivative``.  Every process (CLI call, node, Dask
+worker) then loads the kernels from the cache in ~0.1 s instead of compiling them for
+seconds (see :mod:`.compile` for how the cache follows edits of the structure files).
+:func:`kernels_for` binds the three leading arguments, so callers keep the
+per-structure signatures.  The arithmetic is unchanged, operation for operation, from
+the earlier per-structure closures: results are bit-for-bit the same.
 """
 from __future__ import annotations
 
-import numpy as np
-from .compile import kernel
+from typing import Callable, NamedTuple
 
+import numpy as np
+
+from . import cardan_driveline, jeffcott_shaft, lateral_rotor, motor
+from .compile import kernel
 from .motor import STATIC_MOTOR, motor_derivative, steady_current
 
-__all__ = ["schedule_value", "make_kernels", "STATUS_OK", "STATUS_NONFINITE"]
+__all__ = [
+    "schedule_value", "Kernels", "kernels_for", "model_id", "generic_run", "generic_advance_structure",
+    "advance_motor",
+    "STRUCTURES", "STATUS_OK", "STATUS_NONFINITE",
+]
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
@@ -62,123 +80,245 @@ def schedule_value(times, values, t):
     return values[lo] + (values[hi] - values[lo]) * (t - times[lo]) / span
 
 
-def make_kernels(structure_derivative, n_structure: int, spin_index: int):
-    """Compile ``(run, advance_structure, advance_motor)`` for one structure model.
+# -- structure dispatch --------------------------------------------------------------
+#: the structure modules with compiled kernels; a model's id is its index here
+STRUCTURES = (lateral_rotor, cardan_driveline, jeffcott_shaft)
+LATERAL_ROTOR = 0
+CARDAN_DRIVELINE = 1
+JEFFCOTT_SHAFT = 2
+
+_DEPENDS = (motor, lateral_rotor, cardan_driveline, jeffcott_shaft)
+
+
+def model_id(module) -> int:
+    """Integer id of a structure module for the compiled kernels (index in STRUCTURES)."""
+    for k, m in enumerate(STRUCTURES):
+        if m is module:
+            return k
+    raise ValueError(f"no compiled kernels for structure module {module.__name__}: "
+                     "add it to sommer_twin.physics.integrator.STRUCTURES and structure_derivative")
+
+
+@kernel(depends=_DEPENDS, inline="always")
+def structure_derivative(model, t, s, drive_torque, ps, ds):
+    """``derivative(t, s, drive_torque, p, ds) -> load_torque`` of structure ``model``."""
+    if model == LATERAL_ROTOR:
+        return lateral_rotor.derivative(t, s, drive_torque, ps, ds)
+    if model == CARDAN_DRIVELINE:
+        return cardan_driveline.derivative(t, s, drive_torque, ps, ds)
+    return jeffcott_shaft.derivative(t, s, drive_torque, ps, ds)
+
+
+@kernel(depends=_DEPENDS, inline="always")
+def coupled_rhs(model, n, spin, t, s, command, ps, pd, ds):
+    """Structure + drive right-hand side; returns (drive torque, load torque) in N·m."""
+    di, torque = motor_derivative(pd, s[n], command, s[spin])
+    # structures read s[0:n] and write ds[0:n] only: no slicing on the hot path
+    load = structure_derivative(model, t, s, torque, ps, ds)
+    ds[n] = di
+    return torque, load
+
+
+@kernel(depends=_DEPENDS, inline="always")
+def generic_run(model, n, spin, s0, t0, dt, n_steps, record_every, sched_t, sched_v, ps, pd):
+    """Monolithic RK4 of structure ``model`` (``n`` states, speed at ``spin``) + drive.
+
+    Returns (t, states, command, drive_torque, load_torque, n_recorded, status).
+    """
+    m = n + 1
+    n_rec = n_steps // record_every + 1
+    rec_t = np.empty(n_rec)
+    rec_s = np.empty((n_rec, m))
+    rec_u = np.empty(n_rec)
+    rec_tq = np.empty(n_rec)
+    rec_ld = np.empty(n_rec)
+    s = s0.copy()
+    static = int(pd[0]) == STATIC_MOTOR
+    k1 = np.empty(m); k2 = np.empty(m); k3 = np.empty(m); k4 = np.empty(m)
+    tmp = np.empty(m)
+    t = t0
+    u = schedule_value(sched_t, sched_v, t)
+    if static:
+        s[n] = steady_current(pd, u, s[spin])
+    tq, ld = coupled_rhs(model, n, spin, t, s, u, ps, pd, k1)
+    rec_t[0] = t; rec_s[0, :] = s; rec_u[0] = u; rec_tq[0] = tq; rec_ld[0] = ld
+    j = 1
+    half = 0.5 * dt
+    for step in range(1, n_steps + 1):
+        u1 = schedule_value(sched_t, sched_v, t)
+        u2 = schedule_value(sched_t, sched_v, t + half)
+        u4 = schedule_value(sched_t, sched_v, t + dt)
+        coupled_rhs(model, n, spin, t, s, u1, ps, pd, k1)
+        for q in range(m):
+            tmp[q] = s[q] + half * k1[q]
+        coupled_rhs(model, n, spin, t + half, tmp, u2, ps, pd, k2)
+        for q in range(m):
+            tmp[q] = s[q] + half * k2[q]
+        coupled_rhs(model, n, spin, t + half, tmp, u2, ps, pd, k3)
+        for q in range(m):
+            tmp[q] = s[q] + dt * k3[q]
+        coupled_rhs(model, n, spin, t + dt, tmp, u4, ps, pd, k4)
+        for q in range(m):
+            s[q] += dt / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+        t = t0 + step * dt
+        if static:
+            s[n] = steady_current(pd, u4, s[spin])
+        if step % record_every == 0:
+            tq, ld = coupled_rhs(model, n, spin, t, s, u4, ps, pd, k1)
+            finite = np.isfinite(tq) and np.isfinite(ld)
+            for q in range(m):
+                if not np.isfinite(s[q]):
+                    finite = False
+            if not finite:
+                return rec_t, rec_s, rec_u, rec_tq, rec_ld, j, STATUS_NONFINITE
+            rec_t[j] = t; rec_s[j, :] = s; rec_u[j] = u4; rec_tq[j] = tq; rec_ld[j] = ld
+            j += 1
+    return rec_t, rec_s, rec_u, rec_tq, rec_ld, j, STATUS_OK
+
+
+@kernel(depends=_DEPENDS, inline="always")
+def structure_rhs(model, spin, t, s, t0, torque0, torque_rate, torque_curvature, admittance, speed0, ps, ds):
+    """Structure right-hand side under the interval's torque polynomial and admittance."""
+    tau = t - t0
+    torque = torque0 + (torque_rate + torque_curvature * tau) * tau - admittance * (s[spin] - speed0)
+    return structure_derivative(model, t, s, torque, ps, ds)
+
+
+@kernel(depends=_DEPENDS, inline="always")
+def generic_advance_structure(model, n, spin, s, t0, dt, n_sub, torque0, torque_rate, torque_curvature,
+                      admittance, speed0, ps):
+    """Advance the structure state ``s`` in place by ``n_sub`` RK4 steps of ``dt``.
+
+    Returns the load torque (N·m) at the end of the interval, NaN if any state
+    became non-finite.
+    """
+    k1 = np.empty(n); k2 = np.empty(n); k3 = np.empty(n); k4 = np.empty(n)
+    tmp = np.empty(n)
+    half = 0.5 * dt
+    t = t0
+    for step in range(n_sub):
+        structure_rhs(model, spin, t, s, t0, torque0, torque_rate, torque_curvature, admittance, speed0, ps, k1)
+        for q in range(n):
+            tmp[q] = s[q] + half * k1[q]
+        structure_rhs(model, spin, t + half, tmp, t0, torque0, torque_rate, torque_curvature, admittance, speed0,
+                      ps, k2)
+        for q in range(n):
+            tmp[q] = s[q] + half * k2[q]
+        structure_rhs(model, spin, t + half, tmp, t0, torque0, torque_rate, torque_curvature, admittance, speed0,
+                      ps, k3)
+        for q in range(n):
+            tmp[q] = s[q] + dt * k3[q]
+        structure_rhs(model, spin, t + dt, tmp, t0, torque0, torque_rate, torque_curvature, admittance, speed0,
+                      ps, k4)
+        for q in range(n):
+            s[q] += dt / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+        t = t0 + (step + 1) * dt
+    load = structure_rhs(model, spin, t, s, t0, torque0, torque_rate, torque_curvature, admittance, speed0, ps, k1)
+    for q in range(n):
+        if not np.isfinite(s[q]):
+            return np.nan  # a non-finite state shows as a NaN load torque
+    return load
+
+
+# -- one specialised entry point per structure and kernel -------------------------------
+# The generic bodies above are inlined (numba IR) into these, with the model id, state
+# size and spin index as compile-time constants: the branch on the model folds away and
+# the state loops get constant trip counts, as fast as a per-structure closure was
+# (a runtime model id costs ~1.8x per step), and each is cached on disk.
+_N_LATERAL = len(lateral_rotor.STATE_NAMES)
+_SPIN_LATERAL = lateral_rotor.SPIN_INDEX
+_N_CARDAN = len(cardan_driveline.STATE_NAMES)
+_SPIN_CARDAN = cardan_driveline.SPIN_INDEX
+_N_JEFFCOTT = len(jeffcott_shaft.STATE_NAMES)
+_SPIN_JEFFCOTT = jeffcott_shaft.SPIN_INDEX
+
+
+@kernel(depends=_DEPENDS)
+def run_lateral_rotor(s0, t0, dt, n_steps, record_every, sched_t, sched_v, ps, pd):
+    """:func:`generic_run` of the lateral rotor (Section 3)."""
+    return generic_run(LATERAL_ROTOR, _N_LATERAL, _SPIN_LATERAL,
+                       s0, t0, dt, n_steps, record_every, sched_t, sched_v, ps, pd)
+
+
+@kernel(depends=_DEPENDS)
+def run_cardan_driveline(s0, t0, dt, n_steps, record_every, sched_t, sched_v, ps, pd):
+    """:func:`generic_run` of the Cardan driveline (Section 4)."""
+    return generic_run(CARDAN_DRIVELINE, _N_CARDAN, _SPIN_CARDAN,
+                       s0, t0, dt, n_steps, record_every, sched_t, sched_v, ps, pd)
+
+
+@kernel(depends=_DEPENDS)
+def run_jeffcott_shaft(s0, t0, dt, n_steps, record_every, sched_t, sched_v, ps, pd):
+    """:func:`generic_run` of the asymmetric Jeffcott shaft (Sections 5-6)."""
+    return generic_run(JEFFCOTT_SHAFT, _N_JEFFCOTT, _SPIN_JEFFCOTT,
+                       s0, t0, dt, n_steps, record_every, sched_t, sched_v, ps, pd)
+
+
+@kernel(depends=_DEPENDS)
+def advance_lateral_rotor(s, t0, dt, n_sub, torque0, torque_rate, torque_curvature, admittance, speed0, ps):
+    """:func:`generic_advance_structure` of the lateral rotor."""
+    return generic_advance_structure(LATERAL_ROTOR, _N_LATERAL, _SPIN_LATERAL, s, t0, dt, n_sub, torque0,
+                                     torque_rate, torque_curvature, admittance, speed0, ps)
+
+
+@kernel(depends=_DEPENDS)
+def advance_cardan_driveline(s, t0, dt, n_sub, torque0, torque_rate, torque_curvature, admittance, speed0, ps):
+    """:func:`generic_advance_structure` of the Cardan driveline."""
+    return generic_advance_structure(CARDAN_DRIVELINE, _N_CARDAN, _SPIN_CARDAN, s, t0, dt, n_sub, torque0,
+                                     torque_rate, torque_curvature, admittance, speed0, ps)
+
+
+@kernel(depends=_DEPENDS)
+def advance_jeffcott_shaft(s, t0, dt, n_sub, torque0, torque_rate, torque_curvature, admittance, speed0, ps):
+    """:func:`generic_advance_structure` of the Jeffcott shaft."""
+    return generic_advance_structure(JEFFCOTT_SHAFT, _N_JEFFCOTT, _SPIN_JEFFCOTT, s, t0, dt, n_sub, torque0,
+                                     torque_rate, torque_curvature, admittance, speed0, ps)
+
+
+#: model id -> (run, advance_structure), in the order of STRUCTURES
+_ENTRY_POINTS = (
+    (run_lateral_rotor, advance_lateral_rotor),
+    (run_cardan_driveline, advance_cardan_driveline),
+    (run_jeffcott_shaft, advance_jeffcott_shaft),
+)
+
+
+class Kernels(NamedTuple):
+    """The compiled kernels of one structure model, bound to its id and state layout.
+
+    ``run(s0, t0, dt, n_steps, record_every, sched_t, sched_v, ps, pd)`` -- monolithic
+    RK4; ``advance_structure(s, t0, dt, n_sub, torque0, torque_rate, torque_curvature,
+    admittance, speed0, ps)`` -- one exchange interval of the structure alone;
+    ``advance_motor`` -- the armature circuit alone (the same for every structure).
+    Units as in the module docstring (s, V or N·m, rad/s, N·m·s).
+    """
+
+    run: Callable
+    advance_structure: Callable
+    advance_motor: Callable
+
+
+def kernels_for(module, n_structure: int, spin_index: int) -> Kernels:
+    """:class:`Kernels` of one structure module (loaded from numba's disk cache).
 
     Parameters
     ----------
-    structure_derivative : numba dispatcher
-        ``derivative(t, s, drive_torque, p, ds) -> load_torque`` of a structure module.
+    module : module
+        A structure module listed in :data:`STRUCTURES`.
     n_structure : int
         Number of structure states.
     spin_index : int
         Index of the drive-shaft speed (rad/s) in the structure state.
     """
-    n = n_structure
-    spin = spin_index
-
-    @kernel
-    def coupled_rhs(t, s, command, ps, pd, ds):
-        di, torque = motor_derivative(pd, s[n], command, s[spin])
-        # structures read s[0:n] and write ds[0:n] only: no slicing on the hot path
-        load = structure_derivative(t, s, torque, ps, ds)
-        ds[n] = di
-        return torque, load
-
-    @kernel
-    def run(s0, t0, dt, n_steps, record_every, sched_t, sched_v, ps, pd):
-        """Monolithic RK4.  Returns (t, states, command, drive_torque, load_torque, n, status)."""
-        m = n + 1
-        n_rec = n_steps // record_every + 1
-        rec_t = np.empty(n_rec)
-        rec_s = np.empty((n_rec, m))
-        rec_u = np.empty(n_rec)
-        rec_tq = np.empty(n_rec)
-        rec_ld = np.empty(n_rec)
-        s = s0.copy()
-        static = int(pd[0]) == STATIC_MOTOR
-        k1 = np.empty(m); k2 = np.empty(m); k3 = np.empty(m); k4 = np.empty(m)
-        tmp = np.empty(m)
-        t = t0
-        u = schedule_value(sched_t, sched_v, t)
-        if static:
-            s[n] = steady_current(pd, u, s[spin])
-        tq, ld = coupled_rhs(t, s, u, ps, pd, k1)
-        rec_t[0] = t; rec_s[0, :] = s; rec_u[0] = u; rec_tq[0] = tq; rec_ld[0] = ld
-        j = 1
-        half = 0.5 * dt
-        for step in range(1, n_steps + 1):
-            u1 = schedule_value(sched_t, sched_v, t)
-            u2 = schedule_value(sched_t, sched_v, t + half)
-            u4 = schedule_value(sched_t, sched_v, t + dt)
-            coupled_rhs(t, s, u1, ps, pd, k1)
-            for q in range(m):
-                tmp[q] = s[q] + half * k1[q]
-            coupled_rhs(t + half, tmp, u2, ps, pd, k2)
-            for q in range(m):
-                tmp[q] = s[q] + half * k2[q]
-            coupled_rhs(t + half, tmp, u2, ps, pd, k3)
-            for q in range(m):
-                tmp[q] = s[q] + dt * k3[q]
-            coupled_rhs(t + dt, tmp, u4, ps, pd, k4)
-            for q in range(m):
-                s[q] += dt / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
-            t = t0 + step * dt
-            if static:
-                s[n] = steady_current(pd, u4, s[spin])
-            if step % record_every == 0:
-                tq, ld = coupled_rhs(t, s, u4, ps, pd, k1)
-                finite = np.isfinite(tq) and np.isfinite(ld)
-                for q in range(m):
-                    if not np.isfinite(s[q]):
-                        finite = False
-                if not finite:
-                    return rec_t, rec_s, rec_u, rec_tq, rec_ld, j, STATUS_NONFINITE
-                rec_t[j] = t; rec_s[j, :] = s; rec_u[j] = u4; rec_tq[j] = tq; rec_ld[j] = ld
-                j += 1
-        return rec_t, rec_s, rec_u, rec_tq, rec_ld, j, STATUS_OK
-
-    @kernel
-    def structure_rhs(t, s, t0, torque0, torque_rate, torque_curvature, admittance, speed0, ps, ds):
-        tau = t - t0
-        torque = torque0 + (torque_rate + torque_curvature * tau) * tau - admittance * (s[spin] - speed0)
-        return structure_derivative(t, s, torque, ps, ds)
-
-    @kernel
-    def advance_structure(s, t0, dt, n_sub, torque0, torque_rate, torque_curvature, admittance, speed0, ps):
-        """Advance the structure state ``s`` in place by ``n_sub`` RK4 steps of ``dt``.
-
-        Returns the load torque (N·m) at the end of the interval, NaN if any state
-        became non-finite.
-        """
-        k1 = np.empty(n); k2 = np.empty(n); k3 = np.empty(n); k4 = np.empty(n)
-        tmp = np.empty(n)
-        half = 0.5 * dt
-        t = t0
-        for step in range(n_sub):
-            structure_rhs(t, s, t0, torque0, torque_rate, torque_curvature, admittance, speed0, ps, k1)
-            for q in range(n):
-                tmp[q] = s[q] + half * k1[q]
-            structure_rhs(t + half, tmp, t0, torque0, torque_rate, torque_curvature, admittance, speed0, ps, k2)
-            for q in range(n):
-                tmp[q] = s[q] + half * k2[q]
-            structure_rhs(t + half, tmp, t0, torque0, torque_rate, torque_curvature, admittance, speed0, ps, k3)
-            for q in range(n):
-                tmp[q] = s[q] + dt * k3[q]
-            structure_rhs(t + dt, tmp, t0, torque0, torque_rate, torque_curvature, admittance, speed0, ps, k4)
-            for q in range(n):
-                s[q] += dt / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
-            t = t0 + (step + 1) * dt
-        load = structure_rhs(t, s, t0, torque0, torque_rate, torque_curvature, admittance, speed0, ps, k1)
-        for q in range(n):
-            if not np.isfinite(s[q]):
-                return np.nan  # a non-finite state shows as a NaN load torque
-        return load
-
-    return run, advance_structure, advance_motor
+    ident = model_id(module)
+    if (n_structure, spin_index) != (len(module.STATE_NAMES), module.SPIN_INDEX):
+        raise ValueError(f"{module.__name__}: state layout ({n_structure}, {spin_index}) differs from the "
+                         f"module's ({len(module.STATE_NAMES)}, {module.SPIN_INDEX})")
+    run, advance = _ENTRY_POINTS[ident]
+    return Kernels(run=run, advance_structure=advance, advance_motor=advance_motor)
 
 
-@kernel
+@kernel(depends=(motor,))
 def advance_motor(current, t0, dt, n_sub, sched_t, sched_v, speed0, speed_rate, speed_curvature, pd):
     """Advance the armature current over one exchange interval (RK4 sub-steps).
 

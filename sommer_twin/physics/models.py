@@ -6,7 +6,7 @@ from functools import cached_property
 from types import ModuleType
 
 from . import cardan_driveline, jeffcott_shaft, lateral_rotor
-from .integrator import make_kernels
+from .integrator import Kernels, kernels_for
 
 __all__ = ["StructureModel", "MODELS", "get_model"]
 
@@ -46,9 +46,10 @@ class StructureModel:
         return self.module.SPIN_JOINTS
 
     @cached_property
-    def kernels(self):
-        """(run, advance_structure, advance_motor), compiled on first use."""
-        return make_kernels(self.module.derivative, self.n_states, self.spin_index)
+    def kernels(self) -> Kernels:
+        """``Kernels(run, advance_structure, advance_motor)``: compiled on first use, or
+        loaded from numba's disk cache (see :mod:`sommer_twin.physics.integrator`)."""
+        return kernels_for(self.module, self.n_states, self.spin_index)
 
     def __hash__(self):
         return hash(self.name)
