@@ -17,20 +17,36 @@ result dataclass with ``summary()``, ``to_dict()`` (JSON-ready) and ``plot(path)
 The command line (``sommer-twin analyze ...``) is in :mod:`sommer_twin.analyses.cli`;
 reproduction-report rows in :mod:`sommer_twin.analyses.checks`.
 """
-from .campbell import CampbellResult, CriticalSpeed, campbell_diagram, critical_speeds, whirl_modes
-from .response import ResponseResult, complex_amplitudes, dissipated_power, unbalance_response
-from .stability import (
-    StabilityResult,
-    floquet_growth_rate,
-    monodromy,
-    monodromy_solve_ivp,
-    rotating_frame_valid,
-    rotating_growth_rate,
-    stability,
-)
-from .stability_map import StabilityMapResult, as_path, critical_damping_ratio, stability_map, stability_map_for
-from .steady_state import SteadyStateResult, command_curve, operating_points, steady_state
-from .ujoint import UJointResult, fourier_coefficients, ujoint_spectrum
+# The analyses import scipy (~0.4 s of CPU); a lazy table keeps ``import
+# sommer_twin.analyses`` -- which every ``sommer-twin`` call makes to register the
+# ``analyze`` subcommand -- from paying that when no analysis runs (PEP 562).
+_EXPORTS = {
+    "campbell": ("CampbellResult", "CriticalSpeed", "campbell_diagram", "critical_speeds", "whirl_modes"),
+    "response": ("ResponseResult", "complex_amplitudes", "dissipated_power", "unbalance_response"),
+    "stability": ("StabilityResult", "floquet_growth_rate", "monodromy", "monodromy_solve_ivp",
+                  "rotating_frame_valid", "rotating_growth_rate", "stability"),
+    "stability_map": ("StabilityMapResult", "as_path", "critical_damping_ratio", "stability_map",
+                      "stability_map_for"),
+    "steady_state": ("SteadyStateResult", "command_curve", "operating_points", "steady_state"),
+    "ujoint": ("UJointResult", "fourier_coefficients", "ujoint_spectrum"),
+}
+_MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
+
+
+def __getattr__(name):
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_MODULE_OF))
+
 
 __all__ = [
     "CampbellResult", "CriticalSpeed", "campbell_diagram", "critical_speeds", "whirl_modes",
