@@ -124,8 +124,13 @@ def _cmd_threshold(args) -> int:
 
     scenario = load_scenario(args.scenario, args.overrides)
     workers = args.workers if args.workers else min(2, os.cpu_count() or 1)
-    result = escape_threshold(scenario, args.lo, args.hi, tol=args.tol, duration=args.duration,
-                              time_step=args.dt, workers=workers)
+    if args.all_edges:  # every edge in [lo, hi]: scan, then bisect each (issue 12)
+        from .simulation.threshold import escape_windows
+        result = escape_windows(scenario, args.lo, args.hi, n_scan=args.scan, tol=args.tol,
+                                duration=args.duration, time_step=args.dt, workers=workers)
+    else:
+        result = escape_threshold(scenario, args.lo, args.hi, tol=args.tol, duration=args.duration,
+                                  time_step=args.dt, workers=workers)
     print(result.text())
     _write_json(args.json, result.to_dict())
     return 0
@@ -204,6 +209,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dt", type=_positive("--dt"), help="RK4 step in s")
     p.add_argument("--workers", type=int, default=0, help="parallel transients per round (default: cores, max 2)")
     p.add_argument("--json", help="write escape_voltage/escape_torque and the bracketing runs")
+    p.add_argument("--all-edges", action="store_true",
+                   help="every captured/escaped edge in [--lo, --hi]: a --scan point scan, each edge bisected to --tol")
+    p.add_argument("--scan", type=int, default=41, help="with --all-edges: commands of the coarse scan (default 41)")
     p.set_defaults(func=_cmd_threshold)
 
     p = sub.add_parser("demo", help="the twin up as three processes: a capture and its escape")
