@@ -260,6 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     register_analyses(sub)
     register_logging(sub)
+    from .sweep.cli import register as register_sweep
+
+    register_sweep(sub)
     return parser
 
 
