@@ -24,6 +24,9 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int = 2) -> tuple[lis
 
     checks += analysis_checks(out_dir, quick=quick)
     checks += transient_checks(out_dir, quick=quick, workers=workers)
+    from .escape_map import escape_map_checks  # Section 5 escape windows vs damping (issue 12)
+
+    checks += escape_map_checks(out_dir, quick=quick, workers=workers)
     elapsed = time.perf_counter() - start
     preamble = (
         f"{'Quick' if quick else 'Full'} run, {elapsed:.0f} s on {platform.machine()} "
