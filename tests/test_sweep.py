@@ -14,6 +14,7 @@ from sommer_twin.simulation.scenario import load_scenario
 from sommer_twin.simulation.threshold import escape_threshold, escape_windows
 from sommer_twin.simulation.transient import simulate
 from sommer_twin.sweep import SweepSpec, read_results, run_sweep
+from sommer_twin.sweep.runner import local_worker_environ, points_per_task
 
 SHORT = {"simulation.duration": 20.0, "simulation.summary_window": 5.0}
 SHORT_SET = [f"{k}={v}" for k, v in SHORT.items()]
@@ -143,3 +144,12 @@ def test_an_out_dir_of_another_sweep_or_with_results_is_refused(tmp_path, capsys
     assert "not empty and holds no sweep" in capsys.readouterr().err
     speeds = [r["mean_speed_rad_s"] for r in read_results(tmp_path / "o").to_pylist()]
     assert all(math.isfinite(v) for v in speeds)
+
+
+def test_cheap_points_are_grouped_into_tasks_but_every_worker_keeps_work():
+    assert points_per_task(0.01, 1000, 2) == 25  # ~0.25 s per task
+    assert points_per_task(0.01, 16, 2) == 2  # at least four tasks per worker
+    assert points_per_task(2.0, 1000, 2) == 1
+    assert points_per_task(0.0, 10, 2) == 2
+    env = local_worker_environ()
+    assert "MALLOC_TRIM_THRESHOLD_" not in env and env.get("OPENBLAS_NUM_THREADS") == 1

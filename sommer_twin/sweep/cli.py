@@ -35,6 +35,8 @@ def _cmd_sweep(args) -> int:
         raise ParameterError("a sweep needs at least one --grid KEY=START:STOP:N")
     if not (args.connect_timeout > 0):
         raise ParameterError(f"--connect-timeout must be > 0 s, got {args.connect_timeout}")
+    if args.chunk is not None and args.chunk < 1:
+        raise ParameterError(f"--chunk must be >= 1, got {args.chunk}")
     spec = SweepSpec.create(args.scenario, args.grid, args.quantity, overrides=args.overrides,
                             command_range=args.command_range, scan_points=args.scan, tolerance=args.tol)
 
@@ -44,7 +46,7 @@ def _cmd_sweep(args) -> int:
     previous = signal.signal(signal.SIGTERM, stop) if _main_thread() else None
     try:
         run = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
-                        progress=not args.quiet, connect_timeout=args.connect_timeout)
+                        progress=not args.quiet, connect_timeout=args.connect_timeout, chunk=args.chunk)
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
@@ -97,6 +99,8 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, help="embedded cluster size (default: one per core); 0 = serial, no Dask")
     p.add_argument("--resume", action="store_true", help="skip the points already stored in DIR")
     p.add_argument("--connect-timeout", type=float, default=10.0, help="s to wait for the scheduler (default 10)")
+    p.add_argument("--chunk", type=int, help="points per Dask task (default: ~0.25 s of work per task, "
+                                             "escape_windows one point per task)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_sweep)
     return p

@@ -1,7 +1,8 @@
 """Run a sweep: serially, on an embedded Dask ``LocalCluster``, or on any Dask cluster.
 
-Every grid point is one Dask task (:func:`~sommer_twin.sweep.tasks.evaluate_point`),
-keyed by the sweep's digest and the point index.  Results are consumed with
+Grid points are Dask tasks (:func:`~sommer_twin.sweep.tasks.evaluate_points`: one
+point, or a few consecutive cheap ones so that a task takes ~0.25 s), keyed by the
+sweep's digest and the points' indices.  Results are consumed with
 ``as_completed`` in batches and each batch is written before the next is awaited
 (:mod:`~sommer_twin.sweep.store`).  Dask re-runs the tasks of a worker that dies; the
 client receives every future's result once, so a point is stored once.  A task that
@@ -23,9 +24,9 @@ from ..physics.parameter_set import ParameterError
 from .report import plot_sweep, write_summary
 from .spec import SweepSpec
 from .store import ResultStore, TABLE_FILE
-from .tasks import evaluate_point, failed_row
+from .tasks import evaluate_point, evaluate_points, failed_row
 
-__all__ = ["run_sweep", "SweepRun", "Progress"]
+__all__ = ["run_sweep", "SweepRun", "Progress", "points_per_task", "TARGET_TASK_S", "local_worker_environ"]
 
 _BAD = ("failed", "diverged")
 
@@ -41,7 +42,10 @@ class SweepRun:
     stored_before: int
     computed: int
     failed: int  #: points of this run stored as failed or diverged
-    elapsed_s: float
+    elapsed_s: float  #: s, from the first task to the end (compaction, summary, figure included)
+    compute_s: float = 0.0  #: s, from the first task until the last row was stored
+    process_cpu_s: float = 0.0  #: CPU s of this process meanwhile (client; and scheduler, in a LocalCluster)
+    points_per_task: int = 1
     interrupted: bool = False
     table: Path | None = None
     summary: Path | None = None
@@ -99,6 +103,23 @@ class Progress:
             self.stream.flush()
 
 
+def local_worker_environ() -> dict:
+    """Dask's environment for the embedded cluster's worker processes, less
+    ``MALLOC_TRIM_THRESHOLD_``.
+
+    Dask sets it (65536) so that workers hand freed memory back to the OS; setting it
+    at all also switches off glibc's adaptive mmap threshold, so every transient's
+    multi-MB record arrays are mmapped, page-faulted and zeroed afresh: measured ~8 %
+    slower points (81 -> 87 ms for a 100 s Section 5 transient).  The thread limits
+    (OMP/MKL/OPENBLAS = 1) stay.
+    """
+    import dask
+
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
+    env.pop("MALLOC_TRIM_THRESHOLD_", None)
+    return env
+
+
 class _Executor:
     """A Dask client (own LocalCluster, a given client, or a scheduler address) or serial."""
 
@@ -127,11 +148,13 @@ class _Executor:
         elif workers == 0:
             self.mode = "serial"
         else:
+            import dask
             from distributed import Client, LocalCluster
 
             n = workers or os.cpu_count() or 1
-            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                        dashboard_address=None, silence_logs=logging.ERROR)
+            with dask.config.set({"distributed.nanny.pre-spawn-environ": local_worker_environ()}):
+                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                            dashboard_address=None, silence_logs=logging.ERROR)
             self.client = Client(self.cluster, set_as_default=False)
             self.own_client = True
             self.mode = f"local cluster ({n} workers)"
@@ -149,19 +172,49 @@ class _Executor:
             self.cluster.close()
 
 
-def _warm_kernels(spec: SweepSpec) -> None:
-    """Compile (or load) the stepping kernel once here, so that local workers load it
-    from the disk cache instead of each compiling it."""
-    if spec.quantity in ("outcome", "mean_speed", "escape_windows"):
-        from ..simulation.transient import simulate
+def _estimate_point_cost(spec: SweepSpec, point) -> float:
+    """Seconds one point takes here, estimated cheaply; also compiles or loads the
+    kernels, so that local workers then load them from the disk cache.
 
+    Transients cost in proportion to their steps: a 1/20 slice of the first point's
+    transient is timed and scaled.  An escape-window point is hundreds of transients
+    (it gets a task of its own anyway); an analysis point is evaluated outright (ms).
+    """
+    if spec.quantity in ("critical_speeds", "stability_boundaries"):
+        return evaluate_point(spec, point)["wall_time_s"]
+    from ..simulation.transient import simulate
+
+    try:
+        sc = spec.scenario_at(point)
+    except ParameterError:
         sc = spec.base_scenario()
-        simulate(sc, 0.0, duration=2 * sc.settings.time_step)
+    dt = sc.settings.time_step
+    simulate(sc, 0.0, duration=2 * dt)  # compile or load the kernel outside the timing
+    slice_ = max(2 * dt, sc.settings.duration / 20)
+    start = time.perf_counter()
+    simulate(sc, sc.command, duration=slice_)
+    cost = (time.perf_counter() - start) * sc.settings.duration / slice_
+    return cost if spec.quantity != "escape_windows" else cost * (spec.scan_points + 10)
+
+
+#: a task should take about this long (s): Dask's own cost per task is ~1-4 ms of
+#: scheduler and client CPU (bench/bench_sweep.py), so cheaper points are grouped
+TARGET_TASK_S = 0.25
+
+
+def points_per_task(point_s: float, n_pending: int, n_workers: int) -> int:
+    """Points per Dask task: enough for ~TARGET_TASK_S of work, yet at least four
+    tasks per worker so that the load stays balanced."""
+    if not point_s > 0:
+        point_s = 1e-3
+    want = math.ceil(TARGET_TASK_S / point_s)
+    balance = max(1, math.ceil(n_pending / (4 * max(1, n_workers))))
+    return max(1, min(want, balance))
 
 
 def run_sweep(spec: SweepSpec, out_dir, scheduler: str | None = None, workers: int | None = None,
               resume: bool = False, client=None, progress: bool = True, stream=None,
-              connect_timeout: float = 10.0) -> SweepRun:
+              connect_timeout: float = 10.0, chunk: int | None = None) -> SweepRun:
     """Compute every grid point of ``spec`` not yet stored in ``out_dir``.
 
     Parameters
@@ -181,6 +234,10 @@ def run_sweep(spec: SweepSpec, out_dir, scheduler: str | None = None, workers: i
         Use this client (it is not closed).
     connect_timeout : float
         Seconds to wait for a scheduler and its first worker.
+    chunk : int, optional
+        Points per Dask task.  Default: escape-window points one each (each is hundreds
+        of transients); other quantities from the estimated cost of a point, see
+        :func:`points_per_task`.
 
     Raises
     ------
@@ -188,6 +245,8 @@ def run_sweep(spec: SweepSpec, out_dir, scheduler: str | None = None, workers: i
         Before anything is written: ``out_dir`` holds another sweep (or results and no
         ``resume``), or the scheduler is unreachable.
     """
+    if chunk is not None and (int(chunk) != chunk or chunk < 1):
+        raise ParameterError(f"--chunk must be an integer >= 1, got {chunk!r}")
     store = ResultStore(out_dir, spec)
     done = store.check(resume)
     pending = [p for p in spec.points() if p.index not in done]
@@ -195,60 +254,75 @@ def run_sweep(spec: SweepSpec, out_dir, scheduler: str | None = None, workers: i
     executor = _Executor(scheduler, workers, client, connect_timeout) if pending else _Executor(None, 0, None, 0)
     n_workers = executor.n_workers
     bar = Progress(spec.n_points, len(done), stream=stream, enabled=progress)
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     interrupted = False
-    computed = failed = 0
+    counts = {"computed": 0, "failed": 0}
+    per_task = 1
+
+    def store_rows(rows):
+        store.write(rows)
+        counts["computed"] += len(rows)
+        counts["failed"] += sum(r["outcome"] in _BAD for r in rows)
+        bar.update(rows)
+
     try:
         store.open()
         if pending:
-            _warm_kernels(spec)
+            point_s = _estimate_point_cost(spec, pending[0])
         if executor.client is None:
             for p in pending:
-                row = evaluate_point(spec, p)
-                store.write([row])
-                computed += 1
-                failed += row["outcome"] in _BAD
-                bar.update([row])
+                store_rows([evaluate_point(spec, p)])
         elif pending:
-            from distributed import as_completed
-
-            task = functools.partial(evaluate_point, spec)
-            keys = [f"sommer-sweep-{spec.digest[:16]}-{p.index}" for p in pending]
-            futures = executor.client.map(task, pending, key=keys)
-            point_of = dict(zip(keys, pending))
-            try:
-                for batch in as_completed(futures, loop=executor.client.loop, with_results=True,
-                                          raise_errors=False).batches():
-                    rows = []
-                    for fut, result in batch:
-                        if fut.status == "finished" and isinstance(result, dict):
-                            rows.append(result)
-                        else:  # the task itself failed (e.g. KilledWorker): store the reason
-                            exc = result if isinstance(result, BaseException) else fut.exception()
-                            rows.append(failed_row(spec, point_of[fut.key], f"{type(exc).__name__}: {exc}"))
-                        fut.release()
-                    store.write(rows)
-                    computed += len(rows)
-                    failed += sum(r["outcome"] in _BAD for r in rows)
-                    bar.update(rows)
-            finally:
-                executor.client.cancel([f for f in futures if not f.done()])
+            if chunk is not None:
+                per_task = int(chunk)
+            elif spec.quantity != "escape_windows":
+                per_task = points_per_task(point_s, len(pending), n_workers)
+            _run_on_dask(executor.client, spec, pending, per_task, store_rows)
     except KeyboardInterrupt:
         interrupted = True
     finally:
         bar.close()
+        compute, cpu = time.perf_counter() - t0, time.process_time() - cpu0
         executor.close()
-    elapsed = time.perf_counter() - t0
     run = SweepRun(out_dir=Path(out_dir), mode=executor.mode, workers=n_workers, points_total=spec.n_points,
-                   stored_before=len(done), computed=computed, failed=failed, elapsed_s=elapsed,
+                   stored_before=len(done), computed=counts["computed"], failed=counts["failed"],
+                   elapsed_s=compute, compute_s=compute, process_cpu_s=cpu, points_per_task=per_task,
                    interrupted=interrupted)
     if interrupted:
         return run
     table = store.compact()
     run.table = Path(out_dir) / TABLE_FILE
-    info = {"mode": run.mode, "workers": n_workers, "computed_this_run": computed,
-            "stored_before_this_run": len(done), "wall_time_this_run_s": elapsed}
+    info = {"mode": run.mode, "workers": n_workers, "points_per_task": per_task,
+            "computed_this_run": run.computed, "stored_before_this_run": len(done),
+            "compute_time_this_run_s": compute}
     run.figure = plot_sweep(Path(out_dir) / f"{spec.quantity}.png", spec, table)
     info["figure"] = run.figure.name if run.figure else None
     run.summary = write_summary(Path(out_dir) / "summary.json", spec, table, info)
+    run.elapsed_s = time.perf_counter() - t0
     return run
+
+
+def _run_on_dask(client, spec: SweepSpec, pending, per_task: int, store_rows) -> None:
+    """Submit ``pending`` in tasks of ``per_task`` points; store each batch as it completes."""
+    from distributed import as_completed
+
+    chunks = [tuple(pending[i:i + per_task]) for i in range(0, len(pending), per_task)]
+    if not chunks:
+        return
+    task = functools.partial(evaluate_points, spec)
+    keys = [f"sommer-sweep-{spec.digest[:16]}-{c[0].index}+{len(c)}" for c in chunks]
+    futures = client.map(task, chunks, key=keys)
+    chunk_of = dict(zip(keys, chunks))
+    try:
+        for batch in as_completed(futures, loop=client.loop, with_results=True, raise_errors=False).batches():
+            rows = []
+            for fut, result in batch:
+                if fut.status == "finished" and isinstance(result, list):
+                    rows.extend(result)
+                else:  # the task itself failed (e.g. KilledWorker): store the reason for each point
+                    exc = result if isinstance(result, BaseException) else fut.exception()
+                    rows.extend(failed_row(spec, p, f"{type(exc).__name__}: {exc}") for p in chunk_of[fut.key])
+                fut.release()
+            store_rows(rows)
+    finally:
+        client.cancel([f for f in futures if not f.done()])

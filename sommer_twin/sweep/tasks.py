@@ -20,7 +20,7 @@ from ..simulation.threshold import TransientDiverged, escape_windows
 from ..simulation.transient import simulate
 from .spec import SweepPoint, SweepSpec
 
-__all__ = ["evaluate_point", "row_schema", "failed_row", "OUTCOMES", "FIGURE_COLUMNS"]
+__all__ = ["evaluate_point", "evaluate_points", "row_schema", "failed_row", "OUTCOMES", "FIGURE_COLUMNS"]
 
 #: outcome values: transients; escape_windows; analyses; any quantity
 OUTCOMES = ("captured", "escaped", "diverged", "mixed", "escapes", "ok", "failed")
@@ -181,3 +181,8 @@ def evaluate_point(spec: SweepSpec, point: SweepPoint) -> dict:
     row["wall_time_s"] = time.perf_counter() - start
     row["worker"] = _worker_name()
     return row
+
+
+def evaluate_points(spec: SweepSpec, points) -> list[dict]:
+    """:func:`evaluate_point` for each of ``points`` (one Dask task of several cheap points)."""
+    return [evaluate_point(spec, p) for p in points]
