@@ -17,6 +17,9 @@ result dataclass with ``summary()``, ``to_dict()`` (JSON-ready) and ``plot(path)
 The command line (``sommer-twin analyze ...``) is in :mod:`sommer_twin.analyses.cli`;
 reproduction-report rows in :mod:`sommer_twin.analyses.checks`.
 """
+import sys
+import types
+
 # The analyses import scipy (~0.4 s of CPU); a lazy table keeps ``import
 # sommer_twin.analyses`` -- which every ``sommer-twin`` call makes to register the
 # ``analyze`` subcommand -- from paying that when no analysis runs (PEP 562).
@@ -46,6 +49,22 @@ def __getattr__(name):
 
 def __dir__():
     return sorted(set(globals()) | set(_MODULE_OF))
+
+
+class _Package(types.ModuleType):
+    """Keeps the eager package's names: ``stability``, ``stability_map`` and
+    ``steady_state`` are functions named like their modules; importing such a module
+    binds the module to the package attribute, so bind its function instead (as the
+    eager ``from .stability import stability`` did)."""
+
+    def __setattr__(self, name, value):
+        if (isinstance(value, types.ModuleType) and value.__name__ == f"{__name__}.{name}"
+                and name in _MODULE_OF and _MODULE_OF[name] == name):
+            value = getattr(value, name)
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
 
 
 __all__ = [
