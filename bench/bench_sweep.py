@@ -14,11 +14,14 @@
 3. Dask's own per-task overhead: ``--noop`` tasks that return at once, wall and
    client+scheduler CPU per task.
 4. Scaling beyond this machine: the scheduler and the client handle tasks one at a
-   time, so with n workers and point cost T they must handle n/T tasks per second;
-   with per-task cost o (the client+scheduler CPU of the real map, item 2) the
-   efficiency is about ``min(1, T / (n o)) * M / (n ceil(M / n))`` (the second factor:
-   the last, partly idle round).  Prints the n at which a 10,000-point map drops below
-   80 %, for this map's points and for escape-window points (measured too).
+   time.  With Dask's own client+scheduler CPU per task (the no-op figure of item 3)
+   plus the client's CPU per stored row, they sustain so many tasks per second; n
+   workers with points of cost T ask for n / (k T) tasks per second (k points per
+   task).  The modelled efficiency ``min(1, k T / (n (o_task + k o_row)))`` times the
+   idle share of the last round gives the worker count at which a 10,000-point map
+   drops below 80 %, for one point per task and for run_sweep's grouping, for this
+   map's points and for escape-window points (measured too).  Worker-side overhead
+   and network latency are left out (item 2 shows the former on this machine).
 
 Figures only: nothing is asserted (benchmarks are not tests).
 """
@@ -36,7 +39,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sommer_twin.sweep import SweepSpec, read_results, run_sweep  # noqa: E402
-from sommer_twin.sweep.runner import local_worker_environ  # noqa: E402
+from sommer_twin.sweep.runner import local_worker_environ, points_per_task  # noqa: E402
 from sommer_twin.sweep.tasks import evaluate_point  # noqa: E402
 
 
@@ -48,17 +51,31 @@ def _values(rows):
     return [{k: v for k, v in r.items() if k not in ("wall_time_s", "worker")} for r in rows.to_pylist()]
 
 
-def efficiency(n: int, point_s: float, per_task_s: float, m: int = 10_000) -> float:
-    """Modelled parallel efficiency of an m-point map on n workers (see the docstring)."""
-    scheduler = min(1.0, point_s / (n * per_task_s)) if per_task_s > 0 else 1.0
-    tail = m / (n * math.ceil(m / n))
+def efficiency(n: int, point_s: float, task_s: float, row_s: float, k: int | None, m: int = 10_000) -> float:
+    """Modelled efficiency of an m-point map on n workers.
+
+    ``task_s``: client+scheduler CPU per Dask task; ``row_s``: client CPU per stored
+    row; ``k``: points per task (None: the runner's rule for n workers; 0: the largest
+    grouping leaving four tasks per worker, as ``--chunk`` can set).  The scheduler
+    and client handle tasks one at a time, so they sustain 1 / (task_s + k row_s) tasks/s
+    against the n / (k point_s) the workers ask for; the last round leaves workers idle.
+    """
+    if k is None:
+        k = points_per_task(point_s, m, n)
+    elif k == 0:  # the largest grouping that still leaves four tasks per worker (--chunk)
+        k = max(1, m // (4 * n))
+    tasks = math.ceil(m / k)
+    handling = task_s + k * row_s
+    scheduler = min(1.0, k * point_s / (n * handling)) if handling > 0 else 1.0
+    tail = tasks / (n * math.ceil(tasks / n))
     return scheduler * tail
 
 
-def workers_at(limit: float, point_s: float, per_task_s: float, m: int = 10_000) -> int:
+def workers_at(limit: float, point_s: float, task_s: float, row_s: float, k: int | None,
+               m: int = 10_000) -> int:
     """Smallest worker count whose modelled efficiency is below ``limit``."""
     n = 1
-    while efficiency(n, point_s, per_task_s, m) >= limit and n < 10 * m:
+    while efficiency(n, point_s, task_s, row_s, k, m) >= limit and n < 10 * m:
         n += 1
     return n
 
@@ -113,6 +130,23 @@ def main(argv=None):
         t_noop = (time.perf_counter() - t0) / args.noop
         cpu_noop = (time.process_time() - cpu0) / args.noop
 
+        # the client's cost of storing rows: a part file per as_completed batch, ~fixed cost
+        # per file (c0) plus a marginal cost per row (c1); with many workers the batches
+        # grow, so c1 is what the client must keep up with per point
+        from sommer_twin.sweep.store import ResultStore
+
+        rows = read_results(par.out_dir).to_pylist()
+        store = ResultStore(tmp / "rows", spec)
+        store.open()
+        cost = {}
+        for b in (1, 48):
+            cpu0 = time.process_time()
+            for _ in range(40):
+                store.write(rows[:b])
+            cost[b] = (time.process_time() - cpu0) / 40
+        part_s = cost[1]
+        row_s = max(0.0, (cost[48] - cost[1]) / 47)
+
         # an escape-window point (the reproduce map's c = 80 point, quick settings)
         ew = SweepSpec.create("second_kind", ["structure.external_damping=80:80:1"], "escape_windows",
                               overrides=["simulation.duration=20", "simulation.summary_window=5"],
@@ -145,14 +179,15 @@ def main(argv=None):
     print(f"  client+scheduler CPU per task         : {1e3 * cpu_noop:7.2f} ms  "
           f"= {100 * cpu_noop / point_s:.1f} % of a point, {100 * cpu_noop / (par.points_per_task * point_s):.1f} % "
           f"of a {par.points_per_task}-point task")
-    print("Scaling estimate, 10,000-point map (client+scheduler CPU per task o as measured on the map):")
+    print(f"Scaling estimate, 10,000-point map: Dask's client+scheduler CPU per task {1e3 * cpu_noop:.2f} ms "
+          f"(no-op tasks) + client CPU per stored row {1e3 * row_s:.3f} ms (a part file costs "
+          f"{1e3 * part_s:.2f} ms, once per batch of results)")
     for label, cost in ((f"{args.duration:g} s outcome point", point_s), ("escape-window point", ew_point_s)):
-        n80 = workers_at(0.8, cost, per_task)
-        print(f"  {label:26s} T = {cost:7.3f} s : efficiency < 80 % from {n80} workers "
-              f"(T / o = {cost / per_task:.0f}; E(100) = {100 * efficiency(100, cost, per_task):.0f} %, "
-              f"E(1000) = {100 * efficiency(1000, cost, per_task):.0f} %)")
-    print(f"  (with Dask's no-op CPU o = {1e3 * cpu_noop:.2f} ms instead: "
-          f"{workers_at(0.8, point_s, cpu_noop)} and {workers_at(0.8, ew_point_s, cpu_noop)} workers)")
+        for k, policy in ((1, "1 point per task"), (None, "grouped as run_sweep does (~0.25 s tasks)"),
+                          (0, "--chunk: 4 tasks per worker")):
+            n80 = workers_at(0.8, cost, cpu_noop, row_s, k)
+            e = ", ".join(f"E({n}) = {100 * efficiency(n, cost, cpu_noop, row_s, k):.0f} %" for n in (100, 1000))
+            print(f"  {label:24s} T = {cost:6.3f} s, {policy:42s}: below 80 % from {n80:5d} workers ({e})")
     print(f"results in {tmp}")
     return serial, par
 

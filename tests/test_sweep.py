@@ -153,3 +153,39 @@ def test_cheap_points_are_grouped_into_tasks_but_every_worker_keeps_work():
     assert points_per_task(0.0, 10, 2) == 2
     env = local_worker_environ()
     assert "MALLOC_TRIM_THRESHOLD_" not in env and env.get("OPENBLAS_NUM_THREADS") == 1
+
+
+@pytest.mark.parametrize("quantity, scenario, grid, extra", [
+    ("mean_speed", "second_kind", ["input.command=40:90:3"], ["simulation.duration=4"]),
+    ("outcome", "first_kind_torsional", ["input.command=300:500:2", "structure.load_damping=2.5:3:2"],
+     ["simulation.duration=4"]),
+    ("critical_speeds", "first_kind_lateral", ["structure.bearing_stiffness_x=15000:25000:2"], []),
+    ("critical_speeds", "first_kind_lateral", ["structure.bearing_stiffness_x=15000:25000:2",
+                                               "structure.disc_mass=14:16:2"], []),
+    ("stability_boundaries", "second_kind", ["structure.external_damping=0:60:2"], []),
+    ("stability_boundaries", "third_kind", ["structure.external_damping=60:100:2",
+                                            "structure.material_damping=0.002:0.003:2"], []),
+])
+def test_every_quantity_maps_and_plots(tmp_path, quantity, scenario, grid, extra):
+    spec = SweepSpec.create(scenario, grid, quantity, overrides=extra)
+    run = run_sweep(spec, tmp_path / "q", workers=0, progress=False)
+    assert run.computed == spec.n_points and run.failed == 0
+    assert run.figure is not None and run.figure.stat().st_size > 10_000
+    rows = read_results(tmp_path / "q").to_pylist()
+    assert {r["outcome"] for r in rows} <= {"captured", "escaped", "ok"}
+    for r in rows:
+        sc = load_scenario(scenario, [*extra, *(f"{k}={r[k]!r}" for k in spec.keys)])
+        if quantity == "critical_speeds":
+            from sommer_twin.analyses import critical_speeds
+
+            cs = critical_speeds(sc.structure)
+            assert [c["speed_rad_s"] for c in r["critical_speeds"]] == [c.speed for c in cs]
+            assert [c["mode"] for c in r["critical_speeds"]][:2] == ["1BW", "1FW"]
+        elif quantity == "stability_boundaries":
+            from sommer_twin.analyses import stability
+
+            st = stability(sc.structure, method="rotating")
+            assert r["boundaries_rad_s"] == st.boundaries_rad_s
+            assert r["permanent_threshold_rad_s"] == st.permanent_threshold_rad_s
+        else:
+            assert r["mean_speed_rad_s"] == simulate(sc).summary().mean_speed
