@@ -85,7 +85,7 @@ def escape_map_checks(out_dir: Path, quick: bool = False, workers: int = 2) -> l
     windows80 = ", ".join(f"{w['low']:.2f}-{w['high']:.2f}{'+' if w['open_high'] else ''}"
                           for w in c80["escape_windows"] or [])
     checks.append(Check("s5_map_c80_windows", "5.4 (map)", "c = 80: escape windows (V) - the escape set is no interval",
-                        "not drawn (issue 12: 73.8-75.5, >= 81.4)", windows80, 0.1, ok80, "V", figure=figure,
+                        "not drawn (issue 12: 73.8-75.5, >= 81.4)", windows80, "0.1 V", ok80, figure=figure,
                         note="damping values with two or more escape windows in the range: "
                              + (", ".join(f"{c:g}" for c in several) or "none") + " N·s/m"))
 
