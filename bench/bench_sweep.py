@@ -104,7 +104,7 @@ def main(argv=None):
     t0 = time.perf_counter()
     with dask.config.set({"distributed.nanny.pre-spawn-environ": local_worker_environ()}):  # as run_sweep's own
         cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
     client = Client(cluster, set_as_default=False)
     t_up = time.perf_counter() - t0
     try:

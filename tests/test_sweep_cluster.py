@@ -74,14 +74,14 @@ def dask_cluster(tmp_path_factory):
     try:
         with open(tmp / "scheduler.log", "w") as log:
             procs.append(subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", str(port),
-                                           "--no-dashboard"], cwd=ROOT, env=_env(), stdout=log,
+                                           "--no-dashboard", "--dashboard-address", "127.0.0.1:0"], cwd=ROOT, env=_env(), stdout=log,
                                           stderr=subprocess.STDOUT))
         workers = {}
         for name in ("w0", "w1"):
             with open(tmp / f"{name}.log", "w") as log:
                 workers[name] = subprocess.Popen(
                     [DASK, "worker", address, "--name", name, "--nthreads", "1", "--no-nanny", "--host", "127.0.0.1",
-                     "--no-dashboard", "--death-timeout", "60", "--local-directory", str(tmp / name)],
+                     "--no-dashboard", "--dashboard-address", "127.0.0.1:0", "--death-timeout", "60", "--local-directory", str(tmp / name)],
                     cwd=ROOT, env=_env(), stdout=log, stderr=subprocess.STDOUT)
                 procs.append(workers[name])
         client = Client(address, timeout=60, set_as_default=False)

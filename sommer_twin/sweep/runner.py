@@ -15,7 +15,9 @@ import functools
 import logging
 import math
 import os
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -120,6 +122,39 @@ def local_worker_environ() -> dict:
     return env
 
 
+class _DeferredSignals:
+    """Hold SIGINT and SIGTERM while a cluster or client starts; deliver them after.
+
+    An interrupt raised inside Dask's start-up leaves its threads and worker processes
+    half made, and the interpreter then hangs at exit, so the signals are recorded
+    and delivered once the executor exists (they then stop the sweep like any other
+    Ctrl-C).  While the embedded cluster spawns its worker processes SIGINT is
+    ignored instead: the workers inherit that, so a terminal's Ctrl-C, which reaches
+    the whole process group, cannot kill them half-started (the cluster would wait
+    for them forever) -- the client stops them.  A Ctrl-C in that second or two is
+    lost; press it again.
+    """
+
+    def __init__(self, ignore_interrupt: bool = False):
+        self.ignore_interrupt = ignore_interrupt
+
+    def __enter__(self):
+        self.caught, self.previous = [], {}
+        if threading.current_thread() is threading.main_thread():
+            record = lambda signum, frame: self.caught.append(signum)  # noqa: E731
+            self.previous[signal.SIGTERM] = signal.signal(signal.SIGTERM, record)
+            self.previous[signal.SIGINT] = signal.signal(signal.SIGINT,
+                                                         signal.SIG_IGN if self.ignore_interrupt else record)
+        return self
+
+    def __exit__(self, *exc):
+        for sig, handler in self.previous.items():
+            signal.signal(sig, handler)
+        if self.caught:
+            signal.raise_signal(self.caught[0])
+        return False
+
+
 class _Executor:
     """A Dask client (own LocalCluster, a given client, or a scheduler address) or serial."""
 
@@ -154,7 +189,7 @@ class _Executor:
             n = workers or os.cpu_count() or 1
             with dask.config.set({"distributed.nanny.pre-spawn-environ": local_worker_environ()}):
                 self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                            dashboard_address=None, silence_logs=logging.ERROR)
+                                            dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
             self.client = Client(self.cluster, set_as_default=False)
             self.own_client = True
             self.mode = f"local cluster ({n} workers)"
@@ -250,14 +285,12 @@ def run_sweep(spec: SweepSpec, out_dir, scheduler: str | None = None, workers: i
     store = ResultStore(out_dir, spec)
     done = store.check(resume)
     pending = [p for p in spec.points() if p.index not in done]
-    # nothing to compute (a finished sweep resumed): no cluster to start or reach
-    executor = _Executor(scheduler, workers, client, connect_timeout) if pending else _Executor(None, 0, None, 0)
-    n_workers = executor.n_workers
     bar = Progress(spec.n_points, len(done), stream=stream, enabled=progress)
     t0, cpu0 = time.perf_counter(), time.process_time()
     interrupted = False
     counts = {"computed": 0, "failed": 0}
-    per_task = 1
+    per_task = n_workers = 0
+    executor = None
 
     def store_rows(rows):
         store.write(rows)
@@ -266,6 +299,12 @@ def run_sweep(spec: SweepSpec, out_dir, scheduler: str | None = None, workers: i
         bar.update(rows)
 
     try:
+        local_cluster = bool(pending) and client is None and not scheduler and workers != 0
+        with _DeferredSignals(ignore_interrupt=local_cluster):
+            # nothing to compute (a finished sweep resumed): no cluster to start or reach
+            executor = _Executor(scheduler, workers, client, connect_timeout) if pending else \
+                _Executor(None, 0, None, 0)
+        n_workers, per_task = executor.n_workers, 1
         store.open()
         if pending:
             point_s = _estimate_point_cost(spec, pending[0])
@@ -280,11 +319,17 @@ def run_sweep(spec: SweepSpec, out_dir, scheduler: str | None = None, workers: i
             _run_on_dask(executor.client, spec, pending, per_task, store_rows)
     except KeyboardInterrupt:
         interrupted = True
+        # a terminal's Ctrl-C also reaches the local workers: results still in flight then
+        # fail inside Dask's background gathers, which is expected now, not news
+        for name in ("tornado.application", "distributed"):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
     finally:
         bar.close()
         compute, cpu = time.perf_counter() - t0, time.process_time() - cpu0
-        executor.close()
-    run = SweepRun(out_dir=Path(out_dir), mode=executor.mode, workers=n_workers, points_total=spec.n_points,
+        if executor is not None:
+            executor.close()
+    mode = executor.mode if executor is not None else "interrupted while starting"
+    run = SweepRun(out_dir=Path(out_dir), mode=mode, workers=n_workers, points_total=spec.n_points,
                    stored_before=len(done), computed=counts["computed"], failed=counts["failed"],
                    elapsed_s=compute, compute_s=compute, process_cpu_s=cpu, points_per_task=per_task,
                    interrupted=interrupted)
