@@ -14,7 +14,7 @@ from sommer_twin.simulation.scenario import load_scenario
 from sommer_twin.simulation.threshold import escape_threshold, escape_windows
 from sommer_twin.simulation.transient import simulate
 from sommer_twin.sweep import SweepSpec, read_results, run_sweep
-from sommer_twin.sweep.runner import local_worker_environ, points_per_task
+from sommer_twin.sweep.runner import local_worker_environ, points_per_task, task_chunks
 
 SHORT = {"simulation.duration": 20.0, "simulation.summary_window": 5.0}
 SHORT_SET = [f"{k}={v}" for k, v in SHORT.items()]
@@ -151,6 +151,11 @@ def test_cheap_points_are_grouped_into_tasks_but_every_worker_keeps_work():
     assert points_per_task(0.01, 16, 2) == 2  # at least four tasks per worker
     assert points_per_task(2.0, 1000, 2) == 1
     assert points_per_task(0.0, 10, 2) == 2
+    points = list(range(30))
+    chunks = task_chunks(points, 4, 2)  # the last 2 workers x 2 x 4 points go one per task
+    assert chunks == [(0, 1, 2, 3), (4, 5, 6, 7), (8, 9, 10, 11), (12, 13)] + [(p,) for p in range(14, 30)]
+    assert [p for c in chunks for p in c] == points
+    assert task_chunks(points, 1, 2) == [(p,) for p in points]
     env = local_worker_environ()
     assert "MALLOC_TRIM_THRESHOLD_" not in env and env.get("OPENBLAS_NUM_THREADS") == 1
 

@@ -28,7 +28,8 @@ from .spec import SweepSpec
 from .store import ResultStore, TABLE_FILE
 from .tasks import evaluate_point, evaluate_points, failed_row
 
-__all__ = ["run_sweep", "SweepRun", "Progress", "points_per_task", "TARGET_TASK_S", "local_worker_environ"]
+__all__ = ["run_sweep", "SweepRun", "Progress", "points_per_task", "task_chunks", "TARGET_TASK_S",
+           "local_worker_environ"]
 
 _BAD = ("failed", "diverged")
 
@@ -116,6 +117,7 @@ def local_worker_environ() -> dict:
     (OMP/MKL/OPENBLAS = 1) stay.
     """
     import dask
+    import distributed  # noqa: F401  (loads distributed's configuration defaults)
 
     env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
     env.pop("MALLOC_TRIM_THRESHOLD_", None)
@@ -316,7 +318,7 @@ def run_sweep(spec: SweepSpec, out_dir, scheduler: str | None = None, workers: i
                 per_task = int(chunk)
             elif spec.quantity != "escape_windows":
                 per_task = points_per_task(point_s, len(pending), n_workers)
-            _run_on_dask(executor.client, spec, pending, per_task, store_rows)
+            _run_on_dask(executor.client, spec, pending, per_task, store_rows, n_workers)
     except KeyboardInterrupt:
         interrupted = True
         # a terminal's Ctrl-C also reaches the local workers: results still in flight then
@@ -347,11 +349,24 @@ def run_sweep(spec: SweepSpec, out_dir, scheduler: str | None = None, workers: i
     return run
 
 
-def _run_on_dask(client, spec: SweepSpec, pending, per_task: int, store_rows) -> None:
+def task_chunks(pending, per_task: int, n_workers: int) -> list[tuple]:
+    """Consecutive points in tasks of ``per_task``, except the last ``2 n_workers``
+    tasks' worth, which go one point per task: Dask runs the tasks of a map roughly in
+    order, so the last round, where workers fall idle one by one, is made of short
+    tasks (measured: the idle tail was most of the time outside tasks)."""
+    if per_task <= 1:
+        return [(p,) for p in pending]
+    tail = min(len(pending), 2 * max(1, n_workers) * per_task)
+    head = pending[:len(pending) - tail]
+    chunks = [tuple(head[i:i + per_task]) for i in range(0, len(head), per_task)]
+    return chunks + [(p,) for p in pending[len(head):]]
+
+
+def _run_on_dask(client, spec: SweepSpec, pending, per_task: int, store_rows, n_workers: int = 1) -> None:
     """Submit ``pending`` in tasks of ``per_task`` points; store each batch as it completes."""
     from distributed import as_completed
 
-    chunks = [tuple(pending[i:i + per_task]) for i in range(0, len(pending), per_task)]
+    chunks = task_chunks(pending, per_task, n_workers)
     if not chunks:
         return
     task = functools.partial(evaluate_points, spec)
