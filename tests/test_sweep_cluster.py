@@ -94,11 +94,10 @@ def dask_cluster(tmp_path_factory):
         finally:
             client.close()
         yield SimpleNamespace(address=address, workers=workers, addresses=addresses, logs=tmp)
-    finally:
-        for p in procs:
+    finally:  # workers first: a worker whose scheduler is gone retries it before exiting
+        for p in reversed(procs):
             if p.poll() is None:
                 p.terminate()
-        for p in procs:
             try:
                 p.wait(timeout=10)
             except subprocess.TimeoutExpired:
