@@ -77,12 +77,16 @@ def test_kernels_bit_for_bit_as_before(case):
 def test_kernels_are_named_and_bound_per_structure():
     for model in MODELS.values():
         k = model.kernels
-        assert isinstance(k, Kernels) and k._fields == ("run", "advance_structure", "advance_motor")
+        assert k._fields == Kernels._fields == ("run", "advance_structure", "advance_motor")
         assert k.run is k[0] and k.advance_structure is k[1] and k.advance_motor is k[2]
     assert get_model("jeffcott_shaft").kernels.run is integrator.run_jeffcott_shaft
     assert get_model("lateral_rotor").kernels.advance_structure is integrator.advance_lateral_rotor
     with pytest.raises(ValueError, match="no compiled kernels"):
         integrator.kernels_for(motor, 1, 0)
+    # the closure factory's signature, for callers holding a model's derivative
+    assert integrator.make_kernels(cardan_driveline.derivative, 5, 1) == get_model("cardan_driveline").kernels
+    with pytest.raises(ValueError, match="no compiled kernels"):
+        integrator.make_kernels(motor.motor_derivative, 1, 0)
     with pytest.raises(ValueError, match="state layout"):
         integrator.kernels_for(jeffcott_shaft, 5, 5)
 

@@ -46,7 +46,7 @@ from .compile import kernel
 from .motor import STATIC_MOTOR, motor_derivative, steady_current
 
 __all__ = [
-    "schedule_value", "Kernels", "kernels_for", "model_id", "generic_run", "generic_advance_structure",
+    "schedule_value", "Kernels", "kernels_for", "make_kernels", "model_id", "generic_run", "generic_advance_structure",
     "advance_motor",
     "STRUCTURES", "STATUS_OK", "STATUS_NONFINITE",
 ]
@@ -296,6 +296,17 @@ class Kernels(NamedTuple):
     run: Callable
     advance_structure: Callable
     advance_motor: Callable
+
+
+def make_kernels(structure_derivative, n_structure: int, spin_index: int) -> Kernels:
+    """``(run, advance_structure, advance_motor)`` of the structure whose module-level
+    ``derivative`` this is: its cached entry points (the signature of the earlier
+    closure factory, kept for callers that hold a model's ``derivative``)."""
+    for module in STRUCTURES:
+        if module.derivative is structure_derivative:
+            return kernels_for(module, n_structure, spin_index)
+    raise ValueError(f"no compiled kernels for {structure_derivative!r}: add its module to "
+                     "sommer_twin.physics.integrator.STRUCTURES and structure_derivative")
 
 
 def kernels_for(module, n_structure: int, spin_index: int) -> Kernels:

@@ -18,7 +18,10 @@ import numpy as np
 
 from ..physics.parameter_set import ParameterError
 from ..simulation.scenario import Scenario, SimulationSettings, load_scenario
-from ..simulation.scenario import _build as _build_scenario  # values -> Scenario without a file
+try:  # values -> Scenario without a file (public since the CLI refactor, private before)
+    from ..simulation.scenario import build_scenario as _build_scenario
+except ImportError:  # pragma: no cover - the pre-refactor name
+    from ..simulation.scenario import _build as _build_scenario
 
 __all__ = ["GridAxis", "SweepPoint", "SweepSpec", "QUANTITIES", "parse_grid", "parse_range"]
 
