@@ -225,12 +225,18 @@ def generic_advance_structure(model, n, spin, s, t0, dt, n_sub, torque0, torque_
 # size and spin index as compile-time constants: the branch on the model folds away and
 # the state loops get constant trip counts, as fast as a per-structure closure was
 # (a runtime model id costs ~1.8x per step), and each is cached on disk.
-_N_LATERAL = len(lateral_rotor.STATE_NAMES)
-_SPIN_LATERAL = lateral_rotor.SPIN_INDEX
-_N_CARDAN = len(cardan_driveline.STATE_NAMES)
-_SPIN_CARDAN = cardan_driveline.SPIN_INDEX
-_N_JEFFCOTT = len(jeffcott_shaft.STATE_NAMES)
-_SPIN_JEFFCOTT = jeffcott_shaft.SPIN_INDEX
+def _layout(module) -> tuple[int, int]:
+    """(number of states, spin index) of a structure module: from its ``MODEL`` if it
+    declares one, else from its ``STATE_NAMES`` and ``SPIN_INDEX``."""
+    model = getattr(module, "MODEL", None)
+    if model is not None:
+        return len(model.state_names), int(model.spin_index)
+    return len(module.STATE_NAMES), int(module.SPIN_INDEX)
+
+
+_N_LATERAL, _SPIN_LATERAL = _layout(lateral_rotor)
+_N_CARDAN, _SPIN_CARDAN = _layout(cardan_driveline)
+_N_JEFFCOTT, _SPIN_JEFFCOTT = _layout(jeffcott_shaft)
 
 
 @kernel(depends=_DEPENDS)
@@ -322,9 +328,9 @@ def kernels_for(module, n_structure: int, spin_index: int) -> Kernels:
         Index of the drive-shaft speed (rad/s) in the structure state.
     """
     ident = model_id(module)
-    if (n_structure, spin_index) != (len(module.STATE_NAMES), module.SPIN_INDEX):
+    if (n_structure, spin_index) != _layout(module):
         raise ValueError(f"{module.__name__}: state layout ({n_structure}, {spin_index}) differs from the "
-                         f"module's ({len(module.STATE_NAMES)}, {module.SPIN_INDEX})")
+                         f"module's {_layout(module)}")
     run, advance = _ENTRY_POINTS[ident]
     return Kernels(run=run, advance_structure=advance, advance_motor=advance_motor)
 
