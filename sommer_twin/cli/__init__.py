@@ -13,6 +13,7 @@
 ``record``     a running twin into a rosbag2/MCAP bag (``--recover`` a killed recorder's)
 ``replay``     a bag into Rerun with the twin's blueprint
 ``bags``       the sample bags in ``bags/``
+``sweep``      grid maps of a quantity over one or two parameters, on Dask
 =============  ==========================================================================
 
 Every scenario command takes ``--scenario NAME`` (a file in ``config/`` or a path) and
@@ -26,12 +27,13 @@ import sys
 
 from ..physics.parameter_set import ParameterError
 from .common import OneLineParser
+from ..sweep import cli as sweep
 from . import analyze, record, reproduce, simulate, supervise, twin
 
 __all__ = ["main", "build_parser"]
 
 #: command groups in the order ``--help`` lists them
-GROUPS = (simulate, reproduce, twin, supervise, analyze, record)
+GROUPS = (simulate, reproduce, twin, supervise, analyze, record, sweep)
 
 
 def build_parser() -> argparse.ArgumentParser:
