@@ -23,7 +23,7 @@ when the largest growth rate (Floquet exponent, in units of Omega_avg) exceeds
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 

@@ -22,7 +22,6 @@ neither a slow coast-up nor a slow coast-down visit are unreachable.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np

@@ -26,9 +26,9 @@ import argparse
 import sys
 
 from ..physics.parameter_set import ParameterError
-from .common import OneLineParser
 from ..sweep import cli as sweep
 from . import analyze, record, reproduce, simulate, supervise, twin
+from .common import OneLineParser
 
 __all__ = ["main", "build_parser"]
 

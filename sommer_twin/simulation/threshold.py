@@ -9,7 +9,6 @@ rule of :mod:`sommer_twin.simulation.transient`.  With ``workers > 1`` each roun
 from __future__ import annotations
 
 import math
-import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 

@@ -177,7 +177,7 @@ class _Executor:
             self.own_client = True
             try:
                 self.client.wait_for_workers(1, timeout=connect_timeout)
-            except (OSError, TimeoutError) as exc:
+            except (OSError, TimeoutError):
                 self.close()
                 raise ParameterError(f"the Dask scheduler at {scheduler} has no workers "
                                      f"(waited {connect_timeout:g} s)") from None
