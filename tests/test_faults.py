@@ -250,7 +250,7 @@ BAD_INPUTS = [
     (["motor_node", "--params-file", "NOT_A_MAPPING"], "expected a mapping of node names"),
     (["motor_node", "ROS_DOMAIN_ID=400"], "ROS_DOMAIN_ID must be an integer in 0-232"),
     (["recorder", "-p", "out:=/etc/hostname/bag"], "cannot create the bag"),
-    (["rotor_node", "-p", "peer_timeout:=-1.0"], "peer_timeout must be a finite duration >= 0 s"),
+    (["rotor_node", "-p", "peer_timeout:=-1.0"], "peer_timeout must be > 0 s"),
 ]
 
 

@@ -34,6 +34,13 @@ class Lockstep:
         self._wall_start = None
         self.last_peer_wall = wall_clock()
 
+    def set_pace(self, real_time_factor: float) -> None:
+        """A new real-time factor, counted from the present step (no catching up)."""
+        if not (math.isfinite(real_time_factor) and real_time_factor >= 0):
+            raise ParameterError(f"real_time_factor must be >= 0, got {real_time_factor!r}")
+        self.rtf = float(real_time_factor)
+        self._wall_start = None
+
     def receive(self, k: int, sample) -> None:
         """Store the peer's sample for exchange ``k`` (older ones are ignored)."""
         self.last_peer_wall = self._wall()

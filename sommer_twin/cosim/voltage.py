@@ -100,6 +100,13 @@ class VoltageSupply:
         self._times = now + t
         self._values = self._clip_all(v, source)
         return True
+    def set_limits(self, limits: SupplyLimits) -> None:
+        """New limits (a node's ``max_voltage``/``max_slew_v_per_s`` set at run time): the
+        stored target schedule is limited to the new ``max_voltage`` at once, so the
+        applied voltage slews down to it from the next exchange."""
+        self.limits = limits
+        self._values = self._clip_all(self._values, "the schedule in force")
+
     def schedule(self, times, values):
         """Set an absolute-time target schedule (from parameters or the scenario)."""
         t = np.asarray(times, dtype=np.float64)

@@ -28,7 +28,7 @@ from ..interface.cdr import decode_joint_state
 from ..interface.samples import exchange_index_ns
 from ..physics.parameter_set import ParameterError
 from ..ros.diagnostics import diagnostic
-from ..ros.params import declare, scenario_from_parameters
+from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters
 from ..ros.session import node_main
 from ..ros.topics import create_publisher, create_subscription
 from ..supervision.detector import CaptureDetector
@@ -51,17 +51,17 @@ def control_exchanges(grid: ExchangeClock, period: float) -> int:
 
 
 class CaptureDetectorNode(Node):
+    EXECUTABLE = "capture_detector"
+
     def __init__(self, name: str = "capture_detector", **kwargs):
         kwargs.setdefault("automatically_declare_parameters_from_overrides", True)
         super().__init__(name, **kwargs)
         self.exit_code = 0
         self.scenario = scenario_from_parameters(self)
-        self.grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz", 1000.0)))
-        self.period_n = control_exchanges(self.grid, float(declare(self, "control_period", 0.02)))
-        noise = float(declare(self, "measurement_noise", 0.0))
-        if not (math.isfinite(noise) and 0.0 <= noise < 0.5):
-            raise ParameterError(f"measurement_noise must be a fraction in [0, 0.5), got {noise!r}")
-        self.noise = noise
+        self.grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz")))
+        self.period_n = control_exchanges(self.grid, float(declare(self, "control_period")))
+        self.noise = float(declare(self, "measurement_noise"))
+        freeze_other_parameters(self)
         self._rng = np.random.default_rng(0)
         self.detector = CaptureDetector(self.scenario, self.grid.step)
         model = self.scenario.model

@@ -18,7 +18,7 @@ from ..cosim.steppers import ExchangeClock
 from ..interface import topics as itf
 from ..interface.cdr import decode_stamp_ns, encode_clock, read_frame_id
 from ..interface.samples import exchange_index_ns
-from ..ros.params import declare
+from ..ros.params import declare, freeze_other_parameters
 from ..ros.session import node_main
 from ..ros.topics import create_publisher, create_subscription
 
@@ -26,11 +26,14 @@ __all__ = ["ClockNode", "main"]
 
 
 class ClockNode(Node):
+    EXECUTABLE = "clock_node"
+
     def __init__(self, name: str = "clock_node", **kwargs):
         kwargs.setdefault("automatically_declare_parameters_from_overrides", True)
         super().__init__(name, **kwargs)
         self.exit_code = 0
-        self.grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz", 1000.0)))
+        self.grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz")))
+        freeze_other_parameters(self)
         self.pub = create_publisher(self, itf.CLOCK)
         self.published = -1
         self._rotor = None  # the identity of the rotor_node followed (one twin's time only)

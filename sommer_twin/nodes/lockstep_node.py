@@ -40,7 +40,7 @@ from ..cosim.steppers import ExchangeClock, SimulationDiverged
 from ..interface import topics as itf
 from ..physics.parameter_set import ParameterError
 from ..ros.diagnostics import ERROR, diagnostic
-from ..ros.params import declare, scenario_from_parameters
+from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters, watch_parameters
 from ..ros.topics import create_publisher
 
 __all__ = ["LockstepNode", "HISTORY_WAIT"]
@@ -50,14 +50,6 @@ __all__ = ["LockstepNode", "HISTORY_WAIT"]
 #: starting too) and starting from t = 0.  Fast DDS took ~1.1 s to deliver the first
 #: sample of a 10,000-deep history to a new reader here.
 HISTORY_WAIT = 3.0
-
-
-def _seconds(name: str, value) -> float:
-    """A duration parameter (s): finite and >= 0, else a one-line ParameterError."""
-    value = float(value)
-    if not math.isfinite(value) or value < 0:
-        raise ParameterError(f"{name} must be a finite duration >= 0 s, got {value!r}")
-    return value
 
 
 class LockstepNode(Node):
@@ -74,14 +66,14 @@ class LockstepNode(Node):
         #: optional hook called with (k, t) after each publish, t None when the simulation stops
         self.on_step = None
         self.scenario = scenario_from_parameters(self)
-        self.clock_grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz", 1000.0)))
-        self.extrapolation_order = int(declare(self, "extrapolation_order", 2))
-        stop = float(declare(self, "stop_time", 0.0))
-        self.lockstep = Lockstep(self.clock_grid.step, float(declare(self, "real_time_factor", 0.0)),
+        self.clock_grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz")))
+        self.extrapolation_order = int(declare(self, "extrapolation_order"))
+        stop = float(declare(self, "stop_time"))
+        self.lockstep = Lockstep(self.clock_grid.step, float(declare(self, "real_time_factor")),
                                  stop if stop > 0 else math.inf)
-        self.peer_timeout = _seconds("peer_timeout", declare(self, "peer_timeout", 2.0))
-        self.shutdown_ack_timeout = _seconds("shutdown_ack_timeout", declare(self, "shutdown_ack_timeout", 2.0))
-        self.join_wait = _seconds("join_wait", declare(self, "join_wait", 5.0))
+        self.peer_timeout = float(declare(self, "peer_timeout"))
+        self.shutdown_ack_timeout = float(declare(self, "shutdown_ack_timeout"))
+        self.join_wait = float(declare(self, "join_wait"))
         self.diag_pub = create_publisher(self, itf.DIAGNOSTICS)
         #: this node's identity on its state topics (``frame_id``): name/random token
         self.identity = f"{self.get_name()}/{secrets.token_hex(4)}"
@@ -96,12 +88,45 @@ class LockstepNode(Node):
         self._peer_seen = None                   # when the peer's publisher was discovered
         self._own_mirror = None                  # (k, state) of this node, from the peer
         self._mirrored_at = None
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._health_timer = self.create_timer(0.1, self._check_health, clock=steady)
-        self._warn_timer = self.create_timer(max(0.1, self.peer_timeout), self._check_peer, clock=steady)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._health_timer = self.create_timer(0.1, self._check_health, clock=self._steady)
+        self._warn_timer = self.create_timer(max(0.1, self.peer_timeout), self._check_peer, clock=self._steady)
         self._pace_timer = None
-        if self.lockstep.rtf > 0:
-            self._pace_timer = self.create_timer(min(0.001, self.clock_grid.step), self._advance, clock=steady)
+        self._set_pace(self.lockstep.rtf)
+        self.runtime_parameters = {
+            "stop_time": self._set_stop_time, "real_time_factor": self._set_pace,
+            "peer_timeout": self._set_peer_timeout,
+            "shutdown_ack_timeout": lambda v: setattr(self, "shutdown_ack_timeout", float(v)),
+        }
+
+    # -- run-time parameters -----------------------------------------------------------------------
+    def _set_stop_time(self, value) -> None:
+        value = float(value)
+        now = self.clock_grid.time(self.lockstep.k)
+        if 0 < value < now:
+            raise ParameterError(f"the node is at t = {now:.3f} s already (0 = never stop)")
+        self.lockstep.stop_time = value if value > 0 else math.inf
+        self._advance()  # a later stop lets a finished node step on
+
+    def _set_pace(self, value) -> None:
+        self.lockstep.set_pace(float(value))
+        if self.lockstep.rtf > 0 and self._pace_timer is None:
+            self._pace_timer = self.create_timer(min(0.001, self.clock_grid.step), self._advance, clock=self._steady)
+        elif self.lockstep.rtf == 0 and self._pace_timer is not None:
+            self.destroy_timer(self._pace_timer)
+            self._pace_timer = None
+            self._advance()
+
+    def _set_peer_timeout(self, value) -> None:
+        self.peer_timeout = float(value)
+        self.destroy_timer(self._warn_timer)
+        self._warn_timer = self.create_timer(max(0.1, self.peer_timeout), self._check_peer, clock=self._steady)
+
+    def _parameters_declared(self) -> None:
+        """The subclass has declared its own parameters: take run-time changes of the
+        run-time ones, freeze the rest."""
+        watch_parameters(self, self.runtime_parameters)
+        freeze_other_parameters(self)
 
     def _count(self, pub):
         name = self._topic_names.get(pub)
@@ -160,7 +185,8 @@ class LockstepNode(Node):
 
     # -- starting: fresh, or rejoining a running twin ---------------------------------------------
     def _begin(self):
-        """Called by the subclass once its publishers and subscriptions exist."""
+        """Called by the subclass once its parameters, publishers and subscriptions exist."""
+        self._parameters_declared()
         if self.join_wait <= 0:
             self._start_fresh()
 

@@ -40,15 +40,18 @@ __all__ = ["MotorNode", "main"]
 
 
 class MotorNode(LockstepNode):
+    EXECUTABLE = "motor_node"
+
     def __init__(self, name: str = "motor_node", **kwargs):
         super().__init__(name, itf.ROTOR_STATE, **kwargs)
-        limits = SupplyLimits(float(declare(self, "max_voltage", 5000.0)),
-                              float(declare(self, "max_slew_v_per_s", 1.0e5)))
+        limits = SupplyLimits(float(declare(self, "max_voltage")), float(declare(self, "max_slew_v_per_s")))
         self.motor = self.stepper = MotorStepper(self.scenario, self.clock_grid, limits, self.extrapolation_order)
-        profile = list(declare(self, "voltage_profile", [0.0, 0.0]))
+        # the scenario's input.command is the start-up command unless a profile is given
+        profile = list(declare(self, "voltage_profile", [0.0, float(self.scenario.command)]))
         if len(profile) % 2 or not profile:
             raise ParameterError("voltage_profile must be [t0, v0, t1, v1, ...]")
         self.motor.supply.schedule(profile[0::2], profile[1::2])
+        self.runtime_parameters.update(max_voltage=self._set_max_voltage, max_slew_v_per_s=self._set_max_slew)
         self._codec = MotorStateCodec(frame_id=self.identity)
         self.state_pub = create_publisher(self, itf.MOTOR_STATE)
         self.mirror_pub = create_publisher(self, itf.ROTOR_LAST)
@@ -61,7 +64,7 @@ class MotorNode(LockstepNode):
         create_subscription(self, itf.MOTOR_LAST, self._on_mirror, raw=True)
         create_subscription(self, itf.VOLTAGE_CMD, self._on_voltage)
         create_subscription(self, itf.VOLTAGE_PROFILE, self._on_profile)
-        self.supervised = bool(declare(self, "supervised", False))
+        self.supervised = bool(declare(self, "supervised"))
         self._resync_commands = False
         self._warn_window, self._warned, self._suppressed = time.monotonic(), 0, 0
         self._queued: list = []          # commands waiting for the next control instant
@@ -71,7 +74,7 @@ class MotorNode(LockstepNode):
         if self.supervised:
             from .capture_detector_node import control_exchanges
 
-            self.control_n = control_exchanges(self.clock_grid, float(declare(self, "control_period", 0.02)))
+            self.control_n = control_exchanges(self.clock_grid, float(declare(self, "control_period")))
             create_subscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor)
         self._begin()
         self._flush_warnings()
@@ -109,6 +112,15 @@ class MotorNode(LockstepNode):
         got = decode_motor_state(raw, self.clock_grid.period_ns)
         if got is not None:
             self._on_own_mirror(got[0], got[1])
+
+    def _set_max_voltage(self, value) -> None:
+        supply = self.motor.supply
+        supply.set_limits(SupplyLimits(float(value), supply.limits.max_slew_v_per_s))
+        self._flush_warnings()
+
+    def _set_max_slew(self, value) -> None:
+        supply = self.motor.supply
+        supply.set_limits(SupplyLimits(supply.limits.max_voltage, float(value)))
 
     def _resume_from(self, k, own, earlier):
         self.motor.resume(own, [s.shaft_speed for s in earlier])

@@ -23,12 +23,14 @@ from ..interface.topics import RECORDED_TOPICS
 from ..physics.parameter_set import ParameterError
 from ..recording.bag_writer import BagWriter, custom_data_for
 from ..recording.recorder import Recorder
-from ..ros.params import declare
+from ..ros.params import declare, freeze_other_parameters
 
 __all__ = ["RecorderNode", "main"]
 
 
 class RecorderNode(Node):
+    EXECUTABLE = "recorder"
+
     """Thin node around :class:`~sommer_twin.recording.recorder.Recorder`.
 
     Keyword arguments ``out``, ``topics``, ``scenario``, ``overrides`` give defaults for
@@ -48,6 +50,7 @@ class RecorderNode(Node):
         flush_period = float(declare(self, "flush_period", float(flush_period)))
         level = int(declare(self, "compression_level", int(compression_level)))
         message_index = bool(declare(self, "message_index", bool(message_index)))
+        freeze_other_parameters(self)
         if not out:
             out = time.strftime("sommer_twin_%Y%m%d_%H%M%S")
         extra = {"recorded_by": "sommer_twin recorder"}

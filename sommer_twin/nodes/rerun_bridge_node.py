@@ -14,13 +14,15 @@ import sys
 
 from rclpy.node import Node
 
-from ..ros.params import declare
+from ..ros.params import declare, freeze_other_parameters
 from ..viz.bridge import RerunBridge
 
 __all__ = ["RerunBridgeNode", "main"]
 
 
 class RerunBridgeNode(Node):
+    EXECUTABLE = "rerun_bridge"
+
     def __init__(self, save: str = "", connect: str = "", spawn: bool = False, scenario: str = "",
                  overrides=None, period: float = 0.1, node_name: str = "rerun_bridge", **node_kwargs):
         super().__init__(node_name, **node_kwargs)
@@ -30,6 +32,7 @@ class RerunBridgeNode(Node):
         scenario = declare(self, "scenario", scenario)
         overrides = [o for o in declare(self, "overrides", list(overrides or [""])) if o]
         period = float(declare(self, "period", float(period)))
+        freeze_other_parameters(self)
         sc = None
         if scenario:
             from ..simulation.scenario import load_scenario

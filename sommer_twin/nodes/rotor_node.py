@@ -27,6 +27,8 @@ __all__ = ["RotorNode", "main"]
 
 
 class RotorNode(LockstepNode):
+    EXECUTABLE = "rotor_node"
+
     def __init__(self, name: str = "rotor_node", **kwargs):
         super().__init__(name, itf.MOTOR_STATE, **kwargs)
         model = declare(self, "model", self.scenario.model.name)

@@ -25,6 +25,7 @@ which that target takes effect, 0).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time
@@ -38,7 +39,7 @@ from ..interface.cdr import decode_joint_state
 from ..interface.samples import exchange_index_ns
 from ..physics.parameter_set import ParameterError
 from ..ros.diagnostics import diagnostic, read_status
-from ..ros.params import declare, scenario_from_parameters
+from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters, watch_parameters
 from ..ros.session import node_main
 from ..ros.topics import create_publisher, create_subscription
 from ..supervision.detector import CaptureStatus
@@ -49,16 +50,18 @@ __all__ = ["SupervisorNode", "main"]
 
 
 class SupervisorNode(Node):
+    EXECUTABLE = "supervisor"
+
     def __init__(self, name: str = "supervisor", **kwargs):
         kwargs.setdefault("automatically_declare_parameters_from_overrides", True)
         super().__init__(name, **kwargs)
         self.exit_code = 0
         self.scenario = scenario_from_parameters(self)
-        self.grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz", 1000.0)))
-        self.period_n = control_exchanges(self.grid, float(declare(self, "control_period", 0.02)))
-        timeout = float(declare(self, "detector_timeout", 2.0))
-        settings = SupervisorSettings(max_voltage=float(declare(self, "max_voltage", 5000.0)),
-                                      max_slew_v_per_s=float(declare(self, "max_slew_v_per_s", 1.0e5)),
+        self.grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz")))
+        self.period_n = control_exchanges(self.grid, float(declare(self, "control_period")))
+        timeout = float(declare(self, "detector_timeout"))
+        settings = SupervisorSettings(max_voltage=float(declare(self, "max_voltage")),
+                                      max_slew_v_per_s=float(declare(self, "max_slew_v_per_s")),
                                       detector_timeout=timeout)
         self.supervisor = Supervisor(self.scenario, settings).prepare()  # plan tables before the first tick
         self.profile_pub = create_publisher(self, itf.VOLTAGE_PROFILE)
@@ -79,14 +82,27 @@ class SupervisorNode(Node):
         self._motor_sub = None  # motor/state, only while the detector is stale
         self.create_timer(0.1, self._check_detector, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._scheduled = None
-        initial = float(declare(self, "speed_target", float("nan")))
-        at = float(declare(self, "speed_target_time", 0.0))
-        if not (math.isfinite(at) and at >= 0):
-            raise ParameterError(f"speed_target_time must be a finite time >= 0 s, got {at!r}")
+        initial = float(declare(self, "speed_target"))
+        at = float(declare(self, "speed_target_time"))
         if not math.isnan(initial):
             self._scheduled = (at, initial)
+        watch_parameters(self, {"detector_timeout": self._set_detector_timeout, "speed_target": self._set_target})
+        freeze_other_parameters(self)
         zones = self.supervisor.zones.summary().replace("\n", "; ")
         self.get_logger().info(f"control period {self.period_n * self.grid.step:g} s; {zones}")
+
+    # -- run-time parameters -------------------------------------------------------------------
+    def _set_detector_timeout(self, value) -> None:
+        self.supervisor.settings = dataclasses.replace(self.supervisor.settings, detector_timeout=float(value))
+
+    def _set_target(self, value) -> None:
+        """``ros2 param set /supervisor speed_target 130.0``: a new target now (refused with
+        the supervisor's reason, the last target kept)."""
+        warning = self.supervisor.set_target(value, "parameter speed_target")
+        if warning:
+            raise ParameterError(warning)
+        self._scheduled = None
+        self.get_logger().info(f"speed target {float(value):g} rad/s from parameter speed_target")
 
     # -- inputs --------------------------------------------------------------------------------
     def _on_target(self, msg):

@@ -12,37 +12,110 @@ from pathlib import Path
 
 from ..simulation.scenario import SECTIONS, Scenario, build_scenario, load_scenario
 
-__all__ = ["declare", "scenario_from_parameters", "scenario_parameter_values", "rclpy_parameters",
+__all__ = ["declare", "watch_parameters", "freeze_other_parameters", "scenario_from_parameters", "scenario_parameter_values", "rclpy_parameters",
            "write_params_file", "DEFAULT_SCENARIO"]
 
 #: the scenario a node runs when given neither ``scenario_file`` nor a structure
 DEFAULT_SCENARIO = "second_kind"
 
 
-def declare(node, name: str, default):
-    """Declare ``name`` unless a parameter file already did; return its value, which must
-    be of the default's kind (a number for a number, ...) -- else a one-line ParameterError
-    (``-p exchange_rate_hz:=abc`` reaches the node as a string)."""
+_SPEC_DEFAULT = object()
+#: rclpy's own parameters, left as rclpy declares them
+_RCLPY_PARAMETERS = ("use_sim_time", "start_type_description_service")
+
+
+def _descriptor(name: str, description: str, read_only: bool, constraint: str = ""):
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    return ParameterDescriptor(name=name, description=description, read_only=read_only,
+                               dynamic_typing=True, additional_constraints=constraint)
+
+
+def declare(node, name: str, default=_SPEC_DEFAULT):
+    """Declare the node's parameter ``name`` from its spec in
+    :data:`sommer_twin.interface.parameters.NODE_PARAMETERS` (``node.EXECUTABLE``): with a
+    descriptor (description, unit, constraint, read-only unless the spec is ``runtime``),
+    default the spec's unless ``default`` is given.  Returns the value, checked against
+    the spec: a value of the wrong kind or out of range (``-p exchange_rate_hz:=abc``) is
+    a one-line ParameterError.
+    """
+    from ..interface.parameters import parameter_spec
     from ..physics.parameter_set import ParameterError
 
-    if not node.has_parameter(name):
-        node.declare_parameter(name, default)
-    value = node.get_parameter(name).value
-    if isinstance(default, bool):
-        ok = isinstance(value, bool)
-    elif isinstance(default, (int, float)):
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-    elif isinstance(default, str):
-        ok = isinstance(value, str)
-    elif isinstance(default, (list, tuple)):
-        ok = isinstance(value, (list, tuple)) or hasattr(value, "__len__")
+    spec = parameter_spec(node.EXECUTABLE, name)
+    if default is _SPEC_DEFAULT:
+        default = spec.default
+    descriptor = _descriptor(name, spec.describe(), not spec.runtime, spec.constraint)
+    if node.has_parameter(name):  # from a parameter file (automatically declared)
+        node.set_descriptor(name, descriptor)
     else:
-        ok = True
-    if not ok:
-        kind = {bool: "true or false", str: "a string"}.get(type(default), "a number" if isinstance(
-            default, (int, float)) else "a list")
-        raise ParameterError(f"parameter {name} must be {kind}, got {value!r}")
+        node.declare_parameter(name, default, descriptor)
+    value = node.get_parameter(name).value
+    why = spec.check(value)
+    if why:
+        raise ParameterError(f"parameter {why}")
     return value
+
+
+def watch_parameters(node, apply: dict) -> None:
+    """Take run-time changes of the node's ``runtime`` parameters: ``apply[name](value)``
+    runs after a change is accepted; it may raise ParameterError (or ValueError) *before*
+    anything changes to refuse the value with a reason (``ros2 param set`` prints it).
+    Values are checked against the spec first.  Read-only parameters rclpy refuses itself.
+    """
+    from rcl_interfaces.msg import SetParametersResult
+
+    from ..interface.parameters import parameter_spec
+    from ..physics.parameter_set import ParameterError
+
+    for name in apply:
+        if not parameter_spec(node.EXECUTABLE, name).runtime:
+            raise ValueError(f"{node.EXECUTABLE}: {name} is not a run-time parameter")
+
+    def on_set(parameters):
+        for p in parameters:
+            if p.name not in apply:
+                continue
+            why = parameter_spec(node.EXECUTABLE, p.name).check(p.value)
+            if why:
+                return SetParametersResult(successful=False, reason=why)
+        for p in parameters:  # every value valid: apply (an apply may still refuse first)
+            if p.name in apply:
+                try:
+                    apply[p.name](p.value)
+                except (ParameterError, ValueError) as exc:
+                    return SetParametersResult(successful=False, reason=f"{p.name}: {exc}")
+                node.get_logger().info(f"parameter {p.name} set to {p.value!r}")
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
+
+
+def freeze_other_parameters(node) -> None:
+    """Make every parameter the node has but did not declare from its spec read-only (the
+    scenario's keys, described from the scenario schema, and a shared parameter file's
+    entries for other nodes): ``ros2 param set`` on them is refused, never silently
+    ignored."""
+    from ..interface.parameters import NODE_PARAMETERS
+
+    own = {spec.name for spec in NODE_PARAMETERS[node.EXECUTABLE]}
+    for name in list(node.get_parameters_by_prefix("")):
+        if name in own or name in _RCLPY_PARAMETERS or node.describe_parameter(name).read_only:
+            continue
+        section = name.split(".", 1)[0]
+        if section in SECTIONS and "." in name:
+            text = f"scenario key {name}{scenario_key_unit(name)}: fixes the run; read-only (restart to change)"
+        else:
+            text = f"not a parameter of {node.EXECUTABLE} (a shared parameter file's entry for another node); read-only"
+        node.set_descriptor(name, _descriptor(name, text, True))
+
+
+def scenario_key_unit(key: str) -> str:
+    """`` [unit]: description`` of a dotted scenario key from the scenario schema ('' if unknown)."""
+    from ..simulation.scenario import describe_key
+
+    unit, doc = describe_key(key)
+    return (f" [{unit}]" if unit else "") + (f", {doc}" if doc else "")
 
 
 def scenario_from_parameters(node) -> Scenario:

@@ -180,6 +180,9 @@ def _check_arguments(args) -> None:
 def node_main(node_class, args=None, errors=None, after=None) -> int:
     """``main()`` of every executable: build the node, spin until Ctrl-C/SIGTERM, clean up.
 
+    ``--help`` (before any ``--ros-args``) prints the executable's topics, parameters and
+    an example (:func:`~sommer_twin.interface.parameters.help_text`) and returns 0.
+
     Bad input -- a parameter file that is missing or not a mapping, a parameter of the
     wrong type or out of range, an out-of-range ROS_DOMAIN_ID -- prints one ``error: ...``
     line and returns 2 (``errors``: more exception types to treat so).  A node with a
@@ -195,6 +198,12 @@ def node_main(node_class, args=None, errors=None, after=None) -> int:
 
     errors = (ParameterError, ValueError, TypeError) + tuple(errors or ())
     argv = args if args is not None else sys.argv
+    plain = list(argv[1:argv.index("--ros-args")] if "--ros-args" in argv else argv[1:])
+    if "--help" in plain or "-h" in plain:
+        from ..interface.parameters import help_text
+
+        print(help_text(node_class.EXECUTABLE))
+        return 0
     try:
         _check_arguments(argv)
         session = RosSession(args=argv).__enter__()

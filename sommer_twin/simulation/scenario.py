@@ -40,6 +40,7 @@ __all__ = [
     "CONFIG_DIR",
     "SECTIONS",
     "build_scenario",
+    "describe_key",
 ]
 
 def _config_dir() -> Path:
@@ -292,6 +293,28 @@ def load_scenario(name_or_path: str | Path, overrides: dict | Iterable[str] | No
     values = _read(path)
     values.update(_normalise_overrides(overrides))
     return build_scenario(values, str(path))
+
+
+def describe_key(key: str) -> tuple[str, str]:
+    """``(unit, description)`` of a dotted scenario key from the schema (``param`` metadata
+    of the structure models, the motor and the settings); ``("", "")`` if unknown."""
+    from ..physics.models import MODELS
+
+    section, _, name = key.partition(".")
+    fixed = {"structure.model": ("", "structure model"), "drive.kind": ("", "motor | torque"),
+             "input.command": ("V or N·m", "the scenario's input: the motor node's start-up command"),
+             "scenario.name": ("", "scenario name"), "scenario.description": ("", "what the scenario shows")}
+    if key in fixed:
+        return fixed[key]
+    classes = {"structure": [m.parameters for m in MODELS.values()], "drive": [MotorParameters],
+               "simulation": [SimulationSettings]}.get(section, [])
+    for cls in classes:
+        for f in dataclasses.fields(cls):
+            if f.name == name and "unit" in f.metadata:
+                return f.metadata["unit"], f.metadata["doc"]
+    if section == "initial":
+        return "SI", f"initial value of the state {name}"
+    return "", ""
 
 
 def dataclass_values(record) -> dict:

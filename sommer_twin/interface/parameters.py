@@ -1,0 +1,253 @@
+"""The executables' own parameters, written down once: default, unit, range, and whether
+a running node takes a new value.
+
+Every node declares its parameters from this table (:func:`sommer_twin.ros.params.declare`
+turns a spec into a ROS ``ParameterDescriptor``: ``ros2 param describe`` prints the
+description, unit and constraint; read-only parameters refuse ``ros2 param set``).  What
+can safely change while the twin runs -- supply limits and slew, the real-time factor,
+the stop time, the timeouts, the supervisor's target -- is ``runtime`` and takes effect at
+the next exchange; what fixes the run -- the scenario, the model, the exchange rate, the
+control period, the extrapolation -- is read-only (restart the node to change it).  The
+scenario's own keys (``structure.*``, ``drive.*``, ...) are read-only too, described from
+the scenario schema.  ``--help`` of every executable is generated from here.
+
+No ROS imports: ``setup.py``, documentation and tests read it anywhere.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .topics import NODES, TOPICS
+
+__all__ = ["ParameterSpec", "NODE_PARAMETERS", "parameter_spec", "help_text"]
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One parameter of an executable.
+
+    ``low``/``high`` bound a number (``low_open``: strictly greater); ``runtime`` True
+    means a running node applies a new value (at its next exchange), False that the
+    parameter is read-only once the node runs.  ``default`` None: the node computes it
+    from the scenario (``kind`` then says what it is: number, string, list, bool).
+    """
+
+    name: str
+    default: object
+    unit: str
+    description: str
+    runtime: bool = False
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    integer: bool = False
+    kind: str = ""
+    nan_ok: bool = False  # NaN means "none" (the supervisor's speed_target)
+
+    @property
+    def value_kind(self) -> str:
+        if self.kind:
+            return self.kind
+        d = self.default
+        if isinstance(d, bool):
+            return "bool"
+        if isinstance(d, (int, float)):
+            return "number"
+        if isinstance(d, str):
+            return "string"
+        return "list"
+
+    @property
+    def constraint(self) -> str:
+        """The range in words (``ros2 param describe``'s "additional constraints")."""
+        if self.value_kind != "number":
+            return ""
+        parts = ["an integer" if self.integer else ("finite or NaN" if self.nan_ok else "finite")]
+        if self.low is not None:
+            parts.append(f"{'>' if self.low_open else '>='} {self.low:g}")
+        if self.high is not None:
+            parts.append(f"<= {self.high:g}")
+        return ", ".join(parts)
+
+    def describe(self) -> str:
+        unit = f" [{self.unit}]" if self.unit else ""
+        when = ("takes effect at the next exchange when set at run time" if self.runtime
+                else "read-only while the node runs: restart the node to change it")
+        return f"{self.description}{unit}; {when}"
+
+    def check(self, value) -> str | None:
+        """Why ``value`` is not acceptable (one line), or None."""
+        kind = self.value_kind
+        if kind == "bool":
+            return None if isinstance(value, bool) else f"{self.name} must be true or false, got {value!r}"
+        if kind == "number":
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                return f"{self.name} must be a number, got {value!r}"
+            if self.integer and float(value) != int(value):
+                return f"{self.name} must be an integer, got {value!r}"
+            if math.isnan(value) and self.nan_ok:
+                return None
+            if not math.isfinite(value):
+                return f"{self.name} must be finite, got {value!r}"
+            if self.low is not None and (value <= self.low if self.low_open else value < self.low):
+                return f"{self.name} must be {'>' if self.low_open else '>='} {self.low:g} {self.unit}, got {value!r}"
+            if self.high is not None and value > self.high:
+                return f"{self.name} must be <= {self.high:g} {self.unit}, got {value!r}"
+            return None
+        if kind == "string":
+            return None if isinstance(value, str) else f"{self.name} must be a string, got {value!r}"
+        ok = not isinstance(value, (str, bytes)) and hasattr(value, "__len__")
+        return None if ok else f"{self.name} must be a list, got {value!r}"
+
+
+def _p(*args, **kwargs) -> ParameterSpec:
+    return ParameterSpec(*args, **kwargs)
+
+
+EXCHANGE_RATE = _p("exchange_rate_hz", 1000.0, "Hz", "rate of the motor/rotor exchange: the lockstep's "
+                   "time grid (every node of a twin must use the same)", low=0.0, low_open=True)
+CONTROL_PERIOD = _p("control_period", 0.02, "s", "period of the detector's statuses and the supervisor's "
+                    "decisions (a whole number of exchanges)", low=0.0, low_open=True)
+SCENARIO_FILE = _p("scenario_file", "", "", "the scenario: a name in the package's config/ or a YAML path "
+                   "(default second_kind); the scenario's keys override it")
+
+LOCKSTEP = (
+    EXCHANGE_RATE,
+    _p("extrapolation_order", 2, "", "order of the peer variable's extrapolation over an exchange "
+       "(0 hold, 1 linear, 2 quadratic)", low=0, high=2, integer=True),
+    _p("stop_time", 0.0, "s", "simulated time at which the node stops stepping (0: never)", runtime=True, low=0.0),
+    _p("real_time_factor", 0.0, "", "pace: simulated seconds per wall-clock second (0: as fast as the "
+       "peer allows)", runtime=True, low=0.0),
+    _p("peer_timeout", 2.0, "s", "wall-clock silence of the peer before a warning (and before a "
+       "restarted peer is followed)", runtime=True, low=0.0, low_open=True),
+    _p("shutdown_ack_timeout", 2.0, "s", "wall-clock wait at shutdown for reliable subscribers (a recorder) "
+       "to acknowledge every state message", runtime=True, low=0.0),
+    _p("join_wait", 5.0, "s", "wall-clock wait for the peer at start before starting a new run from t = 0 "
+       "(a running twin is rejoined instead; 0: start at once)", low=0.0),
+    SCENARIO_FILE,
+)
+
+NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
+    "motor_node": LOCKSTEP + (
+        _p("max_voltage", 5000.0, "V", "supply limit: commands beyond +-max_voltage are limited (N·m for a "
+           "torque drive)", runtime=True, low=0.0, low_open=True),
+        _p("max_slew_v_per_s", 1.0e5, "V/s", "supply slew limit", runtime=True, low=0.0, low_open=True),
+        _p("voltage_profile", None, "s, V", "start-up schedule [t0, v0, t1, v1, ...], absolute simulated "
+           "time (default: the scenario's input.command from t = 0); at run time publish motor/voltage_cmd "
+           "or motor/voltage_profile", kind="list"),
+        _p("supervised", False, "", "step in lockstep with the supervisor's control instants"),
+        CONTROL_PERIOD,
+    ),
+    "rotor_node": LOCKSTEP + (
+        _p("model", None, "", "structure model (default: the scenario's structure.model)", kind="string"),
+    ),
+    "clock_node": (EXCHANGE_RATE,),
+    "capture_detector": (
+        EXCHANGE_RATE, CONTROL_PERIOD, SCENARIO_FILE,
+        _p("measurement_noise", 0.0, "", "multiplicative Gaussian noise on the measured speeds and whirl, "
+           "1-sigma as a fraction of the reading (robustness tests)", low=0.0, high=0.49),
+    ),
+    "supervisor": (
+        EXCHANGE_RATE, CONTROL_PERIOD, SCENARIO_FILE,
+        _p("detector_timeout", 2.0, "s", "wall-clock silence of the detector before the supervisor holds the "
+           "present voltage", runtime=True, low=0.0, low_open=True),
+        _p("max_voltage", 5000.0, "V", "the motor's supply limit the plans are built against (from the "
+           "motor's parameter file)", low=0.0, low_open=True),
+        _p("max_slew_v_per_s", 1.0e5, "V/s", "the motor's slew limit the plans are built against",
+           low=0.0, low_open=True),
+        _p("speed_target", math.nan, "rad/s", "speed target (NaN: none); setting it at run time is a new "
+           "target, as publishing supervisor/speed_target is", runtime=True, nan_ok=True),
+        _p("speed_target_time", 0.0, "s", "simulated time at which the start-up speed_target takes effect",
+           low=0.0),
+    ),
+    "recorder": (
+        _p("out", "", "", "bag directory (must not exist; default sommer_twin_<date>_<time>)"),
+        _p("topics", [""], "", "topics to record (default: every interface topic)"),
+        _p("scenario", "", "", "scenario name stored in the bag (the replay draws its reference lines)"),
+        _p("overrides", [""], "", "the scenario's KEY=VALUE overrides, stored in the bag"),
+        _p("chunk_interval", 0.25, "s", "simulated time per MCAP chunk", low=0.0, low_open=True),
+        _p("flush_period", 0.25, "s", "wall-clock period of flushing to disk", low=0.0, low_open=True),
+        _p("compression_level", 3, "", "zstd level", low=1, high=22, integer=True),
+        _p("message_index", True, "", "write MCAP message indexes"),
+    ),
+    "rerun_bridge": (
+        _p("save", "", "", ".rrd file to write (empty: none)"),
+        _p("connect", "", "", "Rerun viewer to stream to (e.g. rerun+http://127.0.0.1:9876/proxy)"),
+        _p("spawn", False, "", "spawn a local Rerun viewer"),
+        _p("scenario", "", "", "scenario whose reference lines are drawn (default: from the graph)"),
+        _p("overrides", [""], "", "the scenario's KEY=VALUE overrides"),
+        _p("period", 0.1, "s", "wall-clock period of sending batches to Rerun", low=0.0, low_open=True),
+    ),
+}
+
+#: what each executable subscribes to (publishers are in the topic table)
+SUBSCRIBES = {
+    "motor_node": ("motor/voltage_cmd", "motor/voltage_profile", "rotor/state", "rotor/whirl",
+                   "motor/last_state", "supervisor/status (supervised)"),
+    "rotor_node": ("motor/state", "rotor/last_state"),
+    "clock_node": ("rotor/state",),
+    "capture_detector": ("motor/state", "rotor/state", "rotor/whirl"),
+    "supervisor": ("supervisor/speed_target", "capture/status", "motor/state (while the detector is missing)"),
+    "recorder": ("every interface topic (parameter topics)",),
+    "rerun_bridge": ("motor/state", "rotor/state", "rotor/whirl", "/diagnostics", "capture/status",
+                     "supervisor/status"),
+}
+
+EXAMPLES = {
+    "motor_node": "ros2 run sommer_twin motor_node --ros-args --params-file config/second_kind.yaml "
+                  "-p real_time_factor:=1.0 -p voltage_profile:=[0.0,60.0]",
+    "rotor_node": "ros2 run sommer_twin rotor_node --ros-args --params-file config/second_kind.yaml "
+                  "-p real_time_factor:=1.0",
+    "clock_node": "ros2 run sommer_twin clock_node --ros-args --params-file config/second_kind.yaml",
+    "capture_detector": "ros2 run sommer_twin capture_detector --ros-args --params-file config/second_kind.yaml",
+    "supervisor": "ros2 run sommer_twin supervisor --ros-args --params-file config/second_kind.yaml; "
+                  "ros2 param set /supervisor speed_target 130.0",
+    "recorder": "ros2 run sommer_twin recorder --ros-args -p out:=runs/bag1 -p scenario:=second_kind",
+    "rerun_bridge": "ros2 run sommer_twin rerun_bridge --ros-args -p spawn:=true -p scenario:=second_kind",
+}
+
+
+def parameter_spec(executable: str, name: str) -> ParameterSpec:
+    """The spec of ``name`` for ``executable`` (KeyError: not a parameter of it)."""
+    for spec in NODE_PARAMETERS[executable]:
+        if spec.name == name:
+            return spec
+    raise KeyError(f"{executable} has no parameter {name!r}")
+
+
+def _default_text(spec: ParameterSpec) -> str:
+    d = spec.default
+    if d is None:
+        return "(scenario)"
+    if isinstance(d, bool):
+        return "true" if d else "false"
+    if isinstance(d, float):
+        return "NaN" if math.isnan(d) else f"{d:g}"
+    if isinstance(d, (list, tuple)):
+        return "[" + ", ".join(f"{x:g}" if isinstance(x, float) else repr(x) for x in d if x != "") + "]"
+    return repr(d) if d == "" else str(d)
+
+
+def help_text(executable: str) -> str:
+    """``<executable> --help``: what it does, its topics, its parameters (unit, default,
+    run-time or read-only) and an example."""
+    node = next(n for n in NODES if n.executable == executable)
+    published = [t for t in TOPICS if executable in t.publisher]
+    lines = [f"{executable}: {node.summary} (sommer_twin)", "",
+             f"usage: {executable} [--help] [--ros-args [--params-file FILE] [-p NAME:=VALUE] ...]", ""]
+    if published:
+        lines.append("publishes:")
+        lines += [f"  {t.name:<26} {t.msgtype}" for t in published]
+    lines.append("subscribes:")
+    lines += [f"  {name}" for name in SUBSCRIBES.get(executable, ())]
+    lines += ["", "parameters (SI units; '*' = takes effect when set at run time, others read-only):"]
+    for spec in NODE_PARAMETERS[executable]:
+        unit = f" {spec.unit}" if spec.unit and spec.default is not None else ""
+        mark = "*" if spec.runtime else " "
+        lines.append(f" {mark}{spec.name:<22} {_default_text(spec) + unit:<14} {spec.description}")
+    if executable in ("motor_node", "rotor_node", "clock_node", "capture_detector", "supervisor"):
+        lines.append("  and the scenario's keys (structure.*, drive.*, input.*, initial.*, simulation.*), "
+                     "read-only, e.g. from --params-file config/<scenario>.yaml")
+    lines += ["", "example:", f"  {EXAMPLES[executable]}"]
+    return "\n".join(lines)
