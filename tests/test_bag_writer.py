@@ -35,6 +35,10 @@ def test_synthetic_bag_reads_back_with_rosbags(tmp_path):
             assert c.digest == msgdef(c.msgtype)[1]
             assert c.ext.offered_qos_profiles and c.ext.serialization_format == "cdr"
     assert custom_data(tmp_path / "b")["sommer_twin.scenario"] == "second_kind"
+    with Reader(tmp_path / "b") as reader:  # the distro the wheels are from, not "rosbags"
+        assert reader.ros_distro == "kilted"
+    mcap = next((tmp_path / "b").glob("*.mcap")).read_bytes()
+    assert b"ros_distro: kilted" in mcap and b"ros_distro: rosbags" not in mcap
     for topic, (ns, payloads) in streams.items():
         assert [t for t, _ in got[topic]] == list(ns)
         assert [d for _, d in got[topic]] == payloads

@@ -53,7 +53,8 @@ def register(sub) -> None:
                    default=1.0, help="1 = wall-clock pace, 0 = as fast as possible")
     p.add_argument("--exchange-rate-hz", type=positive("--exchange-rate-hz"), default=1000.0)
     p.add_argument("--duration", type=positive("--duration"), help="stop after this simulated time in s")
-    p.add_argument("--voltage", type=finite("--voltage"), help="initial voltage command in V (default 0)")
+    p.add_argument("--voltage", type=finite("--voltage"),
+                   help="start-up voltage command in V (default: the scenario's input.command)")
     p.add_argument("--quiet", action="store_true", help="no live status line")
     p.add_argument("--join", action="store_true",
                    help="a twin already runs on this domain and namespace: start only the nodes it lacks "

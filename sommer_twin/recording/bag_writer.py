@@ -45,6 +45,24 @@ TWIN_METADATA = "sommer_twin"
 CHUNK_BYTES = 1 << 20
 
 
+def ros_distro() -> str:
+    """The ROS 2 distribution the twin runs on: ``ROS_DISTRO`` when a ROS install set it,
+    else read from the rclpy wheel's version (the PyPI wheels set no ``ROS_DISTRO``)."""
+    import os
+    from importlib import metadata
+
+    if os.environ.get("ROS_DISTRO"):
+        return os.environ["ROS_DISTRO"]
+    try:
+        major = int(metadata.version("ros-rclpy").split(".")[0])
+    except (metadata.PackageNotFoundError, ValueError):
+        return "unknown"
+    return {3: "humble", 7: "jazzy", 9: "kilted"}.get(major, "unknown")
+
+
+_ROSBAGS_DISTRO = "ros_distro: rosbags"
+
+
 class _FlushingMcapWriter(McapWriter):
     """rosbags' MCAP storage that closes chunks by log-time span and flushes them."""
 
@@ -89,6 +107,10 @@ class _FlushingMcapWriter(McapWriter):
         if self.chunk.bio.tell():
             self.close_chunk()
         self.bio.flush()
+
+    def close(self, version: int, metadata: str) -> None:
+        """rosbags writes ``ros_distro: rosbags`` into the bag's rosbag2 record: the distro."""
+        super().close(version, metadata.replace(_ROSBAGS_DISTRO, f"ros_distro: {ros_distro()}"))
 
     def write_metadata(self, name: str, values: dict[str, str]) -> None:
         """A Metadata record (op 0x0C) in the data section, outside any chunk."""
@@ -197,6 +219,10 @@ class BagWriter:
         self._release(2**63)
         self._writer.close()
         self.closed = True
+        meta = self.path / "metadata.yaml"
+        text = meta.read_text()
+        if _ROSBAGS_DISTRO in text:
+            meta.write_text(text.replace(_ROSBAGS_DISTRO, f"ros_distro: {ros_distro()}"))
 
     def abort(self) -> None:
         """Stop without finalising (queued messages are dropped, as in a crash)."""
