@@ -13,19 +13,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any, Callable, NamedTuple
+from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["StructureModel", "Kernels", "whirl_magnitude"]
-
-
-class Kernels(NamedTuple):
-    """The compiled kernels of one structure model (see :mod:`sommer_twin.physics.integrator`)."""
-
-    run: Callable
-    advance_structure: Callable
-    advance_motor: Callable
+__all__ = ["StructureModel", "whirl_magnitude"]
 
 
 def whirl_magnitude(positions):
@@ -108,11 +100,12 @@ class StructureModel:
         return self.spin_joint_index[0][0]
 
     @cached_property
-    def kernels(self) -> Kernels:
-        """(run, advance_structure, advance_motor), compiled on first use."""
+    def kernels(self):
+        """:class:`~sommer_twin.physics.integrator.Kernels` (run, advance_structure,
+        advance_motor) of this model, loaded from numba's disk cache on first use."""
         from .integrator import make_kernels
 
-        return Kernels(*make_kernels(self.derivative, self.n_states, self.spin_index))
+        return make_kernels(self.derivative, self.n_states, self.spin_index)
 
     # -- what the rotor node publishes -----------------------------------------------------------
     def joint_state(self, state, load_torque: float, structure) -> tuple[tuple, tuple, tuple]:
