@@ -146,6 +146,15 @@ def test_a_stale_detector_stops_the_plan_and_holds_the_present_voltage():
     assert sup.status.mode != "stale" and sup.status.level == 0
 
 
+def test_a_stale_detector_without_a_target_commands_nothing():
+    """An idle supervisor controls nothing: a slow detector must not overwrite the
+    motor's own schedule (a ramp recorded in a sample bag)."""
+    sup = Supervisor(load_scenario("second_kind"))
+    assert sup.tick(0.0, _status(0.0), 10.0) is None
+    assert sup.tick(0.2, None, 692.0) is None
+    assert sup.status.mode == "stale" and sup.status.level == 2 and sup.status.commands_sent == 0
+
+
 def test_commands_respect_max_voltage():
     sup = Supervisor(load_scenario("second_kind"), SupervisorSettings(max_voltage=70.0))
     sup.set_target(130.0)

@@ -274,9 +274,12 @@ class Supervisor:
         st.time = now
         if detector is None:
             if st.mode != "stale":
+                st.level = 2
+                if self.target is None:  # not controlling: nothing to stop, the motor's schedule stands
+                    self._enter("stale", now, plan="-", reason="no capture/status from the detector")
+                    return None
                 self._enter("stale", now, plan=f"hold {applied:.2f}",
                             reason="no capture/status from the detector: ramp stopped, holding the present voltage")
-                st.level = 2
                 return self._send(Command.step(applied))
             return None
         if st.mode == "stale":

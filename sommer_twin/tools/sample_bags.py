@@ -75,7 +75,9 @@ def make_sample_bag(name: str, out_dir, domain_id: int | None = None, duration: 
         holder.append(node)
         return node
 
-    node_params = {**bag.node_parameters, "stop_time": float(dur)}  # the publish counts freeze at the end
+    # the publish counts freeze at the stop time; a detector slowed by a loaded machine must not
+    # look stale to the supervisor (wall clock) and put a load artefact into a sample bag
+    node_params = {**bag.node_parameters, "stop_time": float(dur), "detector_timeout": 60.0}
     with InProcessTwin(bag.scenario, list(bag.overrides), node_parameters=node_params, extra_nodes=[recorder],
                        domain_id=domain_id, supervised=True) as twin:
         twin.run_until(dur)
