@@ -24,7 +24,8 @@ from pathlib import Path
 from ..interface import topics as itf
 from ..ros.params import scenario_parameter_values, write_params_file
 
-__all__ = ["TwinProcesses", "ParamsFile", "graph_environment", "twin_params_file", "running_twin", "check_domain_id", "up"]
+__all__ = ["TwinProcesses", "ParamsFile", "twin_node_parameters", "graph_environment", "twin_params_file",
+           "running_twin", "check_domain_id", "up"]
 
 
 def twin_params_file(path: Path, scenario: str, overrides=None, node_parameters: dict | None = None) -> Path:
@@ -68,6 +69,24 @@ class ParamsFile:
     def __exit__(self, *exc):
         self.close()
         return False
+
+
+def twin_node_parameters(real_time_factor: float = 1.0, exchange_rate_hz: float = 1000.0, stop_time: float = 0.0,
+                         voltage: float | None = None, supervised: bool = False, join: bool = False) -> dict:
+    """The node parameters a started node set shares besides the scenario's (``up`` and
+    ``launch/twin.launch.py``): pace (``real_time_factor``, simulated s per wall-clock s),
+    ``exchange_rate_hz`` (Hz), ``stop_time`` (s of simulated time, 0 = forever), the initial
+    voltage command (V, from t = 0; None: 0 V until a command), ``supervised`` lockstep of
+    the motor, and ``join_wait`` 0 for a new graph (nothing to rejoin: start at once)."""
+    params = {"real_time_factor": float(real_time_factor), "exchange_rate_hz": float(exchange_rate_hz),
+              "stop_time": float(stop_time)}
+    if not join:
+        params["join_wait"] = 0.0
+    if voltage is not None:
+        params["voltage_profile"] = [0.0, float(voltage)]
+    if supervised:
+        params["supervised"] = True
+    return params
 
 
 def graph_environment(domain_id: int | None = None, localhost_only: bool = True, log_dir: str | None = None) -> dict:
@@ -255,14 +274,7 @@ def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None
         raise ParameterError(f"--real-time-factor must be a finite number >= 0, got {real_time_factor!r}")
     env = graph_environment(domain_id, localhost_only)
     dom = check_domain_id(env["ROS_DOMAIN_ID"])
-    node_params = {"real_time_factor": float(real_time_factor), "exchange_rate_hz": float(exchange_rate_hz),
-                   "stop_time": float(duration)}
-    if not join:
-        node_params["join_wait"] = 0.0  # a new graph: nothing to rejoin, start at once
-    if voltage is not None:
-        node_params["voltage_profile"] = [0.0, float(voltage)]
-    if supervised:
-        node_params["supervised"] = True
+    node_params = twin_node_parameters(real_time_factor, exchange_rate_hz, duration, voltage, supervised, join)
     code = 0
     why = None
     with ParamsFile(scenario, overrides, node_params) as params:
