@@ -62,9 +62,13 @@ class LaunchDescription:
 
 
 @pytest.fixture
-def launch_file(monkeypatch):
-    """The launch file as a module, imported against the stand-ins; no ament index set."""
+def launch_file(monkeypatch, tmp_path):
+    """The launch file as a module, imported against the stand-ins; no ament index set;
+    the parameter files it writes go to ``tmp_path``."""
+    import tempfile
+
     monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     mods = {name: types.ModuleType(name) for name in ("launch", "launch.actions", "launch.event_handlers",
                                                        "launch_ros", "launch_ros.actions")}
     mods["launch"].LaunchDescription = LaunchDescription
@@ -178,9 +182,6 @@ def test_installed_config_found_through_the_ament_index(launch_file, tmp_path, m
 
 
 def test_a_bad_argument_is_one_line_before_anything_starts(launch_file, tmp_path, monkeypatch):
-    import tempfile
-
-    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     _launch(launch_file, tmp_path, monkeypatch)
     assert len(list(tmp_path.glob("sommer_twin_launch_*"))) == 1  # where a launch writes its parameter files
     with pytest.raises(ParameterError, match=r"^real_time_factor must be a number >= 0, got 'fast'$"):

@@ -100,7 +100,8 @@ class TwinPlan:
         """One line in the spirit of ``sommer-twin up``'s first line."""
         p = self.nodes[0].parameters if self.nodes else {}
         volt = p.get("voltage_profile")
-        return (f"sommer_twin: scenario {self.scenario} ({self.scenario_file}), ROS_DOMAIN_ID={self.domain_id}, "
+        where = "" if str(self.scenario_file) == self.scenario else f" ({self.scenario_file})"
+        return (f"sommer_twin: scenario {self.scenario}{where}, ROS_DOMAIN_ID={self.domain_id}, "
                 f"namespace '{self.namespace or '/'}', real-time factor {p.get('real_time_factor', 1.0):g}, "
                 f"exchange {p.get('exchange_rate_hz', 1000.0):g} Hz, "
                 f"{f'{volt[1]:g} V from t = 0' if volt else '0 V until a command'}"
