@@ -203,7 +203,8 @@ def test_a_bad_argument_is_one_line_before_anything_starts(launch_file, tmp_path
     ({"record_out": "bag"}, r"^record_out is given but record is false: add record:=true$"),
     ({"namespace": "twin 1"}, r"^namespace must be ROS name tokens"),
     ({"namespace": "1twin"}, r"^namespace must be ROS name tokens"),
-    ({"set": "drive.resistence=4"}, r"^unknown key 'drive.resistence'|drive.resistence"),
+    ({"set": "drive.resistence=4"}, r"^unknown key 'drive.resistence' \(known: inductance, resistance, torque_constant\)$"),
+    ({"voltag": "60"}, r"^unknown launch arguments voltag \(known: exchange_rate_hz, namespace, "),
     ({"set": "drive.resistance"}, r"expects KEY=VALUE"),
 ])
 def test_bad_arguments(given, message, tmp_path):

@@ -188,7 +188,7 @@ def plan_twin(arguments: dict, config_dir: Path, environ=None, cwd: Path | None 
 
     known = {a.name for a in LAUNCH_ARGUMENTS}
     unknown = sorted(set(arguments) - known)
-    if unknown:  # pragma: no cover - ros2 launch passes only declared arguments on to here
+    if unknown:  # ros2 launch passes only declared ones; another caller may misspell
         raise _error(f"unknown launch arguments {', '.join(unknown)} (known: {', '.join(sorted(known))})")
     args = {a.name: str(arguments.get(a.name, a.default)) for a in LAUNCH_ARGUMENTS}
     environ = os.environ if environ is None else environ
