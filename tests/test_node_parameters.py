@@ -168,3 +168,19 @@ def test_specs_are_consistent():
             if s.value_kind == "number" and s.default is not None and not (isinstance(s.default, float)
                                                                             and math.isnan(s.default)):
                 assert s.check(s.default) is None, (executable, s.name)
+
+
+def test_params_files_as_launch_ros_writes_them_are_accepted(tmp_path):
+    """launch_ros writes a list given in a ``parameters=[{...}]`` dict as ``!!python/tuple``;
+    rcl reads it as a sequence, so the nodes' up-front check must too (and still refuse a
+    file that is not a parameter mapping)."""
+    from sommer_twin.physics.parameter_set import ParameterError
+    from sommer_twin.ros.session import _check_arguments
+
+    good = tmp_path / "launch_ros.yaml"
+    good.write_text("/**:\n  ros__parameters:\n    voltage_profile: !!python/tuple\n    - 0.0\n    - 42.0\n")
+    _check_arguments(["--ros-args", "--params-file", str(good)])
+    bad = tmp_path / "list.yaml"
+    bad.write_text("- 1\n- 2\n")
+    with pytest.raises(ParameterError, match="list.yaml"):
+        _check_arguments(["--ros-args", "--params-file", str(bad)])

@@ -141,6 +141,19 @@ class RosSession:
         self.spin_until_future(self.stop)
 
 
+def _params_loader():
+    """yaml's SafeLoader that also reads ``!!python/tuple`` as a list: launch_ros writes list
+    parameters given as a dict that way, and rcl's own parser takes them as sequences."""
+    import yaml
+
+    class ParamsLoader(yaml.SafeLoader):
+        pass
+
+    ParamsLoader.add_constructor("tag:yaml.org,2002:python/tuple",
+                                 lambda loader, node: loader.construct_sequence(node))
+    return ParamsLoader
+
+
 def _check_arguments(args) -> None:
     """What rclpy would take silently or with a traceback, as one ParameterError: a
     ``--params-file`` that is missing, not YAML or not a mapping, and a ROS_DOMAIN_ID
@@ -151,6 +164,7 @@ def _check_arguments(args) -> None:
 
     from ..physics.parameter_set import ParameterError
 
+    _ParamsLoader = _params_loader()
     dom = os.environ.get("ROS_DOMAIN_ID", "").strip()
     if dom:
         try:
@@ -166,7 +180,7 @@ def _check_arguments(args) -> None:
                 raise ParameterError("--params-file needs a file name")
             path = args[i + 1]
             try:
-                doc = yaml.safe_load(open(path).read())
+                doc = yaml.load(open(path).read(), Loader=_ParamsLoader)
             except OSError as exc:
                 raise ParameterError(f"--params-file {path}: {exc.strerror or exc}") from None
             except yaml.YAMLError as exc:
