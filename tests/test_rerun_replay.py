@@ -1,7 +1,6 @@
 """Sample bags under Rerun: `rerun mcap check/convert`, and `replay --save` read back."""
 import collections
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -27,6 +26,97 @@ def _rows(rrd):
         if not chunk.is_static:
             rows[str(chunk.entity_path)] += chunk.num_rows
     return rows
+
+
+def _scalars(rrd, entity):
+    """(times s, values) of a Scalars entity of an .rrd, in time order."""
+    import numpy as np
+    import rerun as rr
+
+    t, v = [], []
+    for chunk in rr.chunk.RrdReader(str(rrd)).stream():
+        if str(chunk.entity_path) == entity and not chunk.is_static:
+            rb = chunk.to_record_batch()
+            t.append(rb.column("sim_time").cast("int64").to_numpy())
+            v.append(np.array([x[0] for x in rb.column("Scalars:scalars").to_pylist()]))
+    t, v = np.concatenate(t), np.concatenate(v)
+    order = np.argsort(t, kind="stable")
+    return t[order] * 1e-9, v[order]
+
+
+def _static(rrd, component):
+    """{entity path: value} of a static component (e.g. ``SeriesLines:names``) of an .rrd."""
+    import rerun as rr
+
+    out = {}
+    for chunk in rr.chunk.RrdReader(str(rrd)).stream():
+        if chunk.is_static:
+            rb = chunk.to_record_batch()
+            if component in rb.schema.names:
+                value = rb.column(component).to_pylist()[-1]
+                out[str(chunk.entity_path)] = value[0] if isinstance(value, list) and len(value) == 1 else value
+    return out
+
+
+def _views(rrd):
+    """The views of the blueprint stored in an .rrd: {view entity: {class, name, origin,
+    contents, view_range, legend_visible, bounds, log_columns}} (the last value of each
+    property); ``view_range`` is ((kind, ns), (kind, ns)) with kind ``"Absolute"``,
+    ``"CursorRelative"`` or ``"Infinite"``."""
+    import rerun as rr
+
+    reader = rr.chunk.RrdReader(str(rrd))
+    (store,) = reader.blueprints()[-1:]
+    views = collections.defaultdict(dict)
+    for chunk in reader.stream(store=store):
+        path = str(chunk.entity_path)
+        if not path.startswith("/view/"):
+            continue
+        view = "/".join(path.split("/")[:3])
+        rb = chunk.to_record_batch()
+        cols = {n: rb.column(n) for n in rb.schema.names if ":" in n}
+        v = views[view]
+        for key, col in (("class", "ViewBlueprint:class_identifier"), ("name", "ViewBlueprint:display_name"),
+                         ("origin", "ViewBlueprint:space_origin"), ("contents", "ViewContents:query"),
+                         ("legend_visible", "PlotLegend:visible"), ("bounds", "VisualBounds2D:range"),
+                         ("log_columns", "TextLogColumns:text_log_columns")):
+            if col in cols:
+                value = cols[col].to_pylist()[-1]
+                v[key] = value[0] if isinstance(value, list) and len(value) == 1 and key != "contents" else value
+        if "TimeAxis:view_range" in cols:
+            rng = cols["TimeAxis:view_range"].values[-1:]  # struct<start: union, end: union>
+            ends = []
+            for field in ("start", "end"):
+                u = rng.field(field)
+                kind = u.type[u.type_codes[0].as_py()].name
+                ends.append((kind, u[0].as_py()))
+            v["view_range"] = tuple(ends)
+    return dict(views)
+
+
+def _bag_state_range_ns(name):
+    """First and last stamp (ns) of the bag's motor, rotor and whirl states."""
+    from sommer_twin.interface.cdr import decode_joint_states
+    from sommer_twin.viz.replay import load_bag
+
+    data = load_bag(BAGS / name)
+    stamps = [decode_joint_states(data.topics[t][2]).stamp_ns for t in ("/motor/state", "/rotor/state", "/rotor/whirl")]
+    return min(int(s.min()) for s in stamps), max(int(s.max()) for s in stamps)
+
+
+@pytest.fixture(scope="module")
+def replays(tmp_path_factory):
+    """Every sample bag replayed once into an .rrd: {name: (rrd path, ReplayStats)}."""
+    from sommer_twin.viz.replay import replay
+
+    out = {}
+    home = tmp_path_factory.mktemp("home")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("HOME", str(home))
+        for name in sorted(SAMPLE_BAGS):
+            rrd = tmp_path_factory.mktemp("rrd") / f"{name}.rrd"
+            out[name] = (rrd, replay(BAGS / name, save=rrd))
+    return out
 
 
 def _counts(name):
@@ -90,6 +180,23 @@ def test_replay_save_writes_the_expected_entities(name, whirl, tmp_path, rerun_e
     assert rows["/events/capture"] >= 2
     reader = __import__("rerun").chunk.RrdReader(str(rrd))
     assert reader.blueprints(), "the blueprint is stored with the recording"
+
+
+@pytest.mark.parametrize("name", sorted(SAMPLE_BAGS))
+def test_every_replay_opens_on_the_bags_whole_time_range(name, replays):
+    rrd, stats = replays[name]
+    first, last = _bag_state_range_ns(name)
+    plots = [v for v in _views(rrd).values() if v["class"] == "TimeSeries"]
+    assert len(plots) >= 4
+    for v in plots:
+        (k0, t0), (k1, t1) = v["view_range"]
+        assert (k0, k1) == ("Absolute", "Absolute"), v["name"]
+        assert abs(t0 - first) <= 1000 and abs(t1 - last) <= 1000, (v["name"], t0, t1, first, last)
+    # ... and that range holds every plotted sample: nothing off-screen, nothing empty
+    for entity in ("/drive/voltage", "/rotor/speed/" + ("input_shaft" if "torsional" in name else "spin")):
+        t, _ = _scalars(rrd, entity)
+        assert abs(t[0] - first * 1e-9) < 1e-6 and abs(t[-1] - last * 1e-9) < 1e-6
+    assert stats.time_range == pytest.approx((first * 1e-9, last * 1e-9), abs=1e-6)
 
 
 def test_supervised_bag_shows_the_capture_and_the_supervisors_plan(tmp_path, rerun_env):

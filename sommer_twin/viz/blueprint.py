@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import json
 
-__all__ = ["TIMELINE", "ENTITIES", "scenario_from_custom_data", "make_blueprint"]
+__all__ = ["TIMELINE", "ENTITIES", "LIVE_WINDOW", "scenario_from_custom_data", "plot_time_axis", "make_blueprint"]
 
 TIMELINE = "sim_time"
 ENTITIES = {
@@ -37,6 +37,8 @@ ENTITIES = {
 }
 #: seconds of simulated time the orbit trail shows behind the time cursor
 ORBIT_TRAIL = 0.5
+#: seconds of simulated time the live bridge's plots show behind the newest data
+LIVE_WINDOW = 30.0
 
 
 def scenario_from_custom_data(custom: dict | None, fallback: str | None = None, overrides=()):
@@ -56,21 +58,76 @@ def scenario_from_custom_data(custom: dict | None, fallback: str | None = None, 
     return load_scenario(name, ov)
 
 
-def make_blueprint(whirl_kind: str = "amplitude", has_orbit: bool = True, has_capture: bool = False):
-    """Blueprint: drive (voltage, current), speed with references, whirl, capture state,
-    orbit, events."""
+def plot_time_axis(time_range=None, window: float | None = None):
+    """The time axis of every plot: the recording's whole range, or a trailing window.
+
+    Parameters
+    ----------
+    time_range : (float, float), optional
+        First and last simulated time in s: the plots open on exactly this range (a
+        replay: the whole bag).  Without it and without ``window`` the viewer's own
+        default applies (the whole data up to 60 s, else +-30 s about the time cursor).
+    window : float, optional
+        Trailing window in s: the plots show (and query) ``[cursor - window, cursor]``,
+        which follows the newest data of a live run.
+
+    Returns
+    -------
+    (rrb.TimeAxis or None, rrb.VisibleTimeRange or None)
+        ``axis_x`` and ``time_ranges`` for :class:`rerun.blueprint.TimeSeriesView`.
+    """
     import rerun.blueprint as rrb
 
+    if window is not None:
+        if not window > 0:
+            raise ValueError(f"live window must be > 0 s, got {window!r}")
+        start = rrb.TimeRangeBoundary.cursor_relative(seconds=-float(window))
+        end = rrb.TimeRangeBoundary.cursor_relative()
+        return (rrb.TimeAxis(view_range=rrb.TimeRange(start=start, end=end), link="Independent"),
+                rrb.VisibleTimeRange(TIMELINE, start=start, end=end))
+    if time_range is not None:
+        t0, t1 = (float(x) for x in time_range)
+        if not t1 >= t0:
+            raise ValueError(f"time range must run forwards, got {t0!r}..{t1!r} s")
+        rng = rrb.TimeRange(start=rrb.TimeRangeBoundary.absolute(seconds=t0),
+                            end=rrb.TimeRangeBoundary.absolute(seconds=t1))
+        return rrb.TimeAxis(view_range=rng, link="Independent"), None
+    return None, None
+
+
+def make_blueprint(whirl_kind: str = "amplitude", has_orbit: bool = True, has_capture: bool = False,
+                   time_range=None, window: float | None = None):
+    """Blueprint: drive (voltage, current), speed with references, whirl, capture state,
+    orbit, events.
+
+    Parameters
+    ----------
+    whirl_kind : {"amplitude", "twist"}
+        Lateral whirl amplitude in m, or torsional twist in rad.
+    has_orbit : bool
+        Whether there is an x–y orbit to show (lateral rotors).
+    has_capture : bool
+        Whether the capture detector's status is in the data (then its state is plotted).
+    time_range, window
+        The plots' time axis, see :func:`plot_time_axis` (replay: the whole bag; live:
+        a trailing window).
+    """
+    import rerun.blueprint as rrb
+
+    axis_x, time_ranges = plot_time_axis(time_range, window)
+
+    def plot(**kw):
+        return rrb.TimeSeriesView(axis_x=axis_x, time_ranges=time_ranges, **kw)
+
     views = [
-        rrb.TimeSeriesView(origin="/drive", contents=["/drive/voltage"], name="Terminal voltage [V]"),
-        rrb.TimeSeriesView(origin="/drive", contents=["/drive/current"], name="Armature current [A]"),
-        rrb.TimeSeriesView(origin="/rotor/speed", name="Spin speed [rad/s] and reference speeds"),
-        rrb.TimeSeriesView(origin="/rotor/whirl",
-                           name="Twist [rad]" if whirl_kind == "twist" else "Whirl amplitude [m]"),
+        plot(origin="/drive", contents=["/drive/voltage"], name="Terminal voltage [V]"),
+        plot(origin="/drive", contents=["/drive/current"], name="Armature current [A]"),
+        plot(origin="/rotor/speed", name="Spin speed [rad/s] and reference speeds"),
+        plot(origin="/rotor/whirl", name="Twist [rad]" if whirl_kind == "twist" else "Whirl amplitude [m]"),
     ]
     if has_capture:
-        views.append(rrb.TimeSeriesView(origin="/capture",
-                                        name="Capture state (0 none, 1 approaching, 2 captured, 3 escaping, 4 escaped)"))
+        views.append(plot(origin="/capture",
+                          name="Capture state (0 none, 1 approaching, 2 captured, 3 escaping, 4 escaped)"))
     plots = rrb.Vertical(*views, row_shares=[1, 1, 2, 2] + ([1] if has_capture else []))
     side = []
     if has_orbit:

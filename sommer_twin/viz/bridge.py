@@ -5,6 +5,11 @@ buffers column-wise and sends them with :class:`~sommer_twin.viz.replay.TwinLogg
 (same entity paths and blueprint as the bag replay).  Sinks: an ``.rrd`` file, a gRPC
 URL of a running viewer, and/or a spawned viewer (off by default: tests and CI stay
 headless).
+
+Being a live view, its plots show a trailing window of simulated time, the last
+``window`` s (default :data:`~sommer_twin.viz.blueprint.LIVE_WINDOW`, 30 s) behind the
+newest data, and query only that window; every sample is sent (the replay of the
+recorded bag shows the whole run).
 """
 from __future__ import annotations
 
@@ -15,7 +20,7 @@ from ..interface.topics import BRIDGED_TOPICS, CAPTURE_STATUS, STATE_TOPICS, SUP
 from ..recording.recorder import subscription_qos
 from ..recording.topics import stamp_ns
 from ..ros.topics import message_class
-from .blueprint import ENTITIES, make_blueprint
+from .blueprint import ENTITIES, LIVE_WINDOW, make_blueprint
 from .replay import APPLICATION_ID, TwinLogger, diagnostics_text, make_sinks, status_records
 
 __all__ = ["RerunBridge", "BRIDGED_TOPICS"]
@@ -24,12 +29,18 @@ _STATE_TOPICS = frozenset(t.qualified for t in STATE_TOPICS)
 
 
 class RerunBridge:
-    """Send the twin's topics seen by ``node`` to Rerun every ``period`` s (wall clock)."""
+    """Send the twin's topics seen by ``node`` to Rerun every ``period`` s (wall clock);
+    the plots show the last ``window`` s of simulated time."""
 
     def __init__(self, node, save: str | None = None, connect: str | None = None, spawn: bool = False,
-                 scenario=None, period: float = 0.1, recording_id: str | None = None):
+                 scenario=None, period: float = 0.1, recording_id: str | None = None,
+                 window: float = LIVE_WINDOW):
         import rerun as rr
         from rclpy.clock import Clock, ClockType
+
+        if not window > 0:
+            raise ValueError(f"window must be > 0 s of simulated time, got {window!r}")
+        self.window = float(window)
 
         self.node = node
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
@@ -79,7 +90,8 @@ class RerunBridge:
                 self.logger.text(ENTITIES["diagnostics"], times[index] if index else [], texts, levels)
         kind = (self.logger.whirl_kind, self.logger.has_capture)
         if kind[0] is not None and kind != self._blueprint_sent:
-            self.rec.send_blueprint(make_blueprint(kind[0], "rotor/orbit" in self.logger.samples, kind[1]))
+            self.rec.send_blueprint(make_blueprint(kind[0], "rotor/orbit" in self.logger.samples, kind[1],
+                                                   window=self.window))
             self._blueprint_sent = kind
 
     def close(self):

@@ -82,6 +82,7 @@ class TwinLogger:
         self.has_capture = False
         self._last_capture = self._last_mode = None  # across batches of the live bridge
         self.samples: dict[str, int] = {}
+        self.time_range = None  # first and last simulated time (s) of the plotted series
         self._styled = set()
         rr.log(ENTITIES["voltage"], rr.SeriesLines(names="voltage [V]", colors=_COLORS[0]), static=True, recording=rec)
         rr.log(ENTITIES["current"], rr.SeriesLines(names="current [A]", colors=_COLORS[1]), static=True, recording=rec)
@@ -98,6 +99,10 @@ class TwinLogger:
 
     def _scalars(self, path: str, t: np.ndarray, values: np.ndarray):
         rr = self.rr
+        if t.size:
+            lo, hi = float(t.min()), float(t.max())
+            self.time_range = (lo, hi) if self.time_range is None else (min(lo, self.time_range[0]),
+                                                                        max(hi, self.time_range[1]))
         rr.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t)],
                         columns=rr.Scalars.columns(scalars=np.ascontiguousarray(values, dtype=np.float64)),
                         recording=self.rec)
@@ -289,10 +294,14 @@ def make_sinks(save=None, spawn: bool = False, serve_web: bool = False, connect:
 
 @dataclass(frozen=True)
 class ReplayStats:
+    """What a replay sent: messages read, wall seconds, points per entity path, the
+    scenario and the plots' time range (s of simulated time)."""
+
     messages: int
     seconds: float
     samples: dict
     scenario: str | None
+    time_range: tuple | None = None
 
     @property
     def rate(self) -> float:
@@ -302,7 +311,9 @@ class ReplayStats:
 def replay(bag, save=None, spawn: bool = False, serve_web: bool = False, connect: str | None = None,
            scenario: str | None = None, overrides=()) -> ReplayStats:
     """Convert ``bag`` into a Rerun recording; write ``save`` (.rrd), spawn a viewer,
-    serve it to a web viewer, and/or stream it to a gRPC ``connect`` URL."""
+    serve it to a web viewer, and/or stream it to a gRPC ``connect`` URL.
+
+    The plots open on the bag's whole time range."""
     import rerun as rr
 
     t0 = time.perf_counter()
@@ -315,9 +326,9 @@ def replay(bag, save=None, spawn: bool = False, serve_web: bool = False, connect
            static=True, recording=rec)
     n = log_bag_data(logger, data)
     rec.send_blueprint(make_blueprint(logger.whirl_kind or "amplitude", "rotor/orbit" in logger.samples,
-                                      logger.has_capture))
+                                      logger.has_capture, time_range=logger.time_range))
     rec.flush()
     seconds = time.perf_counter() - t0
     if not serve_web:
         rec.disconnect()
-    return ReplayStats(n, seconds, dict(logger.samples), sc.name if sc else None)
+    return ReplayStats(n, seconds, dict(logger.samples), sc.name if sc else None, logger.time_range)
