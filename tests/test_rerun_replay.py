@@ -160,23 +160,28 @@ def test_sample_bag_reads_with_rosbags(name):
 
 @pytest.mark.parametrize("name, whirl", [("second_kind", "amplitude"), ("first_kind_torsional", "twist")])
 def test_replay_save_writes_the_expected_entities(name, whirl, tmp_path, rerun_env, capsys):
+    from sommer_twin.viz.replay import MAX_POINTS
+
     rrd = tmp_path / "out.rrd"
     assert main(["replay", str(BAGS / name), "--save", str(rrd)]) == 0
     assert "scenario" in capsys.readouterr().out
     rows = _rows(rrd)
     counts = _counts(name)
     n_motor, n_rotor, n_whirl = counts["/motor/state"], counts["/rotor/state"], counts["/rotor/whirl"]
-    assert rows["/drive/voltage"] == rows["/drive/current"] == n_motor
+    # every plotted series is a min/max envelope of at most MAX_POINTS points of its samples
+    assert 0 < rows["/drive/voltage"] <= min(MAX_POINTS, n_motor)
+    assert 0 < rows["/drive/current"] <= min(MAX_POINTS, n_motor)
     speeds = [p for p in rows if p.startswith("/rotor/speed/") and "/ref/" not in p]
-    assert speeds and all(rows[p] == n_rotor for p in speeds)
+    assert speeds and all(0 < rows[p] <= min(MAX_POINTS, n_rotor) for p in speeds)
     refs = [p for p in rows if p.startswith("/rotor/speed/ref/")]
     assert len(refs) == 2  # Jeffcott: two stability boundaries; Cardan: omega_n0 and its half
     if whirl == "amplitude":
-        assert rows["/rotor/whirl/amplitude"] == rows["/rotor/orbit"] == n_whirl
+        assert 0 < rows["/rotor/whirl/amplitude"] <= MAX_POINTS
+        assert rows["/rotor/orbit"] == n_whirl  # the orbit trail keeps every sample
     else:
-        assert rows["/rotor/whirl/twist"] == n_whirl and "/rotor/orbit" not in rows
+        assert 0 < rows["/rotor/whirl/twist"] <= MAX_POINTS and "/rotor/orbit" not in rows
     # the detector ran in every sample bag: its state is on the timeline, its changes in the log
-    assert counts["/capture/status"] > 0 and rows["/capture/state"] == counts["/capture/status"]
+    assert counts["/capture/status"] > 0 and 0 < rows["/capture/state"] <= min(MAX_POINTS, counts["/capture/status"])
     assert rows["/events/capture"] >= 2
     reader = __import__("rerun").chunk.RrdReader(str(rrd))
     assert reader.blueprints(), "the blueprint is stored with the recording"
@@ -197,6 +202,57 @@ def test_every_replay_opens_on_the_bags_whole_time_range(name, replays):
         t, _ = _scalars(rrd, entity)
         assert abs(t[0] - first * 1e-9) < 1e-6 and abs(t[-1] - last * 1e-9) < 1e-6
     assert stats.time_range == pytest.approx((first * 1e-9, last * 1e-9), abs=1e-6)
+
+
+@pytest.mark.parametrize("name", sorted(SAMPLE_BAGS))
+def test_plots_draw_min_max_envelopes_that_keep_every_peak(name, replays):
+    """Fewer points than samples, but the largest and smallest whirl/twist and speed of
+    the bag are drawn at their true values, and the viewer aggregates by min/max."""
+    import numpy as np
+
+    from sommer_twin.interface.cdr import decode_joint_states
+    from sommer_twin.physics.structure import whirl_magnitude
+    from sommer_twin.viz.replay import MAX_POINTS, load_bag
+
+    rrd, stats = replays[name]
+    data = load_bag(BAGS / name)
+    whirl = decode_joint_states(data.topics["/rotor/whirl"][2])
+    rotor = decode_joint_states(data.topics["/rotor/state"][2])
+    if "twist" in whirl.names:
+        entity, full = "/rotor/whirl/twist", whirl.column("position", "twist")
+    else:
+        entity = "/rotor/whirl/amplitude"
+        full = whirl_magnitude(np.column_stack([whirl.column("position", "x"), whirl.column("position", "y")]))
+    t, v = _scalars(rrd, entity)
+    assert v.size <= MAX_POINTS < full.size
+    assert v.max() == full.max() and v.min() == full.min()
+    joint = rotor.names[0]
+    _, speed = _scalars(rrd, f"/rotor/speed/{joint}")
+    assert speed.max() == rotor.column("velocity", joint).max()
+    assert stats.samples[entity.lstrip("/")] == v.size
+    policies = _static(rrd, "SeriesLines:aggregation_policy")
+    assert policies[entity] == 5 and policies[f"/rotor/speed/{joint}"] == 5  # MinMax, never Average
+
+
+def test_envelope_keeps_each_buckets_smallest_and_largest_sample():
+    import numpy as np
+
+    from sommer_twin.viz.replay import envelope_indices
+
+    rng = np.random.default_rng(1)
+    v = np.sin(np.linspace(0, 300, 20_001)) + 0.1 * rng.standard_normal(20_001)
+    v[12_345] = 7.0  # a lone peak
+    idx = envelope_indices(v, 1000)
+    assert idx.size <= 1000 and idx[0] == 0 and idx[-1] == v.size - 1
+    assert np.all(np.diff(idx) > 0) and 12_345 in idx
+    k = -(-v.size // 499)
+    for b in range(0, v.size, k):
+        seg = v[b:b + k]
+        assert b + int(np.argmax(seg)) in idx and b + int(np.argmin(seg)) in idx
+    assert np.array_equal(envelope_indices(v[:800], 1000), np.arange(800))
+    assert np.array_equal(envelope_indices(v, None), np.arange(v.size))
+    with pytest.raises(ValueError, match="max_points"):
+        envelope_indices(v, 3)
 
 
 def test_supervised_bag_shows_the_capture_and_the_supervisors_plan(tmp_path, rerun_env):
@@ -247,5 +303,5 @@ def test_replay_reads_a_crashed_bag_and_diagnostics(tmp_path, rerun_env):
     stats = replay(tmp_path / "b", save=tmp_path / "b.rrd", scenario="second_kind")
     rows = _rows(tmp_path / "b.rrd")
     assert rows["/events/diagnostics"] == 2
-    assert rows["/drive/voltage"] == 1200
+    assert rows["/drive/voltage"] == 1200  # under MAX_POINTS: every sample
     assert stats.scenario == "second_kind"

@@ -4,6 +4,14 @@
 unterminated file), decodes each topic's JointStates column-wise and sends them with
 ``rr.send_columns``: one call per series, never one log call per message.
 :class:`TwinLogger` is shared with the live ``rerun_bridge``.
+
+A replay sends each plotted series at a rate the viewer draws at once: a series of more
+than ``max_points`` samples (default :data:`MAX_POINTS`) becomes its min/max envelope,
+the smallest and the largest sample of each of ``max_points / 2`` equal-count buckets at
+their own times (:func:`envelope_indices`), so every peak of whirl, twist, current or
+speed is still drawn at its true value; the viewer aggregates lines by min/max too
+(never by averaging).  The whirl orbit, drawn only 0.5 s behind the time cursor, keeps
+every sample.  The plots open on the bag's whole time range.
 """
 from __future__ import annotations
 
@@ -24,13 +32,53 @@ from ..recording.mcap_scan import McapScan
 from ..recording.recovery import find_mcap
 from .blueprint import ENTITIES, TIMELINE, make_blueprint, scenario_from_custom_data
 
-__all__ = ["BagData", "load_bag", "TwinLogger", "replay", "ReplayStats", "APPLICATION_ID"]
+__all__ = ["BagData", "load_bag", "TwinLogger", "replay", "ReplayStats", "APPLICATION_ID", "MAX_POINTS",
+           "envelope_indices"]
 
 APPLICATION_ID = "sommer_twin"
 JOINT_STATE = "sensor_msgs/msg/JointState"
 _STATE_TOPICS = frozenset(t.qualified for t in STATE_TOPICS)
 _LEVELS = {0: "INFO", 1: "WARN", 2: "ERROR", 3: "DEBUG"}
 _COLORS = [(230, 97, 0), (93, 58, 155), (0, 158, 115), (204, 121, 167), (86, 180, 233), (213, 94, 0)]
+#: points per plotted series a replay sends at most (a plot is ~1000-2000 pixels wide)
+MAX_POINTS = 4000
+#: how the viewer aggregates a line when several points fall on one pixel: min/max, so
+#: that a zoomed-out plot never averages a peak away
+_AGGREGATION = "MinMax"
+
+
+def envelope_indices(values, max_points: int | None) -> np.ndarray:
+    """Indices of the samples that draw ``values`` as a min/max envelope.
+
+    The series is cut into at most ``(max_points - 2) // 2`` buckets of equal sample
+    count; of each bucket the first smallest and the first largest sample are kept, and
+    the series' first and last sample (so the time range stays whole).
+
+    Parameters
+    ----------
+    values : array_like, shape (n,)
+        The samples, in time order.
+    max_points : int or None
+        Upper bound of the kept samples (>= 4); None or a series of at most
+        ``max_points`` samples keeps everything.
+
+    Returns
+    -------
+    numpy.ndarray of int
+        Sorted unique indices into ``values`` (at most ``max_points``).
+    """
+    v = np.asarray(values, dtype=np.float64)
+    n = v.size
+    if max_points is None or n <= max_points:
+        return np.arange(n)
+    if max_points < 4:
+        raise ValueError(f"max_points must be >= 4 (a min and a max per bucket, first and last), got {max_points}")
+    k = -(-n // ((max_points - 2) // 2))  # samples per bucket
+    buckets = -(-n // k)
+    grid = np.pad(v, (0, buckets * k - n), mode="edge").reshape(buckets, k)
+    base = np.arange(buckets) * k
+    keep = np.concatenate([[0, n - 1], base + np.argmin(grid, axis=1), base + np.argmax(grid, axis=1)])
+    return np.unique(np.minimum(keep, n - 1))
 
 
 @dataclass
@@ -70,25 +118,45 @@ def _seconds(ns) -> np.ndarray:
 
 
 class TwinLogger:
-    """Sends the twin's streams to a RecordingStream as columns (replay and live bridge)."""
+    """Sends the twin's streams to a RecordingStream as columns (replay and live bridge).
 
-    def __init__(self, rec, scenario=None):
+    Parameters
+    ----------
+    rec : rerun.RecordingStream
+    scenario : Scenario, optional
+        For the reference speed lines (labelled with what and how much, in rad/s).
+    max_points : int, optional
+        Send every plotted series of more samples as its min/max envelope of at most
+        this many points (:func:`envelope_indices`); None sends every sample.
+
+    Attributes
+    ----------
+    samples : dict
+        Points sent per entity path.
+    source_samples : dict
+        Samples received per entity path (before any envelope).
+    time_range : (float, float) or None
+        First and last simulated time in s of the plotted series.
+    """
+
+    def __init__(self, rec, scenario=None, max_points: int | None = None):
         import rerun as rr
 
         self.rr = rr
         self.rec = rec
+        self.max_points = max_points
         self.references = reference_speeds(scenario)
         self.whirl_kind = None
         self.has_capture = False
         self._last_capture = self._last_mode = None  # across batches of the live bridge
         self.samples: dict[str, int] = {}
-        self.time_range = None  # first and last simulated time (s) of the plotted series
+        self.source_samples: dict[str, int] = {}
+        self.time_range = None
         self._styled = set()
-        rr.log(ENTITIES["voltage"], rr.SeriesLines(names="voltage [V]", colors=_COLORS[0]), static=True, recording=rec)
-        rr.log(ENTITIES["current"], rr.SeriesLines(names="current [A]", colors=_COLORS[1]), static=True, recording=rec)
-        rr.log(ENTITIES["torque"], rr.SeriesLines(names="drive torque [N·m]", colors=_COLORS[2]), static=True,
-               recording=rec)
-        for i, (label, _) in enumerate(self.references):
+        self._style(ENTITIES["voltage"], "voltage [V]", _COLORS[0])
+        self._style(ENTITIES["current"], "current [A]", _COLORS[1])
+        self._style(ENTITIES["torque"], "drive torque [N·m]", _COLORS[2])
+        for label, _ in self.references:
             rr.log(self._ref_path(label), rr.SeriesLines(names=label, colors=(128, 128, 128), widths=1.0),
                    static=True, recording=rec)
 
@@ -99,10 +167,14 @@ class TwinLogger:
 
     def _scalars(self, path: str, t: np.ndarray, values: np.ndarray):
         rr = self.rr
+        self.source_samples[path] = self.source_samples.get(path, 0) + int(t.size)
         if t.size:
             lo, hi = float(t.min()), float(t.max())
             self.time_range = (lo, hi) if self.time_range is None else (min(lo, self.time_range[0]),
                                                                         max(hi, self.time_range[1]))
+        if self.max_points is not None and t.size > self.max_points:
+            keep = envelope_indices(values, self.max_points)
+            t, values = t[keep], np.asarray(values)[keep]
         rr.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t)],
                         columns=rr.Scalars.columns(scalars=np.ascontiguousarray(values, dtype=np.float64)),
                         recording=self.rec)
@@ -111,7 +183,8 @@ class TwinLogger:
     def _style(self, path: str, name: str, color):
         if path not in self._styled:
             self._styled.add(path)
-            self.rr.log(path, self.rr.SeriesLines(names=name, colors=color), static=True, recording=self.rec)
+            self.rr.log(path, self.rr.SeriesLines(names=name, colors=color, aggregation_policy=_AGGREGATION),
+                        static=True, recording=self.rec)
 
     def joint_states(self, topic: str, cols: JointColumns):
         """Log one decoded JointState batch of ``/motor/state``, ``/rotor/state`` or ``/rotor/whirl``."""
@@ -309,11 +382,12 @@ class ReplayStats:
 
 
 def replay(bag, save=None, spawn: bool = False, serve_web: bool = False, connect: str | None = None,
-           scenario: str | None = None, overrides=()) -> ReplayStats:
+           scenario: str | None = None, overrides=(), max_points: int | None = MAX_POINTS) -> ReplayStats:
     """Convert ``bag`` into a Rerun recording; write ``save`` (.rrd), spawn a viewer,
     serve it to a web viewer, and/or stream it to a gRPC ``connect`` URL.
 
-    The plots open on the bag's whole time range."""
+    The plots open on the bag's whole time range; each plotted series is sent as its
+    min/max envelope of at most ``max_points`` points (None: every sample)."""
     import rerun as rr
 
     t0 = time.perf_counter()
@@ -321,7 +395,7 @@ def replay(bag, save=None, spawn: bool = False, serve_web: bool = False, connect
     sc = scenario_from_custom_data(data.custom_data, scenario, overrides)
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"replay:{Path(data.path).resolve()}")
     rec.set_sinks(*make_sinks(save, spawn, serve_web, connect))
-    logger = TwinLogger(rec, sc)
+    logger = TwinLogger(rec, sc, max_points=max_points)
     rr.log("bag", rr.TextDocument(json.dumps({"bag": str(data.path), **data.custom_data}, indent=2)),
            static=True, recording=rec)
     n = log_bag_data(logger, data)
