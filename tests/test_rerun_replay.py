@@ -58,6 +58,19 @@ def _static(rrd, component):
     return out
 
 
+def _texts(rrd, entity):
+    """The text log lines of an entity of an .rrd, in time order."""
+    import rerun as rr
+
+    rows = []
+    for chunk in rr.chunk.RrdReader(str(rrd)).stream():
+        if str(chunk.entity_path) == entity and not chunk.is_static:
+            rb = chunk.to_record_batch()
+            rows += zip(rb.column("sim_time").cast("int64").to_pylist(),
+                        [x[0] for x in rb.column("TextLog:text").to_pylist()])
+    return [text for _, text in sorted(rows, key=lambda r: r[0])]
+
+
 def _views(rrd):
     """The views of the blueprint stored in an .rrd: {view entity: {class, name, origin,
     contents, view_range, legend_visible, bounds, log_columns}} (the last value of each
@@ -205,6 +218,28 @@ def test_every_replay_opens_on_the_bags_whole_time_range(name, replays):
 
 
 @pytest.mark.parametrize("name", sorted(SAMPLE_BAGS))
+def test_reference_lines_say_what_and_how_much(name, replays):
+    """Every reference line is labelled ``<what> <value> rad/s`` and drawn at that value."""
+    import re
+
+    rrd, _ = replays[name]
+    names = _static(rrd, "SeriesLines:names")
+    refs = {p: n for p, n in names.items() if p.startswith("/rotor/speed/ref/")}
+    assert len(refs) >= 2
+    for path, label in refs.items():
+        m = re.fullmatch(r"(?P<what>.*[A-Za-z].*) (?P<value>\d+\.\d) rad/s", label)
+        assert m, label
+        _, v = _scalars(rrd, path)
+        assert v == pytest.approx(float(m["value"]), abs=0.05), label
+    if name == "first_kind_lateral":
+        assert "1BW 48.8 rad/s" in refs.values() and "1FW 68.9 rad/s" in refs.values()
+    # every other series names its unit (the capture state its codes)
+    for path, label in names.items():
+        if path not in refs:
+            assert re.search(r"\[.+\]", label), (path, label)
+
+
+@pytest.mark.parametrize("name", sorted(SAMPLE_BAGS))
 def test_plots_draw_min_max_envelopes_that_keep_every_peak(name, replays):
     """Fewer points than samples, but the largest and smallest whirl/twist and speed of
     the bag are drawn at their true values, and the viewer aggregates by min/max."""
@@ -255,13 +290,13 @@ def test_envelope_keeps_each_buckets_smallest_and_largest_sample():
         envelope_indices(v, 3)
 
 
-def test_supervised_bag_shows_the_capture_and_the_supervisors_plan(tmp_path, rerun_env):
+def test_supervised_bag_shows_the_capture_and_the_supervisors_plan(replays):
+    """The supervised bag: the capture state is plotted, and the "Capture state and events"
+    log holds the detector's state changes and every step of the supervisor's plan."""
     from sommer_twin.recording.topics import typestore
     from sommer_twin.viz.replay import load_bag, status_records
 
-    rrd = tmp_path / "sup.rrd"
-    assert main(["replay", str(BAGS / "supervised_second_kind"), "--save", str(rrd)]) == 0
-    rows = _rows(rrd)
+    rrd, _ = replays["supervised_second_kind"]
     data = load_bag(BAGS / "supervised_second_kind")
     capture = status_records(data.topics["/capture/status"][2])
     supervisor = status_records(data.topics["/supervisor/status"][2])
@@ -270,8 +305,42 @@ def test_supervised_bag_shows_the_capture_and_the_supervisors_plan(tmp_path, rer
     modes = [v["mode"] for *_, v in supervisor]
     for mode in ("idle", "dip", "boost", "dwell", "descend", "hold"):
         assert mode in modes
-    assert rows["/rotor/speed/goal"] > 0 and rows["/events/supervisor"] >= 6
     assert typestore()  # (the bag's types resolve with the Kilted store)
+
+    views = list(_views(rrd).values())
+    (log,) = [v for v in views if v["class"] == "TextLog"]
+    assert log["name"] == "Capture state and events" and log["origin"] == "/events"
+    assert log["log_columns"] == [{"kind": 2, "visible": True}, {"kind": 3, "visible": True}]  # level, message
+    (state,) = [v for v in views if v.get("origin") == "/capture"]
+    assert state["class"] == "TimeSeries" and "captured" in state["name"]
+    rows = _rows(rrd)
+    assert rows["/capture/state"] > 0 and rows["/rotor/speed/goal"] > 0
+    _, codes = _scalars(rrd, "/capture/state")
+    assert 2.0 in codes  # captured
+    events = _texts(rrd, "/events/capture")
+    assert any(t.startswith("captured: second kind, parametric") for t in events)
+    plan = _texts(rrd, "/events/supervisor")
+    assert len(plan) >= 6
+    for mode in ("dip", "boost", "dwell", "descend", "hold"):
+        assert any(t.startswith(f"supervisor {mode}: ") for t in plan), mode
+    # one-series plots hide their legend (their title says it); the speed plot keeps it
+    speed = [v for v in views if v.get("origin") == "/rotor/speed"]
+    assert speed and speed[0].get("legend_visible") in (None, True)
+    assert all(v.get("legend_visible") is False for v in views if v["class"] == "TimeSeries" and v not in speed)
+
+
+@pytest.mark.parametrize("name", ["second_kind", "first_kind_lateral"])
+def test_orbit_view_is_fixed_to_the_largest_whirl(name, replays):
+    import numpy as np
+
+    from sommer_twin.interface.cdr import decode_joint_states
+    from sommer_twin.viz.replay import load_bag
+
+    rrd, _ = replays[name]
+    whirl = decode_joint_states(load_bag(BAGS / name).topics["/rotor/whirl"][2])
+    r = 1.05 * max(np.abs(whirl.column("position", "x")).max(), np.abs(whirl.column("position", "y")).max())
+    (orbit,) = [v for v in _views(rrd).values() if v["class"] == "2D"]
+    assert orbit["bounds"] == {"x_range": pytest.approx([-r, r]), "y_range": pytest.approx([-r, r])}
 
 
 def test_replay_reads_a_crashed_bag_and_diagnostics(tmp_path, rerun_env):
@@ -305,3 +374,8 @@ def test_replay_reads_a_crashed_bag_and_diagnostics(tmp_path, rerun_env):
     assert rows["/events/diagnostics"] == 2
     assert rows["/drive/voltage"] == 1200  # under MAX_POINTS: every sample
     assert stats.scenario == "second_kind"
+    # no detector in this bag: no capture plot, and the event log says so in its title
+    views = list(_views(tmp_path / "b.rrd").values())
+    assert not [v for v in views if v.get("origin") == "/capture"]
+    (log,) = [v for v in views if v["class"] == "TextLog"]
+    assert "no capture detector" in log["name"]

@@ -12,6 +12,13 @@ Entity paths (timeline ``sim_time``, a duration in simulated seconds):
 ``rotor/speed/goal``                                     the supervisor's goal speed
 ``events/diagnostics``, ``events/capture``,              text logs of ``/diagnostics``, the detector's
 ``events/supervisor``                                    state changes, the supervisor's mode changes
+
+Views: terminal voltage, armature current, spin speeds with the reference speeds (each
+labelled with what and how much, e.g. "1BW 48.8 rad/s"), whirl amplitude or twist, and
+the capture state when the detector ran; beside them the whirl orbit (0.5 s trail) and
+the event log ("Capture state and events", or a title saying that the recording has no
+detector).  The plots' time axis is the replayed bag's whole range, or a trailing
+window of a live run (:func:`plot_time_axis`).
 """
 from __future__ import annotations
 
@@ -39,6 +46,9 @@ ENTITIES = {
 ORBIT_TRAIL = 0.5
 #: seconds of simulated time the live bridge's plots show behind the newest data
 LIVE_WINDOW = 30.0
+CAPTURE_PLOT_TITLE = "Capture state (0 none, 1 approaching, 2 captured, 3 escaping, 4 escaped)"
+EVENTS_TITLE = "Capture state and events"
+EVENTS_TITLE_NO_DETECTOR = "Events (no capture detector in this recording: no capture/status)"
 
 
 def scenario_from_custom_data(custom: dict | None, fallback: str | None = None, overrides=()):
@@ -96,7 +106,7 @@ def plot_time_axis(time_range=None, window: float | None = None):
 
 
 def make_blueprint(whirl_kind: str = "amplitude", has_orbit: bool = True, has_capture: bool = False,
-                   time_range=None, window: float | None = None):
+                   time_range=None, window: float | None = None, orbit_extent: float | None = None):
     """Blueprint: drive (voltage, current), speed with references, whirl, capture state,
     orbit, events.
 
@@ -107,36 +117,54 @@ def make_blueprint(whirl_kind: str = "amplitude", has_orbit: bool = True, has_ca
     has_orbit : bool
         Whether there is an x–y orbit to show (lateral rotors).
     has_capture : bool
-        Whether the capture detector's status is in the data (then its state is plotted).
+        Whether the capture detector's status is in the data: then the capture state is
+        plotted and the event log is titled for it; without, the log's title says that
+        there is no detector.
     time_range, window
         The plots' time axis, see :func:`plot_time_axis` (replay: the whole bag; live:
         a trailing window).
+    orbit_extent : float, optional
+        Largest |x| or |y| of the whirl in m: the orbit view is fixed to +-1.05 times it,
+        so the orbit's size reads against the run's largest whirl (and a decayed whirl
+        is a dot in the middle, not a view zoomed onto rounding noise).  Without it the
+        view fits what it shows.
     """
     import rerun.blueprint as rrb
 
     axis_x, time_ranges = plot_time_axis(time_range, window)
 
-    def plot(**kw):
-        return rrb.TimeSeriesView(axis_x=axis_x, time_ranges=time_ranges, **kw)
+    def plot(legend=False, **kw):
+        # a plot of one series says what it is in its title and hides its legend; the
+        # speed plot's legend (spin speeds, reference speeds with their values) goes top
+        # left, which is free in every run from rest
+        legend = rrb.PlotLegend("LeftTop") if legend else rrb.PlotLegend(visible=False)
+        return rrb.TimeSeriesView(axis_x=axis_x, time_ranges=time_ranges, plot_legend=legend, **kw)
 
     views = [
         plot(origin="/drive", contents=["/drive/voltage"], name="Terminal voltage [V]"),
         plot(origin="/drive", contents=["/drive/current"], name="Armature current [A]"),
-        plot(origin="/rotor/speed", name="Spin speed [rad/s] and reference speeds"),
-        plot(origin="/rotor/whirl", name="Twist [rad]" if whirl_kind == "twist" else "Whirl amplitude [m]"),
+        plot(origin="/rotor/speed", name="Spin speed [rad/s] and reference speeds", legend=True),
+        plot(origin="/rotor/whirl", name="Twist [rad]" if whirl_kind == "twist"
+             else "Whirl amplitude sqrt(x²+y²) [m]"),
     ]
     if has_capture:
-        views.append(plot(origin="/capture",
-                          name="Capture state (0 none, 1 approaching, 2 captured, 3 escaping, 4 escaped)"))
+        views.append(plot(origin="/capture", name=CAPTURE_PLOT_TITLE, contents=["/capture/state"]))
     plots = rrb.Vertical(*views, row_shares=[1, 1, 2, 2] + ([1] if has_capture else []))
     side = []
     if has_orbit:
+        bounds = None
+        if orbit_extent is not None and orbit_extent > 0:
+            r = 1.05 * float(orbit_extent)
+            bounds = rrb.VisualBounds2D(x_range=[-r, r], y_range=[-r, r])
         side.append(rrb.Spatial2DView(
             origin="/rotor/orbit", name="Whirl orbit x–y [m]",
             time_ranges=rrb.VisibleTimeRange(
                 TIMELINE, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-ORBIT_TRAIL),
                 end=rrb.TimeRangeBoundary.cursor_relative()),
+            visual_bounds=bounds,
         ))
-    side.append(rrb.TextLogView(origin="/events", name="Capture state and events"))
+    # level and message only: the entity path column took half the panel's width
+    side.append(rrb.TextLogView(origin="/events", name=EVENTS_TITLE if has_capture else EVENTS_TITLE_NO_DETECTOR,
+                                columns=rrb.TextLogColumns(text_log_columns=["LogLevel", "Body"])))
     return rrb.Blueprint(rrb.Horizontal(plots, rrb.Vertical(*side), column_shares=[3, 2]),
                          collapse_panels=True)

@@ -137,6 +137,8 @@ class TwinLogger:
         Samples received per entity path (before any envelope).
     time_range : (float, float) or None
         First and last simulated time in s of the plotted series.
+    orbit_extent : float
+        Largest |x| or |y| of the whirl orbit so far, in m.
     """
 
     def __init__(self, rec, scenario=None, max_points: int | None = None):
@@ -152,6 +154,7 @@ class TwinLogger:
         self.samples: dict[str, int] = {}
         self.source_samples: dict[str, int] = {}
         self.time_range = None
+        self.orbit_extent = 0.0
         self._styled = set()
         self._style(ENTITIES["voltage"], "voltage [V]", _COLORS[0])
         self._style(ENTITIES["current"], "current [A]", _COLORS[1])
@@ -202,7 +205,7 @@ class TwinLogger:
         elif topic == ROTOR_STATE.qualified:
             for j, name in enumerate(cols.names):
                 path = f"{ENTITIES['speed']}/{name}"
-                self._style(path, f"{name} speed", _COLORS[(3 + j) % len(_COLORS)])
+                self._style(path, f"{name} speed [rad/s]", _COLORS[(3 + j) % len(_COLORS)])
                 self._scalars(path, t, cols.velocity[:, j])
             self._reference_points(t)
         elif topic == ROTOR_WHIRL.qualified:
@@ -212,6 +215,8 @@ class TwinLogger:
                 self.whirl_kind = "amplitude"
                 self._style(ENTITIES["amplitude"], "whirl amplitude sqrt(x²+y²) [m]", _COLORS[4])
                 self._scalars(ENTITIES["amplitude"], t, whirl_magnitude(np.column_stack([x, y])))
+                if x.size:
+                    self.orbit_extent = max(self.orbit_extent, float(np.nanmax(np.abs(np.concatenate([x, y])))))
                 rr = self.rr
                 rr.send_columns(ENTITIES["orbit"], indexes=[rr.TimeColumn(TIMELINE, duration=t)],
                                 columns=rr.Points2D.columns(positions=np.column_stack([x, y])),
@@ -240,7 +245,8 @@ class TwinLogger:
         t = _seconds([r[0] for r in records])
         codes = np.array([STATES.index(r[3].get("state", "none")) if r[3].get("state") in STATES else 0
                           for r in records], dtype=np.float64)
-        self._style(ENTITIES["capture_state"], "capture state", _COLORS[5])
+        self._style(ENTITIES["capture_state"],
+                    "capture state [" + ", ".join(f"{i} {name}" for i, name in enumerate(STATES)) + "]", _COLORS[5])
         self._scalars(ENTITIES["capture_state"], t, codes)
         self.has_capture = True
         prev = [self._last_capture] + list(codes[:-1])
@@ -260,14 +266,13 @@ class TwinLogger:
             return
         goals = [(r[0], float(r[3]["goal_rad_s"])) for r in records if r[3].get("goal_rad_s")]
         if goals:
-            self._style(ENTITIES["goal"], "supervisor goal speed", (0, 0, 0))
+            self._style(ENTITIES["goal"], "supervisor goal speed [rad/s]", (0, 0, 0))
             self._scalars(ENTITIES["goal"], _seconds([g[0] for g in goals]), np.array([g[1] for g in goals]))
         modes = [r[3].get("mode") for r in records]
         prev = [self._last_mode] + modes[:-1]
         changes = [i for i in range(len(records)) if modes[i] != prev[i]]
         self._last_mode = modes[-1]
-        texts = [f"supervisor {records[i][3].get('mode', '?')}: {records[i][3].get('plan', '')} "
-                 f"({records[i][3].get('reason', '')})" for i in changes]
+        texts = [_supervisor_text(records[i][3]) for i in changes]
         self.text(ENTITIES["supervisor_events"], [records[i][0] for i in changes], texts,
                   [_LEVELS.get(records[i][1], "INFO") for i in changes])
 
@@ -278,6 +283,13 @@ class TwinLogger:
         rr.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=_seconds(t_ns))],
                         columns=rr.TextLog.columns(text=list(texts), level=list(levels)), recording=self.rec)
         self.samples[entity] = self.samples.get(entity, 0) + len(texts)
+
+
+def _supervisor_text(values: dict) -> str:
+    """``supervisor <mode>: <plan> (<reason>)``, leaving out what is empty."""
+    plan, reason = values.get("plan", ""), values.get("reason", "")
+    return (f"supervisor {values.get('mode', '?')}" + (f": {plan}" if plan else "")
+            + (f" ({reason})" if reason else ""))
 
 
 def diagnostics_text(payloads, skip=()):
@@ -400,7 +412,8 @@ def replay(bag, save=None, spawn: bool = False, serve_web: bool = False, connect
            static=True, recording=rec)
     n = log_bag_data(logger, data)
     rec.send_blueprint(make_blueprint(logger.whirl_kind or "amplitude", "rotor/orbit" in logger.samples,
-                                      logger.has_capture, time_range=logger.time_range))
+                                      logger.has_capture, time_range=logger.time_range,
+                                      orbit_extent=logger.orbit_extent or None))
     rec.flush()
     seconds = time.perf_counter() - t0
     if not serve_web:
