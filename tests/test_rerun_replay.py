@@ -73,7 +73,7 @@ def _texts(rrd, entity):
 
 def _views(rrd):
     """The views of the blueprint stored in an .rrd: {view entity: {class, name, origin,
-    contents, view_range, legend_visible, bounds, log_columns}} (the last value of each
+    contents, view_range, legend_visible, bounds, log_columns, y_range}} (the last value of each
     property); ``view_range`` is ((kind, ns), (kind, ns)) with kind ``"Absolute"``,
     ``"CursorRelative"`` or ``"Infinite"``."""
     import rerun as rr
@@ -92,7 +92,7 @@ def _views(rrd):
         for key, col in (("class", "ViewBlueprint:class_identifier"), ("name", "ViewBlueprint:display_name"),
                          ("origin", "ViewBlueprint:space_origin"), ("contents", "ViewContents:query"),
                          ("legend_visible", "PlotLegend:visible"), ("bounds", "VisualBounds2D:range"),
-                         ("log_columns", "TextLogColumns:text_log_columns")):
+                         ("log_columns", "TextLogColumns:text_log_columns"), ("y_range", "ScalarAxis:range")):
             if col in cols:
                 value = cols[col].to_pylist()[-1]
                 v[key] = value[0] if isinstance(value, list) and len(value) == 1 and key != "contents" else value
@@ -219,18 +219,27 @@ def test_every_replay_opens_on_the_bags_whole_time_range(name, replays):
 
 @pytest.mark.parametrize("name", sorted(SAMPLE_BAGS))
 def test_reference_lines_say_what_and_how_much(name, replays):
-    """Every reference line is labelled ``<what> <value> rad/s`` and drawn at that value."""
+    """Every reference line is labelled ``<what> <value> rad/s`` and drawn at that value:
+    the lines and their values are the bag's scenario's analyses (zones, critical speeds)."""
     import re
 
-    rrd, _ = replays[name]
+    from sommer_twin.analyses.zones import reference_speeds
+    from sommer_twin.viz.blueprint import scenario_from_custom_data
+    from sommer_twin.viz.replay import load_bag
+
+    rrd, stats = replays[name]
+    scenario = scenario_from_custom_data(load_bag(BAGS / name).custom_data)
+    assert scenario is not None and scenario.name == stats.scenario
+    expected = dict(reference_speeds(scenario))
     names = _static(rrd, "SeriesLines:names")
     refs = {p: n for p, n in names.items() if p.startswith("/rotor/speed/ref/")}
-    assert len(refs) >= 2
+    assert len(refs) >= 2 and sorted(refs.values()) == sorted(expected)
     for path, label in refs.items():
         m = re.fullmatch(r"(?P<what>.*[A-Za-z].*) (?P<value>\d+\.\d) rad/s", label)
         assert m, label
+        assert float(m["value"]) == round(expected[label], 1), label
         _, v = _scalars(rrd, path)
-        assert v == pytest.approx(float(m["value"]), abs=0.05), label
+        assert v.size >= 2 and v == pytest.approx(expected[label], rel=1e-12), label
     if name == "first_kind_lateral":
         assert "1BW 48.8 rad/s" in refs.values() and "1FW 68.9 rad/s" in refs.values()
     # every other series names its unit (the capture state its codes)
@@ -331,16 +340,45 @@ def test_supervised_bag_shows_the_capture_and_the_supervisors_plan(replays):
 
 @pytest.mark.parametrize("name", ["second_kind", "first_kind_lateral"])
 def test_orbit_view_is_fixed_to_the_largest_whirl(name, replays):
+    """The orbit view's frame is +-1.05 x the bag's largest whirl amplitude, and a grey
+    circle of that amplitude, labelled with it, is drawn in it (at the end of second_kind
+    the whirl has decayed and the trail alone is a dot)."""
     import numpy as np
+    import rerun as rr
 
     from sommer_twin.interface.cdr import decode_joint_states
     from sommer_twin.viz.replay import load_bag
 
     rrd, _ = replays[name]
     whirl = decode_joint_states(load_bag(BAGS / name).topics["/rotor/whirl"][2])
-    r = 1.05 * max(np.abs(whirl.column("position", "x")).max(), np.abs(whirl.column("position", "y")).max())
+    largest = float(np.hypot(whirl.column("position", "x"), whirl.column("position", "y")).max())
+    r = 1.05 * largest
     (orbit,) = [v for v in _views(rrd).values() if v["class"] == "2D"]
     assert orbit["bounds"] == {"x_range": pytest.approx([-r, r]), "y_range": pytest.approx([-r, r])}
+    assert "0.5 s" in orbit["name"]
+    (circle,) = [c.to_record_batch() for c in rr.chunk.RrdReader(str(rrd)).stream()
+                 if str(c.entity_path) == "/rotor/orbit/largest" and c.is_static]
+    assert circle.column("LineStrips2D:labels").to_pylist()[-1] == [f"largest whirl {largest:.3g} m"]
+    (strip,) = circle.column("LineStrips2D:strips").to_pylist()[-1]
+    assert np.hypot(*np.array(strip).T) == pytest.approx(largest, rel=1e-6)
+
+
+@pytest.mark.parametrize("name", sorted(SAMPLE_BAGS))
+def test_drive_plots_axes_run_from_zero_past_the_data(name, replays):
+    """The voltage and current axes hold 0 and every sample (a 30-90 V plot's auto-fitted
+    axis had no label at all), with a margin of at most 5 % of the span at each end."""
+    from sommer_twin.interface.cdr import decode_joint_states
+    from sommer_twin.viz.replay import load_bag
+
+    rrd, _ = replays[name]
+    motor = decode_joint_states(load_bag(BAGS / name).topics["/motor/state"][2])
+    plots = {v["contents"][0]: v for v in _views(rrd).values() if v.get("origin") == "/drive"}
+    for entity, data in (("/drive/voltage", motor.column("effort", "armature")),
+                         ("/drive/current", motor.column("velocity", "armature"))):
+        lo, hi = plots[entity]["y_range"]
+        dlo, dhi = min(0.0, float(data.min())), max(0.0, float(data.max()))
+        assert lo <= dlo <= dhi <= hi, (entity, lo, hi, dlo, dhi)
+        assert dlo - lo <= 0.05 * (dhi - dlo) + 1e-9 and hi - dhi <= 0.05 * (dhi - dlo) + 1e-9, entity
 
 
 def test_replay_reads_a_crashed_bag_and_diagnostics(tmp_path, rerun_env):

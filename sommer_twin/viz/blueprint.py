@@ -7,6 +7,8 @@ Entity paths (timeline ``sim_time``, a duration in simulated seconds):
 ``rotor/speed/ref/<label>``                              reference speeds (two-point lines)
 ``rotor/whirl/amplitude`` (or ``rotor/whirl/twist``)     from ``rotor/whirl``
 ``rotor/orbit``                                          whirl orbit x–y (2-D points, trail)
+``rotor/orbit/largest``                                  a circle of the recording's largest whirl
+                                                         amplitude (static, replay only)
 ``capture/state``                                        the detector's state as a number (0 none,
                                                          1 approaching, 2 captured, 3 escaping, 4 escaped)
 ``rotor/speed/goal``                                     the supervisor's goal speed
@@ -15,16 +17,19 @@ Entity paths (timeline ``sim_time``, a duration in simulated seconds):
 
 Views: terminal voltage, armature current, spin speeds with the reference speeds (each
 labelled with what and how much, e.g. "1BW 48.8 rad/s"), whirl amplitude or twist, and
-the capture state when the detector ran; beside them the whirl orbit (0.5 s trail) and
-the event log ("Capture state and events", or a title saying that the recording has no
+the capture state when the detector ran; beside them the whirl orbit (0.5 s trail, in a
+frame fixed to the largest whirl, which a replay draws as a labelled circle) and the event log ("Capture state and events", or a title saying that the recording has no
 detector).  The plots' time axis is the replayed bag's whole range, or a trailing
-window of a live run (:func:`plot_time_axis`).
+window of a live run (:func:`plot_time_axis`).  A replay's voltage and current axes start
+at 0 (:func:`axis_from_zero`): a 30-90 V plot of row height left its auto-fitted axis without
+a single label.
 """
 from __future__ import annotations
 
 import json
 
-__all__ = ["TIMELINE", "ENTITIES", "LIVE_WINDOW", "scenario_from_custom_data", "plot_time_axis", "make_blueprint"]
+__all__ = ["TIMELINE", "ENTITIES", "LIVE_WINDOW", "scenario_from_custom_data", "plot_time_axis", "axis_from_zero",
+           "make_blueprint"]
 
 TIMELINE = "sim_time"
 ENTITIES = {
@@ -36,6 +41,7 @@ ENTITIES = {
     "amplitude": "rotor/whirl/amplitude",
     "twist": "rotor/whirl/twist",
     "orbit": "rotor/orbit",
+    "orbit_largest": "rotor/orbit/largest",
     "diagnostics": "events/diagnostics",
     "capture_state": "capture/state",
     "capture_events": "events/capture",
@@ -105,8 +111,19 @@ def plot_time_axis(time_range=None, window: float | None = None):
     return None, None
 
 
+def axis_from_zero(lo: float, hi: float, pad: float = 0.05):
+    """A value axis range that holds 0 and ``lo..hi``, widened by ``pad`` of its span at
+    the data's end(s); None when there is nothing to show (no span, or not finite)."""
+    lo, hi = min(0.0, float(lo)), max(0.0, float(hi))
+    span = hi - lo
+    if not (span > 0 and span < float("inf")):
+        return None
+    return (lo - pad * span if lo < 0 else 0.0, hi + pad * span if hi > 0 else 0.0)
+
+
 def make_blueprint(whirl_kind: str = "amplitude", has_orbit: bool = True, has_capture: bool = False,
-                   time_range=None, window: float | None = None, orbit_extent: float | None = None):
+                   time_range=None, window: float | None = None, orbit_extent: float | None = None,
+                   y_ranges: dict | None = None):
     """Blueprint: drive (voltage, current), speed with references, whirl, capture state,
     orbit, events.
 
@@ -124,25 +141,33 @@ def make_blueprint(whirl_kind: str = "amplitude", has_orbit: bool = True, has_ca
         The plots' time axis, see :func:`plot_time_axis` (replay: the whole bag; live:
         a trailing window).
     orbit_extent : float, optional
-        Largest |x| or |y| of the whirl in m: the orbit view is fixed to +-1.05 times it,
-        so the orbit's size reads against the run's largest whirl (and a decayed whirl
+        Largest whirl amplitude sqrt(x²+y²) in m: the orbit view is fixed to +-1.05 times
+        it, so the orbit's size reads against the run's largest whirl (and a decayed whirl
         is a dot in the middle, not a view zoomed onto rounding noise).  Without it the
         view fits what it shows.
+    y_ranges : dict, optional
+        ``{"voltage": (lo, hi), "current": (lo, hi)}``: value axis ranges of the drive
+        plots (e.g. from :func:`axis_from_zero`); a missing or None entry auto-fits.
     """
     import rerun.blueprint as rrb
 
     axis_x, time_ranges = plot_time_axis(time_range, window)
 
-    def plot(legend=False, **kw):
+    y_ranges = y_ranges or {}
+
+    def plot(legend=False, y_range=None, **kw):
         # a plot of one series says what it is in its title and hides its legend; the
         # speed plot's legend (spin speeds, reference speeds with their values) goes top
         # left, which is free in every run from rest
         legend = rrb.PlotLegend("LeftTop") if legend else rrb.PlotLegend(visible=False)
-        return rrb.TimeSeriesView(axis_x=axis_x, time_ranges=time_ranges, plot_legend=legend, **kw)
+        axis_y = rrb.ScalarAxis(range=tuple(y_range)) if y_range is not None else None
+        return rrb.TimeSeriesView(axis_x=axis_x, axis_y=axis_y, time_ranges=time_ranges, plot_legend=legend, **kw)
 
     views = [
-        plot(origin="/drive", contents=["/drive/voltage"], name="Terminal voltage [V]"),
-        plot(origin="/drive", contents=["/drive/current"], name="Armature current [A]"),
+        plot(origin="/drive", contents=["/drive/voltage"], name="Terminal voltage [V]",
+             y_range=y_ranges.get("voltage")),
+        plot(origin="/drive", contents=["/drive/current"], name="Armature current [A]",
+             y_range=y_ranges.get("current")),
         plot(origin="/rotor/speed", name="Spin speed [rad/s] and reference speeds", legend=True),
         plot(origin="/rotor/whirl", name="Twist [rad]" if whirl_kind == "twist"
              else "Whirl amplitude sqrt(x²+y²) [m]"),
@@ -157,7 +182,7 @@ def make_blueprint(whirl_kind: str = "amplitude", has_orbit: bool = True, has_ca
             r = 1.05 * float(orbit_extent)
             bounds = rrb.VisualBounds2D(x_range=[-r, r], y_range=[-r, r])
         side.append(rrb.Spatial2DView(
-            origin="/rotor/orbit", name="Whirl orbit x–y [m]",
+            origin="/rotor/orbit", name=f"Whirl orbit x–y [m], the last {ORBIT_TRAIL:g} s up to the time cursor",
             time_ranges=rrb.VisibleTimeRange(
                 TIMELINE, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-ORBIT_TRAIL),
                 end=rrb.TimeRangeBoundary.cursor_relative()),

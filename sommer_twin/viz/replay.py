@@ -30,7 +30,7 @@ from ..physics.structure import whirl_magnitude
 from ..recording.bag_writer import TWIN_METADATA
 from ..recording.mcap_scan import McapScan
 from ..recording.recovery import find_mcap
-from .blueprint import ENTITIES, TIMELINE, make_blueprint, scenario_from_custom_data
+from .blueprint import ENTITIES, TIMELINE, axis_from_zero, make_blueprint, scenario_from_custom_data
 
 __all__ = ["BagData", "load_bag", "TwinLogger", "replay", "ReplayStats", "APPLICATION_ID", "MAX_POINTS",
            "envelope_indices"]
@@ -137,8 +137,10 @@ class TwinLogger:
         Samples received per entity path (before any envelope).
     time_range : (float, float) or None
         First and last simulated time in s of the plotted series.
+    value_ranges : dict
+        Smallest and largest sample per entity path (finite samples only).
     orbit_extent : float
-        Largest |x| or |y| of the whirl orbit so far, in m.
+        Largest whirl amplitude sqrt(x²+y²) so far, in m.
     """
 
     def __init__(self, rec, scenario=None, max_points: int | None = None):
@@ -154,6 +156,7 @@ class TwinLogger:
         self.samples: dict[str, int] = {}
         self.source_samples: dict[str, int] = {}
         self.time_range = None
+        self.value_ranges: dict[str, tuple[float, float]] = {}
         self.orbit_extent = 0.0
         self._styled = set()
         self._style(ENTITIES["voltage"], "voltage [V]", _COLORS[0])
@@ -175,6 +178,12 @@ class TwinLogger:
             lo, hi = float(t.min()), float(t.max())
             self.time_range = (lo, hi) if self.time_range is None else (min(lo, self.time_range[0]),
                                                                         max(hi, self.time_range[1]))
+        finite = np.asarray(values, dtype=np.float64)
+        finite = finite[np.isfinite(finite)]
+        if finite.size:
+            lo, hi = float(finite.min()), float(finite.max())
+            old = self.value_ranges.get(path, (lo, hi))
+            self.value_ranges[path] = (min(lo, old[0]), max(hi, old[1]))
         if self.max_points is not None and t.size > self.max_points:
             keep = envelope_indices(values, self.max_points)
             t, values = t[keep], np.asarray(values)[keep]
@@ -214,9 +223,10 @@ class TwinLogger:
                 x, y = cols.position[:, names.index("x")], cols.position[:, names.index("y")]
                 self.whirl_kind = "amplitude"
                 self._style(ENTITIES["amplitude"], "whirl amplitude sqrt(x²+y²) [m]", _COLORS[4])
-                self._scalars(ENTITIES["amplitude"], t, whirl_magnitude(np.column_stack([x, y])))
-                if x.size:
-                    self.orbit_extent = max(self.orbit_extent, float(np.nanmax(np.abs(np.concatenate([x, y])))))
+                amplitude = whirl_magnitude(np.column_stack([x, y]))
+                self._scalars(ENTITIES["amplitude"], t, amplitude)
+                if np.isfinite(amplitude).any():
+                    self.orbit_extent = max(self.orbit_extent, float(np.nanmax(amplitude)))
                 rr = self.rr
                 rr.send_columns(ENTITIES["orbit"], indexes=[rr.TimeColumn(TIMELINE, duration=t)],
                                 columns=rr.Points2D.columns(positions=np.column_stack([x, y])),
@@ -226,6 +236,28 @@ class TwinLogger:
                 self.whirl_kind = "twist"
                 self._style(ENTITIES["twist"], "twist [rad]", _COLORS[4])
                 self._scalars(ENTITIES["twist"], t, cols.position[:, names.index("twist")])
+
+    def orbit_frame(self):
+        """A static grey circle of the largest whirl amplitude so far, labelled with it, in
+        the orbit view: the trail behind the time cursor reads against it (at the end of a
+        run whose whirl decayed, the trail is a dot in the middle of that circle)."""
+        r = self.orbit_extent
+        if not r > 0:
+            return
+        rr = self.rr
+        a = np.linspace(0.0, 2.0 * np.pi, 181)
+        rr.log(ENTITIES["orbit_largest"],
+               rr.LineStrips2D([np.column_stack([r * np.cos(a), r * np.sin(a)])], colors=(150, 150, 150),
+                               labels=[f"largest whirl {r:.3g} m"], show_labels=True),
+               static=True, recording=self.rec)
+
+    def drive_axes(self) -> dict:
+        """Value axis ranges of the voltage and current plots: from 0 to beyond the data."""
+        out = {}
+        for key in ("voltage", "current"):
+            rng = self.value_ranges.get(ENTITIES[key])
+            out[key] = axis_from_zero(*rng) if rng else None
+        return out
 
     def _reference_points(self, t: np.ndarray):
         """Reference speeds as lines: a point at the batch's first and last time."""
@@ -411,9 +443,10 @@ def replay(bag, save=None, spawn: bool = False, serve_web: bool = False, connect
     rr.log("bag", rr.TextDocument(json.dumps({"bag": str(data.path), **data.custom_data}, indent=2)),
            static=True, recording=rec)
     n = log_bag_data(logger, data)
+    logger.orbit_frame()
     rec.send_blueprint(make_blueprint(logger.whirl_kind or "amplitude", "rotor/orbit" in logger.samples,
                                       logger.has_capture, time_range=logger.time_range,
-                                      orbit_extent=logger.orbit_extent or None))
+                                      orbit_extent=logger.orbit_extent or None, y_ranges=logger.drive_axes()))
     rec.flush()
     seconds = time.perf_counter() - t0
     if not serve_web:
