@@ -363,10 +363,24 @@ def test_orbit_view_is_fixed_to_the_largest_whirl(name, replays):
     assert np.hypot(*np.array(strip).T) == pytest.approx(largest, rel=1e-6)
 
 
+def _labels_fit(lo, hi, steps=4):
+    """Whether the viewer, labelling at multiples of a power of ten s, finds >= 2 of them
+    in ``lo..hi`` with at most ``steps`` steps of s across the axis."""
+    import math
+
+    for k in range(-6, 7):
+        s = 10.0 ** k
+        n = math.floor(hi / s + 1e-9) - math.ceil(lo / s - 1e-9) + 1
+        if n >= 2 and (hi - lo) / s <= steps * 1.05:
+            return True
+    return False
+
+
 @pytest.mark.parametrize("name", sorted(SAMPLE_BAGS))
-def test_drive_plots_axes_run_from_zero_past_the_data(name, replays):
-    """The voltage and current axes hold 0 and every sample (a 30-90 V plot's auto-fitted
-    axis had no label at all), with a margin of at most 5 % of the span at each end."""
+def test_drive_plots_axes_hold_the_data_and_get_labels(name, replays):
+    """The voltage and current axes hold every sample and end near multiples of a power
+    of ten at most 4 steps apart, so the viewer labels them (a 30-90 V plot's auto-fitted
+    axis had no label at all); a constant voltage is left to the viewer."""
     from sommer_twin.interface.cdr import decode_joint_states
     from sommer_twin.viz.replay import load_bag
 
@@ -375,10 +389,25 @@ def test_drive_plots_axes_run_from_zero_past_the_data(name, replays):
     plots = {v["contents"][0]: v for v in _views(rrd).values() if v.get("origin") == "/drive"}
     for entity, data in (("/drive/voltage", motor.column("effort", "armature")),
                          ("/drive/current", motor.column("velocity", "armature"))):
+        dlo, dhi = float(data.min()), float(data.max())
+        if dlo == dhi:
+            assert plots[entity].get("y_range") is None, entity
+            continue
         lo, hi = plots[entity]["y_range"]
-        dlo, dhi = min(0.0, float(data.min())), max(0.0, float(data.max()))
         assert lo <= dlo <= dhi <= hi, (entity, lo, hi, dlo, dhi)
-        assert dlo - lo <= 0.05 * (dhi - dlo) + 1e-9 and hi - dhi <= 0.05 * (dhi - dlo) + 1e-9, entity
+        assert _labels_fit(lo, hi), (entity, lo, hi)
+
+
+def test_labelled_axis_ends_on_a_power_of_ten():
+    from sommer_twin.viz.blueprint import labelled_axis
+
+    for (lo, hi), (a, b) in {(30, 90): (0, 100), (40, 87.3): (0, 100), (1.8, 10): (0, 10),
+                             (-2.9, 11.9): (-10, 20), (0, 4000): (0, 4000), (0.3, 0.79): (0, 1), (0.31, 0.62): (0.3, 0.7)}.items():
+        r = labelled_axis(lo, hi)
+        pad = 0.02 * (b - a)
+        assert r == pytest.approx((a - pad, b + pad)), (lo, hi, r)
+        assert _labels_fit(*r)
+    assert labelled_axis(50, 50) is None and labelled_axis(0, float("nan")) is None
 
 
 def test_replay_reads_a_crashed_bag_and_diagnostics(tmp_path, rerun_env):

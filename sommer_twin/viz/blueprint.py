@@ -20,15 +20,15 @@ labelled with what and how much, e.g. "1BW 48.8 rad/s"), whirl amplitude or twis
 the capture state when the detector ran; beside them the whirl orbit (0.5 s trail, in a
 frame fixed to the largest whirl, which a replay draws as a labelled circle) and the event log ("Capture state and events", or a title saying that the recording has no
 detector).  The plots' time axis is the replayed bag's whole range, or a trailing
-window of a live run (:func:`plot_time_axis`).  A replay's voltage and current axes start
-at 0 (:func:`axis_from_zero`): a 30-90 V plot of row height left its auto-fitted axis without
-a single label.
+window of a live run (:func:`plot_time_axis`).  A replay's voltage and current axes end
+on multiples of a power of ten at most 4 of them apart (:func:`labelled_axis`): the viewer
+labels a value axis in powers of ten only, and a 30-90 V plot one row high had no label.
 """
 from __future__ import annotations
 
 import json
 
-__all__ = ["TIMELINE", "ENTITIES", "LIVE_WINDOW", "scenario_from_custom_data", "plot_time_axis", "axis_from_zero",
+__all__ = ["TIMELINE", "ENTITIES", "LIVE_WINDOW", "scenario_from_custom_data", "plot_time_axis", "labelled_axis",
            "make_blueprint"]
 
 TIMELINE = "sim_time"
@@ -111,14 +111,32 @@ def plot_time_axis(time_range=None, window: float | None = None):
     return None, None
 
 
-def axis_from_zero(lo: float, hi: float, pad: float = 0.05):
-    """A value axis range that holds 0 and ``lo..hi``, widened by ``pad`` of its span at
-    the data's end(s); None when there is nothing to show (no span, or not finite)."""
-    lo, hi = min(0.0, float(lo)), max(0.0, float(hi))
+def labelled_axis(lo: float, hi: float, steps: int = 4, pad: float = 0.02):
+    """A value axis range for data ``lo..hi`` on which the viewer draws >= 2 labels.
+
+    Rerun's plots (egui_plot) label a value axis at multiples of a power of ten only, and
+    only where those are some 20 px apart: an auto-fitted 30-90 V axis one row high
+    (~75 px) fell between the 10 V step (too dense) and the 100 V step (no multiple but 0
+    in range) and had no label at all.  The range returned runs from a multiple of the
+    power of ten ``s`` below ``lo`` to one above ``hi``, where ``s`` is the smallest power
+    of ten giving at most ``steps`` steps (30-90 V: 0-100 V; 1.8-10 A: 0-10 A; -2.9-11.9
+    A: -10-20 A), widened by ``pad`` of its span so the end labels are inside.
+
+    Returns None (let the viewer fit) for a constant or non-finite series: the viewer
+    labels a flat line itself (49, 50, 51 V).
+    """
+    import math
+
+    lo, hi = float(lo), float(hi)
     span = hi - lo
-    if not (span > 0 and span < float("inf")):
+    if not (span > 0 and math.isfinite(span)):
         return None
-    return (lo - pad * span if lo < 0 else 0.0, hi + pad * span if hi > 0 else 0.0)
+    s = 10.0 ** math.ceil(math.log10(span / steps))
+    a, b = math.floor(lo / s) * s, math.ceil(hi / s) * s
+    while (b - a) / s > steps:  # rounding both ends out can add a step
+        s *= 10.0
+        a, b = math.floor(lo / s) * s, math.ceil(hi / s) * s
+    return (a - pad * (b - a), b + pad * (b - a))
 
 
 def make_blueprint(whirl_kind: str = "amplitude", has_orbit: bool = True, has_capture: bool = False,
@@ -147,7 +165,7 @@ def make_blueprint(whirl_kind: str = "amplitude", has_orbit: bool = True, has_ca
         view fits what it shows.
     y_ranges : dict, optional
         ``{"voltage": (lo, hi), "current": (lo, hi)}``: value axis ranges of the drive
-        plots (e.g. from :func:`axis_from_zero`); a missing or None entry auto-fits.
+        plots (e.g. from :func:`labelled_axis`); a missing or None entry auto-fits.
     """
     import rerun.blueprint as rrb
 

@@ -30,7 +30,7 @@ from ..physics.structure import whirl_magnitude
 from ..recording.bag_writer import TWIN_METADATA
 from ..recording.mcap_scan import McapScan
 from ..recording.recovery import find_mcap
-from .blueprint import ENTITIES, TIMELINE, axis_from_zero, make_blueprint, scenario_from_custom_data
+from .blueprint import ENTITIES, TIMELINE, labelled_axis, make_blueprint, scenario_from_custom_data
 
 __all__ = ["BagData", "load_bag", "TwinLogger", "replay", "ReplayStats", "APPLICATION_ID", "MAX_POINTS",
            "envelope_indices"]
@@ -252,11 +252,11 @@ class TwinLogger:
                static=True, recording=self.rec)
 
     def drive_axes(self) -> dict:
-        """Value axis ranges of the voltage and current plots: from 0 to beyond the data."""
+        """Value axis ranges of the voltage and current plots that the viewer labels."""
         out = {}
         for key in ("voltage", "current"):
             rng = self.value_ranges.get(ENTITIES[key])
-            out[key] = axis_from_zero(*rng) if rng else None
+            out[key] = labelled_axis(*rng) if rng else None
         return out
 
     def _reference_points(self, t: np.ndarray):
