@@ -189,3 +189,32 @@ def test_detector_settings_are_validated():
         DetectorSettings(capture_ratio=1.5)
     with pytest.raises(ParameterError, match="dwell"):
         SupervisorSettings(dwell=float("nan"))
+
+
+def test_a_speed_rippling_across_a_zone_edge_does_not_toggle_approaching():
+    """The Cardan sample bag's input shaft ripples by +-100 rad/s across Zone B's edge
+    before the capture: the detector fed the bag's own samples (in control periods, as its
+    node is) leaves ``approaching`` only after ``confirm_time`` clear, not every 20-40 ms
+    (it did 34 times in 1 s), and still flags the capture at the same instant."""
+    from sommer_twin.interface import topics as itf
+    from sommer_twin.interface.cdr import decode_joint_states
+    from sommer_twin.viz.replay import load_bag
+
+    bag = load_bag("bags/first_kind_torsional")
+    motor, rotor, whirl = (decode_joint_states(bag.topics[t.qualified][2]) for t in itf.STATE_TOPICS)
+    n = min(len(motor), len(rotor), len(whirl))
+    assert (motor.stamp_ns[:n] == rotor.stamp_ns[:n]).all() and (whirl.stamp_ns[:n] == rotor.stamp_ns[:n]).all()
+    t = rotor.stamp_ns[:n] * 1e-9
+    step = t[1] - t[0]
+    det = CaptureDetector(load_scenario("first_kind_torsional", ["drive.kind=motor"]), step)
+    per = int(round(0.02 / step))
+    for a, b in [(0, 1)] + [(1 + per * j, 1 + per * (j + 1)) for j in range((n - 1) // per)]:
+        det.update(SampleBlock(t[a:b], motor.effort[a:b, 0], motor.velocity[a:b, 0], motor.effort[a:b, 1],
+                               rotor.velocity[a:b], whirl.position[a:b]))
+    states = [(d.time, d.state) for d in det.transitions]
+    captured = [tt for tt, s in states if s == "captured"]
+    assert captured and 20.0 < captured[0] < 30.0, states
+    flips = [(t0, t1) for (t0, s0), (t1, s1) in zip(states, states[1:])
+             if s0 == "approaching" and s1 == "none" and t1 - t0 < det.settings.confirm_time]
+    assert not flips, flips
+    assert len(states) <= 12, states

@@ -254,6 +254,7 @@ class CaptureDetector:
         self._twist_sign = 0
         self._hold_since = None
         self._release_since = None
+        self._leave_since = None
         self._zone = None
         self.transitions: list[CaptureStatus] = []
 
@@ -413,14 +414,25 @@ class CaptureDetector:
             if state == "escaped" and zone is not None and not ahead and p.speed > zone.low * (1 - s.approach_margin):
                 pass  # stays escaped while past (or just around) the zone it left
             elif ahead or unstable:
+                self._leave_since = None
                 new_zone = ahead[0] if ahead else holding
                 if state != "approaching" or new_zone is not zone:
                     reason = (f"free speed {p.free:.1f} rad/s beyond {new_zone.name} at {new_zone.low:.1f} rad/s"
                               if ahead else f"whirl growing at {growth:.2f}/s in {new_zone.name}")
                 state, zone = "approaching", new_zone
+            elif state == "approaching":
+                # a speed rippling across a zone's edge (the Cardan line's) would toggle it
+                # every few exchanges: leave only once it has been clear for confirm_time
+                if self._leave_since is None:
+                    self._leave_since = p.t
+                elif p.t - self._leave_since >= s.confirm_time - 1e-9:
+                    state, reason, zone = "none", "", None
+                    self._leave_since = None
             elif state != "none":
                 state, reason, zone = "none", "", None
 
+        if state != "approaching":
+            self._leave_since = None
         self._zone = zone if state != "none" else None
         since = prev.since if state == prev.state else p.t
         status = CaptureStatus(
