@@ -1,6 +1,7 @@
 """Capture detection and supervision without ROS: zones, the free twin, the detector's
 states, the supervisor's plans, refusals, limits, retries and stale detector."""
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -200,7 +201,7 @@ def test_a_speed_rippling_across_a_zone_edge_does_not_toggle_approaching():
     from sommer_twin.interface.cdr import decode_joint_states
     from sommer_twin.viz.replay import load_bag
 
-    bag = load_bag("bags/first_kind_torsional")
+    bag = load_bag(Path(__file__).resolve().parents[1] / "bags" / "first_kind_torsional")
     motor, rotor, whirl = (decode_joint_states(bag.topics[t.qualified][2]) for t in itf.STATE_TOPICS)
     n = min(len(motor), len(rotor), len(whirl))
     assert (motor.stamp_ns[:n] == rotor.stamp_ns[:n]).all() and (whirl.stamp_ns[:n] == rotor.stamp_ns[:n]).all()

@@ -10,11 +10,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 22000000000
-    message_count: 90256
+    message_count: 90255
     path: second_kind.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 90256
+  message_count: 90255
   relative_file_paths:
   - second_kind.mcap
   ros_distro: kilted
@@ -68,7 +68,7 @@ rosbag2_bagfile_information:
       type: diagnostic_msgs/msg/DiagnosticArray
       type_description_hash: 
         RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-  - message_count: 50
+  - message_count: 49
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles:

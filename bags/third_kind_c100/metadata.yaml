@@ -24,7 +24,7 @@ rosbag2_bagfile_information:
   topics_with_message_count:
   - message_count: 12001
     topic_metadata:
-      name: /motor/state
+      name: /rotor/whirl
       offered_qos_profiles:
       - avoid_ros_namespace_conventions: false
         deadline:
@@ -70,7 +70,7 @@ rosbag2_bagfile_information:
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
   - message_count: 12001
     topic_metadata:
-      name: /rotor/whirl
+      name: /motor/state
       offered_qos_profiles:
       - avoid_ros_namespace_conventions: false
         deadline:
