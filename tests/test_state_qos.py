@@ -87,6 +87,8 @@ def test_a_volatile_reader_gets_only_the_present_and_a_transient_local_one_the_l
 
     history = _late_reader(twin, "transient_local", 1.5, on_match=lambda: joined.update(ns=_now_ns(twin)))
     started = joined["ns"]
-    assert history["first"] <= started - 9_900 * MS, (history, started)  # the last 10 s ...
-    assert history["last"] > started + 500 * MS, (history, started)  # ... then the present
+    # the last 10 s as of when the writer matched it (up to a second or two after the
+    # reader saw the writer, on a loaded machine), then the present
+    assert history["count"] >= 10_000 and history["first"] <= started - 8_000 * MS, (history, started)
+    assert history["last"] > started + 500 * MS, (history, started)
     assert not history["gaps"] and not history["duplicates"] and history["ordered"], history
