@@ -170,7 +170,12 @@ def test_a_rotor_then_a_motor_killed_after_10_s_rejoin_and_the_run_stays_exact(g
         assert sorted(set(stamps)) == list(range(0, max(stamps) + 1, 1_000_000)), topic
         repeats = len(stamps) - len(set(stamps))
         # a rotor killed between an instant's rotor/whirl and rotor/state re-sends that whirl
-        assert repeats == 0 or (topic is itf.ROTOR_WHIRL and repeats <= 1), (topic, repeats)
+        if not (repeats == 0 or (topic is itf.ROTOR_WHIRL and repeats <= 1)):
+            seen, again = set(), []
+            for k in stamps:
+                (again.append(k) if k in seen else seen.add(k))
+            pytest.fail(f"{topic.name}: {repeats} instants published twice ({again[:3]} ... {again[-1:]})\n"
+                        f"{graph.logs()}")
     rotor = [(s[0], s[2][0]) for s in data[itf.ROTOR_STATE] if s[0] <= end]
     mismatched = [(k, w, ref.states[at[k], model.spin_index]) for k, w in rotor
                   if w != ref.states[at[k], model.spin_index]]

@@ -50,6 +50,9 @@ __all__ = ["LockstepNode", "HISTORY_WAIT"]
 #: starting too) and starting from t = 0.  Fast DDS took ~1.1 s to deliver the first
 #: sample of a 10,000-deep history to a new reader here.
 HISTORY_WAIT = 3.0
+#: s without a new peer sample after which a rejoining node takes the peer's history as
+#: complete (the peer is stalled, waiting for this node) and may resume from its mirror
+JOIN_QUIET = 0.2
 
 
 class LockstepNode(Node):
@@ -84,6 +87,7 @@ class LockstepNode(Node):
         self._reported = {}                      # ERROR text -> wall time last reported
         self.joining = True
         self._join_history: dict = {}            # peer samples seen while deciding how to start
+        self._join_last_wall = -math.inf         # when the last of them arrived
         self._join_started = time.monotonic()
         self._peer_seen = None                   # when the peer's publisher was discovered
         self._own_mirror = None                  # (k, state) of this node, from the peer
@@ -219,6 +223,12 @@ class LockstepNode(Node):
         k, own = self._own_mirror
         if k not in self._join_history:
             return
+        # The stalled peer's newest sample is one past what it mirrors of ours.  A latched
+        # mirror from an earlier stall (the peer waited > 0.3 s once before) is older: resuming
+        # from it would re-send instants already published.  Decide only once the peer's
+        # history has stopped arriving, and then only from the present mirror.
+        if time.monotonic() - self._join_last_wall < JOIN_QUIET or k < max(self._join_history) - 1:
+            return
         earlier = [self._join_history[j][0] for j in (k - 2, k - 1) if j in self._join_history]
         self._resume_from(k, own, earlier)
         self.joining = False
@@ -241,6 +251,7 @@ class LockstepNode(Node):
         k, sample, identity = got
         if self.joining:
             self._join_history[k] = (sample, identity)
+            self._join_last_wall = time.monotonic()
             for old in sorted(self._join_history)[:-64]:
                 del self._join_history[old]
             self._try_resume()
@@ -289,6 +300,9 @@ class LockstepNode(Node):
                 if any(self.count_publishers(p.topic_name) > 1 for p in self.state_publishers()):
                     self._error(f"a {self.get_name()} is already running on this graph: not joining (stop "
                                 f"it first, or use another ROS_DOMAIN_ID or namespace)")
+                    return
+                self._try_resume()  # the peer's history may have gone quiet since the last sample
+                if not self.joining:
                     return
                 waited = now - self._join_started
                 if waited >= self.peer_timeout and int(waited / self.peer_timeout) != int((waited - 0.1) / self.peer_timeout):
