@@ -126,8 +126,9 @@ def test_three_processes_equal_one_process(tmp_path):
         for mod in ("sommer_twin.nodes.clock_node", "sommer_twin.nodes.motor_node", "sommer_twin.nodes.rotor_node"):
             procs.append(node_process(mod, params, env))
         n = int(round(duration * 1000)) + 1
-        ok = spin_until(ex, lambda: all(len(v) >= n for v in collector.data.values()), 90.0)
-        assert ok, {k: len(v) for k, v in collector.data.items()}
+        ok = spin_until(ex, lambda: all(len(v) >= n for v in collector.data.values())
+                        and clock_seen and max(clock_seen) >= duration - 1e-6, 90.0)
+        assert ok, ({k: len(v) for k, v in collector.data.items()}, max(clock_seen, default=None))
         for topic in one:
             assert collector.data[topic][:n] == one[topic][:n], topic
         assert clock_seen and max(clock_seen) == pytest.approx(duration, abs=1e-3)

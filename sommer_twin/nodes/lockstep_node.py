@@ -52,7 +52,7 @@ __all__ = ["LockstepNode", "HISTORY_WAIT"]
 HISTORY_WAIT = 3.0
 #: s without a new peer sample after which a rejoining node takes the peer's history as
 #: complete (the peer is stalled, waiting for this node) and may resume from its mirror
-JOIN_QUIET = 0.2
+JOIN_QUIET = 1.0
 
 
 class LockstepNode(Node):
@@ -312,7 +312,11 @@ class LockstepNode(Node):
                 return
             if self._peer_seen is None and self.count_publishers(self.peer_topic) > 0:
                 self._peer_seen = now  # discovered: its history (transient-local) is on its way
-            if self._peer_seen is None:
+            if self._own_mirror is not None and self._own_mirror[0] > 0:
+                # the peer offers this node's last state: a twin is running and waiting for it,
+                # however long its history takes to arrive (seconds on a loaded machine)
+                fresh = False
+            elif self._peer_seen is None:
                 fresh = now - self._join_started >= self.join_wait  # no peer yet: it will find our t = 0
             else:  # a history holding t = 0 only, or none at all: the peer is starting as well
                 fresh = now - self._peer_seen >= (0.3 if self._join_history else HISTORY_WAIT)
