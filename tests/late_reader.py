@@ -45,7 +45,8 @@ def main(durability: str, seconds: float) -> dict:
     node.destroy_node()
     rclpy.shutdown()
     return {"count": len(stamps), "first": stamps[0] if stamps else None, "last": stamps[-1] if stamps else None,
-            "gaps": gaps[:5], "duplicates": len(stamps) - len(steps), "ordered": stamps == sorted(stamps)}
+            "gaps": gaps[:5], "gap_count": len(gaps), "last_gap_end": gaps[-1][1] if gaps else None,
+            "duplicates": len(stamps) - len(steps), "ordered": stamps == sorted(stamps)}
 
 
 if __name__ == "__main__":

@@ -3,7 +3,9 @@
 A reader in its own process (as ``ros2 topic echo`` or a recorder) that joins late with
 the publishers' own QoS (reliable, transient-local, depth 10,000) receives the last
 10 s: exactly the 10,000 exchange instants of the history when the twin has stopped,
-and the last 10 s then everything, without a gap, while it runs at real time.  A reader
+and the last 10 s then everything while it runs at real time (under load the oldest of
+that backlog can slide out of the writer's history before it is sent; nothing published
+after the reader matched is lost).  A reader
 that asks for volatile durability (``--qos-durability volatile``) receives none of that
 history, only the present.
 """
@@ -88,7 +90,11 @@ def test_a_volatile_reader_gets_only_the_present_and_a_transient_local_one_the_l
     history = _late_reader(twin, "transient_local", 1.5, on_match=lambda: joined.update(ns=_now_ns(twin)))
     started = joined["ns"]
     # the last 10 s as of when the writer matched it (up to a second or two after the
-    # reader saw the writer, on a loaded machine), then the present
-    assert history["count"] >= 10_000 and history["first"] <= started - 8_000 * MS, (history, started)
+    # reader saw the writer, on a loaded machine), then the present.  While the backlog is
+    # delivered the writer publishes on and its 10,000-deep history slides: under load the
+    # oldest of it can leave before it is sent (CI with a busy loop beside it: 0.11 s
+    # missing 0.2 s into the backlog).  Every sample from the match on arrives.
+    assert history["count"] >= 9_000 and history["first"] <= started - 8_000 * MS, (history, started)
     assert history["last"] > started + 500 * MS, (history, started)
-    assert not history["gaps"] and not history["duplicates"] and history["ordered"], history
+    assert history["last_gap_end"] is None or history["last_gap_end"] <= started, (history, started)
+    assert not history["duplicates"] and history["ordered"], history
