@@ -20,6 +20,8 @@ reproduction-report rows in :mod:`sommer_twin.reproduce.analyses`.
 import sys
 import types
 
+from .. import lazy_exports
+
 # The analyses import scipy (~0.4 s of CPU); a lazy table keeps ``import
 # sommer_twin.analyses`` -- which every ``sommer-twin`` call makes to register the
 # ``analyze`` subcommand -- from paying that when no analysis runs (PEP 562).
@@ -33,22 +35,7 @@ _EXPORTS = {
     "steady_state": ("SteadyStateResult", "command_curve", "operating_points", "steady_state"),
     "ujoint": ("UJointResult", "fourier_coefficients", "ujoint_spectrum"),
 }
-_MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
-
-
-def __getattr__(name):
-    module = _MODULE_OF.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    import importlib
-
-    value = getattr(importlib.import_module(f".{module}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_MODULE_OF))
+_MODULE_OF, __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 
 
 class _Package(types.ModuleType):

@@ -427,7 +427,6 @@ class CaptureDetector:
                     self._leave_since = p.t
                 elif p.t - self._leave_since >= s.confirm_time - 1e-9:
                     state, reason, zone = "none", "", None
-                    self._leave_since = None
             elif state != "none":
                 state, reason, zone = "none", "", None
 

@@ -14,6 +14,8 @@ Imports only numpy, dask/distributed, pyarrow, matplotlib and the twin's physics
 simulation and analyses layers.  Names are loaded lazily, so ``sommer-twin`` commands
 other than ``sweep`` import neither Dask nor pyarrow.
 """
+from .. import lazy_exports
+
 _EXPORTS = {
     "spec": ("SweepSpec", "GridAxis", "SweepPoint", "QUANTITIES", "parse_grid", "parse_range"),
     "tasks": ("evaluate_point", "row_schema"),
@@ -21,16 +23,5 @@ _EXPORTS = {
     "runner": ("run_sweep", "SweepRun"),
     "report": ("plot_sweep", "write_summary"),
 }
-_MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
+_MODULE_OF, __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 __all__ = sorted(_MODULE_OF)
-
-
-def __getattr__(name):
-    module = _MODULE_OF.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    import importlib
-
-    value = getattr(importlib.import_module(f".{module}", __name__), name)
-    globals()[name] = value
-    return value
