@@ -78,7 +78,7 @@ def test_capture_status_round_trips_through_its_key_values():
 
 def test_block_assembler_waits_for_every_topic_of_the_period():
     a = BlockAssembler(period_exchanges=2, step=1e-3, n_joints=1, n_whirl=2)
-    a.add_motor(0, 60.0, 1.0, 0.5)
+    a.add_motor(0, 60.0, 1.0)
     a.add_rotor(0, (0.0,))
     assert list(a.blocks()) == []              # the whirl of instant 0 is missing
     a.add_whirl(0, (0.0, 0.0))
@@ -88,9 +88,9 @@ def test_block_assembler_waits_for_every_topic_of_the_period():
         a.add_whirl(k, (1e-3 * k, 0.0))
         a.add_rotor(k, (float(k),))
     assert list(a.blocks()) == []              # motor samples of 1, 2 not yet in
-    a.add_motor(2, 60.0, 1.0, 0.5)
+    a.add_motor(2, 60.0, 1.0)
     assert list(a.blocks()) == []              # 2 without 1: not complete
-    a.add_motor(1, 60.0, 1.0, 0.5)
+    a.add_motor(1, 60.0, 1.0)
     (block,) = list(a.blocks())
     assert block.time == pytest.approx([1e-3, 2e-3]) and block.joint_speed[:, 0].tolist() == [1.0, 2.0]
     a.add_rotor(3, (1.0, 2.0))                  # wrong joint count: ignored
@@ -122,18 +122,21 @@ def test_bad_targets_are_rejected_and_the_last_valid_one_kept():
     assert sup.target == 130.0
 
 
-def test_targets_the_machine_cannot_hold_are_refused_for_the_nearest_safe_speed():
+def test_targets_the_machine_cannot_hold_are_refused_for_the_nearest_reachable_safe_speed():
     sup = Supervisor(load_scenario("first_kind_lateral"))
     sup.set_target(70.0)                         # inside the 1FW band
     cmd = sup.tick(0.0, _status(0.0), 0.0)
     st = sup.status
     assert st.outcome == "refused" and "1FW" in st.reason and st.goal == pytest.approx(68.95 * 0.97, abs=0.1)
-    assert cmd is not None and cmd.final == pytest.approx(sup.hold_command(st.goal))
+    assert st.mode == "boost" and cmd is not None and cmd.final >= sup.zones.zones[0].escape_command  # past 1BW
     sup = Supervisor(load_scenario("third_kind"))
     sup.set_target(140.0)                        # above the permanent threshold 133.2
-    sup.tick(0.0, _status(0.0), 0.0)
+    cmd = sup.tick(0.0, _status(0.0), 0.0)
     assert sup.status.outcome == "refused" and "third kind" in sup.status.reason
-    assert sup.status.goal == pytest.approx(89.65 * 0.97, abs=0.1)  # the only reachable safe speed
+    # not below the parametric zone: a boost through it, cut at once, holds the middle of the
+    # 126.2-133.2 gap (no step from rest *ends* there: every one runs on into the threshold)
+    assert sup.status.goal == pytest.approx(0.5 * (126.2 + 133.18), abs=0.1)
+    assert sup.status.mode == "boost" and sup.route.prompt and cmd.final > 65.0
 
 
 def test_a_stale_detector_stops_the_plan_and_holds_the_present_voltage():
@@ -179,8 +182,8 @@ def test_a_failed_boost_is_retried_with_a_changed_plan():
 
 
 def test_open_loop_ramping_never_reaches_130_in_section_5():
-    run = run_open_loop(load_scenario("second_kind"), [0.0, 0.0, 30.0, 65.0], 40.0, 130.0)
-    assert run.outcome == "not reached" and run.final_mean_speed == pytest.approx(89.65, abs=0.1)
+    run = run_open_loop(load_scenario("second_kind"), [0.0, 0.0, 30.0, 65.0], 40.0)
+    assert run.outcome == "" and run.final_mean_speed == pytest.approx(89.65, abs=0.1)
 
 
 def test_detector_settings_are_validated():
@@ -196,9 +199,11 @@ def test_a_speed_rippling_across_a_zone_edge_does_not_toggle_approaching():
     """The Cardan sample bag's input shaft ripples by +-100 rad/s across Zone B's edge
     before the capture: the detector fed the bag's own samples (in control periods, as its
     node is) leaves ``approaching`` only after ``confirm_time`` clear, not every 20-40 ms
-    (it did 34 times in 1 s), and still flags the capture at the same instant."""
+    (it did 34 times in 1 s), and flags a capture only where the bag's own record shows the
+    speed held (the ramp's zones A, B and the two on the way down), each within 2 s."""
     from sommer_twin.interface import topics as itf
     from sommer_twin.interface.cdr import decode_joint_states
+    from sommer_twin.supervision.verdicts import held, intervals
     from sommer_twin.viz.replay import load_bag
 
     bag = load_bag(Path(__file__).resolve().parents[1] / "bags" / "first_kind_torsional")
@@ -207,15 +212,20 @@ def test_a_speed_rippling_across_a_zone_edge_does_not_toggle_approaching():
     assert (motor.stamp_ns[:n] == rotor.stamp_ns[:n]).all() and (whirl.stamp_ns[:n] == rotor.stamp_ns[:n]).all()
     t = rotor.stamp_ns[:n] * 1e-9
     step = t[1] - t[0]
-    det = CaptureDetector(load_scenario("first_kind_torsional", ["drive.kind=motor"]), step)
+    sc = load_scenario("first_kind_torsional", ["drive.kind=motor"])
+    det = CaptureDetector(sc, step)
     per = int(round(0.02 / step))
     for a, b in [(0, 1)] + [(1 + per * j, 1 + per * (j + 1)) for j in range((n - 1) // per)]:
-        det.update(SampleBlock(t[a:b], motor.effort[a:b, 0], motor.velocity[a:b, 0], motor.effort[a:b, 1],
-                               rotor.velocity[a:b], whirl.position[a:b]))
+        det.update(SampleBlock(t[a:b], motor.effort[a:b, 0], motor.velocity[a:b, 0], rotor.velocity[a:b],
+                               whirl.position[a:b]))
     states = [(d.time, d.state) for d in det.transitions]
     captured = [tt for tt, s in states if s == "captured"]
-    assert captured and 20.0 < captured[0] < 30.0, states
+    joint = next(j for j, (_, w) in enumerate(sc.model.spin_joint_index) if w == sc.model.reported_speed_index)
+    holds = intervals(held(sc, t, rotor.velocity[:n, joint], motor.effort[:n, 1]), t)
+    assert len(holds) >= 3 and len(captured) == len(holds), (holds, states)
+    for flag, (start, end) in zip(captured, holds):
+        assert start <= flag <= min(end, start + 2.0 + det.settings.confirm_time + det.window), (flag, start, end)
     flips = [(t0, t1) for (t0, s0), (t1, s1) in zip(states, states[1:])
              if s0 == "approaching" and s1 == "none" and t1 - t0 < det.settings.confirm_time]
     assert not flips, flips
-    assert len(states) <= 12, states
+    assert len(states) <= 20, states

@@ -13,7 +13,9 @@ Evidence (all from the block history, SI units)
   capture rule's ``capture_ratio`` (0.9);
 * **stagnation** (``closing``): the speed's rate of change (a regression over the
   window) against the acceleration the drive's own torque would give a rigid rotor at
-  this speed, (T - b w) / J from the measured electromagnetic torque T: the fraction of
+  this speed, (T - b w) / J from the electromagnetic torque T estimated from the measured
+  current with the model's drive constants (k_m i; k_m (V - k_m w) / R for a static
+  motor; the command for a torque source): the fraction of
   the net drive torque that still accelerates the rotor.  A held rotor is near 0 (the
   vibration takes the rest), a free or merely slow one near 1; no lag, whatever the
   drive's time constant;
@@ -29,8 +31,11 @@ Evidence (all from the block history, SI units)
 
 States and what decides them (the README has the reasoning)
 
-``captured``    the speed is held: below ``capture_ratio`` x the free speed, or sitting
-                at a predicted zone's capture speed while the drive asks for more; *and*
+``captured``    the speed is held: below ``capture_ratio`` x the free speed within
+                ``zone_margin`` of a predicted zone's band (a deficit far from every
+                zone is the model's error -- more damping, less gain -- not a capture),
+                or sitting in a predicted zone, between its low edge and its capture speed,
+                while the drive asks for more (looser bounds on the next two); *and*
                 not closing the gap (stagnant) *and* the vibration takes a real share of
                 the power -- for ``confirm_time`` s without a break.  The zone is the
                 predicted one that holds the speed; its kind is the zone's.
@@ -74,10 +79,11 @@ class DetectorSettings:
     window: float = 1.0          #: s of history for rates, growth and frequency (at least tau/4)
     approach_margin: float = 0.12  #: fraction below a zone's speed that counts as approaching
     growth_rate: float = 0.5     #: 1/s whirl growth that counts as an instability near a zone
+    zone_margin: float = 0.1     #: a speed deficit is a capture only within this fraction of a predicted band
 
     def __post_init__(self):
         for name in ("capture_ratio", "at_zone", "stagnant_closing", "escape_closing", "vibration_power",
-                     "approach_margin"):
+                     "approach_margin", "zone_margin"):
             v = getattr(self, name)
             if not (0.0 < v < 1.0):
                 raise ParameterError(f"detector {name} must be in (0, 1), got {v!r}")
@@ -89,29 +95,21 @@ class DetectorSettings:
 
 @dataclass
 class SampleBlock:
-    """The samples of one control period, one row per exchange instant (SI).
+    """The measured samples of one control period, one row per sample instant (SI).
 
     ``joint_speed`` has one column per spin joint of ``rotor/state`` (drive shaft first);
-    ``whirl`` one column per whirl coordinate of ``rotor/whirl``.
+    ``whirl`` one column per whirl coordinate of ``rotor/whirl``.  What a rig measures:
+    no torque (the detector estimates it from the current, :meth:`CaptureDetector.drive_torque`).
     """
 
     time: np.ndarray        #: s
-    command: np.ndarray     #: V (or N·m for a torque drive), the applied command
+    command: np.ndarray     #: V (or N·m for a torque drive), the terminal voltage (applied command)
     current: np.ndarray     #: A (0 for a torque drive)
-    torque: np.ndarray      #: N·m, electromagnetic (drive) torque
     joint_speed: np.ndarray  #: rad/s, (n, n_joints)
     whirl: np.ndarray       #: m or rad, (n, n_whirl)
 
     def __len__(self):
         return self.time.size
-
-    def noisy(self, fraction: float, rng) -> "SampleBlock":
-        """A copy with multiplicative Gaussian noise (``fraction`` = 1-sigma) on speed and whirl."""
-        if fraction <= 0:
-            return self
-        return SampleBlock(self.time, self.command, self.current, self.torque,
-                           self.joint_speed * (1.0 + fraction * rng.standard_normal(self.joint_speed.shape)),
-                           self.whirl * (1.0 + fraction * rng.standard_normal(self.whirl.shape)))
 
 
 @dataclass
@@ -281,6 +279,17 @@ class CaptureDetector:
             if signs.size:
                 self._twist_sign = int(signs[-1])
 
+    def drive_torque(self, command, current, drive_speed):
+        """Electromagnetic torque in N·m estimated from measured command (V or N·m), armature
+        current (A) and drive-shaft speed (rad/s) with the model's drive constants (Eq. 3, 17,
+        25): a rig measures current, not torque."""
+        d = self.scenario.drive
+        if d is None:
+            return np.asarray(command, dtype=float)
+        if d.inductance == 0.0:
+            return d.torque_constant * (command - d.torque_constant * drive_speed) / d.resistance
+        return d.torque_constant * current
+
     def update(self, block: SampleBlock) -> CaptureStatus:
         """Take one control period of samples; return the status at its last instant."""
         if len(block) == 0:
@@ -296,13 +305,14 @@ class CaptureDetector:
             free = self.reference.advance(block.command)
         self._angle_advance(block.whirl)
         mags = whirl_magnitude(block.whirl)
+        torque = self.drive_torque(block.command, block.current, drive_all)
         if self.scenario.drive is None:
             p_in = float(np.mean(block.command * drive_all))
         else:
             p_in = float(np.mean(block.command * block.current))
         row = (float(block.time[-1]), float(np.mean(speed_all)), float(np.mean(free)),
                math.log(max(float(np.max(mags)), 1e-300)), self._angle, float(np.mean(drive_all)), p_in,
-               float(np.mean(block.torque * drive_all)), float(np.mean(block.torque)))
+               float(np.mean(torque * drive_all)), float(np.mean(torque)))
         if self._hist is None:
             self._hist = np.empty((256, 9))
         h = self._hist
@@ -357,16 +367,19 @@ class CaptureDetector:
         state, reason, zone = prev.state, prev.reason, self._zone
 
         # where is the speed, and which zone could hold it
-        at = None
+        at = None  # held where a zone holds a rotor: from its low edge up to its capture speed
         for zz in z.zones:
-            if abs(p.speed - zz.capture_speed) <= s.at_zone * zz.capture_speed and p.free > zz.capture_speed * (1 + s.at_zone):
+            lo, top = min(zz.low, zz.capture_speed) * (1 - s.at_zone), zz.capture_speed * (1 + s.at_zone)
+            if lo <= p.speed <= top and p.free > top:
                 at = zz
         holding = z.zone_at(p.speed, s.at_zone)
-        deficit = math.isfinite(ratio) and ratio < s.capture_ratio
+        # a deficit near no predicted zone is the model's error (more damping, less gain), not a capture
+        deficit = math.isfinite(ratio) and ratio < s.capture_ratio and z.zone_at(p.speed, s.zone_margin) is not None
         # at a predicted capture speed the analyses back the evidence: a looser stagnation bound
         bound = s.stagnant_closing * (1.6 if at is not None else 1.0)
         held = (deficit or at is not None) and math.isfinite(closing) and closing < bound
-        swallowing = math.isfinite(vib_share) and vib_share > s.vibration_power
+        # ... and a smaller share of the power (Zone B's torque drive loses 8 % to the twist)
+        swallowing = math.isfinite(vib_share) and vib_share > s.vibration_power * (0.6 if at is not None else 1.0)
         h = self.history
         full = h.shape[0] >= 3 and h[-1, _T] - h[0, _T] >= self.window * 0.95
         capture_now = full and held and swallowing

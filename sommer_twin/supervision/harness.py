@@ -1,12 +1,20 @@
-"""Supervised and open-loop runs without ROS: plant, detector and supervisor in one loop.
+"""Supervised and open-loop runs without ROS: plant, sensors, detector and supervisor in one loop.
+
+The *plant* is the machine: the monolithic kernel (:class:`~.plant.MonolithicPlant`, the
+reference solution the node set matches to <= 0.06 %) built from its own parameters.
+The detector and supervisor are given the *model* -- the scenario as the user knows it
+-- and see the plant only through its sensors (:class:`~.sensors.Sensors`: rate, delay,
+noise).  By default plant and model are the same scenario; pass ``plant`` to make them
+differ, as a real machine always does.
 
 The timing is the node graph's (README, "Supervised lockstep"): every control period P
 (``control_period``) the detector takes the samples up to the control instant t_c, the
 supervisor decides, and its command takes effect at t_c + P -- the instant at which the
-motor node, in supervised mode, waits for the supervisor's status of t_c.  The plant is
-the monolithic kernel (:class:`~.plant.MonolithicPlant`), the reference solution the
-node set matches to <= 0.06 %; ``sommer-twin supervise`` runs the same logic as ROS
-nodes.  Speeds rad/s, commands V (or N·m), energy J, times s.
+motor node, in supervised mode, waits for the supervisor's status of t_c.
+``sommer-twin supervise`` runs the same logic as ROS nodes, and both summarise a run with
+:func:`summarize`: every verdict in it about the machine comes from the plant's own
+record, never from the supervisor's report of itself.  Speeds rad/s, commands V (or
+N·m), energy J, times s.
 """
 from __future__ import annotations
 
@@ -18,31 +26,45 @@ import numpy as np
 from ..cosim.voltage import SupplyLimits
 from .detector import CaptureDetector, DetectorSettings
 from .plant import MonolithicPlant
+from .sensors import Sensors, SensorSettings
 from .supervisor import Supervisor, SupervisorSettings
 
-__all__ = ["SupervisedRun", "run_supervised", "run_open_loop", "outcome_of"]
+__all__ = ["SupervisedRun", "run_supervised", "run_open_loop", "summarize", "settle_time_within",
+           "scenario_differences", "FINAL_WINDOW"]
+
+#: s: the final window over which a run's speed and whirl are judged
+FINAL_WINDOW = 2.0
 
 
 @dataclass
 class SupervisedRun:
-    """The result of one run (supervised or open loop)."""
+    """One run (supervised or open loop): the supervisor's word and the plant's record."""
 
     scenario: str
     target: float | None
-    outcome: str                 #: "reached", "refused", "failed" (or "not reached" for open loop)
+    #: the supervisor's final word: "reached", "refused", "failed", "unfinished" (a plan
+    #: still running when the run ended); "" without a target or in open loop
+    outcome: str
     reason: str
-    final_mean_speed: float      #: rad/s over the last 2 s
-    time_to_target: float | None  #: s from the target's arrival to settling within tolerance
+    final_mean_speed: float      #: rad/s, the plant's, over the final window
+    final_whirl: float           #: m or rad, the plant's mean whirl over the final window
+    at_target: bool              #: the plant's final mean within tolerance of the target, settled
+    time_to_target: float | None  #: s from the target's arrival to the plant settling within tolerance
     peak_whirl: float            #: m or rad, after the target's arrival
     energy_j: float              #: J drawn from the supply
     plan: list = field(default_factory=list)        #: (time, mode, plan, reason)
     detections: list = field(default_factory=list)  #: CaptureStatus transitions
     diverged: bool = False
+    model: dict = field(default_factory=dict)       #: {"scenario", "set"}: what detector and supervisor were told
+    plant: dict = field(default_factory=dict)       #: {"set"}: how the machine differs from the model
+    sensors: dict = field(default_factory=dict)
+    attempts: int = 0
     time: np.ndarray = field(default=None, repr=False)
     speed: np.ndarray = field(default=None, repr=False)
     whirl: np.ndarray = field(default=None, repr=False)
     command: np.ndarray = field(default=None, repr=False)
     status_log: list = field(default_factory=list, repr=False)  #: (t, state, kind, zone, mode)
+    torque: np.ndarray = field(default=None, repr=False)  #: N·m, the plant's drive torque (ROS-free runs)
 
     def to_dict(self) -> dict:
         def clean(x):
@@ -50,8 +72,10 @@ class SupervisedRun:
 
         return {
             "scenario": self.scenario, "target_rad_s": self.target, "outcome": self.outcome, "reason": self.reason,
-            "final_mean_speed_rad_s": clean(self.final_mean_speed), "time_to_target_s": self.time_to_target,
-            "peak_whirl": clean(self.peak_whirl), "energy_j": clean(self.energy_j),
+            "final_mean_speed_rad_s": clean(self.final_mean_speed), "final_whirl": clean(self.final_whirl),
+            "at_target": bool(self.at_target), "time_to_target_s": self.time_to_target,
+            "peak_whirl": clean(self.peak_whirl), "energy_j": clean(self.energy_j), "attempts": self.attempts,
+            "model": self.model, "plant": self.plant, "sensors": self.sensors,
             "plan": [{"time_s": t, "mode": m, "plan": p, "reason": r} for t, m, p, r in self.plan],
             "detections": [{"time_s": d.time, "state": d.state, "kind": d.kind, "zone": d.zone,
                             "zone_low_rad_s": clean(d.zone_low), "zone_high_rad_s": clean(d.zone_high),
@@ -60,8 +84,9 @@ class SupervisedRun:
         }
 
 
-def _settle_time(t, w, target, tol, start):
-    """First time after ``start`` from which the speed stays within ``tol`` of ``target``."""
+def settle_time_within(t, w, target, tol, start):
+    """First time after ``start`` (s) from which the speed ``w`` stays within ``tol`` of
+    ``target`` (rad/s) to the end of the record, or None."""
     sel = t >= start
     t, w = t[sel], w[sel]
     if not t.size:
@@ -73,122 +98,139 @@ def _settle_time(t, w, target, tol, start):
     return float(t[bad[-1] + 1] if bad.size else t[0])
 
 
-def outcome_of(t, w, target, tol_fraction=0.01, start=0.0, window=2.0):
-    """(reached?, final mean speed, settle time) of a run's speed record against a target."""
-    last = t >= t[-1] - window
-    mean = float(np.mean(w[last]))
-    tol = max(tol_fraction * target, 0.5)
-    settle = _settle_time(t, w, target, tol, start)
-    return abs(mean - target) <= tol and settle is not None, mean, settle
+def scenario_differences(model, plant) -> list[str]:
+    """``KEY=VALUE`` of every dotted key in which ``plant`` differs from ``model``."""
+    out = []
+    for key in sorted(set(model.values) | set(plant.values)):
+        a, b = model.values.get(key), plant.values.get(key)
+        if a != b:
+            out.append(f"{key}={b}")
+    return out
+
+
+def summarize(model, plant, target, target_time, supervisor, detector, t, speed, whirl, command, energy,
+              diverged=False, sensors=None, model_set=(), status_log=(), torque=None) -> SupervisedRun:
+    """The one outcome rule of a supervised run (``target`` None: detection only), from the
+    plant's record ``t, speed, whirl, command`` (s, rad/s, m or rad, V or N·m) and
+    ``energy`` (J)."""
+    last = t >= t[-1] - FINAL_WINDOW
+    mean = float(np.mean(speed[last])) if t.size else math.nan
+    final_whirl = float(np.mean(whirl[last])) if t.size else math.nan
+    after = t >= target_time
+    peak = float(np.max(whirl[after])) if np.any(after) else math.nan
+    at_target, settle, outcome, reason, attempts = False, None, "", "", 0
+    if target is not None and supervisor is not None:
+        tol = max(supervisor.settings.speed_tolerance * target, 0.5)
+        settle = settle_time_within(t, speed, target, tol, target_time)
+        at_target = abs(mean - target) <= tol and settle is not None
+        st = supervisor.status
+        outcome = st.outcome if st.outcome in ("reached", "refused", "failed") else "unfinished"
+        reason = st.reason
+        attempts = st.attempt
+    return SupervisedRun(
+        model.name, target, outcome, reason, mean, final_whirl, at_target,
+        None if settle is None else settle - target_time, peak, float(energy),
+        list(supervisor.history) if supervisor is not None else [], list(detector.transitions), bool(diverged),
+        {"scenario": model.name, "set": list(model_set)}, {"set": scenario_differences(model, plant)},
+        (sensors or SensorSettings()).to_dict(), attempts, t, speed, whirl, command, list(status_log), torque)
+
+
+def _start(plant: MonolithicPlant, command: float) -> None:
+    plant.supply.schedule([0.0], [command])
+    plant._applied = plant.supply.start(0.0)
+    plant.first_block.command[:] = plant._applied
 
 
 def run_supervised(scenario, target: float | None, duration: float, target_time: float = 0.0,
                    initial_command: float | None = None, exchange_rate_hz: float = 1000.0,
-                   control_period: float = 0.02, noise: float = 0.0, seed: int = 0,
+                   control_period: float = 0.02, plant=None, sensors: SensorSettings | None = None,
                    limits: SupplyLimits | None = None, detector: DetectorSettings | None = None,
-                   supervisor: SupervisorSettings | None = None, events=(),
-                   plan_windows: dict | None = None) -> SupervisedRun:
-    """Run plant + detector + supervisor for ``duration`` s.
+                   supervisor: SupervisorSettings | None = None, events=(), plan_windows: dict | None = None,
+                   model_set=()) -> SupervisedRun:
+    """Run plant + sensors + detector + supervisor for ``duration`` s.
 
     Parameters
     ----------
+    scenario : Scenario
+        The model: all the detector and the supervisor are told.
     target : float or None
         Speed target (rad/s) published at ``target_time`` (None: detection only).
     initial_command : float, optional
         Command applied from t = 0 (default: the scenario's ``input.command``, or 0 V
         when a target is given).
-    noise : float
-        1-sigma multiplicative noise on the speeds and whirl fed to the detector.
+    plant : Scenario, optional
+        The machine (default: the model itself), e.g. ``scenario.replace(["drive.torque_constant=0.55"])``.
+    sensors : SensorSettings, optional
+        Noise, rate and delay of what the detector measures (default: exact, every exchange).
     events : sequence of (time, command)
         Commands from "someone else" (a tool) at given times, e.g. a voltage dip.
     plan_windows : dict, optional
         Escape windows by zone name to plan with instead of the scanned ones (to test
         the supervisor's retries on a wrong plan).
+    model_set : sequence of str
+        The ``KEY=VALUE`` overrides the model was built with (recorded in the result).
     """
     limits = limits or SupplyLimits()
-    plant = MonolithicPlant(scenario, exchange_rate_hz, limits)
-    n = int(round(control_period / plant.clock.step))
-    if n < 1 or abs(n * plant.clock.step - control_period) > 1e-9:
+    plant_sc = scenario if plant is None else plant
+    machine = MonolithicPlant(plant_sc, exchange_rate_hz, limits)
+    n = int(round(control_period / machine.clock.step))
+    if n < 1 or abs(n * machine.clock.step - control_period) > 1e-9:
         raise ValueError(f"control_period {control_period} s must be a whole number of exchanges")
     u0 = initial_command if initial_command is not None else (0.0 if target is not None else scenario.command)
-    plant.supply.schedule([0.0], [u0])
-    plant._applied = plant.supply.start(0.0)
-    plant.first_block.command[:] = plant._applied
-    det = CaptureDetector(scenario, plant.clock.step, detector)
+    _start(machine, u0)
+    sense = Sensors(sensors, machine.clock.step)
+    det = CaptureDetector(scenario, sense.step, detector)
     sup_settings = supervisor or SupervisorSettings(max_voltage=limits.max_voltage,
                                                     max_slew_v_per_s=limits.max_slew_v_per_s)
     sup = Supervisor(scenario, sup_settings, det.zones)
     if plan_windows:
-        sup._windows.update(plan_windows)
-    rng = np.random.default_rng(seed)
-    status = det.update(plant.first_block.noisy(noise, rng))
+        sup._windows.update({k: (list(v), False) for k, v in plan_windows.items()})
+    status = det.update(sense.measure(machine.first_block))
     pending = None
     target_sent = target is None
     events = sorted(events)
     log = []
-    while plant.time < duration - 1e-9 and not plant.diverged:
-        now = plant.time
+    while machine.time < duration - 1e-9 and not machine.diverged:
+        now = machine.time
         if not target_sent and now >= target_time - 1e-9:
             sup.set_target(target)
             target_sent = True
-        cmd = sup.tick(now, status, plant._applied) if target_sent and target is not None else None
+        cmd = sup.tick(now, status, machine._applied) if target_sent and target is not None else None
         log.append((now, status.state, status.kind, status.zone, sup.status.mode))
-        block = plant.advance(n)
+        block = machine.advance(n)
         if pending is not None:  # the command decided at t_c takes effect at t_c + P
-            plant.supply.profile(list(pending.points), "supervisor", plant.time)
-        while events and events[0][0] <= plant.time + 1e-9:
-            plant.supply.command(events.pop(0)[1], "tool", plant.time)
+            machine.supply.profile(list(pending.points), "supervisor", machine.time)
+        while events and events[0][0] <= machine.time + 1e-9:
+            machine.supply.command(events.pop(0)[1], "tool", machine.time)
         pending = cmd
-        status = det.update(block.noisy(noise, rng))
-    t, w, a, u, p = plant.record.arrays()
-    st = sup.status
-    if target is None:
-        outcome, reason, settle = "", "", None
-        mean = float(np.mean(w[t >= t[-1] - 2.0]))
-    else:
-        reached, mean, settle = outcome_of(t, w, st.goal if math.isfinite(st.goal) else target,
-                                           sup.settings.speed_tolerance, target_time)
-        if st.outcome == "refused":
-            outcome = "refused"
-        elif st.outcome == "failed":
-            outcome = "failed"
-        elif reached and abs(mean - target) <= max(sup.settings.speed_tolerance * target, 0.5):
-            outcome = "reached"
-        else:
-            outcome = "failed"
-        reason = st.reason
-    after = t >= target_time
-    return SupervisedRun(scenario.name, target, outcome, reason, mean,
-                         None if settle is None else settle - target_time,
-                         float(np.max(a[after])) if np.any(after) else math.nan, plant.energy,
-                         list(sup.history), list(det.transitions), plant.diverged, t, w, a, u, log)
+        status = det.update(sense.measure(block))
+    t, w, a, u, _, q = machine.record.arrays()
+    return summarize(scenario, plant_sc, target, target_time, sup if target is not None else None, det,
+                     t, w, a, u, machine.energy, machine.diverged, sense.settings, model_set, log, q)
 
 
-def run_open_loop(scenario, profile_points, duration: float, target: float, start: float = 0.0,
+def run_open_loop(scenario, profile_points, duration: float, start: float = 0.0,
                   exchange_rate_hz: float = 1000.0, limits: SupplyLimits | None = None,
-                  initial_command: float = 0.0, noise: float = 0.0, control_period: float = 0.02) -> SupervisedRun:
-    """An open-loop alternative: the profile ``[t0, v0, ...]`` (absolute s) applied as is,
-    judged against ``target`` (rad/s) with the detector watching."""
+                  initial_command: float = 0.0, control_period: float = 0.02, plant=None,
+                  sensors: SensorSettings | None = None) -> SupervisedRun:
+    """An open-loop run: the profile ``[t0, v0, ...]`` (absolute s) applied from ``start``
+    to the plant (default: the model ``scenario``), the detector (given the model)
+    watching through ``sensors``."""
     limits = limits or SupplyLimits()
-    plant = MonolithicPlant(scenario, exchange_rate_hz, limits)
-    plant.supply.schedule([0.0], [initial_command])
-    plant._applied = plant.supply.start(0.0)
-    plant.first_block.command[:] = plant._applied
-    det = CaptureDetector(scenario, plant.clock.step)
-    det.update(plant.first_block)
-    n = int(round(control_period / plant.clock.step))
+    plant_sc = scenario if plant is None else plant
+    machine = MonolithicPlant(plant_sc, exchange_rate_hz, limits)
+    _start(machine, initial_command)
+    sense = Sensors(sensors, machine.clock.step)
+    det = CaptureDetector(scenario, sense.step)
+    det.update(sense.measure(machine.first_block))
+    n = int(round(control_period / machine.clock.step))
     applied = False
-    rng = np.random.default_rng(0)
-    while plant.time < duration - 1e-9 and not plant.diverged:
-        if not applied and plant.time >= start - 1e-9:
+    while machine.time < duration - 1e-9 and not machine.diverged:
+        if not applied and machine.time >= start - 1e-9:
             pts = list(profile_points)
-            plant.supply.schedule(pts[0::2], pts[1::2])
+            machine.supply.schedule(pts[0::2], pts[1::2])
             applied = True
-        det.update(plant.advance(n).noisy(noise, rng))
-    t, w, a, u, p = plant.record.arrays()
-    reached, mean, settle = outcome_of(t, w, target, 0.01, start)
-    after = t >= start
-    return SupervisedRun(scenario.name, target, "reached" if reached else "not reached", "", mean,
-                         None if settle is None else settle - start,
-                         float(np.max(a[after])) if np.any(after) else math.nan, plant.energy,
-                         [], list(det.transitions), plant.diverged, t, w, a, u)
+        det.update(sense.measure(machine.advance(n)))
+    t, w, a, u, _, q = machine.record.arrays()
+    return summarize(scenario, plant_sc, None, start, None, det, t, w, a, u, machine.energy, machine.diverged,
+                     sense.settings, torque=q)

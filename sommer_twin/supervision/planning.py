@@ -7,7 +7,14 @@ rotor *through* a zone is a transient property, and it is not one threshold: wit
 are captured and from 81.4 V on every step escapes.  :func:`escape_windows` therefore
 scans step commands from rest on the monolithic kernel, bisects **every**
 captured/escaped edge, and returns all escaping windows; :func:`choose_boost` picks a
-command well inside the widest one.  Speeds rad/s, commands V (or N·m), times s.
+command well inside the widest one.
+
+Where no step *ends* past a zone, a boost may still carry the rotor *through* it: in the
+third kind (Section 6) every step that clears the parametric interval runs on into the
+permanent instability above it, yet a boost cut as soon as the rotor is past, and a
+prompt descent, holds a speed between the two.  :func:`passage_windows` finds the steps
+whose speed passes a zone's top at all; the supervisor boosts only until the rotor is
+past.  Speeds rad/s, commands V (or N·m), times s.
 """
 from __future__ import annotations
 
@@ -20,7 +27,8 @@ import numpy as np
 from ..simulation.scenario import load_scenario
 from ..simulation.transient import simulate
 
-__all__ = ["EscapeWindow", "escape_windows", "choose_boost", "crossing_duration"]
+__all__ = ["EscapeWindow", "escape_windows", "passage_windows", "choose_boost", "crossing_duration",
+           "cached_escape_windows", "cached_passage_windows"]
 
 
 @dataclass(frozen=True)
@@ -55,6 +63,39 @@ def _past(scenario, command: float, above: float, below: float, duration: float)
     return (not s.diverged) and above < s.mean_speed < below
 
 
+def _passes(scenario, command: float, above: float, duration: float) -> bool:
+    """Does the speed of a step from rest to ``command`` exceed ``above`` at all?"""
+    run = simulate(scenario, float(command), duration=duration, window=min(5.0, 0.25 * duration))
+    return bool(np.max(run.reported_speed) > above)
+
+
+def _scan(flag, lo: float, hi: float, points: int, tol: float) -> list[EscapeWindow]:
+    """Windows of ``flag(command)`` over [lo, hi]: a coarse grid, every edge bisected."""
+    grid = np.linspace(lo, hi, points)
+    flags = [flag(c) for c in grid]
+    edges = []
+    for a, b, fa, fb in zip(grid[:-1], grid[1:], flags[:-1], flags[1:]):
+        if fa == fb:
+            continue
+        while b - a > tol:  # bisect this edge (fa != fb)
+            m = 0.5 * (a + b)
+            if flag(m) == fa:
+                a = m
+            else:
+                b = m
+        edges.append((a, b, fb))  # fb: escaping above the edge
+    windows, start = [], (float(grid[0]) if flags[0] else None)
+    for a, b, rising in edges:
+        if rising:
+            start = b
+        elif start is not None:
+            windows.append(EscapeWindow(start, a))
+            start = None
+    if start is not None:
+        windows.append(EscapeWindow(start, float(grid[-1]), open=True))
+    return windows
+
+
 def escape_windows(scenario, above: float, below: float, lo: float, hi: float, points: int = 24,
                    tol: float | None = None, duration: float | None = None) -> list[EscapeWindow]:
     """Every window of step commands in [lo, hi] that ends past a zone.
@@ -73,29 +114,16 @@ def escape_windows(scenario, above: float, below: float, lo: float, hi: float, p
     """
     duration = crossing_duration(scenario) if duration is None else duration
     tol = 2e-3 * hi if tol is None else tol
-    grid = np.linspace(lo, hi, points)
-    flags = [_past(scenario, c, above, below, duration) for c in grid]
-    edges = []
-    for a, b, fa, fb in zip(grid[:-1], grid[1:], flags[:-1], flags[1:]):
-        if fa == fb:
-            continue
-        while b - a > tol:  # bisect this edge (fa != fb)
-            m = 0.5 * (a + b)
-            if _past(scenario, m, above, below, duration) == fa:
-                a = m
-            else:
-                b = m
-        edges.append((a, b, fb))  # fb: escaping above the edge
-    windows, start = [], (float(grid[0]) if flags[0] else None)
-    for a, b, rising in edges:
-        if rising:
-            start = b
-        elif start is not None:
-            windows.append(EscapeWindow(start, a))
-            start = None
-    if start is not None:
-        windows.append(EscapeWindow(start, float(grid[-1]), open=True))
-    return windows
+    return _scan(lambda c: _past(scenario, c, above, below, duration), lo, hi, points, tol)
+
+
+def passage_windows(scenario, above: float, lo: float, hi: float, points: int = 24, tol: float | None = None,
+                    duration: float | None = None) -> list[EscapeWindow]:
+    """Every window of step commands in [lo, hi] whose speed, from rest, passes ``above``
+    (rad/s) at some instant -- wherever the step would end."""
+    duration = crossing_duration(scenario) if duration is None else duration
+    tol = 2e-3 * hi if tol is None else tol
+    return _scan(lambda c: _passes(scenario, c, above, duration), lo, hi, points, tol)
 
 
 def choose_boost(windows: list, margin: float, attempt: int = 0) -> float | None:
@@ -119,13 +147,24 @@ def choose_boost(windows: list, margin: float, attempt: int = 0) -> float | None
 @lru_cache(maxsize=64)
 def _cached_windows(source, values, above, below, lo, hi, points):
     sc = load_scenario(source, dict(values))
+    if below is None:
+        return tuple(passage_windows(sc, above, lo, hi, points))
     return tuple(escape_windows(sc, above, below, lo, hi, points))
+
+
+def _key(scenario):
+    return tuple(sorted((k, v if not isinstance(v, list) else tuple(v)) for k, v in scenario.values.items()))
 
 
 def cached_escape_windows(scenario, above: float, below: float, lo: float, hi: float, points: int = 24):
     """:func:`escape_windows`, computed once per scenario and band in a process."""
-    key = tuple(sorted((k, v if not isinstance(v, list) else tuple(v)) for k, v in scenario.values.items()))
     if not math.isfinite(below):
         below = 1e300
-    return list(_cached_windows(scenario.source, key, round(above, 9), round(below, 9), round(lo, 9),
+    return list(_cached_windows(scenario.source, _key(scenario), round(above, 9), round(below, 9), round(lo, 9),
+                                round(hi, 9), points))
+
+
+def cached_passage_windows(scenario, above: float, lo: float, hi: float, points: int = 24):
+    """:func:`passage_windows`, computed once per scenario and band in a process."""
+    return list(_cached_windows(scenario.source, _key(scenario), round(above, 9), None, round(lo, 9),
                                 round(hi, 9), points))

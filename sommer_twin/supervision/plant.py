@@ -24,21 +24,25 @@ __all__ = ["MonolithicPlant", "PlantRecord"]
 
 
 class PlantRecord:
-    """What a supervised run did, sampled at the exchange instants (SI)."""
+    """What a supervised run did, sampled at the exchange instants (SI): time s, reported
+    speed rad/s, whirl magnitude m or rad, applied command V or N·m, supply power W, drive
+    (electromagnetic) torque N·m."""
 
     def __init__(self):
-        self._t, self._w, self._a, self._u, self._p = [], [], [], [], []
+        self._t, self._w, self._a, self._u, self._p, self._q = [], [], [], [], [], []
 
-    def add(self, t, speed, whirl, command, power):
+    def add(self, t, speed, whirl, command, power, torque):
         self._t.append(t)
         self._w.append(speed)
         self._a.append(whirl)
         self._u.append(command)
         self._p.append(power)
+        self._q.append(torque)
 
     def arrays(self):
+        """(time, speed, whirl, command, power, torque) arrays."""
         cat = np.concatenate
-        return cat(self._t), cat(self._w), cat(self._a), cat(self._u), cat(self._p)
+        return cat(self._t), cat(self._w), cat(self._a), cat(self._u), cat(self._p), cat(self._q)
 
 
 class MonolithicPlant:
@@ -72,27 +76,15 @@ class MonolithicPlant:
         self.energy = 0.0  #: J drawn from the supply (V i, or T w for a torque drive)
         self.diverged = False
         self._applied = self.supply.start(0.0)
-        first = self._block(np.array([0.0]), self.state[None, :], np.array([self._applied]),
-                            np.array([math.nan]))
-        self.first_block = first
+        self.first_block = self._block(np.array([0.0]), self.state[None, :], np.array([self._applied]))
 
     @property
     def time(self) -> float:
         return self.clock.time(self.k)
 
-    def _block(self, t, states, command, torque) -> SampleBlock:
+    def _block(self, t, states, command) -> SampleBlock:
         current = states[:, -1] if self.scenario.drive is not None else np.zeros(t.size)
-        if np.isnan(torque).any():  # the first instant: the drive torque from the drive law
-            torque = self._drive_torque(states, command)
-        return SampleBlock(t, command, current, torque, states[:, self._speed_idx], states[:, self._whirl_idx])
-
-    def _drive_torque(self, states, command):
-        d = self.scenario.drive
-        if d is None:
-            return command.copy()
-        if d.inductance == 0.0:
-            return d.torque_constant * (command - d.torque_constant * states[:, self.model.spin_index]) / d.resistance
-        return d.torque_constant * states[:, -1]
+        return SampleBlock(t, command, current, states[:, self._speed_idx], states[:, self._whirl_idx])
 
     def advance(self, n_exchanges: int) -> SampleBlock:
         """Integrate ``n_exchanges`` exchange intervals; the samples at their ends."""
@@ -113,12 +105,13 @@ class MonolithicPlant:
         if t.size:
             self.state = s[-1].copy()
             self.k += t.size
-            block = self._block(t, s, u, tq)
+            block = self._block(t, s, u)
             power = u * (block.current if self.scenario.drive is not None else block.joint_speed[:, 0])
             self.energy += float(np.sum(power)) * h
-            self.record.add(t, s[:, self.model.reported_speed_index], self.model.whirl_magnitude(s[:, :-1]), u, power)
+            self.record.add(t, s[:, self.model.reported_speed_index], self.model.whirl_magnitude(s[:, :-1]), u, power,
+                            tq)
         else:
-            block = self._block(t, s.reshape(0, self.state.size), u, tq)
+            block = self._block(t, s.reshape(0, self.state.size), u)
         mag = float(self.model.whirl_magnitude(self.state[:-1]))
         if not math.isfinite(mag) or mag > self.scenario.settings.whirl_limit:
             self.diverged = True

@@ -47,9 +47,9 @@ class BlockAssembler:
             for old in [j for j in store if j <= self.done]:
                 del store[old]
 
-    def add_motor(self, k: int, voltage: float, current: float, torque: float) -> None:
+    def add_motor(self, k: int, voltage: float, current: float) -> None:
         if k > self.done:
-            self.motor[k] = (voltage, current, torque)
+            self.motor[k] = (voltage, current)
 
     def add_rotor(self, k: int, joint_velocity) -> None:
         if k > self.done and len(joint_velocity) == self.n_joints:
@@ -74,4 +74,4 @@ class BlockAssembler:
             t = np.array([k * self.h for k in ks])
             self.done = end
             self.next_instant = end + self.n
-            yield SampleBlock(t, m[:, 0], m[:, 1], m[:, 2], r, w)
+            yield SampleBlock(t, m[:, 0], m[:, 1], r, w)

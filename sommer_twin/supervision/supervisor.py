@@ -6,53 +6,71 @@ the speed target, and may answer with a voltage command (a piecewise-linear prof
 times relative to the instant it takes effect, as ``motor/voltage_profile`` carries
 it).  Its :class:`SupervisorStatus` says the mode, target, plan and reason.
 
-Plans (per kind; the README has the reasoning)
+The model proposes, the measurement decides.  The supervisor is given a *model* (the
+scenario it was started with); the machine it drives may differ.  The first plan comes
+from the model's analyses and step transients; everything after that is decided by what
+the detector measures, and what it measured is kept for the rest of the run.
 
-* **refuse** a target the machine cannot hold: inside a zone's band (a lateral critical
-  speed's unreachable band, a Cardan resonance band, the parametric instability
-  interval) or at/above the third kind's permanent threshold.  It then holds the
-  nearest safe speed: the closest band edge, ``safety_margin`` outside it, that it can
-  reach.
-* **step** straight to the hold command when no zone lies between the speed and the
-  goal, or when the hold command itself carries the rotor through them (it is at
-  least ``boost_margin`` above the escape command).
-* **boost, dwell, descend** otherwise: step to a boost command well inside an escaping
-  window (the lateral rotor's coast-up jump voltage from the energy balance; for the
-  other models the windows of step transients from rest,
-  :func:`~sommer_twin.supervision.planning.escape_windows`), dwell there for
-  ``dwell`` s once past the zone so the whirl dies out, then descend along the upper
-  branch to the hold command (which may lie below the escape command: Section 5 holds
-  130 rad/s at 65 V after a boost past 83.1 V).
-* **dip first** when the rotor is captured in a zone of the second kind: a parametric
-  whirl, once developed, is not freed by any voltage step (measured up to 300 V), so
-  the supervisor drops below the zone's capture command until the speed is below the
-  zone and the whirl has decayed, then boosts.  A first-kind capture is freed by the
-  boost itself (the coast-up jump).
-* **retry**: when the detector reports a capture during a boost, dwell or descent (the
-  step-from-rest outcome is not monotonic in the command for some parameters), the
-  attempt failed: it dips, takes the next boost candidate and tries again, up to
-  ``max_attempts``; then it reports ``failed`` and holds.
-* **watch**: while holding, a new capture (e.g. after a voltage dip by someone else)
-  starts the escape again.
-* **stale detector**: no status for ``detector_timeout`` (the node measures it in wall
-  time) stops any ramp and holds the present voltage with an ERROR.
+Plans (the README and docs/supervision.md have the reasoning)
+
+* **refuse** a target inside a zone's band -- the model's, or one the run has *observed*
+  (a capture the model did not predict extends the band to where it was seen) -- or one
+  no boost up to ``max_voltage`` carries the rotor to.  The rotor is then steered to the
+  nearest *reachable* safe speed: a band edge ``safety_margin`` outside it (the middle of
+  a gap narrower than two margins), reachable meaning a boost can carry it there, so a
+  target above the third kind's threshold holds just under the threshold, not below the
+  parametric zone.
+* **boost** when a zone lies between the speed and the goal: a step to a command well
+  inside an escaping window of the model (the lateral rotor's coast-up jump voltage from
+  the energy balance; otherwise step transients from rest that *end* past the zone,
+  :func:`~sommer_twin.supervision.planning.escape_windows`, or, where none does -- the
+  third kind -- steps whose speed *passes* the zone at all,
+  :func:`~sommer_twin.supervision.planning.passage_windows`), held only until the rotor
+  is past the zone (and never into the next one: the boost is cut before the speed,
+  extrapolated over two control periods, reaches the next zone's edge), then a
+  ``dwell`` there so the whirl dies out (none for a passage-only plan).
+* **dip first** when the rotor is captured in a zone of the second kind: a developed
+  parametric whirl is not freed by any step (measured up to 300 V), so the supervisor
+  drops below the zone's capture command until the speed is below the zone and the
+  whirl has decayed, then boosts.  A first-kind capture is freed by the boost itself.
+* **track**: from the end of the boost (or at once when no zone is in the way) a PI
+  speed controller on the measured speed follows a reference ramp from the present
+  speed to the goal over one drive time constant (at least 1 s), then holds the goal:
+  feedforward = the model's hold command of goal / gain, where the gain (measured speed
+  over the model's speed for the applied command) is learned whenever the rotor runs
+  free and settled; proportional and integral action on the measured speed take out
+  what the model gets wrong (``control_gain`` x the model's slope, reset time = the
+  drive's time constant).  Commands go out as steps, one per control period at most.
+* **attempts**, counted per target across recaptures: a boost is judged on the drive's
+  own time scale -- a capture that lasts ``attempt_time`` drive time constants (at least
+  1 s) with the speed not rising fails it; a capture after passage (in the dwell,
+  descent or hold) fails it at once.  The next boost is ``boost_step`` above the failed
+  one (or the next model window above that).  After ``max_attempts`` boosts the outcome
+  is ``failed`` with the measured reason, and the rotor is held at the nearest safe
+  speed below every zone it was seen captured in -- never left captured.
+* **stale detector**: no status for ``detector_timeout`` (the node measures it) stops any
+  ramp and holds the present voltage with an ERROR.
 
 Commands never exceed ``max_voltage``; steps are taken by the motor's own slew limit.
 Speeds rad/s, commands V (or N·m for a torque drive), times s.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 from ..analyses.zones import ZonePrediction, predict_zones
 from ..physics.parameter_set import ParameterError
 from .detector import CaptureStatus
-from .planning import cached_escape_windows, choose_boost
+from .planning import EscapeWindow, cached_escape_windows, cached_passage_windows, choose_boost
 
-__all__ = ["SupervisorSettings", "SupervisorStatus", "Supervisor", "Command", "MODES"]
+__all__ = ["SupervisorSettings", "SupervisorStatus", "Supervisor", "Command", "MODES", "OUTCOMES"]
 
-MODES = ("idle", "hold", "dip", "boost", "dwell", "descend", "failed", "stale")
+MODES = ("idle", "dip", "boost", "dwell", "approach", "descend", "hold", "stale")
+OUTCOMES = ("pending", "reached", "refused", "failed")
+#: detector states in which the rotor runs free (its speed says what the drive gives)
+_FREE = ("none", "escaped")
 
 
 @dataclass(frozen=True)
@@ -61,23 +79,26 @@ class SupervisorSettings:
 
     speed_tolerance: float = 0.01   #: reached: within this fraction of the target (and 0.5 rad/s)
     settle_time: float = 2.0        #: s within tolerance before the target counts as reached
-    safety_margin: float = 0.03     #: fraction kept outside a band edge for a refused target
+    safety_margin: float = 0.03     #: fraction kept outside a band edge for a safe speed
     boost_margin: float = 0.05      #: fraction above an escaping window's low edge
     dwell: float = 1.0              #: s at the boost once past the zone
     dip_margin: float = 0.1         #: dip to this fraction below a zone's capture command
     dip_whirl: float = 0.01         #: dip until the whirl is below this fraction of its captured value
-    max_attempts: int = 4
-    trim_gain: float = 0.7          #: holding: command x (goal / speed)^gain once settled off the goal
+    max_attempts: int = 4           #: boosts per target
+    boost_step: float = 0.15        #: the next boost this fraction above a failed one
+    attempt_time: float = 3.0       #: drive time constants a capture in a boost may last, not rising
+    control_gain: float = 0.7       #: PI proportional gain, in units of the model's hold slope
     max_voltage: float = 5000.0     #: V (or N·m): the motor's max_voltage
     max_slew_v_per_s: float = 1.0e5  #: V/s: the motor's slew limit
     detector_timeout: float = 2.0   #: s without a detector status before the supervisor holds
 
     def __post_init__(self):
-        for name in ("speed_tolerance", "safety_margin", "boost_margin", "dip_margin", "dip_whirl"):
+        for name in ("speed_tolerance", "safety_margin", "boost_margin", "dip_margin", "dip_whirl", "boost_step"):
             v = getattr(self, name)
             if not (0.0 < v < 1.0):
                 raise ParameterError(f"supervisor {name} must be in (0, 1), got {v!r}")
-        for name in ("settle_time", "dwell", "max_voltage", "max_slew_v_per_s", "detector_timeout"):
+        for name in ("settle_time", "dwell", "attempt_time", "control_gain", "max_voltage", "max_slew_v_per_s",
+                     "detector_timeout"):
             v = getattr(self, name)
             if not (v > 0 and math.isfinite(v)):
                 raise ParameterError(f"supervisor {name} must be > 0, got {v!r}")
@@ -117,7 +138,7 @@ class SupervisorStatus:
     reason: str = ""
     level: int = 0                #: 0 OK, 1 WARN, 2 ERROR
     command: float = math.nan     #: V (N·m), the command it last set (final value)
-    attempt: int = 0
+    attempt: int = 0              #: boosts sent for the present target
     commands_sent: int = 0
 
     def values(self) -> dict:
@@ -131,11 +152,15 @@ class SupervisorStatus:
 
 @dataclass
 class _Route:
+    """How to get to ``goal``: directly (``zone`` None) or with a boost past ``zone``."""
+
     goal: float
-    hold: float
-    boost: float | None
-    zone: object | None        # the highest zone to cross (None: direct)
-    refused: str = ""
+    zone: object | None = None    # the highest (effective) zone to cross
+    boost: float | None = None
+    passage: float = math.nan     # rad/s: past the zone from here on
+    ceiling: float = math.inf     # rad/s: never boost into the next zone (its edge)
+    prompt: bool = False          # passage-only plan: no dwell, cut the boost at once
+    refused: str = ""             # why the goal is not the target (or why it cannot be reached)
 
 
 class Supervisor:
@@ -144,27 +169,44 @@ class Supervisor:
     Parameters
     ----------
     scenario : Scenario
+        The model: zones, plan tables and hold commands come from its parameters.
     settings : SupervisorSettings, optional
     zones : ZonePrediction, optional
         Precomputed zone prediction of ``scenario``.
     """
 
     def __init__(self, scenario, settings: SupervisorSettings | None = None, zones: ZonePrediction | None = None):
+        from .reference import FreeRunningModel
+
         self.scenario = scenario
         self.settings = settings or SupervisorSettings()
         self.zones = zones if zones is not None else predict_zones(scenario)
         self.status = SupervisorStatus(time=0.0)
         self.target = None
         self.route: _Route | None = None
-        self._mode_since = 0.0
-        self._in_band_since = None
-        self._captured_whirl = None
-        self._windows = {}
         self.reached_at = None
-        self._tau = None
         self.history: list = []
-        s = self.settings
-        self.max_speed = self._free_speed(s.max_voltage)
+        #: s: the drive + rotor's slowest time constant (the model's): how fast it closes a gap
+        self.tau = FreeRunningModel(scenario, 1e-3).time_constant
+        self._windows = {}            # zone name -> (escape windows, passage only?)
+        # what the run measured about the machine (kept across targets)
+        self.bands = {z.name: [z.low, z.high] for z in self.zones.zones}  #: effective zone bands, rad/s
+        self.observations: list[str] = []
+        self.gain = 1.0               #: measured speed / the model's speed for the applied command
+        self._measured_gain = None
+        self._failed_boost = {}       # zone name -> the highest boost that failed
+        self._boost_floor = {}        # zone name -> the least next boost, from a boost that levelled off short
+        self._mode_since = 0.0
+        self._last_tick = None
+        self._period = 0.02
+        self._captured_since = None
+        self._captured_whirl = None
+        self._below_since = None
+        self._dip_zone = None
+        self._free_speed = math.nan   # the last speed at which the rotor ran free, whirl not growing
+        self._in_band_since = None
+        self._ctl = None              # the tracking controller's state
+        self.max_speed = float(self.scenario.vibration_free_speed(self.settings.max_voltage))
 
     def prepare(self) -> "Supervisor":
         """Compute every escape plan table now (step scans of the monolithic kernel, a few
@@ -172,81 +214,180 @@ class Supervisor:
         for z in self.zones.zones:
             if math.isfinite(z.high):
                 self._windows_past(z)
-        self._descent_time()
         return self
 
-    # -- analyses -----------------------------------------------------------------------------
-    def _free_speed(self, command: float) -> float:
-        return float(self.scenario.vibration_free_speed(command))
-
+    # -- the model ------------------------------------------------------------------------------
     def hold_command(self, speed: float) -> float:
-        return min(self.zones.hold_command(speed), self.settings.max_voltage)
+        """The model's steady command (V or N·m) for ``speed`` rad/s, capped at max_voltage."""
+        return min(self.zones.hold_command(max(speed, 1e-6)), self.settings.max_voltage)
 
-    def _unholdable(self, speed: float):
-        """The zone whose band makes ``speed`` impossible to hold, or None."""
-        for z in self.zones.zones:
+    def _feedforward(self, speed: float) -> float:
+        """The model's hold command for ``speed`` corrected by the measured gain."""
+        return self.hold_command(speed / self.gain)
+
+    def _slope(self, speed: float) -> float:
+        """d command / d speed of the corrected hold curve at ``speed`` (V·s/rad, > 0)."""
+        d = max(0.01 * speed, 0.05)
+        lo, hi = self._feedforward(max(speed - d, 1e-3)), self._feedforward(speed + d)
+        slope = (hi - lo) / (2 * d) if speed > d else hi / (speed + d)
+        return slope if slope > 0 and math.isfinite(slope) else self.hold_command(speed + 1.0) / (speed + 1.0)
+
+    def _model_speed(self, command: float, near: float) -> float:
+        """The speed the model holds with ``command`` (the hold curve inverted near ``near``)."""
+        w = max(near, 1e-3)
+        for _ in range(8):
+            f = self.hold_command(w) - command
+            d = max(0.005 * w, 0.05)
+            df = (self.hold_command(w + d) - self.hold_command(max(w - d, 1e-3))) / (2 * d)
+            if not (df > 0 and math.isfinite(df)):
+                return math.nan
+            step = f / df
+            w = max(w - step, 1e-3)
+            if abs(step) < 1e-6 * w:
+                break
+        return w
+
+    def effective_zones(self) -> list:
+        """The model's zones with the bands this run has observed (sorted by low edge)."""
+        out = [dataclasses.replace(z, low=min(z.low, self.bands[z.name][0]), high=max(z.high, self.bands[z.name][1]))
+               for z in self.zones.zones]
+        return sorted(out, key=lambda z: z.low)
+
+    def _zone_of(self, speed: float, zones=None):
+        """The (effective) zone whose band contains ``speed``, or None."""
+        for z in zones if zones is not None else self.effective_zones():
             if z.low <= speed <= z.high:
                 return z
         return None
 
     def _windows_past(self, zone):
-        """Escaping windows of step commands past ``zone`` (cached)."""
+        """(escaping windows of step commands past the model's ``zone``, passage only?) (cached)."""
         if zone.name not in self._windows:
             s = self.settings
-            nxt = [q for q in self.zones.zones if q.low > zone.high]
+            model_zone = next(z for z in self.zones.zones if z.name == zone.name)
+            nxt = [q for q in self.zones.zones if q.low > model_zone.high]
             below = nxt[0].low * (1 - s.safety_margin) if nxt else math.inf
-            if zone.kind == "first" and zone.escape_command is not None:
+            above = model_zone.high * 1.01
+            prompt = False
+            if model_zone.kind == "first" and model_zone.escape_command is not None:
                 # the energy balance gives the coast-up jump: a boost above it escapes
-                windows = [_window(zone.escape_command, s.max_voltage)]
+                windows = [EscapeWindow(float(model_zone.escape_command), float(s.max_voltage), open=True)]
             else:
-                lo = self.hold_command(zone.low)
-                hi = min(s.max_voltage, 3.0 * self.hold_command(zone.high if math.isfinite(zone.high) else zone.low))
-                windows = cached_escape_windows(self.scenario, zone.high * 1.01, below, lo, hi) if hi > lo else []
-            self._windows[zone.name] = windows
-        return self._windows[zone.name]
+                lo = self.hold_command(model_zone.low)
+                top = model_zone.high if math.isfinite(model_zone.high) else model_zone.low
+                hi = min(s.max_voltage, 3.0 * self.hold_command(top))
+                windows = cached_escape_windows(self.scenario, above, below, lo, hi) if hi > lo else []
+                if not windows and hi > lo and math.isfinite(below):
+                    # no step ends between this zone and the next: one that passes it, cut at once
+                    windows, prompt = cached_passage_windows(self.scenario, above, lo, hi), True
+            self._windows[zone.name] = (list(windows), prompt)
+        value = self._windows[zone.name]
+        return value if isinstance(value, tuple) else (list(value), False)
+
+    # -- plans ----------------------------------------------------------------------------------
+    def _gap_speeds(self, zone, zones):
+        """(passage speed past ``zone``, ceiling below the next zone) in rad/s."""
+        m = self.settings.safety_margin
+        nxt = [q for q in zones if q.low > zone.high]
+        if not nxt:
+            return zone.high * (1 + m), math.inf
+        top = nxt[0].low
+        if top * (1 - m) <= zone.high * (1 + m):  # a narrow gap: meet in the middle
+            mid = 0.5 * (zone.high + top)
+            return mid, mid
+        return zone.high * (1 + m), top * (1 - m)
+
+    def _next_boost(self, zone, windows) -> float | None:
+        s = self.settings
+        failed = self._failed_boost.get(zone.name)
+        if failed is None:
+            return choose_boost(windows, s.boost_margin, 0)
+        least = max(failed * (1 + s.boost_step), self._boost_floor.get(zone.name, 0.0))
+        for w in sorted(windows, key=lambda w: w.low):
+            if w.high < least and not w.open:
+                continue
+            inside = w.low + (s.boost_margin * w.low if w.open else min(s.boost_margin * w.low, 0.4 * w.width))
+            if inside >= least:
+                return inside
+            if least <= w.high or w.open:
+                return least
+        return least
 
     def _route(self, goal: float, speed: float) -> _Route:
-        """How to get from ``speed`` to ``goal`` (rad/s)."""
+        """How to get from ``speed`` to ``goal`` (rad/s) past the effective zones."""
         s = self.settings
-        hold = self.hold_command(goal)
-        crossing = [z for z in self.zones.zones if speed < z.high and z.low < goal and math.isfinite(z.high)
-                    and z.high < goal]
+        zones = self.effective_zones()
+        crossing = [z for z in zones if speed < z.high and z.low < goal and math.isfinite(z.high) and z.high < goal]
         if not crossing:
-            return _Route(goal, hold, None, None)
+            return _Route(goal)
         zone = max(crossing, key=lambda z: z.high)
-        windows = self._windows_past(zone)
-        boost = choose_boost(windows, s.boost_margin, self.status.attempt)
+        passage, ceiling = self._gap_speeds(zone, zones)
+        windows, prompt = self._windows_past(zone)
+        boost = self._next_boost(zone, windows) if windows or zone.name in self._failed_boost else None
         if boost is None:
-            return _Route(goal, hold, None, zone, refused=f"no step from rest carries the rotor past {zone.label}")
-        boost = min(boost, s.max_voltage)
-        if any(w.low * (1 + s.boost_margin) <= hold <= w.high for w in windows) and self.status.attempt == 0:
-            return _Route(goal, hold, None, zone)  # the hold command itself escapes
-        return _Route(goal, hold, boost, zone)
+            return _Route(goal, zone, None, passage, ceiling, prompt,
+                          refused=f"no step from rest carries the rotor past {zone.label}")
+        if goal <= ceiling:  # the boost must also carry the rotor up to the goal (what it measured)
+            gain = self._measured_gain if self._measured_gain is not None else self.gain
+            boost = max(boost, self.hold_command(goal / gain) * (1 + s.boost_margin))
+        if boost is not None and zone.name in self._failed_boost:
+            boost = max(boost, self._boost_floor.get(zone.name, 0.0))
+        if boost > s.max_voltage:
+            return _Route(goal, zone, None, passage, ceiling, prompt,
+                          refused=f"the boost past {zone.label} needs {boost:.1f}, above max_voltage "
+                                  f"{s.max_voltage:g}")
+        return _Route(goal, zone, boost, passage, ceiling, prompt)
 
-    def _safe_goal(self, target: float, speed: float):
-        """(goal, refusal reason): the target, or the nearest reachable safe speed."""
-        s = self.settings
-        zone = self._unholdable(target)
-        if zone is None:
-            return target, ""
-        why = (f"target {target:.1f} rad/s is above the permanent-instability threshold {zone.low:.1f} rad/s "
-               f"({zone.kind} kind)" if math.isinf(zone.high)
-               else f"target {target:.1f} rad/s lies in {zone.label}: it cannot be held")
-        candidates = []
-        for z in self.zones.zones:  # every band edge, a margin outside it
-            candidates.append(z.low * (1 - s.safety_margin))
+    def _safe_speeds(self, zones):
+        """Candidate safe speeds: every band edge a margin outside it (mid-gap if narrow)."""
+        m = self.settings.safety_margin
+        out = []
+        for i, z in enumerate(zones):
+            below = zones[i - 1].high if i > 0 else 0.0
+            out.append(max(z.low * (1 - m), 0.5 * (below + z.low)) if i > 0 else z.low * (1 - m))
             if math.isfinite(z.high):
-                candidates.append(z.high * (1 + s.safety_margin))
-        candidates = [c for c in candidates if self._unholdable(c) is None and 0 < c < self.max_speed]
-        for c in sorted(candidates, key=lambda c: abs(c - target)):
-            if not self._route(c, speed).refused:
-                return c, why + f"; holding the nearest safe speed {c:.1f} rad/s"
-        return None, why + "; no safe speed reachable"
+                out.append(self._gap_speeds(z, zones)[0])
+        return [c for c in out if self._zone_of(c, zones) is None and 0 < c < self.max_speed]
+
+    def _choose_goal(self, target: float, speed: float):
+        """(route, refusal reason) to the target, or else to the nearest reachable safe speed."""
+        zones = self.effective_zones()
+        zone = self._zone_of(target, zones)
+        if zone is None:
+            route = self._route(target, speed)
+            if not route.refused:
+                return route, ""
+            why = f"target {target:.1f} rad/s: {route.refused}"
+        else:
+            seen = [o for o in self.observations if o.startswith(zone.name + ":")]
+            model = next(z for z in self.zones.zones if z.name == zone.name)
+            if math.isinf(zone.high):
+                why = (f"target {target:.1f} rad/s is above the permanent-instability threshold "
+                       f"{zone.low:.1f} rad/s ({zone.kind} kind)")
+            else:
+                why = f"target {target:.1f} rad/s lies in {zone.label}: it cannot be held"
+            if seen and not model.low <= target <= model.high:
+                why += f" (observed: {seen[-1].split(': ', 1)[1]})"
+        for c in sorted(self._safe_speeds(zones), key=lambda c: abs(c - target)):
+            route = self._route(c, speed)
+            if not route.refused:
+                route.refused = why
+                return route, why + f"; holding the nearest safe speed {c:.1f} rad/s"
+        low = zones[0].low * (1 - self.settings.safety_margin)
+        route = _Route(low, refused=why)
+        return route, why + f"; no safe speed above reachable, holding {low:.1f} rad/s"
+
+    def _safe_below(self, zone) -> float:
+        """The highest safe speed below ``zone`` (an effective zone; None: the lowest)."""
+        zones = self.effective_zones()
+        low = zone.low if zone is not None else zones[0].low
+        below = [c for c in self._safe_speeds(zones) if c < low]
+        return max(below) if below else zones[0].low * (1 - self.settings.safety_margin)
 
     # -- inputs ---------------------------------------------------------------------------------
     def set_target(self, target, topic: str = "supervisor/speed_target") -> str | None:
         """Validate and take a new speed target (rad/s); returns a warning (and keeps the last
-        valid target) if it is rejected."""
+        valid target) if it is rejected.  The same target again changes nothing."""
         try:
             v = float(target)
         except (TypeError, ValueError):
@@ -256,9 +397,12 @@ class Supervisor:
         if v > self.max_speed:
             return (f"rejected target {v:g} rad/s on {topic}: beyond the {self.max_speed:.1f} rad/s the drive reaches "
                     f"at max_voltage {self.settings.max_voltage:g}; keeping {self._target_text()}")
+        if self.target == v:
+            return None
         self.target = v
         self.route = None
         self.status.attempt = 0
+        self.status.outcome = "pending"
         self.reached_at = None
         self._in_band_since = None
         return None
@@ -272,6 +416,9 @@ class Supervisor:
         applied command.  ``detector`` None means no fresh detector status (stale)."""
         st = self.status
         st.time = now
+        if self._last_tick is not None and now > self._last_tick:
+            self._period = now - self._last_tick
+        self._last_tick = now
         if detector is None:
             if st.mode != "stale":
                 st.level = 2
@@ -286,169 +433,220 @@ class Supervisor:
             self._enter("hold" if self.route else "idle", now, reason="detector back")
             st.level = 0
             self.route = None  # replan from the present
+        self._observe(detector)
         if self.target is None:
             return None
         if self.route is None:
+            if not math.isfinite(detector.speed):
+                return None  # nothing measured yet (a delayed sensor's first period): plan from a measurement
             return self._plan(now, detector, applied)
         return self._advance(now, detector, applied)
 
+    def _observe(self, det: CaptureStatus) -> None:
+        """Keep what the measurement says of the machine: where it runs free, and how fast the
+        drive turns it for a command (learned only while free, settled and not whirling)."""
+        growing = math.isfinite(det.whirl_growth) and det.whirl_growth > 0.5
+        if det.state in _FREE and not growing and math.isfinite(det.speed):
+            self._free_speed = det.speed
+        if (self._ctl is not None and det.state in _FREE and not growing and self.status.mode == "hold"
+                and math.isfinite(det.acceleration) and math.isfinite(det.mean_speed) and det.mean_speed > 0
+                and abs(det.acceleration) * self.tau < 0.002 * det.mean_speed
+                and self._mode_time() >= 2.0 * self.tau):
+            self._learn_gain(det.mean_speed, self._ctl["u"])
+
+    def _learn_gain(self, speed: float, command: float) -> None:
+        """The rotor runs free and steady at ``speed`` with ``command``: keep the ratio to the
+        model's speed for that command (used from the next plan on)."""
+        model = self._model_speed(command, speed)
+        if math.isfinite(model) and model > 0:
+            self._measured_gain = min(1.5, max(0.6, speed / model))
+
+    def _mode_time(self) -> float:
+        return self.status.time - self._mode_since
+
     def _plan(self, now, det: CaptureStatus, applied) -> Command | None:
         st = self.status
-        goal, refused = self._safe_goal(self.target, det.speed)
         st.target = self.target
-        if goal is None:
-            st.outcome, st.level = "refused", 1
-            self.route = _Route(math.nan, applied, None, None, refused)
-            self._enter("hold", now, plan=f"hold {applied:.2f}", reason=refused)
-            return None
-        route = self._route(goal, det.speed)
-        if route.refused:
-            st.outcome, st.level = "refused", 1
-            safe, why = self._safe_goal(det.speed * 0.999, det.speed) if self._unholdable(det.speed) else (det.speed, "")
-            self.route = _Route(det.speed, applied, None, None, route.refused)
-            self._enter("hold", now, plan=f"hold {applied:.2f}", reason=f"target {self.target:.1f} rad/s: {route.refused}")
-            return None
-        route.refused = refused
+        route, refused = self._choose_goal(self.target, det.speed)
         self.route = route
-        st.goal = goal
-        st.outcome = "refused" if refused else "pending"
-        st.level = 1 if refused else 0
-        if det.state == "captured" and det.kind == "second" and route.zone is not None:
+        st.goal = route.goal
+        if st.outcome != "failed":
+            st.outcome = "refused" if refused else "pending"
+        st.level = 2 if st.outcome == "failed" else 1 if refused else 0
+        if route.boost is not None and det.state == "captured" and self._needs_dip(route.zone, det):
             return self._dip(now, det)
         if route.boost is None:
-            self._enter("hold", now, plan=f"step to {route.hold:.2f} (hold {goal:.1f} rad/s)",
-                        reason=refused or "no zone in the way, or the hold command itself escapes")
-            return self._send(Command.step(route.hold))
-        return self._boost(now, route)
+            return self._track(now, det, applied, reason=refused or "no zone in the way")
+        return self._boost(now, route, refused)
+
+    def _needs_dip(self, zone, det) -> bool:
+        """Captured: fall back below the zone before boosting?  Yes, unless the zone's escape
+        is the coast-up jump of the energy balance (a first-kind lateral critical speed, freed
+        by the boost itself): a developed parametric whirl is freed by no step, and the
+        other plan tables are steps from below the zone."""
+        model = next((z for z in self.zones.zones if z.name == zone.name), zone)
+        return not (model.kind == "first" and model.escape_command is not None) or det.kind in ("second", "third")
 
     def _dip(self, now, det) -> Command:
-        zone = self.route.zone or self.zones.zone_at(det.speed, 0.05)
-        dip = self.hold_command(zone.low) * (1 - self.settings.dip_margin)
+        """Fall back below the zone the rotor is captured in (not the one the route crosses)."""
+        zones = self.effective_zones()
+        zone = (self._zone_of(det.speed, zones) or next((z for z in zones if z.name == det.zone), None)
+                or self.route.zone)
+        dip = self._feedforward(zone.low) * (1 - self.settings.dip_margin)
+        self._dip_zone = zone
         self._captured_whirl = det.whirl if math.isfinite(det.whirl) and det.whirl > 0 else None
+        self._below_since = None
+        why = ("a parametric whirl is not freed by a step" if zone.kind in ("second", "third")
+               else "the plan tables are steps from below the zone")
         self._enter("dip", now, plan=f"dip to {dip:.2f} below {zone.name} (captured at {det.speed:.1f} rad/s)",
-                    reason=f"captured in {zone.label}: a parametric whirl is not freed by a step; fall back first")
+                    reason=f"captured in {zone.label}: {why}; fall back first")
+        self._ctl = None
         return self._send(Command.step(dip))
 
-    def _boost(self, now, route) -> Command:
-        self._enter("boost", now, plan=f"boost to {route.boost:.2f}, dwell {self.settings.dwell:g} s, "
-                                       f"descend to {route.hold:.2f} (attempt {self.status.attempt + 1})",
-                    reason=f"carry the rotor past {route.zone.label}" + (f"; {route.refused}" if route.refused else ""))
+    def _boost(self, now, route, refused="") -> Command:
+        st = self.status
+        st.attempt += 1
+        self._captured_since = None
+        self._ctl = None
+        dwell = "cut once past" if route.prompt else f"dwell {self.settings.dwell:g} s"
+        self._enter("boost", now, plan=f"boost to {route.boost:.2f} past {route.zone.name}, {dwell}, then track "
+                                       f"{route.goal:.1f} rad/s (attempt {st.attempt} of {self.settings.max_attempts})",
+                    reason=f"carry the rotor past {route.zone.label}" + (f"; {refused}" if refused else ""))
         return self._send(Command.step(route.boost))
 
     def _advance(self, now, det: CaptureStatus, applied) -> Command | None:
         s, st, route = self.settings, self.status, self.route
         mode = st.mode
-        zone = route.zone
-        in_mode = now - self._mode_since
+        lead = det.speed + max(det.acceleration if math.isfinite(det.acceleration) else 0.0, 0.0) * 2 * self._period
         if mode == "dip":
+            zone = self._dip_zone
             below = zone is None or det.speed < zone.low * (1 - 0.5 * s.dip_margin)
-            faded = self._captured_whirl is None or det.whirl < s.dip_whirl * self._captured_whirl
-            if below and faded and det.state != "captured":
-                route = self._route(route.goal, det.speed)
-                route.refused = self.route.refused
-                self.route = route
-                if route.boost is None:
-                    self._enter("hold", now, plan=f"step to {route.hold:.2f}", reason="below the zone, whirl decayed")
-                    return self._send(Command.step(route.hold))
-                return self._boost(now, route)
+            if not below:
+                self._below_since = None
+            elif self._below_since is None:
+                self._below_since = now
+            quiet = math.isfinite(det.whirl_growth) and det.whirl_growth <= 0 and \
+                self._below_since is not None and now - self._below_since >= 2.0 * self.tau
+            faded = self._captured_whirl is None or det.whirl < s.dip_whirl * self._captured_whirl or quiet
+            # held in a zone below the one it fell out of (the Cardan line's A under B): the plan
+            # tables start from rest, below every zone, so a boost from there is in them too
+            if below and faded and (det.state != "captured" or det.kind == "first"):
+                return self._plan(now, det, applied)
             return None
         if mode == "boost":
-            if det.state == "captured" and in_mode > 0.5:
-                return self._failed_attempt(now, det, "captured again during the boost")
-            if zone is None or (det.speed > zone.high * (1 + s.safety_margin) and det.state != "captured"):
-                self._enter("dwell", now, plan=st.plan, reason=f"past {zone.name if zone else 'the zone'} at "
-                                                                 f"{det.speed:.1f} rad/s")
+            if det.state == "captured":
+                rising = det.acceleration > 0 and det.closing > 0.15 if math.isfinite(det.closing) else False
+                if self._captured_since is None or rising:
+                    self._captured_since = now
+                elif now - self._captured_since >= max(s.attempt_time * self.tau, 1.0):
+                    return self._failed_attempt(now, det, f"captured at {det.speed:.1f} rad/s during the boost to "
+                                                          f"{route.boost:.2f}")
+                return None
+            self._captured_since = None
+            past = det.speed >= route.passage
+            if past and (lead >= route.ceiling or route.prompt):
+                return self._track(now, det, applied, reason=f"past {route.zone.name} at {det.speed:.1f} rad/s: "
+                                                             "boost cut")
+            if past and lead >= min(route.goal, route.ceiling):
+                self._enter("dwell", now, plan=st.plan, reason=f"past {route.zone.name} at {det.speed:.1f} rad/s")
+                return None
+            stalled = math.isfinite(det.acceleration) and det.acceleration * self.tau < 0.01 * route.goal
+            if past and stalled and self._mode_time() >= self.tau:
+                # short of the goal: the next boost, should this one not carry, scales up from here
+                if det.speed < route.goal and det.speed > 0:
+                    self._boost_floor[route.zone.name] = max(self._boost_floor.get(route.zone.name, 0.0),
+                                                             applied * route.goal / det.speed * (1 + s.boost_margin))
+                return self._track(now, det, applied, reason=f"past {route.zone.name}, the boost levels off at "
+                                                             f"{det.speed:.1f} rad/s")
+            if self._mode_time() > max(12.0 * self.tau, 20.0):
+                return self._failed_attempt(now, det, f"not past {route.zone.name} {self._mode_time():.0f} s into "
+                                                      f"the boost to {route.boost:.2f} (at {det.speed:.1f} rad/s)")
             return None
         if mode == "dwell":
-            if det.state == "captured":
-                return self._failed_attempt(now, det, "captured again during the dwell")
-            if in_mode >= s.dwell:
-                tau = self._descent_time()
-                self._enter("descend", now, plan=f"descend {route.boost:.2f} -> {route.hold:.2f} over {tau:.1f} s",
-                            reason="whirl decayed at the boost")
-                return self._send(Command.ramp(applied, route.hold, tau))
+            if det.state == "captured" and det.speed < route.passage:
+                return self._failed_attempt(now, det, f"recaptured at {det.speed:.1f} rad/s after passing "
+                                                      f"{route.zone.name}")
+            if det.state == "captured" or lead >= route.ceiling or self._mode_time() >= s.dwell:
+                return self._track(now, det, applied, reason="whirl decayed at the boost")
             return None
-        if mode == "descend":
-            if det.state == "captured":
-                return self._failed_attempt(now, det, "captured again during the descent")
-            if in_mode >= self._descent_time():
-                self._enter("hold", now, plan=f"hold {route.hold:.2f} ({route.goal:.1f} rad/s)", reason="descended")
-            return None
-        if mode == "hold":
-            self._check_reached(now, det)
-            trim = self._trim(now, det, applied)
-            if trim is not None:
-                return trim
-            if det.state == "captured" and route.zone is not None and st.outcome != "failed" and det.speed < route.goal:
-                st.attempt = 0
-                self.route = None
-                st.outcome = "refused" if route.refused else "pending"
-                st.reason = f"re-captured in {det.zone} at {det.speed:.1f} rad/s: escaping again"
-                return self._plan(now, det, applied)
-            if det.state == "captured" and route.zone is None and st.outcome == "pending" and det.speed < route.goal:
-                # captured on a direct step (not expected from the plan): escape it
-                self.route = None
-                return self._plan(now, det, applied)
-            return None
+        if mode in ("approach", "descend", "hold"):
+            # a capture counts only where the rotor has lost its goal: a speed deficit at the goal
+            # is the drive's (a model off in damping or gain), not a capture
+            tol = max(s.speed_tolerance * route.goal, 0.5)
+            if det.state == "captured" and st.outcome != "failed" and det.speed < route.goal - tol:
+                return self._failed_attempt(now, det, f"recaptured at {det.speed:.1f} rad/s while "
+                                                      f"{'holding' if mode == 'hold' else 'tracking'} "
+                                                      f"{route.goal:.1f} rad/s")
+            cmd = self._control(now, det, applied)
+            if mode != "hold" and now - self._ctl["t0"] >= self._ctl["ramp"]:
+                self._enter("hold", now, plan=f"hold {route.goal:.1f} rad/s (PI on the measured speed)",
+                            reason=st.reason)
+            if st.mode == "hold":
+                self._check_reached(now, det)
+            return cmd
         return None
 
-    def _trim(self, now, det, applied) -> Command | None:
-        """Holding off the goal once settled: scale the command by (goal/speed)^gain.
+    # -- the tracking controller ----------------------------------------------------------------
+    def _track(self, now, det, applied, reason) -> Command | None:
+        """Start the PI controller: a reference ramp from the present speed to the goal."""
+        goal = self.route.goal
+        start = det.speed if math.isfinite(det.speed) else goal
+        if self._measured_gain is not None:
+            self.gain = self._measured_gain
+        dwelled = self.status.mode == "dwell" and self._mode_time() >= self.settings.dwell - 1e-9
+        if (det.state in _FREE and math.isfinite(det.speed_ratio) and math.isfinite(det.free_speed)
+                and det.free_speed > 0 and math.isfinite(det.command)):
+            # the rotor has run free past the zone for the dwell (or the free reference has
+            # settled on this command): speed over the model's free run is the drive's gain
+            steady = self.scenario.vibration_free_speed(det.command)
+            growing = math.isfinite(det.whirl_growth) and det.whirl_growth > 0.0
+            settled = math.isfinite(steady) and abs(det.free_speed - steady) < 0.02 * steady
+            if not growing and (settled or dwelled):
+                self.gain = min(1.3, max(0.7, det.speed_ratio if dwelled and not settled else
+                                         det.speed / self._model_speed(det.command, det.speed)))
+        ramp = max(self.tau, 1.0)
+        mode = "hold" if abs(start - goal) <= max(self.settings.speed_tolerance * goal, 0.5) else \
+            "descend" if start > goal else "approach"
+        # on the way up, take over bumplessly from a boost that levelled off below the goal:
+        # the command it needed there says more about the machine than the model's hold
+        integral = applied - self._feedforward(start) if mode == "approach" and math.isfinite(applied) and \
+            applied > self._feedforward(start) else 0.0
+        self._ctl = {"t0": now, "start": start, "ramp": ramp, "integral": integral, "u": applied}
+        self._enter(mode, now, plan=f"track {start:.1f} -> {goal:.1f} rad/s over {ramp:.1f} s, then hold "
+                                    f"(PI on the measured speed, feedforward {self._feedforward(goal):.2f})",
+                    reason=reason)
+        self._in_band_since = None
+        return self._control(now, det, applied)
 
-        The hold command is the analyses' vibration-free (or energy-balance) value; the
-        small vibration the rotor keeps off resonance (the Cardan joints' harmonics) costs
-        some speed, which this removes.  Bounded to the commands that hold 0.9-1.1 x the
-        goal, so a trim never walks the rotor into a neighbouring zone.
-        """
-        s, route = self.settings, self.route
-        if not math.isfinite(route.goal) or det.state in ("captured", "escaping") or not math.isfinite(det.acceleration):
+    def _control(self, now, det, applied) -> Command | None:
+        """One PI step: feedforward of the reference (the corrected hold command plus the
+        torque that accelerates the rotor along the ramp, slope x tau x d ref/dt), and
+        proportional and integral action on the measured speed."""
+        s, c, goal = self.settings, self._ctl, self.route.goal
+        frac = min(1.0, (now - c["t0"]) / c["ramp"]) if c["ramp"] > 0 else 1.0
+        ref = c["start"] + (goal - c["start"]) * frac
+        rate = (goal - c["start"]) / c["ramp"] if frac < 1.0 else 0.0
+        speed = det.speed if math.isfinite(det.speed) else ref
+        slope = self._slope(ref)
+        kp = s.control_gain * slope
+        ki = kp / max(self.tau, 1e-3)
+        error = ref - speed
+        ff = self._feedforward(ref)
+        integral = c["integral"] + ki * error * self._period
+        u = ff + slope * self.tau * rate + kp * error + integral
+        lo, hi = 0.5 * ff, min(2.0 * ff + 1e-9, s.max_voltage)
+        if u > hi or u < lo:  # anti-windup: keep the integral where the command saturates
+            u = min(max(u, lo), hi)
+            integral = c["integral"]
+        c["integral"] = integral
+        c["u"] = u
+        if abs(u - applied) <= 1e-4 * max(1.0, abs(applied)):
             return None
-        tau = self._descent_time()
-        tol = max(s.speed_tolerance * route.goal, 0.5)
-        settled = abs(det.acceleration) * 3.0 * tau < 0.25 * tol and now - self._mode_since >= 3.0 * tau
-        speed = det.mean_speed if math.isfinite(det.mean_speed) else det.speed
-        if not settled or abs(speed - route.goal) < 0.3 * tol or speed <= 0:
-            return None
-        lo, hi = sorted((self.hold_command(0.9 * route.goal), self.hold_command(1.1 * route.goal)))
-        new = min(max(applied * (route.goal / speed) ** s.trim_gain, lo), hi, s.max_voltage)
-        if abs(new - applied) < 1e-6 * max(1.0, abs(applied)):
-            return None
-        route.hold = new
-        self._enter("hold", now, plan=f"hold {new:.2f} ({route.goal:.1f} rad/s, trimmed)",
-                    reason=f"settled at {speed:.2f} rad/s: trim {applied:.2f} -> {new:.2f}")
-        return self._send(Command.step(new))
-
-    def _descent_time(self) -> float:
-        """s: one time constant of the drive and rotor (at least 0.5 s)."""
-        if self._tau is None:
-            from .reference import FreeRunningModel
-
-            self._tau = max(0.5, FreeRunningModel(self.scenario, 1e-3).time_constant)
-        return self._tau
-
-    def _failed_attempt(self, now, det, why) -> Command | None:
-        st = self.status
-        st.attempt += 1
-        if st.attempt >= self.settings.max_attempts:
-            st.outcome, st.level = "failed", 2
-            self._enter("failed", now, plan=f"hold {self.route.hold:.2f}",
-                        reason=f"{why}; gave up after {st.attempt} attempts")
-            self.mode = "failed"
-            return self._send(Command.step(min(self.route.hold, self.hold_command(det.speed))))
-        st.reason = f"{why}: attempt {st.attempt} failed, changing the plan"
-        if det.kind == "second" or (self.route.zone is not None and self.route.zone.kind == "second"):
-            return self._dip(now, det)
-        route = self._route(self.route.goal, det.speed)
-        route.refused = self.route.refused
-        self.route = route
-        if route.boost is None:
-            return None
-        return self._boost(now, route)
+        self.status.command = u
+        return self._send(Command.step(u))
 
     def _check_reached(self, now, det):
         s, st, route = self.settings, self.status, self.route
-        if not math.isfinite(route.goal):
-            return
         tol = max(s.speed_tolerance * route.goal, 0.5)
         if abs(det.speed - route.goal) <= tol and det.state != "captured":
             if self._in_band_since is None:
@@ -458,8 +656,58 @@ class Supervisor:
                 if st.outcome == "pending":
                     st.outcome = "reached"
                     st.reason = f"holding {det.speed:.2f} rad/s"
+                    self.history.append((now, st.mode, st.plan, st.reason))
         else:
             self._in_band_since = None
+
+    # -- failures and what they teach -----------------------------------------------------------
+    def _learn(self, det, mode) -> str:
+        """Widen the band the rotor was captured in to what was measured; returns the note."""
+        zones = self.effective_zones()
+        zone = self._zone_of(det.speed, zones) or min(zones, key=lambda z: min(abs(z.low - det.speed),
+                                                                              abs(z.high - det.speed)))
+        band = self.bands[zone.name]
+        notes = []
+        steady = math.isfinite(det.acceleration) and abs(det.acceleration) * self.tau < 0.02 * det.speed
+        if steady and det.speed < band[0] * (1 - 0.02):  # held below the band the model predicts
+            band[0] = det.speed * (1 - 0.02)
+            notes.append(f"captured at {det.speed:.1f} rad/s, below {zone.name}'s predicted {zone.low:.1f} rad/s")
+        if mode in ("dwell", "approach", "descend", "hold") and math.isfinite(self._free_speed) \
+                and self._free_speed > band[1] and math.isfinite(band[1]):
+            band[1] = self._free_speed  # recaptured from above: unstable up to where it last ran free
+            notes.append(f"recaptured from {self._free_speed:.1f} rad/s, above {zone.name}'s predicted "
+                         f"{zone.high:.1f} rad/s")
+        for n in notes:
+            self.observations.append(f"{zone.name}: {n}")
+        return "; ".join(notes)
+
+    def _failed_attempt(self, now, det, why) -> Command | None:
+        st, s, route = self.status, self.settings, self.route
+        learned = self._learn(det, st.mode)
+        if st.mode == "boost" and route.zone is not None:
+            self._failed_boost[route.zone.name] = max(route.boost, self._failed_boost.get(route.zone.name, 0.0))
+        elif route.zone is not None and route.boost is not None:  # passed, then lost: the boost did its part
+            self._failed_boost.setdefault(route.zone.name, 0.0)
+        self.reached_at = None
+        self._in_band_since = None
+        self._ctl = None
+        if st.attempt >= s.max_attempts:
+            st.outcome, st.level = "failed", 2
+            zone = route.zone or self._zone_of(det.speed)
+            goal = self._safe_below(zone)
+            reason = f"{why} after {st.attempt} boost{'s' if st.attempt != 1 else ''}" + \
+                     (f" ({learned})" if learned else "") + f"; holding {goal:.1f} rad/s below the zone"
+            self.route = _Route(goal, refused=reason)
+            st.goal = goal
+            self.history.append((now, st.mode, st.plan, reason))
+            st.reason = reason
+            return self._track(now, det, st.command if math.isfinite(st.command) else 0.0, reason)
+        st.reason = f"{why}: attempt {st.attempt} failed" + (f" ({learned})" if learned else "")
+        self.history.append((now, st.mode, st.plan, st.reason))
+        if st.outcome == "reached":
+            st.outcome = "pending"
+        self.route = None
+        return self._plan(now, det, st.command if math.isfinite(st.command) else 0.0)
 
     # -- bookkeeping ------------------------------------------------------------------------------
     def _enter(self, mode, now, plan=None, reason=None):
@@ -480,9 +728,3 @@ class Supervisor:
         self.status.command = pts[-1]
         self.status.commands_sent += 1
         return Command(tuple(pts))
-
-
-def _window(low, high):
-    from .planning import EscapeWindow
-
-    return EscapeWindow(float(low), float(high), open=True)
