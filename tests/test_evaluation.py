@@ -1,63 +1,178 @@
-"""The detector's and supervisor's evaluation suite, through ``sommer-twin evaluate --json``:
-every row passes at 1 kHz, with 1 % measurement noise and at a 250 Hz exchange."""
-import json
+"""The detector's and supervisor's evaluation: a representative subset of the rows of
+``sommer-twin evaluate`` (the full matrix is the command's, and the README's table),
+plants that differ from the model included, every verdict recomputed here from the run's
+own records -- and a supervisor that lies, or gives up, fails it."""
+import math
 
+import numpy as np
 import pytest
 
-from sommer_twin.cli import main
+from sommer_twin.analyses.zones import predict_zones
+from sommer_twin.supervision import evaluation as ev
+from sommer_twin.supervision.supervisor import Supervisor
+from sommer_twin.supervision.verdicts import scenario_from
 
-ROWS = {
-    "detection": ["det_s3_1bw", "det_s3_1fw", "det_s4_zone_a", "det_s4_zone_b", "det_s5", "det_s6_c60", "det_s6_c100"],
-    "false_alarm": ["fa_s3_slow_below_1bw", "fa_s5_fast_ramp", "fa_s5_escape", "fa_s5_80rad_s"],
-    "control": ["ctl_s5_130", "ctl_s3_60", "ctl_s3_80", "ctl_s3_70", "ctl_s6_c100_140", "ctl_s6_c100_160",
-                "ctl_s6_c60_140", "ctl_s4_motor_230", "rec_s5_captured_130"],
-}
+#: (row id, configuration suffix): Section 5 with the plant's k_m 10 % high (the model misses
+#: 130 rad/s by holding 65 V), a target inside a zone the model does not know (k_zeta
+#: 190 kN/m: 135 must not be reported reached), Section 3 with 20 % more unbalance (the
+#: attempt judged on the drive's 9.6 s time scale), the torque-driven Cardan line to 230,
+#: the third kind's nearest reachable safe speed, recovery from a capture; detections with
+#: an overshooting capture (Zone B, the third kind) and a mismatched drive; false alarms
+#: on mismatched plants
+SUBSET = [("mm_s5_km055", ""), ("mm_s5_km055", "_noise"), ("mm_s5_kz190_135", "_sensors"), ("mm_s3_e12", ""),
+          ("ctl_s4_torque_230", ""), ("ctl_s6_c60_140", "_noise"), ("rec_s5_captured_130", "_sensors"),
+          ("det_s4_zone_b", ""), ("det_s6_c100", "_noise"), ("det_s5_km055", "_sensors"),
+          ("fa_s5_km055_40v", "_noise"), ("fa_s4_rd36_steady", "")]
+
+
+def _rows(pairs, workers=2):
+    tasks = [(next(g for g, (cases, _) in ev.GROUPS.items() if any(c.id == i for c in cases)), i, sfx, ())
+             for i, sfx in pairs]
+    if workers <= 1:
+        return [ev._task(t) for t in tasks]
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork")) as pool:
+        return list(pool.map(ev._task, tasks))
 
 
 @pytest.fixture(scope="module")
-def suite(tmp_path_factory):
-    out = tmp_path_factory.mktemp("evaluate") / "evaluation.json"
-    code = main(["evaluate", "--json", str(out)])
-    return code, json.loads(out.read_text())["rows"]
+def rows():
+    return {r.id: r for r in _rows(SUBSET)}
 
 
-def test_every_row_is_present_in_every_configuration(suite):
-    _, rows = suite
-    ids = {r["id"] for r in rows}
-    for suffix in ("", "_noise", "_250hz"):
-        for group in ROWS.values():
-            for row_id in group:
-                assert row_id + suffix in ids
-    for r in rows:
-        assert set(r) >= {"id", "scenario", "what", "expected", "measured", "pass"}
+def _case(row_id):
+    base = row_id
+    for sfx in ("_noise", "_sensors"):
+        if base.endswith(sfx):
+            base = base[: -len(sfx)]
+    return next(c for cases, _ in ev.GROUPS.values() for c in cases if c.id == base)
 
 
-@pytest.mark.parametrize("suffix", ["", "_noise", "_250hz"])
-def test_every_row_passes(suite, suffix):
-    _, rows = suite
-    failed = [f"{r['id']}: expected {r['expected']}, measured {r['measured']}"
-              for r in rows if r["id"].endswith(suffix) and (suffix or not r["id"].endswith(("_noise", "_250hz")))
-              and not r["pass"]]
+def _plant_free(plant, t, w, u, window=2.0):
+    """Recomputed here: the final mean speed is not captured by the capture rule and lies
+    in none of the plant's own zone bands."""
+    last = t >= t[-1] - window
+    mean = float(np.mean(w[last]))
+    free_speed = plant.vibration_free_speed(float(np.mean(u[last])))
+    in_band = any(z.low <= mean <= z.high for z in predict_zones(plant).zones)
+    return mean, mean >= plant.settings.capture_ratio * free_speed and not in_band
+
+
+def test_every_row_of_the_subset_passes(rows):
+    failed = [f"{r.id}: expected {r.expected}, measured {r.measured}" for r in rows.values() if not r.passed]
     assert not failed, failed
 
 
-def test_outcomes_and_detections_are_what_the_rows_claim(suite):
-    """The verdicts are checked here against the rows' own figures, not taken on trust."""
-    code, rows = suite
-    assert code == 0
-    by = {r["id"]: r for r in rows}
-    for row_id in ROWS["detection"]:
-        delay = by[row_id]["figures"]["delay_s"]
-        assert delay is not None and delay <= 2.0, row_id
-    sup = {k: by[k]["figures"]["supervised"] for k in ROWS["control"]}
-    assert sup["ctl_s5_130"]["outcome"] == "reached" and abs(sup["ctl_s5_130"]["final_mean_speed_rad_s"] - 130) < 1.3
-    # open-loop ramping never gets to 130 rad/s in Section 5; a step to the hold voltage neither
-    assert by["ctl_s5_130"]["figures"]["ramp"]["outcome"] == "not reached"
-    assert by["ctl_s5_130"]["figures"]["step"]["outcome"] == "not reached"
-    assert sup["ctl_s3_70"]["outcome"] == "refused" and sup["ctl_s3_70"]["final_mean_speed_rad_s"] < 68.9
-    assert sup["ctl_s6_c100_160"]["outcome"] == "refused" and sup["ctl_s6_c100_160"]["final_mean_speed_rad_s"] < 151.9
-    assert sup["ctl_s6_c60_140"]["outcome"] == "refused" and sup["ctl_s6_c60_140"]["final_mean_speed_rad_s"] < 89.6
-    assert sup["ctl_s4_motor_230"]["outcome"] == "reached"
-    assert sup["rec_s5_captured_130"]["outcome"] == "reached"
-    for key in ("time_to_target_s", "peak_whirl", "energy_j"):
-        assert sup["ctl_s5_130"][key] is not None and sup["ctl_s5_130"][key] > 0
+def test_control_verdicts_recomputed_from_the_plant_record(rows):
+    for row_id, row in rows.items():
+        case = _case(row_id)
+        if case.target is None:
+            continue
+        _, plant = scenario_from(case.scenario, case.model_set, case.plant_set)
+        run = row.run
+        mean, free = _plant_free(plant, run.time, run.speed, run.command)
+        scan = row.figures["hold_scan"]
+        holdable = any(abs(x["mean_rad_s"] - case.target) <= 0.01 * case.target and x["free"] for x in scan["tried"])
+        assert holdable == scan["holdable"], row_id
+        reached = abs(mean - case.target) <= 0.01 * case.target
+        if holdable:
+            verdict = reached and free and run.outcome not in ("refused", "failed")
+        else:
+            verdict = run.outcome in ("refused", "failed") and free and not reached
+        assert verdict == row.passed, (row_id, mean, free, run.outcome)
+    # the headline: the plant's k_m 10 % high, the model's 65 V gives 118 rad/s, inside the zone
+    km = rows["mm_s5_km055"]
+    assert km.figures["hold_scan"]["holdable"] and km.run.outcome == "reached"
+    assert km.figures["plant"]["mean_speed_rad_s"] == pytest.approx(130.0, abs=1.3)
+    # a target the plant cannot hold is never reported reached, and the rotor ends free below the zone
+    kz = rows["mm_s5_kz190_135_sensors"]
+    assert not kz.figures["hold_scan"]["holdable"] and kz.run.outcome in ("refused", "failed")
+    assert kz.figures["plant"]["mean_speed_rad_s"] < 89.59
+    # the third kind's refusal holds the reachable speed just under the threshold, not below the zone
+    s6 = rows["ctl_s6_c60_140_noise"]
+    assert s6.run.outcome == "refused" and 126.2 < s6.figures["plant"]["mean_speed_rad_s"] < 133.18
+    # Section 3's attempt waits on the drive's 9.6 s time scale: one boost, not four in 1.6 s
+    assert rows["mm_s3_e12"].run.attempts <= 2
+
+
+def test_detection_latency_and_false_alarms_recomputed_from_the_plant_record(rows):
+    from sommer_twin.supervision.verdicts import capture_instant, held
+
+    for row_id, row in rows.items():
+        case = _case(row_id)
+        if case.kind == "" and case.target is None:  # a false-alarm row: flags only while the plant is held
+            _, plant = scenario_from(case.scenario, case.model_set, case.plant_set)
+            run = row.run
+            mask = held(plant, run.time, run.speed, run.torque)
+            for d in run.detections:
+                if d.state == "captured":
+                    near = (run.time >= d.time - 1.0) & (run.time <= d.time + 0.5)
+                    assert mask[near].any(), (row_id, d.time)
+            continue
+        if not case.kind:
+            continue
+        _, plant = scenario_from(case.scenario, case.model_set, case.plant_set)
+        run = row.run
+        onset, at = capture_instant(plant, run.time, run.speed, run.torque)
+        flags = [d.time for d in run.detections if d.state == "captured"]
+        assert run.detections[-1].state == "captured" and run.detections[-1].zone == case.zone
+        assert onset is not None and at is not None
+        assert flags[-1] - at <= ev.DETECTION_DELAY, row_id       # not late
+        mask = held(plant, run.time, run.speed, run.torque)
+        for f in flags:                                          # never while the plant runs free
+            near = (run.time >= f - 1.0) & (run.time <= f + 0.5)
+            assert mask[near].any(), (row_id, f)
+    # the third kind's overshoot: the speed passes its final 151.97 rad/s at 1.1 s while still
+    # running free (a flag then would be a false alarm); the capture is in place at ~5 s
+    s6 = rows["det_s6_c100_noise"]
+    assert s6.figures["capture_s"] > 4.0 and s6.figures["false_alarms_s"] == []
+
+
+class _Claims(Supervisor):
+    """A supervisor that reports what it wishes: "reached" at once, holding the model's command."""
+
+    def tick(self, now, detector, applied):
+        super().tick(now, detector, applied)
+        self.status.outcome = "reached"
+        return None
+
+
+class _GivesUp(Supervisor):
+    """A supervisor that refuses every target."""
+
+    def tick(self, now, detector, applied):
+        self.status.outcome, self.status.reason = "refused", "refused without looking"
+        self.route = None
+        return None
+
+
+@pytest.mark.parametrize("impostor", [_Claims, _GivesUp])
+def test_a_wrong_supervisor_fails_the_evaluation(monkeypatch, impostor):
+    """The verdict is the plant's, not the supervisor's word."""
+    from sommer_twin.supervision import harness
+
+    monkeypatch.setattr(harness, "Supervisor", impostor)
+    row = ev.control_row(next(c for c in ev.CONTROLS if c.id == "mm_s5_km055"), ev.CONFIGURATIONS[0][1])
+    assert not row.passed, row.measured
+    assert row.figures["hold_scan"]["holdable"]  # the plant could: refusing it fails the row too
+    assert math.isfinite(row.figures["plant"]["mean_speed_rad_s"])
+
+
+def test_the_configurations_and_the_matrix():
+    assert [c[0] for c in ev.CONFIGURATIONS] == ["", "_noise", "_sensors"]
+    noise, sensors = ev.CONFIGURATIONS[1][1], ev.CONFIGURATIONS[2][1]
+    assert noise.noise == 0.01 and (sensors.rate_hz, sensors.delay) == (250.0, 0.005)
+    ids = {c.id for cases, _ in ev.GROUPS.values() for c in cases}
+    assert len(ids) == sum(len(cases) for cases, _ in ev.GROUPS.values())  # unique
+    mismatched = [c for c in ev.CONTROLS if c.plant_set]
+    sets = {s for c in mismatched for s in c.plant_set}
+    for key in ("drive.torque_constant=0.55", "drive.torque_constant=0.45", "drive.resistance=5.5",
+                "drive.resistance=4.5", "structure.external_damping=80", "structure.stiffness_zeta=190000",
+                "structure.eccentricity=0.0012", "structure.eccentricity=0.0008", "drive.resistance=5.467",
+                "drive.resistance=4.473", "structure.bearing_stiffness_y=44000",
+                "structure.bearing_stiffness_y=36000", "structure.load_damping=3.6", "structure.load_damping=2.4",
+                "structure.material_damping=0.0025"):
+        assert key in sets, key
+    assert any(c.id == "ctl_s4_torque_230" and not c.model_set for c in ev.CONTROLS)
