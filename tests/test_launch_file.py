@@ -241,6 +241,21 @@ def test_plan_is_what_up_starts(tmp_path):
                    "overrides": ["drive.resistance=4.5", "input.command=70"]}
 
 
+def test_plant_set_reaches_the_motor_and_rotor_only(tmp_path):
+    """``plant_set:=``: the machine differs from the model; the detector and supervisor are
+    told the scenario and ``set`` only (as ``sommer-twin up --plant-set``)."""
+    plan = plan_twin({"set": "drive.resistance=4.5", "plant_set": "drive.torque_constant=0.55",
+                      "supervised": "true"}, CONFIG, environ={}, cwd=tmp_path)
+    by = {n.executable: n.parameters for n in plan.nodes}
+    for name in ("motor_node", "rotor_node"):
+        assert by[name]["drive.torque_constant"] == 0.55 and by[name]["drive.resistance"] == 4.5
+    for name in ("capture_detector", "supervisor", "clock_node"):
+        assert by[name]["drive.torque_constant"] == 0.5 and by[name]["drive.resistance"] == 4.5
+    assert "plant drive.torque_constant=0.55" in plan.summary()
+    with pytest.raises(ParameterError, match=r"^unknown key 'drive.torque_konstant'"):
+        plan_twin({"plant_set": "drive.torque_konstant=0.55"}, CONFIG, environ={}, cwd=tmp_path)
+
+
 def test_every_argument_has_a_default_the_plan_accepts(tmp_path):
     plan = plan_twin({}, CONFIG, environ={}, cwd=tmp_path)
     assert [n.executable for n in plan.nodes] == [n.executable for n in itf.GRAPH_NODES]

@@ -8,13 +8,24 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["SET_HELP", "add_scenario_args", "write_json", "json_default", "number", "positive", "finite",
+__all__ = ["SET_HELP", "PLANT_HELP", "add_scenario_args", "add_plant_args", "write_json", "json_default", "number", "positive", "finite",
            "domain_id"]
 
 SET_HELP = (
     "override a scenario value with its dotted key, e.g. structure.external_damping=100, "
     "drive.resistance=5.1, initial.spin_speed=200, simulation.time_step=5e-5 (repeatable)"
 )
+
+
+PLANT_HELP = ("how the machine (motor and rotor) differs from the model, a dotted KEY=VALUE on top of the "
+              "scenario and --set, e.g. drive.torque_constant=0.55 (repeatable); the detector and supervisor "
+              "are told only the scenario and --set")
+
+
+def add_plant_args(p: argparse.ArgumentParser) -> None:
+    """Repeatable ``--plant-set KEY=VALUE``: the plant (motor, rotor) apart from the model."""
+    p.add_argument("--plant-set", dest="plant_overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help=PLANT_HELP)
 
 
 def add_scenario_args(p: argparse.ArgumentParser, required: bool = True, default: str | None = None):

@@ -1,21 +1,44 @@
 """``sommer-twin supervise`` (the five-node graph on a target) and ``sommer-twin evaluate``."""
 from __future__ import annotations
 
-from .common import add_scenario_args, finite, positive, write_json
+import math
 
-__all__ = ["register"]
+from .common import add_plant_args, add_scenario_args, finite, number, positive, write_json
+
+__all__ = ["register", "add_sensor_args", "sensor_settings"]
+
+
+def add_sensor_args(p) -> None:
+    p.add_argument("--noise", type=number("--noise", lambda v: 0 <= v < 0.5, "in [0, 0.5)"), default=0.0,
+                   help="sensor noise: multiplicative 1-sigma fraction on voltage, current, speeds and whirl "
+                        "(default 0)")
+    p.add_argument("--sensor-rate-hz", type=number("--sensor-rate-hz", lambda v: v >= 0, ">= 0"), default=0.0,
+                   help="sensor sample rate in Hz, dividing the exchange rate (default 0: every exchange)")
+    p.add_argument("--delay", type=number("--delay", lambda v: v >= 0, ">= 0"), default=0.0,
+                   help="measurement delay in s (default 0)")
+
+
+def sensor_settings(args):
+    from ..supervision.sensors import SensorSettings
+
+    return SensorSettings(noise=args.noise, rate_hz=args.sensor_rate_hz, delay=args.delay)
 
 
 def _cmd_supervise(args) -> int:
     from ..tools.supervise import supervise
 
     run = supervise(args.scenario, args.overrides, target=args.target, duration=args.duration,
-                    target_time=args.at, voltage=args.voltage, noise=args.noise,
-                    exchange_rate_hz=args.exchange_rate_hz, bag=args.bag, domain_id=args.domain_id)
+                    target_time=args.at, voltage=args.voltage, sensors=sensor_settings(args),
+                    plant_overrides=args.plant_overrides, exchange_rate_hz=args.exchange_rate_hz, bag=args.bag,
+                    domain_id=args.domain_id)
     ttt = run["time_to_target_s"]
-    print(f"{run['scenario']}: target {args.target:g} rad/s -> {run['outcome'].upper()}: "
-          f"{run['final_mean_speed_rad_s']:.2f} rad/s, time to target "
-          f"{'-' if ttt is None else f'{ttt:.1f} s'}, peak whirl {run['peak_whirl']:.3g}, "
+    plant = run["plant"]["set"]
+    print(f"{run['scenario']}: target {args.target:g} rad/s -> {run['outcome'].upper()} after {run['attempts']} "
+          f"boost{'s' if run['attempts'] != 1 else ''}"
+          + (f" (plant: {' '.join(plant)})" if plant else ""))
+    print(f"  plant: {run['final_mean_speed_rad_s']:.2f} rad/s over the final 2 s "
+          f"({'at' if run['at_target'] else 'NOT at'} the target), final whirl {run['final_whirl']:.3g}, "
+          f"time to target {'-' if ttt is None else f'{ttt:.1f} s'}, peak whirl {run['peak_whirl']:.3g}, "
           f"energy {run['energy_j'] / 1e3:.2f} kJ")
     print(f"  reason: {run['reason']}")
     for p in run["plan"]:
@@ -24,13 +47,21 @@ def _cmd_supervise(args) -> int:
         zone = f" {d['kind']} {d['zone']}" if d["zone"] else ""
         print(f"  t {d['time_s']:7.2f} s  detector: {d['state']}{zone}")
     write_json(args.json, dict(run))
-    return 0 if run["outcome"] in ("reached", "refused") else 1
+    ok = (run["outcome"] == "reached" and run["at_target"]) or run["outcome"] == "refused"
+    return 0 if ok else 1
 
 
 def _cmd_evaluate(args) -> int:
-    from ..supervision.evaluation import evaluate_all, table
+    from ..supervision.evaluation import CONFIGURATIONS, evaluate, table
 
-    rows = evaluate_all(workers=args.workers)
+    known = {c[0] or "exact": c[0] for c in CONFIGURATIONS}
+    configs = None if not args.configuration else [known[c] for c in args.configuration]
+    rows = evaluate(ids=set(args.only) if args.only else None, configurations=configs, workers=args.workers,
+                    plant_set=args.plant_overrides)
+    if not rows:
+        print("error: no evaluation row matches --only" + (" and takes every --plant-set key"
+                                                           if args.plant_overrides else ""))
+        return 2
     print(table(rows))
     write_json(args.json, {"rows": [r.to_dict() for r in rows]})
     return 0 if all(r.passed for r in rows) else 1
@@ -40,23 +71,36 @@ def register(sub) -> None:
     p = sub.add_parser("supervise", help="motor, rotor, clock, capture detector and supervisor on a speed target",
                        description="Run the five nodes in lockstep in one process (as fast as they go) with a "
                                    "speed target for the supervisor, and print the outcome: reached, refused "
-                                   "(a speed the machine cannot hold) or failed.")
+                                   "(a speed the machine cannot hold), failed, or unfinished (a plan still "
+                                   "running at --duration), with what the plant's own record shows.")
     add_scenario_args(p)
-    p.add_argument("--target", type=finite("--target"), required=True, help="speed target in rad/s")
+    add_plant_args(p)
+    p.add_argument("--target", type=number("--target", lambda v: math.isfinite(v) and v >= 0, "a speed >= 0"),
+                   required=True, help="speed target in rad/s")
     p.add_argument("--at", type=finite("--at"), default=0.0, help="simulated time (s) the target is given")
-    p.add_argument("--voltage", type=finite("--voltage"), help="voltage (V) applied from t = 0 (default 0)")
+    p.add_argument("--voltage", type=finite("--voltage"),
+                   help="command (V, or N·m for a torque drive) applied from t = 0 (default: the scenario's "
+                        "input.command)")
     p.add_argument("--duration", type=positive("--duration"), default=40.0, help="simulated time in s (default 40)")
-    p.add_argument("--noise", type=finite("--noise"), default=0.0,
-                   help="multiplicative measurement noise (1-sigma fraction) on what the detector sees")
+    add_sensor_args(p)
     p.add_argument("--exchange-rate-hz", type=positive("--exchange-rate-hz"), default=1000.0)
     p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID of the in-process graph")
-    p.add_argument("--json", help="write outcome, reason, plan, detections, energy as JSON")
+    p.add_argument("--json", help="write outcome, reason, plan, detections, plant and model sets, energy as JSON")
     p.add_argument("--bag", metavar="DIR", help="record the run (state, detector and supervisor topics)")
     p.set_defaults(func=_cmd_supervise)
 
     p = sub.add_parser("evaluate", help="the detector's and supervisor's evaluation suite",
-                       description="Detection, false alarms, control against open-loop alternatives and "
-                                   "recovery, at 1 kHz, with 1 %% measurement noise and at 250 Hz.")
-    p.add_argument("--json", help='write {"rows": [{"id", "scenario", "what", "expected", "measured", "pass"}]}')
+                       description="Detection, false alarms and control, on plants equal to the model and on "
+                                   "plants that differ from it, every verdict from the plant's own record; with "
+                                   "exact sensors, 1 %% noise on every channel, and 250 Hz sensors 5 ms late.")
+    p.add_argument("--json", help='write {"rows": [{"id", "scenario", "what", "expected", "measured", "pass", '
+                                  '"figures"}]}')
+    p.add_argument("--only", action="append", default=[], metavar="ID",
+                   help="run only this row (its id without a configuration suffix; repeatable)")
+    p.add_argument("--configuration", action="append", default=[], choices=("exact", "_noise", "_sensors"),
+                   help="run only this configuration (repeatable; default all three)")
+    p.add_argument("--plant-set", dest="plant_overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="make every row's plant differ further from its model (the rows whose scenario takes the "
+                        "key; their ids get +plant), e.g. drive.resistance=5.5 (repeatable)")
     p.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
     p.set_defaults(func=_cmd_evaluate)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import math
 
-from .common import add_scenario_args, domain_id, finite, number, positive
+from .common import add_plant_args, add_scenario_args, domain_id, finite, number, positive
 
 __all__ = ["register"]
 
@@ -20,7 +20,8 @@ def _cmd_up(args) -> int:
     return up(args.scenario, args.overrides, namespace=args.namespace, domain_id=args.domain_id,
               localhost_only=not args.any_host, real_time_factor=args.real_time_factor,
               exchange_rate_hz=args.exchange_rate_hz, duration=args.duration or 0.0, voltage=args.voltage,
-              status=not args.quiet, supervised=args.supervised, join=args.join)
+              status=not args.quiet, supervised=args.supervised, join=args.join,
+              plant_overrides=args.plant_overrides)
 
 
 def _cmd_voltage(args) -> int:
@@ -46,6 +47,7 @@ def register(sub) -> None:
 
     p = sub.add_parser("up", help="bring the node set up as separate processes")
     add_scenario_args(p)
+    add_plant_args(p)
     p.add_argument("--namespace", default="", help="namespace of the twin's topics (default: root)")
     p.add_argument("--domain-id", type=domain_id, default=None, help="ROS_DOMAIN_ID (default: env or 0)")
     p.add_argument("--any-host", action="store_true", help="do not restrict discovery to localhost")

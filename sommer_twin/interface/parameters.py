@@ -145,13 +145,21 @@ NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
     "clock_node": (EXCHANGE_RATE,),
     "capture_detector": (
         EXCHANGE_RATE, CONTROL_PERIOD, SCENARIO_FILE,
-        _p("measurement_noise", 0.0, "", "multiplicative Gaussian noise on the measured speeds and whirl, "
-           "1-sigma as a fraction of the reading (robustness tests)", low=0.0, high=0.49),
+        _p("measurement_noise", 0.0, "", "sensor noise: multiplicative Gaussian noise on every measured "
+           "channel (voltage, current, speeds, whirl), 1-sigma as a fraction of the reading", low=0.0, high=0.49),
+        _p("sensor_rate_hz", 0.0, "Hz", "sensor sample rate (0: every exchange instant; must divide the "
+           "exchange rate)", low=0.0),
+        _p("measurement_delay", 0.0, "s", "sensor delay: a sample of time t reaches the detector at t + delay",
+           low=0.0),
+        _p("noise_seed", 0, "", "seed of the sensor noise", low=0, integer=True),
     ),
     "supervisor": (
         EXCHANGE_RATE, CONTROL_PERIOD, SCENARIO_FILE,
         _p("detector_timeout", 2.0, "s", "wall-clock silence of the detector before the supervisor holds the "
            "present voltage", runtime=True, low=0.0, low_open=True),
+        _p("detector_timeout_clock", "wall", "", "'wall': the detector is stale after detector_timeout s of "
+           "wall-clock silence (node processes); 'simulated': only when its statuses fall behind in simulated "
+           "time, which a supervised lockstep in one process never lets happen (sommer-twin supervise)"),
         _p("max_voltage", 5000.0, "V", "the motor's supply limit the plans are built against (from the "
            "motor's parameter file)", low=0.0, low_open=True),
         _p("max_slew_v_per_s", 1.0e5, "V/s", "the motor's slew limit the plans are built against",

@@ -8,9 +8,14 @@ OK/WARN/ERROR, message ``state: kind, zone bounds``, the evidence as key values)
 on ``/diagnostics`` once a second of simulated time and on every change of state.  At
 start it logs the zones it predicts from the scenario's own parameters.
 
+The scenario it is given is its *model* of the machine (the motor and rotor nodes may run
+another, the plant).  It sees the state topics through
+:class:`~sommer_twin.supervision.sensors.Sensors`, as a rig's detector sees its machine.
+
 Parameters (besides the scenario's): ``exchange_rate_hz`` (1000), ``control_period``
-(s, 0.02), ``measurement_noise`` (fraction, 0: multiplicative noise on the speeds and
-whirl it measures, to test robustness).
+(s, 0.02), and the sensors: ``measurement_noise`` (fraction, 0: multiplicative noise on
+voltage, current, speeds and whirl), ``sensor_rate_hz`` (Hz, 0 = every exchange),
+``measurement_delay`` (s, 0) and ``noise_seed`` (0).
 
     ros2 run sommer_twin capture_detector --ros-args --params-file config/second_kind.yaml
 """
@@ -19,7 +24,6 @@ from __future__ import annotations
 import math
 import sys
 
-import numpy as np
 from rclpy.node import Node
 
 from ..cosim.steppers import ExchangeClock
@@ -32,6 +36,7 @@ from ..ros.params import declare, freeze_other_parameters, scenario_from_paramet
 from ..ros.session import node_main
 from ..ros.topics import create_publisher, create_subscription
 from ..supervision.detector import CaptureDetector
+from ..supervision.sensors import Sensors, SensorSettings
 from ..supervision.stream import BlockAssembler
 
 __all__ = ["CaptureDetectorNode", "main", "control_exchanges"]
@@ -60,10 +65,11 @@ class CaptureDetectorNode(Node):
         self.scenario = scenario_from_parameters(self)
         self.grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz")))
         self.period_n = control_exchanges(self.grid, float(declare(self, "control_period")))
-        self.noise = float(declare(self, "measurement_noise"))
+        sensors = SensorSettings(float(declare(self, "measurement_noise")), float(declare(self, "sensor_rate_hz")),
+                                 float(declare(self, "measurement_delay")), int(declare(self, "noise_seed")))
         freeze_other_parameters(self)
-        self._rng = np.random.default_rng(0)
-        self.detector = CaptureDetector(self.scenario, self.grid.step)
+        self.sensors = Sensors(sensors, self.grid.step)
+        self.detector = CaptureDetector(self.scenario, self.sensors.step)
         model = self.scenario.model
         self.assembler = BlockAssembler(self.period_n, self.grid.step, len(model.spin_joints), len(model.whirl_names))
         self.status_pub = create_publisher(self, itf.CAPTURE_STATUS)
@@ -88,12 +94,15 @@ class CaptureDetectorNode(Node):
         if k is None:
             return
         store(k, pos, vel, eff)
-        for block in self.assembler.blocks():
-            self._publish(self.detector.update(block.noisy(self.noise, self._rng)))
+        for block in self.assembler.blocks():  # stamped with the control instant, whatever the delay
+            status = self.detector.update(self.sensors.measure(block))
+            # the command the motor applies at the instant: the supervisor's own output, not a reading
+            status.command = float(block.command[-1])
+            self._publish(status, float(block.time[-1]))
 
     def _motor(self, k, pos, vel, eff):
-        if len(vel) >= 2 and len(eff) >= 2:
-            self.assembler.add_motor(k, eff[0], vel[0], eff[1])
+        if len(vel) >= 2 and len(eff) >= 1:
+            self.assembler.add_motor(k, eff[0], vel[0])
 
     def _rotor(self, k, pos, vel, eff):
         self.assembler.add_rotor(k, vel)
@@ -101,8 +110,8 @@ class CaptureDetectorNode(Node):
     def _whirl(self, k, pos, vel, eff):
         self.assembler.add_whirl(k, pos)
 
-    def _publish(self, status):
-        stamp = int(round(status.time / self.grid.step)) * self.grid.period_ns
+    def _publish(self, status, instant: float):
+        stamp = int(round(instant / self.grid.step)) * self.grid.period_ns
         msg = diagnostic(self.get_name(), status.level, status.message, status.values(), stamp_ns=stamp)
         self.status_pub.publish(msg)
         _count(self.published, itf.CAPTURE_STATUS)

@@ -17,6 +17,18 @@ from ..ros.session import RosSession
 __all__ = ["InProcessTwin"]
 
 
+def _joined(overrides, more) -> list:
+    """Two override sets (lists of KEY=VALUE or dicts) as one list, ``more`` last."""
+    def items(o):
+        if not o:
+            return []
+        if isinstance(o, dict):
+            return [f"{k}={v}" for k, v in o.items()]
+        return list(o)
+
+    return items(overrides) + items(more)
+
+
 class InProcessTwin:
     """Context manager: the lockstep node set in one process.
 
@@ -37,12 +49,18 @@ class InProcessTwin:
         Also run ``capture_detector`` and ``supervisor``, the motor in supervised
         lockstep (``supervised: true``); ``node_parameters`` reach them too
         (``control_period``, ``speed_target``, ``measurement_noise``, ...).
+    plant_overrides : list of str or dict, optional
+        How the machine differs from the model: applied on top of ``overrides`` for the
+        motor and rotor nodes (the plant) only; the detector and supervisor get the
+        scenario and ``overrides`` (the model).
     """
 
     def __init__(self, scenario: str, overrides=None, node_parameters: dict | None = None,
-                 extra_nodes=(), domain_id: int | None = None, namespace: str = "", supervised: bool = False):
+                 extra_nodes=(), domain_id: int | None = None, namespace: str = "", supervised: bool = False,
+                 plant_overrides=None):
         self.scenario_name = scenario
         self.overrides = overrides
+        self.plant_overrides = plant_overrides
         self.node_parameters = dict(node_parameters or {})
         self.extra_factories = list(extra_nodes)
         self.domain_id = int(os.environ.get("ROS_DOMAIN_ID", "0")) if domain_id is None else int(domain_id)
@@ -72,13 +90,16 @@ class InProcessTwin:
         from .rotor_node import RotorNode
 
         values = scenario_parameter_values(self.scenario_name, self.overrides, self.node_parameters)
+        plant = values if not self.plant_overrides else scenario_parameter_values(
+            self.scenario_name, _joined(self.overrides, self.plant_overrides), self.node_parameters)
         self.session = RosSession(domain_id=self.domain_id, handle_signals=False).__enter__()
         params = rclpy_parameters(values)
         rate = rclpy_parameters({k: v for k, v in values.items() if k == "exchange_rate_hz"})
         common = dict(context=self.context, parameter_overrides=params, namespace=self.namespace)
+        machine = dict(common, parameter_overrides=rclpy_parameters(plant))
         try:
-            self.motor = self.session.add(MotorNode(**common))
-            self.rotor = self.session.add(RotorNode(**common))
+            self.motor = self.session.add(MotorNode(**machine))
+            self.rotor = self.session.add(RotorNode(**machine))
             self.clock = self.session.add(ClockNode(context=self.context, parameter_overrides=rate,
                                                     namespace=self.namespace))
             self.detector = self.supervisor = None

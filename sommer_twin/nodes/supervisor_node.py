@@ -1,5 +1,9 @@
 """``supervisor``: speed targets through escape plans, on top of the capture detector.
 
+The scenario it is given is its *model*: the plans come from it, every decision after
+the first from what the detector measures (the machine -- motor and rotor nodes -- may
+run other parameters, ``sommer-twin up --plant-set``).
+
 Subscribes ``supervisor/speed_target`` (std_msgs/Float64, rad/s) and ``capture/status``
 (which carries the motor's applied command at each instant), and ``motor/state`` while
 the detector is missing.  Each detector status (one per control period, stamped t_c) is a tick
@@ -10,7 +14,8 @@ commands_sent) and on ``/diagnostics`` (once a second and on every change).  The
 node, with ``supervised: true``, waits at t_c + control_period for this status and
 applies the command there: the supervised graph is deterministic in simulated time.
 
-With no detector status for ``detector_timeout`` s (wall clock) the supervisor stops any
+With no detector status for ``detector_timeout`` s (wall clock; ``detector_timeout_clock``
+``simulated`` for a graph in one process, where no gap can open) the supervisor stops any
 ramp, holds the present voltage with an ERROR, and keeps the motor going by ticking on
 ``motor/state`` itself until the detector is back.
 
@@ -32,6 +37,7 @@ import time
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
 
 from ..cosim.steppers import ExchangeClock
 from ..interface import topics as itf
@@ -60,6 +66,10 @@ class SupervisorNode(Node):
         self.grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz")))
         self.period_n = control_exchanges(self.grid, float(declare(self, "control_period")))
         timeout = float(declare(self, "detector_timeout"))
+        self.timeout_clock = str(declare(self, "detector_timeout_clock"))
+        if self.timeout_clock not in ("wall", "simulated"):
+            raise ParameterError(f"parameter detector_timeout_clock must be 'wall' or 'simulated', "
+                                 f"got {self.timeout_clock!r}")
         settings = SupervisorSettings(max_voltage=float(declare(self, "max_voltage")),
                                       max_slew_v_per_s=float(declare(self, "max_slew_v_per_s")),
                                       detector_timeout=timeout)
@@ -144,6 +154,8 @@ class SupervisorNode(Node):
         self._tick(k, status)
 
     def _check_detector(self):
+        if self.timeout_clock == "simulated":
+            return  # the motor waits for our statuses, and we for the detector's: no gap can open
         if (self.supervisor.status.mode != "stale"
                 and time.monotonic() - self._last_detector_wall > self.supervisor.settings.detector_timeout
                 and self._latest_k >= 0):
@@ -158,8 +170,6 @@ class SupervisorNode(Node):
             self._scheduled = None
         cmd = self.supervisor.tick(k * self.grid.step, detector_status, self._applied)
         if cmd is not None:
-            from std_msgs.msg import Float64MultiArray
-
             self.profile_pub.publish(Float64MultiArray(data=[float(x) for x in cmd.points]))
             _count(self.published, itf.VOLTAGE_PROFILE)
         st = self.supervisor.status

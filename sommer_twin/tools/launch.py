@@ -1,8 +1,10 @@
 """``sommer-twin up``: bring the node set up as separate processes (launch without
 ros2launch, which is not on PyPI).
 
-Writes one ROS 2 parameter file (scenario + ``--set`` overrides + node parameters),
-starts ``clock_node``, ``motor_node`` and ``rotor_node`` as child processes with
+Writes one ROS 2 parameter file (scenario + ``--set`` overrides + node parameters) --
+two with ``--plant-set``: the motor and rotor (the plant) get the overrides on top, the
+detector and supervisor (the model) do not -- starts ``clock_node``, ``motor_node`` and
+``rotor_node`` (and the supervision nodes) as child processes with
 ``--ros-args --params-file``, shows a one-line live status, and on Ctrl-C, SIGTERM,
 the end of ``--duration`` or a child's exit stops every child (SIGINT, then SIGKILL
 after a grace period) so that nothing is left behind.  Nothing is left behind when the
@@ -137,14 +139,21 @@ def running_twin(ros, namespace: str = "", wait: float = 3.0) -> list[str]:
     return names
 
 
+#: the executables that are the machine (the plant): they read the plant's parameter file
+PLANT_EXECUTABLES = ("motor_node", "rotor_node")
+
+
 class TwinProcesses:
     """The node set as child processes; a context manager that always cleans up."""
 
     def __init__(self, params_file, env: dict, namespace: str = "", nodes=None, stdout=None, stderr=None,
-                 supervised: bool = False):
-        """``params_file``: a :class:`ParamsFile` or a path."""
-        self.pass_fds = getattr(params_file, "pass_fds", ())
+                 supervised: bool = False, plant_params_file=None):
+        """``params_file``: a :class:`ParamsFile` or a path (the model's); ``plant_params_file``
+        the same for the motor and rotor nodes when the plant differs from the model."""
+        self.pass_fds = tuple(getattr(params_file, "pass_fds", ())) + tuple(getattr(plant_params_file, "pass_fds", ()))
         self.params_file = Path(getattr(params_file, "path", params_file))
+        self.plant_params_file = (None if plant_params_file is None
+                                  else Path(getattr(plant_params_file, "path", plant_params_file)))
         self.env = env
         self.namespace = namespace
         self.specs = {n.executable: n for n in itf.NODES}
@@ -155,7 +164,8 @@ class TwinProcesses:
         self.stderr = stderr
 
     def command(self, name: str) -> list[str]:
-        cmd = [sys.executable, "-m", self.specs[name].module, "--ros-args", "--params-file", str(self.params_file)]
+        params = self.plant_params_file if self.plant_params_file and name in PLANT_EXECUTABLES else self.params_file
+        cmd = [sys.executable, "-m", self.specs[name].module, "--ros-args", "--params-file", str(params)]
         if self.namespace:
             cmd += ["-r", f"__ns:=/{self.namespace.strip('/')}"]
         return cmd
@@ -261,8 +271,11 @@ class StatusMonitor:
 def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None = None, localhost_only: bool = True,
        real_time_factor: float = 1.0, exchange_rate_hz: float = 1000.0, duration: float = 0.0,
        voltage: float | None = None, status: bool = True, out=sys.stdout, supervised: bool = False,
-       join: bool = False) -> int:
+       join: bool = False, plant_overrides=None) -> int:
     """Run the twin until Ctrl-C / SIGTERM / ``duration`` (simulated s, 0 = forever).
+
+    ``plant_overrides`` (KEY=VALUE on top of ``overrides``) make the motor and rotor -- the
+    machine -- differ from the model the detector and supervisor are given.
 
     Refuses (ParameterError) to start on a domain and namespace where a twin already
     runs, unless ``join``: then it starts only the nodes that twin lacks, which rejoin it.
@@ -277,7 +290,9 @@ def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None
     node_params = twin_node_parameters(real_time_factor, exchange_rate_hz, duration, voltage, supervised, join)
     code = 0
     why = None
-    with ParamsFile(scenario, overrides, node_params) as params:
+    plant_set = list(overrides or []) + list(plant_overrides or [])
+    with ParamsFile(scenario, overrides, node_params) as params, \
+            (ParamsFile(scenario, plant_set, node_params) if plant_overrides else _NoFile()) as plant_params:
         with RosSession(domain_id=dom) as ros:
             present = running_twin(ros, namespace)
             wanted = [n.executable for n in itf.GRAPH_NODES + (itf.SUPERVISION_NODES if supervised else ())]
@@ -292,8 +307,10 @@ def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None
                   f"namespace '/{namespace.strip('/')}', real-time factor {real_time_factor:g}, "
                   f"exchange {exchange_rate_hz:g} Hz"
                   f"{', supervised (capture_detector, supervisor)' if supervised else ''}"
+                  f"{', plant ' + ' '.join(plant_overrides) if plant_overrides else ''}"
                   f"{', joining ' + ', '.join(present) if present else ''}; Ctrl-C to stop", file=out, flush=True)
-            procs = TwinProcesses(params, env, namespace, nodes=names)
+            procs = TwinProcesses(params, env, namespace, nodes=names,
+                                  plant_params_file=plant_params if plant_overrides else None)
             try:
                 procs.start()
                 print("sommer_twin up: " + (", ".join(f"{n} pid {p.pid}" for n, p in procs.procs.items())
@@ -326,6 +343,16 @@ def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None
                 procs.stop()
     print(f"sommer_twin up: stopped ({why}); all node processes ended", file=out, flush=True)
     return code
+
+
+class _NoFile:
+    """No second parameter file (the plant is the model)."""
+
+    def __enter__(self):
+        return None
+
+    def __exit__(self, *exc):
+        return False
 
 
 def check_domain_id(value) -> int:

@@ -47,6 +47,10 @@ LAUNCH_ARGUMENTS = (
     LaunchArgument("set", "",
                    "scenario overrides KEY=VALUE separated by spaces, as `sommer-twin up --set` "
                    "(e.g. 'drive.resistance=4.5 structure.external_damping=50'; SI units)"),
+    LaunchArgument("plant_set", "",
+                   "how the machine differs from the model: KEY=VALUE on top of set, separated by spaces, for "
+                   "motor_node and rotor_node only (the detector and supervisor are told the scenario and set), "
+                   "as `sommer-twin up --plant-set` (e.g. 'drive.torque_constant=0.55')"),
     LaunchArgument("namespace", "",
                    "namespace of the twin's nodes and topics ('' = root; /clock and /diagnostics stay absolute)"),
     LaunchArgument("supervised", "false",
@@ -95,6 +99,7 @@ class TwinPlan:
     record_out: Path | None
     domain_id: int
     nodes: tuple = field(default=())
+    plant_set: tuple = ()               # KEY=VALUE the motor and rotor get on top of the model's
 
     def summary(self) -> str:
         """One line in the spirit of ``sommer-twin up``'s first line."""
@@ -107,6 +112,7 @@ class TwinPlan:
                 f"{volt[1] if volt else p.get('input.command', 0.0):g} V from t = 0"
                 f"{'' if volt else ' (the scenario input.command)'}"
                 f"{', supervised (capture_detector, supervisor)' if self.supervised else ''}"
+                f"{', plant ' + ' '.join(self.plant_set) if self.plant_set else ''}"
                 f"{f', recording to {self.record_out}' if self.record_out else ''}; "
                 f"nodes {', '.join(n.executable for n in self.nodes)}; Ctrl-C to stop")
 
@@ -185,7 +191,7 @@ def plan_twin(arguments: dict, config_dir: Path, environ=None, cwd: Path | None 
     relative ``record_out`` is relative to.
     """
     from ..ros.params import scenario_parameter_values
-    from .launch import check_domain_id, twin_node_parameters
+    from .launch import PLANT_EXECUTABLES, check_domain_id, twin_node_parameters
 
     known = {a.name for a in LAUNCH_ARGUMENTS}
     unknown = sorted(set(arguments) - known)
@@ -210,14 +216,17 @@ def plan_twin(arguments: dict, config_dir: Path, environ=None, cwd: Path | None 
         raise _error("record_out is given but record is false: add record:=true")
     namespace = _namespace(args["namespace"])
     overrides = args["set"].replace(",", " ").split()
+    plant_set = args["plant_set"].replace(",", " ").split()
     path = scenario_path(args["scenario"], config_dir)
 
     extra = twin_node_parameters(rtf, rate, stop, voltage, supervised)
     if target is not None:
         extra["speed_target"] = target
     params = scenario_parameter_values(str(path), overrides, extra)  # validates the scenario and every override
+    plant = scenario_parameter_values(str(path), overrides + plant_set, extra) if plant_set else params
     names = itf.GRAPH_NODES + (itf.SUPERVISION_NODES if supervised else ())
-    nodes = [PlannedNode(n.executable, namespace, dict(params)) for n in names]
+    nodes = [PlannedNode(n.executable, namespace, dict(plant if n.executable in PLANT_EXECUTABLES else params))
+             for n in names]
 
     out = None
     if record:
@@ -232,4 +241,5 @@ def plan_twin(arguments: dict, config_dir: Path, environ=None, cwd: Path | None 
         remap = tuple((t.qualified, f"{namespace}/{t.name}") for t in itf.TOPICS
                       if namespace and not t.name.startswith("/"))
         nodes.append(PlannedNode("recorder", namespace, rec, remap))
-    return TwinPlan(args["scenario"].strip(), path, namespace, supervised, out, domain_id, tuple(nodes))
+    return TwinPlan(args["scenario"].strip(), path, namespace, supervised, out, domain_id, tuple(nodes),
+                    tuple(plant_set))

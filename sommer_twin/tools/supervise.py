@@ -3,9 +3,13 @@
 The five nodes run in lockstep on one executor as fast as they go (the motor in
 supervised mode), the target is the supervisor's ``speed_target`` parameter (taking
 effect at ``--at`` s of simulated time), and a small probe node keeps what the outcome
-needs: the reported speed, the whirl magnitude and the power drawn from the supply.
-With ``--bag`` an in-process recorder writes the run, detector and supervisor topics
-included.  Speeds rad/s, energy J, times s.
+needs: the reported speed, the whirl magnitude, the applied command and the power drawn
+from the supply.  The motor and rotor run the *plant* (the scenario, ``--set`` and
+``--plant-set``), the detector and supervisor the *model* (the scenario and ``--set``
+only) and see the plant through their sensors.  The outcome is the ROS-free loop's
+(:func:`~sommer_twin.supervision.harness.summarize`): the supervisor's word, and the
+plant's record.  With ``--bag`` an in-process recorder writes the run, detector and
+supervisor topics included.  Speeds rad/s, energy J, times s.
 """
 from __future__ import annotations
 
@@ -34,7 +38,7 @@ class _Probe:
         self.joint = next(j for j, (_, w) in enumerate(model.spin_joint_index) if w == model.reported_speed_index)
         self.torque_drive = scenario.drive is None
         self.period = period_ns
-        self.speed, self.whirl, self.power = {}, {}, {}
+        self.speed, self.whirl, self.power, self.command = {}, {}, {}, {}
         create_subscription(self.node, itf.ROTOR_STATE, self._rotor, raw=True)
         create_subscription(self.node, itf.ROTOR_WHIRL, self._whirl, raw=True)
         create_subscription(self.node, itf.MOTOR_STATE, self._motor, raw=True)
@@ -60,12 +64,14 @@ class _Probe:
         k = self._k(stamp)
         if k is not None:
             self.power[k] = eff[0] * (vel[1] if self.torque_drive else vel[0])
+            self.command[k] = eff[0]
 
     def arrays(self, step: float):
+        """(time, speed, whirl, command, power) at the instants every topic has reached."""
         ks = sorted(set(self.speed) & set(self.whirl) & set(self.power))
         t = np.array(ks, dtype=float) * step
         return (t, np.array([self.speed[k] for k in ks]), np.array([self.whirl[k] for k in ks]),
-                np.array([self.power[k] for k in ks]))
+                np.array([self.command[k] for k in ks]), np.array([self.power[k] for k in ks]))
 
 
 class SupervisedGraphRun(dict):
@@ -73,25 +79,39 @@ class SupervisedGraphRun(dict):
 
 
 def supervise(scenario: str, overrides=None, target: float = math.nan, duration: float = 40.0,
-              target_time: float = 0.0, voltage: float | None = None, noise: float = 0.0,
+              target_time: float = 0.0, voltage: float | None = None, sensors=None, plant_overrides=None,
               exchange_rate_hz: float = 1000.0, bag: str | None = None, domain_id: int | None = None,
               timeout: float = 600.0) -> SupervisedGraphRun:
-    """Run the five-node graph for ``duration`` s of simulated time; returns the outcome."""
+    """Run the five-node graph for ``duration`` s of simulated time; returns the outcome.
+
+    ``plant_overrides`` (KEY=VALUE) make the machine differ from the model;
+    ``sensors`` (:class:`~sommer_twin.supervision.sensors.SensorSettings`) is what the
+    detector measures it with.
+    """
     from ..nodes.graph import InProcessTwin
     from ..physics.parameter_set import ParameterError
     from ..simulation.scenario import load_scenario
-    from ..supervision.harness import outcome_of
+    from ..supervision.harness import summarize
+    from ..supervision.sensors import SensorSettings
 
-    sc = load_scenario(scenario, overrides)
+    model = load_scenario(scenario, overrides)
+    plant = model.replace(list(plant_overrides)) if plant_overrides else model
     for name, v in (("--target", target), ("--duration", duration), ("--at", target_time)):
         if not math.isfinite(v):
             raise ParameterError(f"{name} must be finite, got {v!r}")
+    if target < 0:
+        raise ParameterError(f"--target must be a speed >= 0 rad/s, got {target!r}")
     if not duration > 0:
         raise ParameterError(f"--duration must be > 0 s, got {duration!r}")
     if not 0 <= target_time < duration:
         raise ParameterError(f"--at must be in [0, duration), got {target_time!r}")
+    sensors = sensors or SensorSettings()
     params = {"speed_target": float(target), "speed_target_time": float(target_time), "stop_time": float(duration),
-              "measurement_noise": float(noise), "exchange_rate_hz": float(exchange_rate_hz)}
+              "measurement_noise": float(sensors.noise), "sensor_rate_hz": float(sensors.rate_hz),
+              "measurement_delay": float(sensors.delay), "noise_seed": int(sensors.seed),
+              "exchange_rate_hz": float(exchange_rate_hz),
+              # one executor: a detector that falls behind only in wall time is merely slow
+              "detector_timeout_clock": "simulated"}
     if voltage is not None:
         params["voltage_profile"] = [0.0, float(voltage)]
     holder = {}
@@ -99,7 +119,7 @@ def supervise(scenario: str, overrides=None, target: float = math.nan, duration:
     def probe(ctx):
         from ..cosim.steppers import ExchangeClock
 
-        holder["probe"] = _Probe(ctx, sc, ExchangeClock.from_rate(exchange_rate_hz).period_ns)
+        holder["probe"] = _Probe(ctx, plant, ExchangeClock.from_rate(exchange_rate_hz).period_ns)
         return holder["probe"].node
 
     def recorder(ctx):
@@ -112,7 +132,7 @@ def supervise(scenario: str, overrides=None, target: float = math.nan, duration:
 
     extra = [probe] + ([recorder] if bag else [])
     with InProcessTwin(scenario, overrides, node_parameters=params, extra_nodes=extra, domain_id=domain_id,
-                       supervised=True) as twin:
+                       supervised=True, plant_overrides=plant_overrides) as twin:
         twin.run_until(duration, timeout=timeout)
         step = twin.motor.clock_grid.step
         twin.spin_until(lambda: len(holder["probe"].speed) >= int(round(twin.latest_time / step)) + 1, 30.0)
@@ -120,26 +140,8 @@ def supervise(scenario: str, overrides=None, target: float = math.nan, duration:
             twin.wait_until_recorded(holder["recorder"].recorder, timeout=60)
             holder["recorder"].close()
         sup, det = twin.supervisor.supervisor, twin.detector.detector
-        t, w, a, p = holder["probe"].arrays(step)
-        st = sup.status
-        goal = st.goal if math.isfinite(st.goal) else target
-        reached, mean, settle = outcome_of(t, w, goal, sup.settings.speed_tolerance, target_time)
-        if st.outcome in ("refused", "failed"):
-            outcome = st.outcome
-        elif reached and abs(mean - target) <= max(sup.settings.speed_tolerance * target, 0.5):
-            outcome = "reached"
-        else:
-            outcome = "failed"
-        after = t >= target_time
-        result = SupervisedGraphRun(
-            scenario=sc.name, target_rad_s=target, outcome=outcome, reason=st.reason,
-            final_mean_speed_rad_s=mean, time_to_target_s=None if settle is None else settle - target_time,
-            peak_whirl=float(np.max(a[after])) if np.any(after) else None, energy_j=float(np.sum(p) * step),
-            simulated_s=float(twin.latest_time), diverged=bool(twin.failed),
-            plan=[{"time_s": tt, "mode": m, "plan": pl, "reason": r} for tt, m, pl, r in sup.history],
-            detections=[{"time_s": d.time, "state": d.state, "kind": d.kind, "zone": d.zone,
-                         "zone_low_rad_s": None if not math.isfinite(d.zone_low) else d.zone_low,
-                         "zone_high_rad_s": None if not math.isfinite(d.zone_high) else d.zone_high,
-                         "reason": d.reason} for d in det.transitions],
-            bag=str(bag) if bag else None)
+        t, w, a, u, p = holder["probe"].arrays(step)
+        run = summarize(model, plant, float(target), target_time, sup, det, t, w, a, u, float(np.sum(p) * step),
+                        bool(twin.failed), sensors, list(overrides or []))
+        result = SupervisedGraphRun(run.to_dict(), simulated_s=float(twin.latest_time), bag=str(bag) if bag else None)
     return result
