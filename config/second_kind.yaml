@@ -1,6 +1,6 @@
 # Sommerfeld effect of the second kind (chapter Section 5): asymmetric (rectangular)
 # Jeffcott shaft on rigid supports, driven by a PMDC motor with inductance.
-# Table 4 (shaft) + Table 5 (motor; values inferred, see shared/physics-notes.md).
+# Table 4 (shaft) + Table 5 (motor; values inferred, see docs/physics.md).
 # SI units throughout. Loads with `sommer-twin --scenario second_kind` and, as a ROS 2
 # parameter file, with `--ros-args --params-file config/second_kind.yaml`.
 /**:

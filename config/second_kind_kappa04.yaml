@@ -1,6 +1,6 @@
 # Sommerfeld effect of the second kind, kappa = 0.4 and c = 0 variant (Section 5.5,
 # Figs. 25-26): k_eta = 48 kN/m, k_zeta = 112 kN/m, no external damping.
-# Table 4 (shaft) + Table 5 (motor; values inferred, see shared/physics-notes.md).
+# Table 4 (shaft) + Table 5 (motor; values inferred, see docs/physics.md).
 # SI units throughout. Loads with `sommer-twin --scenario second_kind_kappa04` and, as a ROS 2
 # parameter file, with `--ros-args --params-file config/second_kind_kappa04.yaml`.
 /**:

@@ -1,6 +1,6 @@
 # Sommerfeld effect of the third kind (chapter Section 6): the Section 5 asymmetric
 # Jeffcott shaft with material damping lambda (Eq. 26-27), driven by a PMDC motor.
-# Table 4 (shaft) + Table 5 (motor; values inferred, see shared/physics-notes.md).
+# Table 4 (shaft) + Table 5 (motor; values inferred, see docs/physics.md).
 # SI units throughout. Loads with `sommer-twin --scenario third_kind_c100` and, as a ROS 2
 # parameter file, with `--ros-args --params-file config/third_kind_c100.yaml`.
 /**:

@@ -3,7 +3,7 @@
 # Owned by the tests, not by sommer_twin/reproduce: the report computes the twin's values
 # (and its own verdicts), these entries judge them.  Loosening a tolerance in the package
 # does not loosen a test.  Sources: the chapter's text, errata applied as listed in
-# shared/physics-notes.md.  Units SI (V, N·m, rad/s, rad, m, s).
+# docs/physics.md.  Units SI (V, N·m, rad/s, rad, m, s).
 #
 # Each entry judges one report row by id:
 #   chapter + abs | rel    |twin - chapter| <= abs (or rel * |chapter|)

@@ -41,6 +41,33 @@ def test_supervise_frees_a_captured_rotor_like_the_rosfree_loop(tmp_path):
     assert run["energy_j"] == pytest.approx(ref.energy_j, rel=0.02)
 
 
+def test_supervise_a_plant_that_is_not_the_model_like_the_rosfree_loop(tmp_path):
+    """Section 5, the machine's k_m 10 % above the model's: the model's 65 V would hold the
+    rotor at 118 rad/s, inside the zone.  Through the five nodes (motor and rotor on the
+    plant's parameters, detector and supervisor on the model's, 250 Hz sensors 5 ms late)
+    the target is reached on the plant's own record and the JSON records both parameter
+    sets.  (The first boost, 87.26 V, sits at this plant's escape threshold: the ROS-free
+    loop's monolithic plant is captured by it where the co-simulated one escapes, so the
+    plans are not compared here; the nominal test above compares them.)"""
+    from sommer_twin.cli import main
+
+    isolate(75)
+    js = tmp_path / "run.json"
+    argv = ["supervise", "--scenario", "second_kind", "--plant-set", "drive.torque_constant=0.55", "--target", "130",
+            "--duration", "20", "--sensor-rate-hz", "250", "--delay", "0.005", "--domain-id", "75", "--json", str(js)]
+    assert main(argv) == 0
+    run = json.loads(js.read_text())
+    assert run["plant"]["set"] == ["drive.torque_constant=0.55"] and run["model"] == {"scenario": "second_kind",
+                                                                                        "set": []}
+    assert run["sensors"] == {"noise": 0.0, "rate_hz": 250.0, "delay_s": 0.005, "seed": 0}
+    assert run["outcome"] == "reached" and run["at_target"]
+    assert run["final_mean_speed_rad_s"] == pytest.approx(130.0, abs=1.3) and run["final_whirl"] < 1e-4
+    modes = [p["mode"] for p in run["plan"]]
+    assert modes[0] == "boost" and modes[-1] == "hold" and run["attempts"] <= 2
+    # the statuses the supervisor acted on are stamped at the control instants, 5 ms delay or not
+    assert all(round(p["time_s"] / 0.02, 6).is_integer() for p in run["plan"])
+
+
 class _Statuses:
     def __init__(self, ctx):
         from rclpy.node import Node

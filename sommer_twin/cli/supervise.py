@@ -52,7 +52,9 @@ def _cmd_supervise(args) -> int:
 
 
 def _cmd_evaluate(args) -> int:
-    from ..supervision.evaluation import CONFIGURATIONS, evaluate, table
+    from pathlib import Path
+
+    from ..supervision.evaluation import CONFIGURATIONS, evaluate, markdown, table
 
     known = {c[0] or "exact": c[0] for c in CONFIGURATIONS}
     configs = None if not args.configuration else [known[c] for c in args.configuration]
@@ -64,6 +66,8 @@ def _cmd_evaluate(args) -> int:
         return 2
     print(table(rows))
     write_json(args.json, {"rows": [r.to_dict() for r in rows]})
+    if args.markdown:
+        Path(args.markdown).write_text(markdown(rows) + "\n")
     return 0 if all(r.passed for r in rows) else 1
 
 
@@ -95,6 +99,8 @@ def register(sub) -> None:
                                    "exact sensors, 1 %% noise on every channel, and 250 Hz sensors 5 ms late.")
     p.add_argument("--json", help='write {"rows": [{"id", "scenario", "what", "expected", "measured", "pass", '
                                   '"figures"}]}')
+    p.add_argument("--markdown", metavar="FILE", help="write the rows as a Markdown table (one column per "
+                                                      "configuration)")
     p.add_argument("--only", action="append", default=[], metavar="ID",
                    help="run only this row (its id without a configuration suffix; repeatable)")
     p.add_argument("--configuration", action="append", default=[], choices=("exact", "_noise", "_sensors"),

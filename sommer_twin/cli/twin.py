@@ -85,7 +85,7 @@ def register(sub) -> None:
         q.set_defaults(func=_cmd_voltage)
 
     p = sub.add_parser("target", help="give a supervised twin a speed target (confirmed by the supervisor)")
-    p.add_argument("value", type=finite("target"), help="rad/s")
+    p.add_argument("value", type=number("target", lambda v: math.isfinite(v) and v >= 0, "a speed >= 0"), help="rad/s")
     p.add_argument("--namespace", default="")
     p.add_argument("--domain-id", type=domain_id, default=None)
     p.add_argument("--timeout", type=positive("--timeout"), default=10.0, help="s to wait for the supervisor")

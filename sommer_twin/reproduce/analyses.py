@@ -1,7 +1,7 @@
 """Reproduction-report rows for the analyses: one :class:`Check` per chapter number.
 
 :func:`analysis_checks` runs every analysis on the chapter's scenarios, compares with
-the chapter's values (errata of ``shared/physics-notes.md`` applied) and saves the
+the chapter's values (errata of ``docs/physics.md`` applied) and saves the
 figures (Figs. 3, 4, 5-6, 15-16, 17, 19, 25, 27-28 and Eq. 18) into ``out_dir``.
 It takes a few seconds (plus numba compilation on a cold cache).
 """

@@ -32,7 +32,7 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int = 2) -> tuple[lis
         f"{'Quick' if quick else 'Full'} run, {elapsed:.0f} s on {platform.machine()} "
         f"({platform.python_implementation()} {platform.python_version()}). "
         "Chapter values from the text of 'Three Kinds of Sommerfeld Effect in Rotor Dynamics'; "
-        "missing Table 2 and Table 5 values as inferred in shared/physics-notes.md. "
+        "missing Table 2 and Table 5 values as inferred in docs/physics.md. "
         "Transients: compiled RK4, monolithic, step sizes from each scenario file."
     )
     md, js = write_report(checks, out_dir, preamble=preamble)

@@ -37,7 +37,7 @@ from .harness import run_open_loop, run_supervised
 from .sensors import SensorSettings
 from .verdicts import capture_instant, false_alarms, held, intervals, plant_holds, plant_state, scenario_from
 
-__all__ = ["evaluate", "evaluate_all", "EvaluationRow", "DETECTION_DELAY", "CONFIGURATIONS", "table",
+__all__ = ["evaluate", "evaluate_all", "EvaluationRow", "DETECTION_DELAY", "CONFIGURATIONS", "table", "markdown",
            "DETECTIONS", "FALSE_ALARMS", "CONTROLS", "Case"]
 
 #: s of simulated time a capture may take to be flagged after the speed first comes
@@ -366,6 +366,45 @@ def evaluate(ids=None, configurations=None, workers: int = 1, keep_runs: bool = 
 def evaluate_all(workers: int = 2) -> list[EvaluationRow]:
     """Every row in every configuration (:data:`CONFIGURATIONS`), ``workers`` processes."""
     return evaluate(workers=workers)
+
+
+def _cell(row) -> str:
+    """A short Markdown cell for one row's result."""
+    f = row.figures or {}
+    mark = "" if row.passed else "**FAIL** "
+    if "latency_s" in f:
+        return mark + (f"flagged {_fmt(f['latency_s'], ' s')} after the capture" if f["latency_s"] is not None
+                       else row.measured.split(",")[0])
+    if "hold_scan" in f:
+        sup, plant = f["supervised"], f["plant"]
+        n = sup.get("attempts", 0)
+        return mark + (f"{sup['outcome']}, {plant['mean_speed_rad_s']:.2f} rad/s"
+                       f"{'' if plant['free'] else ' NOT free'}, {n} boost{'s' if n != 1 else ''}")
+    flagged = f.get("flagged_s") or []
+    return mark + ("no capture" if not flagged else f"captured while held ({len(flagged)}x)")
+
+
+def markdown(rows) -> str:
+    """The rows as a Markdown table: one line per case, one column per configuration."""
+    suffixes = [c[0] for c in CONFIGURATIONS]
+    by, order = {}, []
+    for r in rows:
+        sfx = next((x for x in suffixes[1:] if r.id.endswith(x)), "")
+        base = r.id[: len(r.id) - len(sfx)] if sfx else r.id
+        if base not in by:
+            by[base] = {}
+            order.append((base, r))
+        by[base][sfx] = r
+    heads = {"": "exact sensors", "_noise": "1 % noise", "_sensors": "250 Hz, 5 ms late"}
+    present = [x for x in suffixes if any(x in v for v in by.values())]
+    lines = ["| id | what | expected | " + " | ".join(heads[x] for x in present) + " |",
+             "|---|---|---|" + "---|" * len(present)]
+    for base, r in order:
+        cells = [_cell(by[base][x]) if x in by[base] else "-" for x in present]
+        lines.append(f"| `{base}` | {r.what} | {r.expected} | " + " | ".join(cells) + " |")
+    n = sum(r.passed for r in rows)
+    lines += ["", f"{n} of {len(rows)} rows pass."]
+    return "\n".join(lines)
 
 
 def table(rows) -> str:
