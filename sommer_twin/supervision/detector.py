@@ -421,7 +421,7 @@ class CaptureDetector:
                                            f"speed ratio {ratio:.3f}"
             elif math.isfinite(acc) and acc < 0:
                 state, reason, zone = "none", "fell back", None
-        if state not in ("captured", "escaping") and not (capture_now and state == "captured"):
+        if state not in ("captured", "escaping"):
             if state == "escaped":  # a zone left behind is not ahead any more
                 ahead = [zz for zz in ahead if zz is not zone]
             if state == "escaped" and zone is not None and not ahead and p.speed > zone.low * (1 - s.approach_margin):

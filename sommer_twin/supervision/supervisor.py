@@ -64,6 +64,7 @@ from ..analyses.zones import ZonePrediction, predict_zones
 from ..physics.parameter_set import ParameterError
 from .detector import CaptureStatus
 from .planning import EscapeWindow, cached_escape_windows, cached_passage_windows, choose_boost
+from .reference import FreeRunningModel
 
 __all__ = ["SupervisorSettings", "SupervisorStatus", "Supervisor", "Command", "MODES", "OUTCOMES"]
 
@@ -176,8 +177,6 @@ class Supervisor:
     """
 
     def __init__(self, scenario, settings: SupervisorSettings | None = None, zones: ZonePrediction | None = None):
-        from .reference import FreeRunningModel
-
         self.scenario = scenario
         self.settings = settings or SupervisorSettings()
         self.zones = zones if zones is not None else predict_zones(scenario)
