@@ -13,9 +13,10 @@ PACKAGE = Path(__file__).resolve().parents[1] / "sommer_twin"
 
 #: bottom to top (README, "Layout"); each layer is a sub-package of sommer_twin
 LAYERS = ["physics", "simulation", "cosim", "analyses", "sweep", "supervision", "reproduce", "interface", "ros",
-          "recording", "viz", "nodes", "tools", "cli"]
+          "recording", "calibration", "viz", "nodes", "tools", "cli"]
 #: layers that must not import ROS (rclpy or message packages), not even lazily
-ROS_FREE = {"physics", "simulation", "cosim", "analyses", "sweep", "supervision", "reproduce", "interface"}
+ROS_FREE = {"physics", "simulation", "cosim", "analyses", "sweep", "supervision", "reproduce", "interface",
+            "calibration"}
 ROS_MODULES = ("rclpy", "std_msgs", "sensor_msgs", "geometry_msgs", "diagnostic_msgs", "rosgraph_msgs",
                "builtin_interfaces", "rosidl_runtime_py")
 

@@ -1,0 +1,246 @@
+"""Calibrate a scenario from a recorded run: :func:`fit` (``sommer-twin fit``).
+
+The estimate is weighted least squares over every measured channel the model predicts
+(armature current, shaft and spin speeds, whirl coordinates and rates; all that the
+bag has), with the model driven by the recorded terminal voltage (or torque):
+
+1. the input is conditioned (:func:`~.conditioning.condition_input`: total variation,
+   then a straight line per flat piece) so its sensor noise does not become an error
+   in the variables;
+2. the window is cut into shooting segments (:mod:`.problem`), each started from
+   fitted initial states;
+3. Levenberg-Marquardt on the arrow-structured normal equations (:mod:`.solver`),
+   parameters through log/logit transforms, weights 1/sigma per channel -- first from
+   the data's own differences (:func:`~.conditioning.noise_level`), then re-estimated
+   from the residuals until they settle (maximum likelihood with unknown channel noise);
+4. standard errors: the Jacobian at the optimum with the initial states projected out
+   (the Schur complement), scaled by the residual, plus the input's own noise carried
+   through the model by ``input_draws`` linearised draws (without it the input noise
+   left k_m, R_m and J 3-10 standard errors off in Section 5);
+5. warnings by name for a parameter the data does not constrain (relative standard
+   error over 50 %) or cannot separate from another (correlation above 0.98).
+"""
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..physics.parameter_set import ParameterError
+from ..simulation.scenario import Scenario, load_scenario
+from .conditioning import INPUT_SMOOTHING, condition_input, noise_level
+from .problem import DEFAULT_SEGMENT, SegmentedModel, free_parameters, model_channels
+from .recorded import INPUT_CHANNEL, RecordedRun, read_run
+from .result import CORRELATION_LIMIT, RELATIVE_STD_LIMIT, ChannelFit, FitResult, ParameterEstimate
+from .solver import ArrowSystem, jacobian, levenberg_marquardt
+
+__all__ = ["fit", "INPUT_DRAWS"]
+
+#: draws of input noise carried through the model for the standard errors
+INPUT_DRAWS = 16
+#: noise sigma floor, relative to a channel's RMS (a noise-free bag still gets finite weights)
+_SIGMA_FLOOR = 1e-7
+#: reweighting passes of the channel sigmas (stop once all change by < 5 %)
+_REWEIGHTS = 4
+
+
+def _sigma_floor(values) -> float:
+    return _SIGMA_FLOOR * float(np.sqrt(np.mean(np.square(values)))) + 1e-300
+
+
+def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: float = DEFAULT_SEGMENT,
+        channels=None, input_draws: int = INPUT_DRAWS, input_smoothing: float = INPUT_SMOOTHING,
+        max_iterations: int = 60, seed: int = 0, progress=None) -> FitResult:
+    """Estimate the ``free`` scenario keys from a recorded run.
+
+    Parameters
+    ----------
+    bag : str, Path or RecordedRun
+        A rosbag2 bag (directory or ``.mcap``) of JointState topics, or a run already read.
+    scenario : str, Path or Scenario
+        The model: a scenario name or file; ``overrides`` (``KEY=VALUE``) apply to it and
+        its values of the free keys are the starting values.
+    free : sequence of str
+        Dotted ``structure.*`` / ``drive.*`` keys to estimate.
+    window : (float, float), optional
+        Fit ``[t0, t1]`` s from the bag's first sample (default: all of it).
+    remap : sequence of str
+        ``TWIN:=BAG`` topic and joint names (:func:`~.recorded.parse_remaps`).
+    segment : float
+        Shooting segment length in s (0: one segment over the whole window).
+    channels : sequence of str, optional
+        Fit only these channels (default: every measured channel the model predicts).
+    input_draws : int
+        Draws of input noise for the standard errors (0: measurement part only).
+    input_smoothing : float
+        Total-variation weight of the input conditioning, in units of its noise sigma.
+    max_iterations : int
+        Levenberg-Marquardt iterations per reweighting pass.
+    seed : int
+        Seed of the input-noise draws.
+    progress : callable, optional
+        ``progress(text)`` receives one line per iteration.
+
+    Returns
+    -------
+    FitResult
+
+    Raises
+    ------
+    ParameterError
+        One line: a bad key or value, no input in the bag, nothing to fit, a window
+        outside the recording, a model that diverges at the starting values.
+    """
+    wall = time.perf_counter()
+    if isinstance(scenario, Scenario):
+        sc = scenario.replace(list(overrides)) if overrides else scenario
+    else:
+        sc = load_scenario(scenario, list(overrides))
+    params = free_parameters(sc, free)
+    if not (segment >= 0 and math.isfinite(segment)):
+        raise ParameterError(f"--segment must be >= 0 s, got {segment!r}")
+    run = bag if isinstance(bag, RecordedRun) else read_run(bag, remap, window)
+    if isinstance(bag, RecordedRun) and window is not None:
+        run = run.between(*window)
+    inp = run.channel(INPUT_CHANNEL)
+    what = "torque (N·m)" if sc.drive is None else "terminal voltage (V)"
+    if inp is None or len(inp) < 2:
+        raise ParameterError(f"the bag has no {what}: motor/state, joint armature, field effort "
+                             f"(topics in the bag: {', '.join(sorted(run.topics)) or 'none'}; "
+                             "map yours with --remap motor/state:=TOPIC --remap armature:=JOINT)")
+    predicted = model_channels(sc)
+    present = [c for c in predicted if run.channel(c) is not None and len(run.channel(c)) > 0]
+    if channels:
+        unknown = [c for c in channels if c not in predicted]
+        if unknown:
+            raise ParameterError(f"--channel {unknown[0]}: not a channel of {sc.model.name} "
+                                 f"(known: {', '.join(predicted)})")
+        missing = [c for c in channels if c not in present]
+        if missing:
+            raise ParameterError(f"--channel {missing[0]}: the bag does not measure it "
+                                 f"(measured: {', '.join(present) or 'none'})")
+        present = [c for c in present if c in channels]
+    if not present:
+        raise ParameterError(f"the bag measures nothing the {sc.model.name} model predicts "
+                             f"({', '.join(predicted)}); measured: {', '.join(run.channels) or 'none'}")
+
+    # 1. the input, without its sensor noise
+    input_noise = noise_level(inp.values, order=1)
+    if input_noise < 1e-9 * float(np.max(np.abs(inp.values)) + 1e-300):
+        input_noise = 0.0
+    conditioned = condition_input(inp.values, input_noise, input_smoothing)
+    sigma = {c: max(noise_level(run.channel(c).values, order=4), _sigma_floor(run.channel(c).values))
+             for c in present}
+
+    # 2. the segments and their starting states
+    model = SegmentedModel(sc, params, run, conditioned, present, sigma, segment)
+    notes = []
+    if model.unmeasured:
+        notes.append(f"the bag does not measure {', '.join(model.unmeasured)}: one segment, "
+                     "those states start from the scenario's initial values")
+    phi0 = model.initial_internal()
+    guess = model.initial_guess()
+    scales = model.nuisance_scales(guess)
+    steps = np.array([p.step for p in params])
+    if model.residuals(phi0, guess) is None:
+        raise ParameterError(f"the model {sc.name} diverges at the starting values over the window "
+                             "(check --set values and the bag's units)")
+
+    def report(it, cost, phi):
+        if progress is not None:
+            vals = ", ".join(f"{p.key.split('.')[-1]}={p.from_internal(v):.6g}" for p, v in zip(params, phi))
+            progress(f"iteration {it}: cost {cost:.6g}  {vals}")
+
+    # 3. Levenberg-Marquardt, reweighting the channels from their residuals
+    phi, nu = phi0, guess
+    iterations = 0
+    for rounds in range(_REWEIGHTS + 1):
+        # after a reweighting the estimate is already close: start nearly Gauss-Newton
+        res = levenberg_marquardt(model.residuals, phi, nu, steps, scales, model.seg_rows,
+                                  max_iterations=max_iterations, mu0=1.0 if rounds == 0 else 1e-3, callback=report)
+        phi, nu = res.phi, res.nuisance
+        iterations += res.iterations
+        raw = res.residuals * model.sigma_rows
+        new = {}
+        for ci, name in enumerate(present):
+            rows = model.row_channel == ci
+            rms = float(np.sqrt(np.mean(raw[rows] ** 2))) if rows.any() else sigma[name]
+            new[name] = max(rms, _sigma_floor(run.channel(name).values))
+        settled = all(abs(new[c] / sigma[c] - 1.0) < 0.05 for c in present)
+        sigma = new
+        model.set_sigma(sigma)
+        if settled or not res.converged:
+            break
+    r = model.residuals(phi, nu)
+    cost = 0.5 * float(r @ r)
+
+    # 4. standard errors: measurement part, then the input's noise through the model
+    jp, js = jacobian(model.residuals, phi, nu, r, steps, scales, model.seg_rows)
+    system = ArrowSystem(jp, js, r, model.seg_rows)
+    dof = max(1, r.size - len(params) - nu.size)
+    s2 = 2.0 * cost / dof
+    info = system.schur()
+    try:
+        cov = s2 * np.linalg.inv(info)
+    except np.linalg.LinAlgError:
+        cov = s2 * np.linalg.pinv(info)
+    cov_meas = cov.copy()
+    cov_in = np.zeros_like(cov)
+    draws = int(input_draws) if input_noise > 0 else 0
+    if draws:
+        rng = np.random.default_rng(seed)
+        shifts = []
+        for _ in range(draws):
+            noisy = condition_input(conditioned + input_noise * rng.standard_normal(conditioned.size), input_noise,
+                                    input_smoothing)
+            r_m = model.residuals(phi, nu, noisy)
+            if r_m is None:
+                continue
+            shifts.append(system.parameter_shift(r_m - r))
+        if shifts:
+            d = np.array(shifts)
+            cov_in = d.T @ d / d.shape[0]
+    total = cov_meas + cov_in
+    deriv = np.array([p.derivative(v) for p, v in zip(params, phi)])
+    std_m = np.abs(deriv) * np.sqrt(np.clip(np.diag(cov_meas), 0, None))
+    std_i = np.abs(deriv) * np.sqrt(np.clip(np.diag(cov_in), 0, None))
+    std = np.abs(deriv) * np.sqrt(np.clip(np.diag(total), 0, None))
+    d = np.sqrt(np.clip(np.diag(total), 1e-300, None))
+    corr = total / np.outer(d, d)
+    np.fill_diagonal(corr, 1.0)
+
+    values = model.values(phi)
+    estimates = [ParameterEstimate(p.key, values[p.key], float(s), p.initial, p.unit, float(sm), float(si))
+                 for p, s, sm, si in zip(params, std, std_m, std_i)]
+    # 5. what the data cannot tell
+    warnings = []
+    for e in estimates:
+        if not e.relative_std <= RELATIVE_STD_LIMIT:
+            warnings.append(f"{e.key} is not constrained by the data: standard error {e.std:.3g} {e.unit} is "
+                            f"{e.relative_std * 100:.0f} % of its value")
+    for i in range(len(estimates)):
+        for j in range(i + 1, len(estimates)):
+            if abs(corr[i, j]) > CORRELATION_LIMIT:
+                warnings.append(f"{estimates[i].key} and {estimates[j].key} are correlated {corr[i, j]:+.3f}: "
+                                "the data does not separate them (fix one with --set)")
+    if not res.converged:
+        warnings.append(res.message)
+
+    fitted_scenario = sc.replace({**values, "scenario.name": f"{sc.name}_fitted",
+                                  "scenario.description": f"{sc.name} fitted to {Path(str(run.path)).name}: "
+                                  + ", ".join(f"{k}={v:.6g}" for k, v in values.items())})
+    pred = model.predict(phi, nu)
+    chans = []
+    for ci, name in enumerate(present):
+        rows = model.row_channel == ci
+        chans.append(ChannelFit(name, run.channel(name).unit, model.row_time[rows], model.measured[rows],
+                                pred[rows], float(sigma[name])))
+    return FitResult(
+        scenario=fitted_scenario, bag=str(run.path), window=(float(run.window[0]), float(run.window[1])),
+        parameters=estimates, correlation=corr, channels=chans, converged=bool(res.converged),
+        evaluations=model.evaluations, seconds=time.perf_counter() - wall, iterations=iterations,
+        message=res.message, segments=[(s.start, s.end) for s in model.segments],
+        segment_length=model.segment_length, input_noise=float(input_noise), input_unit=sc.command_unit,
+        input_draws=draws, cost=cost, degrees_of_freedom=dof, warnings=warnings, notes=notes)
