@@ -42,6 +42,14 @@ __all__ = ["fit", "INPUT_DRAWS"]
 INPUT_DRAWS = 16
 #: noise sigma floor, relative to a channel's RMS (a noise-free bag still gets finite weights)
 _SIGMA_FLOOR = 1e-7
+#: residual RMS beyond this multiple of a channel's sensor noise: the model does not follow the data
+_ADEQUACY = 3.0
+#: a segment whose mean squared weighted residual exceeds this multiple of the median is re-seeded
+_MISFIT = 4.0
+#: iterations of the first pass before stuck segments are looked for
+_FIRST_PASS = 10
+#: rounds of re-seeding
+_REPAIRS = 3
 #: reweighting passes of the channel sigmas (stop once all change by < 5 %)
 _REWEIGHTS = 4
 
@@ -133,6 +141,7 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
     conditioned = condition_input(inp.values, input_noise, input_smoothing)
     sigma = {c: max(noise_level(run.channel(c).values, order=4), _sigma_floor(run.channel(c).values))
              for c in present}
+    sensor_noise = dict(sigma)  # what the data's own differences say, for the adequacy check
 
     # 2. the segments and their starting states
     model = SegmentedModel(sc, params, run, conditioned, present, sigma, segment)
@@ -154,14 +163,48 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
             progress(f"iteration {it}: cost {cost:.6g}  {vals}")
 
     # 3. Levenberg-Marquardt, reweighting the channels from their residuals
-    phi, nu = phi0, guess
-    iterations = 0
-    for rounds in range(_REWEIGHTS + 1):
-        # after a reweighting the estimate is already close: start nearly Gauss-Newton
-        res = levenberg_marquardt(model.residuals, phi, nu, steps, scales, model.seg_rows,
-                                  max_iterations=max_iterations, mu0=1.0 if rounds == 0 else 1e-3, callback=report)
+    # a first pass of few iterations: segments stuck in another basin show by then, and
+    # re-seeding them early saves the iterations Levenberg-Marquardt would crawl through
+    res = levenberg_marquardt(model.residuals, phi0, guess, steps, scales, model.seg_rows,
+                              max_iterations=min(max_iterations, _FIRST_PASS), mu0=1.0, callback=report)
+    phi, nu = res.phi, res.nuisance
+    iterations = res.iterations
+    repaired = 0
+    for _ in range(_REPAIRS):
+        # a segment the model does not follow started in the wrong basin (the Cardan line's
+        # response hangs on its shaft angles to 1e-5 rad): start it where the segment before ends
+        misfit = model.segment_misfit(res.residuals)
+        typical = float(np.median(misfit))
+        bad = [k for k in range(1, misfit.size) if misfit[k] > max(_MISFIT * typical, 3.0)]
+        if not bad:
+            break
+        trial = nu.copy()
+        for k in bad:
+            start = model.propagate(phi, trial, k - 1)
+            if start is not None:
+                trial[k] = start
+        r_trial = model.residuals(phi, trial)
+        if r_trial is None or 0.5 * float(r_trial @ r_trial) >= res.cost:
+            break
+        repaired += len(bad)
+        res = levenberg_marquardt(model.residuals, phi, trial, steps, scales, model.seg_rows,
+                                  max_iterations=max_iterations, mu0=1e-2, callback=report)
         phi, nu = res.phi, res.nuisance
         iterations += res.iterations
+    if not res.converged:  # the first pass ran out of iterations without stuck segments
+        res = levenberg_marquardt(model.residuals, phi, nu, steps, scales, model.seg_rows,
+                                  max_iterations=max_iterations, mu0=1e-2, callback=report)
+        phi, nu = res.phi, res.nuisance
+        iterations += res.iterations
+    if repaired:
+        notes.append(f"{repaired} segment start(s) re-seeded from the segment before (the model had settled "
+                     "into another basin there)")
+    for rounds in range(_REWEIGHTS + 1):
+        if rounds:  # after a reweighting the estimate is already close: start nearly Gauss-Newton
+            res = levenberg_marquardt(model.residuals, phi, nu, steps, scales, model.seg_rows,
+                                      max_iterations=max_iterations, mu0=1e-3, callback=report)
+            phi, nu = res.phi, res.nuisance
+            iterations += res.iterations
         raw = res.residuals * model.sigma_rows
         new = {}
         for ci, name in enumerate(present):
@@ -227,6 +270,11 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
                                 "the data does not separate them (fix one with --set)")
     if not res.converged:
         warnings.append(res.message)
+    for name in present:
+        ratio = sigma[name] / sensor_noise[name]
+        if ratio > _ADEQUACY:
+            warnings.append(f"{name}: the model misses the data by {ratio:.1f}x the sensor noise estimated from "
+                            "the samples (a shorter --segment, more free keys, or a different model)")
 
     fitted_scenario = sc.replace({**values, "scenario.name": f"{sc.name}_fitted",
                                   "scenario.description": f"{sc.name} fitted to {Path(str(run.path)).name}: "

@@ -2,7 +2,7 @@
 
 Multiple shooting
 -----------------
-The recorded window is cut into segments (default 2 s, and at every gap of the input's
+The recorded window is cut into segments (default 0.5 s, and at every gap of the input's
 stamps).  Each segment is a transient of the scenario's compiled RK4 kernel
 (:mod:`sommer_twin.physics.integrator`, the monolithic structure + drive of Eq. 8,
 11-17 or 22-27 with the motor of Eq. 3/17/25) driven by the recorded input, started
@@ -14,9 +14,15 @@ exponentially from a seed nobody measured, and a captured rotor rings with a pha
 a 1 % parameter error shifts by half a period within seconds -- so one transient over
 the whole record (single shooting) has a cost landscape full of local minima (measured:
 from the nominal Section 5 model it stopped at k_m 2 % and R_m 9 % off).  Restarted
-every 2 s from states fitted to the data, each segment only has to be right for 2 s.
-Fitting the starts rather than copying them from the noisy samples keeps the estimate
-unbiased (copying biased k_m, R_m by over 100 standard errors).
+every 0.5 s from states fitted to the data, each segment only has to be right for
+0.5 s.  Fitting the starts rather than copying them from the noisy samples keeps the
+estimate unbiased (copying biased k_m, R_m by over 100 standard errors).  Why 0.5 s:
+the Cardan line's U-joints make its response depend on the shaft angles to 1e-5 rad
+(a 1 mrad error of the input angle grows into 1.6 rad/s of output speed within 2 s),
+so 2 s segments did not converge even at the true parameters while 0.5 s ones did in
+10 iterations; in Section 5 the 0.5 s segments also halved the standard errors (the
+restarts absorb the slow drift that the input's residual noise causes) and Section 3's
+(mechanical time constant 9.6 s) stayed within 2x.
 
 States the bag does not measure (a rig without whirl probes) cannot be restarted: then
 the window is one segment, those states start from the scenario's ``initial`` values,
@@ -46,7 +52,7 @@ __all__ = ["FreeParameter", "free_parameters", "model_channels", "state_sources"
            "DEFAULT_SEGMENT"]
 
 #: default segment length of the multiple shooting, s
-DEFAULT_SEGMENT = 2.0
+DEFAULT_SEGMENT = 0.5
 #: a switch, not a quantity: it cannot be estimated
 _SWITCHES = {"structure.material_damping_torque"}
 
@@ -475,6 +481,28 @@ class SegmentedModel:
         if not np.all(np.isfinite(pred)):
             return None
         return pred
+
+    def propagate(self, phi, nuisance, k: int) -> np.ndarray | None:
+        """The restarted states at the start of segment ``k + 1``, integrated from segment
+        ``k``'s start (its last RK4 step shortened to land on the instant), or None."""
+        sc = self.scenario_for(phi)
+        seg, nxt = self.segments[k], self.segments[k + 1]
+        n = max(1, int(math.ceil((nxt.start - seg.start) / self.dt - 1e-9)))
+        dt = (nxt.start - seg.start) / n
+        s0 = sc.initial_state()
+        s0[self.nuisance_states] = nuisance[k]
+        sl = slice(self.input_slices[k].start, self.input_slices[k + 1].stop)
+        _, s, _, _, _, m, status = sc.model.kernels.run(s0, seg.start, dt, n, n, self.input_time[sl],
+                                                        self.input_values[sl], sc.structure.to_array(),
+                                                        drive_array(sc.drive))
+        if status != 0 or m != 2:
+            return None
+        return s[1][self.nuisance_states]
+
+    def segment_misfit(self, r) -> np.ndarray:
+        """Mean squared weighted residual of each segment (about 1 where the model follows
+        the data)."""
+        return np.array([float(np.mean(r[rows] ** 2)) if rows.stop > rows.start else 0.0 for rows in self.seg_rows])
 
     def residuals(self, phi, nuisance, input_values=None) -> np.ndarray | None:
         """Weighted residuals (model - measured) / sigma, or None if the model diverged."""

@@ -14,6 +14,7 @@
 ``replay``     a bag into Rerun with the twin's blueprint
 ``bags``       the sample bags in ``bags/``
 ``sweep``      grid maps of a quantity over one or two parameters, on Dask
+``fit``        scenario parameters estimated from a recorded run (calibration)
 =============  ==========================================================================
 
 Every scenario command takes ``--scenario NAME`` (a file in ``config/`` or a path) and
@@ -27,13 +28,13 @@ import sys
 
 from ..physics.parameter_set import ParameterError
 from ..sweep import cli as sweep
-from . import analyze, record, reproduce, simulate, supervise, twin
+from . import analyze, fit, record, reproduce, simulate, supervise, twin
 from .common import OneLineParser
 
 __all__ = ["main", "build_parser"]
 
 #: command groups in the order ``--help`` lists them
-GROUPS = (simulate, reproduce, twin, supervise, analyze, record, sweep)
+GROUPS = (simulate, reproduce, twin, supervise, analyze, record, sweep, fit)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,184 @@
+"""Evaluation rows of the calibration: bags of mismatched plants, true values recovered.
+
+Each case records a plant that differs from the model (``plant`` overrides) as the twin
+would (:func:`~.rig.record_rig_bag`: every field with 1 % Gaussian noise, the input
+included, at 500 Hz and 1 kHz), fits the model's ``free`` keys from their nominal
+(or ``model``) values and passes when every estimate is within 3 standard errors and
+within its tolerance (3 %; k_m 1 %) of the plant's true value and the fit converged.
+
+:func:`fit_rows` returns rows ``{"id", "scenario", "what", "expected", "measured",
+"pass", "figures"}``; the verdict follows from ``figures`` alone
+(:func:`verdict`), so a consumer can recompute it.
+"""
+from __future__ import annotations
+
+import math
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .fit import fit
+from .rig import RigRecipe, record_rig_bag
+
+__all__ = ["FitCase", "FIT_CASES", "fit_rows", "fit_case", "verdict", "table", "RATES", "NOISE", "Z_LIMIT",
+           "TOLERANCE"]
+
+#: sample rates of the evaluation bags, Hz
+RATES = (500.0, 1000.0)
+#: sensor noise of the evaluation bags (fraction of each field's RMS)
+NOISE = 0.01
+#: an estimate may be this many standard errors from the true value
+Z_LIMIT = 3.0
+#: relative tolerance of an estimate (k_m: 1 %)
+TOLERANCE = 0.03
+_KM = "drive.torque_constant"
+
+
+@dataclass(frozen=True)
+class FitCase:
+    """One evaluation case (SI units).
+
+    ``free`` maps each estimated key to the plant's true value; ``plant`` makes the plant
+    (scenario overrides), ``model`` sets the model's starting values (``--set``).
+    """
+
+    id: str
+    scenario: str
+    what: str
+    plant: tuple
+    free: dict
+    profile: tuple
+    duration: float
+    model: tuple = ()
+    tolerance: dict = field(default_factory=dict)
+
+    def tolerance_of(self, key: str) -> float:
+        return self.tolerance.get(key, 0.01 if key == _KM else TOLERANCE)
+
+
+_R_PLUS = 5.0 / 1.1   # k_m/R_m +10 % at k_m = 0.5
+_R_MINUS = 5.0 / 0.9  # k_m/R_m -10 %
+
+FIT_CASES = (
+    FitCase("s5_drive", "second_kind", "Section 5, 60 V run-up of a plant with k_m 0.55 (model 0.5): k_m, R_m, "
+            "L_m, J", ("drive.torque_constant=0.55",),
+            {_KM: 0.55, "drive.resistance": 5.0, "drive.inductance": 0.01, "structure.spin_inertia": 0.02},
+            (60.0,), 12.0),
+    FitCase("s5_km_r_plus10", "second_kind", "Section 5: k_m/R_m +10 % (R_m 4.545 ohm): k_m, R_m",
+            (f"drive.resistance={_R_PLUS!r}",), {_KM: 0.5, "drive.resistance": _R_PLUS}, (60.0,), 12.0),
+    FitCase("s5_km_r_minus10", "second_kind", "Section 5: k_m/R_m -10 % (R_m 5.556 ohm): k_m, R_m",
+            (f"drive.resistance={_R_MINUS!r}",), {_KM: 0.5, "drive.resistance": _R_MINUS}, (60.0,), 12.0),
+    FitCase("s5_c_60_to_80", "second_kind", "Section 5: plant c 80 N·s/m, model 60: c",
+            ("structure.external_damping=80",), {"structure.external_damping": 80.0}, (60.0,), 12.0),
+    FitCase("s5_c_80_to_60", "second_kind", "Section 5: plant c 60 N·s/m, model 80: c", (),
+            {"structure.external_damping": 60.0}, (60.0,), 12.0, model=("structure.external_damping=80",)),
+    FitCase("s5_kzeta_190k", "second_kind", "Section 5: plant k_zeta 190 kN/m, model 160: k_zeta",
+            ("structure.stiffness_zeta=190000",), {"structure.stiffness_zeta": 190000.0}, (60.0,), 12.0),
+    FitCase("s3_plus", "first_kind_lateral", "Section 3, 50 V run-up through 1BW and 1FW: e +20 %, R_a +10 %, "
+            "K_y +10 %", ("structure.eccentricity=0.0012", "drive.resistance=5.467",
+                          "structure.bearing_stiffness_y=44000"),
+            {"structure.eccentricity": 0.0012, "drive.resistance": 5.467, "structure.bearing_stiffness_y": 44000.0},
+            (50.0,), 20.0),
+    FitCase("s3_minus", "first_kind_lateral", "Section 3, 50 V run-up: e -20 %, R_a -10 %, K_y -10 %",
+            ("structure.eccentricity=0.0008", "drive.resistance=4.473", "structure.bearing_stiffness_y=36000"),
+            {"structure.eccentricity": 0.0008, "drive.resistance": 4.473, "structure.bearing_stiffness_y": 36000.0},
+            (50.0,), 20.0),
+    FitCase("s4_damping_plus20", "first_kind_torsional", "Section 4, 300 N·m from rest: R_d and lambda +20 %",
+            ("structure.load_damping=3.6", "structure.material_damping=0.0024"),
+            {"structure.load_damping": 3.6, "structure.material_damping": 0.0024}, (300.0,), 10.0),
+    FitCase("s4_damping_minus20", "first_kind_torsional", "Section 4, 300 N·m from rest: R_d and lambda -20 %",
+            ("structure.load_damping=2.4", "structure.material_damping=0.0016"),
+            {"structure.load_damping": 2.4, "structure.material_damping": 0.0016}, (300.0,), 10.0),
+    FitCase("s4_motor", "first_kind_torsional", "Section 4, geared motor, 1000 V from rest: k_m +10 %, R_d -20 %, "
+            "lambda +20 %: k_m, R_m, R_d, lambda",
+            ("drive.kind=motor", "drive.torque_constant=5.5", "structure.load_damping=2.4",
+             "structure.material_damping=0.0024"),
+            {_KM: 5.5, "drive.resistance": 10.0, "structure.load_damping": 2.4, "structure.material_damping": 0.0024},
+            (1000.0,), 10.0, model=("drive.kind=motor",)),
+)
+
+
+def verdict(figures: dict) -> bool:
+    """Pass/fail of a row from its figures: converged, and every estimate within
+    ``z_limit`` standard errors and its tolerance of the true value."""
+    if not figures.get("converged"):
+        return False
+    limit = figures.get("z_limit", Z_LIMIT)
+    for f in figures["parameters"].values():
+        err = f["fitted"] - f["true"]
+        if not (abs(err) <= limit * f["std"] and abs(err) <= f["tolerance"] * abs(f["true"])):
+            return False
+    return True
+
+
+def _fmt(key: str, f: dict) -> str:
+    z = (f["fitted"] - f["true"]) / f["std"] if f["std"] > 0 else math.inf
+    return (f"{key.split('.')[-1]} {f['fitted']:.6g} ± {f['std']:.2g} (true {f['true']:.6g}, "
+            f"{100 * f['relative_error']:+.3f} %, {z:+.1f} std)")
+
+
+def fit_case(case: FitCase, rate_hz: float, noise: float = NOISE, seed: int = 1, workdir=None) -> dict:
+    """Record ``case``'s plant at ``rate_hz``, fit it, and return the row."""
+    with tempfile.TemporaryDirectory(dir=workdir) as tmp:
+        recipe = RigRecipe(case.scenario, case.plant, case.profile, case.duration, rate_hz, noise, seed=seed)
+        bag = record_rig_bag(Path(tmp) / case.id, recipe)
+        result = fit(bag, case.scenario, list(case.free), overrides=list(case.model))
+    params = {}
+    for e in result.parameters:
+        true = case.free[e.key]
+        params[e.key] = {"true": true, "fitted": e.value, "std": e.std, "initial": e.initial, "unit": e.unit,
+                         "relative_error": e.value / true - 1.0, "tolerance": case.tolerance_of(e.key),
+                         "z": (e.value - true) / e.std if e.std > 0 else math.inf}
+    figures = {"rate_hz": rate_hz, "noise": noise, "duration_s": case.duration, "seed": seed, "z_limit": Z_LIMIT,
+               "converged": result.converged, "evaluations": result.evaluations, "seconds": result.seconds,
+               "segments": len(result.segments), "parameters": params, "warnings": list(result.warnings)}
+    rate = f"{rate_hz / 1000:g}khz" if rate_hz >= 1000 else f"{rate_hz:g}hz"
+    return {"id": f"fit_{case.id}_{rate}", "scenario": case.scenario,
+            "what": f"{case.what} ({rate_hz:g} Hz, {100 * noise:g} % noise)",
+            "expected": f"each true value within {Z_LIMIT:g} standard errors and "
+                        + ", ".join(f"{100 * case.tolerance_of(k):g} %" for k in case.free),
+            "measured": "; ".join(_fmt(k, f) for k, f in params.items()),
+            "pass": verdict(figures), "figures": figures}
+
+
+def fit_rows(rates=RATES, noise: float = NOISE, cases=FIT_CASES, ids=None, workdir=None, progress=None) -> list:
+    """The evaluation rows: every case (or those whose id is in ``ids``) at every rate.
+
+    Parameters
+    ----------
+    rates : sequence of float
+        Sample rates in Hz of the recorded bags.
+    noise : float
+        Sensor noise, fraction of each field's RMS.
+    cases : sequence of FitCase
+    ids : collection of str, optional
+        Case ids to run (default all).
+    workdir : path, optional
+        Where the temporary bags go.
+    progress : callable, optional
+        ``progress(row)`` after each row.
+
+    Returns
+    -------
+    list of dict
+    """
+    rows = []
+    for k, case in enumerate(cases):
+        if ids is not None and case.id not in ids:
+            continue
+        for rate in rates:
+            row = fit_case(case, float(rate), noise, seed=k + 1, workdir=workdir)
+            rows.append(row)
+            if progress is not None:
+                progress(row)
+    return rows
+
+
+def table(rows) -> str:
+    """A markdown table of rows: id, what, true / fitted / std / relative error, verdict."""
+    lines = ["| id | key | true | fitted | std | error | z | pass |", "|---|---|---|---|---|---|---|---|"]
+    for row in rows:
+        for key, f in row["figures"]["parameters"].items():
+            lines.append(f"| `{row['id']}` | `{key}` | {f['true']:.6g} | {f['fitted']:.6g} | {f['std']:.2g} | "
+                         f"{100 * f['relative_error']:+.3f} % | {f['z']:+.2f} | {'yes' if row['pass'] else 'NO'} |")
+    return "\n".join(lines)
