@@ -239,6 +239,6 @@ def local_estimate(time, values, at: float, half_width: float, order: int = 2) -
         return float(y[lo]), 0.0
     deg = min(order, tt.size - 1)
     scale = max(float(np.max(np.abs(tt))), 1e-12)
-    coef = np.polynomial.polynomial.polyfit(tt / scale, y[lo:hi], deg)
+    coef = np.linalg.lstsq(np.vander(tt / scale, deg + 1, increasing=True), y[lo:hi], rcond=None)[0]
     rate = coef[1] / scale if deg >= 1 else 0.0
     return float(coef[0]), float(rate)

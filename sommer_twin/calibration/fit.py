@@ -213,14 +213,21 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
             new[name] = max(rms, _sigma_floor(run.channel(name).values))
         settled = all(abs(new[c] / sigma[c] - 1.0) < 0.05 for c in present)
         sigma = new
+        weights_before = model.sigma_rows.copy()
         model.set_sigma(sigma)
         if settled or not res.converged:
             break
     r = model.residuals(phi, nu)
     cost = 0.5 * float(r @ r)
 
-    # 4. standard errors: measurement part, then the input's noise through the model
-    jp, js = jacobian(model.residuals, phi, nu, r, steps, scales, model.seg_rows)
+    # 4. standard errors: measurement part, then the input's noise through the model.  The
+    # last iteration's Jacobian serves (its step changed the cost by < 1e-3), rescaled to the
+    # final weights; a fit that did not converge gets a fresh one
+    if res.converged and res.jacobians is not None:
+        scale = (weights_before / model.sigma_rows)[:, None]
+        jp, js = res.jacobians[0] * scale, res.jacobians[1] * scale
+    else:
+        jp, js = jacobian(model.residuals, phi, nu, r, steps, scales, model.seg_rows)
     system = ArrowSystem(jp, js, r, model.seg_rows)
     dof = max(1, r.size - len(params) - nu.size)
     s2 = 2.0 * cost / dof

@@ -308,13 +308,7 @@ class SegmentedModel:
         period = min(run.channel(c).period for c in self.channels)
         self.stride = max(1, int(math.floor(0.5 * period / self.dt + 1e-9))) if math.isfinite(period) else 1
         self._build_rows(sigma)
-        # each segment's slice of the input schedule (a short schedule is a cheaper lookup
-        # at every RK4 stage: 270 vs 400 ns per step with 1,000 vs 10,000 points)
-        self.input_slices = []
-        for seg in self.segments:
-            lo = max(0, int(np.searchsorted(self.input_time, seg.start, "right")) - 2)
-            hi = min(self.input_time.size, int(np.searchsorted(self.input_time, seg.end, "left")) + 2)
-            self.input_slices.append(slice(lo, hi))
+        self._schedule = self.schedule(self.input_values)
         self.evaluations = 0
 
     # -- layout -------------------------------------------------------------------------------
@@ -464,14 +458,14 @@ class SegmentedModel:
         self.evaluations += 1
         ps, pd = sc.structure.to_array(), drive_array(sc.drive)
         run = sc.model.kernels.run
-        sched_v = self.input_values if input_values is None else np.ascontiguousarray(input_values)
+        sched_t, sched_v, slices = self._schedule if input_values is None else self.schedule(input_values)
         base = sc.initial_state()
         rec = self._record
         for k, seg in enumerate(self.segments):
             s0 = base.copy()
             s0[self.nuisance_states] = nuisance[k]
-            sl = self.input_slices[k]
-            _, s, _, _, _, n, status = run(s0, seg.start, self.dt, self.steps[k], self.stride, self.input_time[sl],
+            sl = slices[k]
+            _, s, _, _, _, n, status = run(s0, seg.start, self.dt, self.steps[k], self.stride, sched_t[sl],
                                            sched_v[sl], ps, pd)
             a, b = self.rec_offsets[k], self.rec_offsets[k + 1]
             if status != 0 or n != b - a:
@@ -482,6 +476,32 @@ class SegmentedModel:
             return None
         return pred
 
+    def schedule(self, values):
+        """``(times, values, slices)``: the kernel's input schedule for input samples
+        ``values`` at the input stamps, and each segment's slice of it.
+
+        The schedule is piecewise linear between samples; samples inside a straight run
+        (every sample of a hold after total-variation conditioning) are dropped, which
+        leaves the same function with a handful of knots, and each segment gets only the
+        knots around it: the kernels look the input up at every RK4 stage, at 230 ns a
+        step with a few knots against 400 ns with 10,000."""
+        t = self.input_time
+        v = np.ascontiguousarray(values, dtype=np.float64)
+        if v.size > 2:
+            slope = np.diff(v) / np.diff(t)
+            tol = 1e-12 * (float(np.max(np.abs(slope))) + 1e-300)
+            keep = np.ones(v.size, bool)
+            keep[1:-1] = np.abs(np.diff(slope)) > tol
+            t, v = t[keep], v[keep]
+        t = np.ascontiguousarray(t)
+        v = np.ascontiguousarray(v)
+        slices = []
+        for seg in self.segments:
+            lo = max(0, int(np.searchsorted(t, seg.start, "right")) - 1)
+            hi = min(t.size, int(np.searchsorted(t, seg.end + self.stride * self.dt * 4, "left")) + 1)
+            slices.append(slice(lo, max(hi, lo + 1)))
+        return t, v, slices
+
     def propagate(self, phi, nuisance, k: int) -> np.ndarray | None:
         """The restarted states at the start of segment ``k + 1``, integrated from segment
         ``k``'s start (its last RK4 step shortened to land on the instant), or None."""
@@ -491,10 +511,10 @@ class SegmentedModel:
         dt = (nxt.start - seg.start) / n
         s0 = sc.initial_state()
         s0[self.nuisance_states] = nuisance[k]
-        sl = slice(self.input_slices[k].start, self.input_slices[k + 1].stop)
-        _, s, _, _, _, m, status = sc.model.kernels.run(s0, seg.start, dt, n, n, self.input_time[sl],
-                                                        self.input_values[sl], sc.structure.to_array(),
-                                                        drive_array(sc.drive))
+        sched_t, sched_v, slices = self._schedule
+        sl = slice(slices[k].start, slices[k + 1].stop)
+        _, s, _, _, _, m, status = sc.model.kernels.run(s0, seg.start, dt, n, n, sched_t[sl], sched_v[sl],
+                                                        sc.structure.to_array(), drive_array(sc.drive))
         if status != 0 or m != 2:
             return None
         return s[1][self.nuisance_states]

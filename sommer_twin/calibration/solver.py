@@ -49,6 +49,8 @@ class LMResult:
     iterations: int
     converged: bool
     message: str
+    #: (J_p, J_s) of the last iteration (at the iterate before the last, tiny, step)
+    jacobians: tuple = None
 
 
 class ArrowSystem:
@@ -78,6 +80,15 @@ class ArrowSystem:
             self.D.append(jsk.T @ jsk)
             self.gs.append(jsk.T @ r[rows])
         self.jp, self.js = jp, js
+        self._dinv = None
+        self._schur = None
+
+    @property
+    def d_inverse(self) -> list:
+        """Pseudo-inverses of the D_k (computed once)."""
+        if self._dinv is None:
+            self._dinv = [np.linalg.pinv(D) if self.m else np.zeros((0, 0)) for D in self.D]
+        return self._dinv
 
     def step(self, mu: float):
         """The Levenberg-Marquardt step (dphi, dS) with Marquardt's diagonal damping ``mu``."""
@@ -99,18 +110,20 @@ class ArrowSystem:
     def schur(self) -> np.ndarray:
         """Undamped Schur complement ``A - sum B_k D_k^+ B_k^T`` (the information on the
         parameters once the initial states are estimated too)."""
-        S = self.A.copy()
-        for B, D in zip(self.B, self.D):
-            if self.m:
-                S -= B @ np.linalg.pinv(D) @ B.T
-        return S
+        if self._schur is None:
+            S = self.A.copy()
+            for B, Di in zip(self.B, self.d_inverse):
+                if self.m:
+                    S -= B @ Di @ B.T
+            self._schur = S
+        return self._schur
 
     def parameter_shift(self, dr) -> np.ndarray:
         """Linearised change of the parameter estimate when the residuals change by ``dr``."""
         g = self.jp.T @ dr
-        for rows, B, D in zip(self.seg_rows, self.B, self.D):
+        for rows, B, Di in zip(self.seg_rows, self.B, self.d_inverse):
             if self.m:
-                g -= B @ (np.linalg.pinv(D) @ (self.js[rows].T @ dr[rows]))
+                g -= B @ (Di @ (self.js[rows].T @ dr[rows]))
         return -np.linalg.solve(self.schur(), g)
 
 
@@ -215,7 +228,8 @@ def levenberg_marquardt(residual, phi0, nuisance0, phi_steps, state_scales, seg_
         if callback is not None:
             callback(it, cost, phi)
         if not accepted:
-            return LMResult(phi, nu, r, cost, it, True, "no damped step lowers the cost further")
+            return LMResult(phi, nu, r, cost, it, True, "no damped step lowers the cost further", (jp, js))
         if decrease < tol:
-            return LMResult(phi, nu, r, cost, it, True, f"cost decrease {decrease:.2g} < {tol:g}")
-    return LMResult(phi, nu, r, cost, max_iterations, False, f"not converged in {max_iterations} iterations")
+            return LMResult(phi, nu, r, cost, it, True, f"cost decrease {decrease:.2g} < {tol:g}", (jp, js))
+    return LMResult(phi, nu, r, cost, max_iterations, False, f"not converged in {max_iterations} iterations",
+                    (jp, js))
