@@ -298,4 +298,4 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
         evaluations=model.evaluations, seconds=time.perf_counter() - wall, iterations=iterations,
         message=res.message, segments=[(s.start, s.end) for s in model.segments],
         segment_length=model.segment_length, input_noise=float(input_noise), input_unit=sc.command_unit,
-        input_draws=draws, cost=cost, degrees_of_freedom=dof, warnings=warnings, notes=notes)
+        input_draws=draws, cost=cost, degrees_of_freedom=dof, warnings=warnings, notes=notes, model_name=sc.name)

@@ -305,8 +305,7 @@ class SegmentedModel:
                     if np.any((ch.time >= start) & (ch.time < nxt))]
             ends.append(max(last) if last else start)
         self.segments = [Segment(a, b) for a, b in zip(starts, ends)]
-        period = min(run.channel(c).period for c in self.channels)
-        self.stride = max(1, int(math.floor(0.5 * period / self.dt + 1e-9))) if math.isfinite(period) else 1
+        self.stride = self._record_stride()
         self._build_rows(sigma)
         self._schedule = self.schedule(self.input_values)
         self.evaluations = 0
@@ -325,6 +324,28 @@ class SegmentedModel:
             if q == r:
                 return self.run.channel(f"whirl_{c}") is not None
         return False
+
+    def _record_stride(self) -> int:
+        """Kernel steps between recorded model states.
+
+        Stamps on the RK4 grid (a twin's bag, or any logger whose period is a multiple of
+        the step): the largest stride that still lands on every stamp, so the model is
+        read off exactly.  Other stamps: a record every 0.4 ms at most (and a quarter of
+        the sample period), where the 4-point interpolation errs by ~1e-4 of the signal
+        on the fastest transient there is (the 2 ms armature current after a step)."""
+        origin = min(float(s.start) for s in self.segments)
+        steps = []
+        for c in self.channels:
+            u = (self.run.channel(c).time - origin) / self.dt
+            k = np.round(u)
+            if np.any(np.abs(u - k) > 1e-6):
+                period = min(self.run.channel(c).period for c in self.channels)
+                return max(1, min(int(0.4e-3 / self.dt + 1e-9), int(math.floor(0.25 * period / self.dt + 1e-9))))
+            steps.append(k.astype(np.int64))
+        offsets = np.concatenate(steps + [np.array([int(round((s.start - origin) / self.dt))
+                                                     for s in self.segments])])
+        g = int(np.gcd.reduce(offsets[offsets > 0])) if np.any(offsets > 0) else 1
+        return max(1, g)
 
     def _build_rows(self, sigma: dict):
         h = self.stride * self.dt

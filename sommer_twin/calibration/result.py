@@ -133,6 +133,7 @@ class FitResult:
     degrees_of_freedom: int = 0
     warnings: list = field(default_factory=list)
     notes: list = field(default_factory=list)
+    model_name: str = ""  #: the scenario fitted (before ``_fitted``)
 
     # -- figures -------------------------------------------------------------------------------
     def estimate(self, key: str) -> ParameterEstimate:
@@ -149,7 +150,8 @@ class FitResult:
     def to_dict(self) -> dict:
         keys = [p.key for p in self.parameters]
         return {
-            "scenario": self.scenario.name,
+            "scenario": self.model_name,
+            "fitted_scenario": self.scenario.name,
             "bag": self.bag,
             "window_s": list(self.window),
             "parameters": {p.key: {"value": p.value, "std": p.std, "initial": p.initial, "unit": p.unit,
@@ -172,7 +174,7 @@ class FitResult:
         }
 
     def text(self) -> str:
-        lines = [f"fit of {self.scenario.name} to {self.bag} ({self.window[0]:g}-{self.window[1]:g} s, "
+        lines = [f"fit of {self.model_name} to {self.bag} ({self.window[0]:g}-{self.window[1]:g} s, "
                  f"{len(self.segments)} segment{'s' if len(self.segments) != 1 else ''})"]
         width = max(len(p.key) for p in self.parameters)
         for p in self.parameters:
@@ -207,7 +209,7 @@ class FitResult:
 
     def write_scenario(self, path) -> Path:
         """The fitted scenario as a ROS 2 parameter file (a scenario file)."""
-        lines = [f"Scenario {self.scenario.name}: fitted by sommer-twin fit to {self.bag}",
+        lines = [f"Scenario {self.scenario.name}: {self.model_name} fitted by sommer-twin fit to {self.bag}",
                  f"window {self.window[0]:g}-{self.window[1]:g} s; estimates (± standard error):"]
         for p in self.parameters:
             lines.append(f"  {p.key} = {p.value:.8g} ± {p.std:.3g} {p.unit} (was {p.initial:g})")
