@@ -83,6 +83,10 @@ FIT_CASES = (
             ("structure.eccentricity=0.0008", "drive.resistance=4.473", "structure.bearing_stiffness_y=36000"),
             {"structure.eccentricity": 0.0008, "drive.resistance": 4.473, "structure.bearing_stiffness_y": 36000.0},
             (50.0,), 20.0),
+    FitCase("s3_drive", "first_kind_lateral", "Section 3, 50 V run-up, static motor k_m 0.52, R_a 5.2, I_p 0.5 "
+            "(model 0.497, 4.97, 0.48): k_m, R_a, I_p",
+            ("drive.torque_constant=0.52", "drive.resistance=5.2", "structure.polar_inertia=0.5"),
+            {_KM: 0.52, "drive.resistance": 5.2, "structure.polar_inertia": 0.5}, (50.0,), 20.0),
     FitCase("s4_damping_plus20", "first_kind_torsional", "Section 4, 300 N·m from rest: R_d and lambda +20 %",
             ("structure.load_damping=3.6", "structure.material_damping=0.0024"),
             {"structure.load_damping": 3.6, "structure.material_damping": 0.0024}, (300.0,), 10.0),
@@ -94,6 +98,11 @@ FIT_CASES = (
             ("drive.kind=motor", "drive.torque_constant=5.5", "structure.load_damping=2.4",
              "structure.material_damping=0.0024"),
             {_KM: 5.5, "drive.resistance": 10.0, "structure.load_damping": 2.4, "structure.material_damping": 0.0024},
+            (1000.0,), 10.0, model=("drive.kind=motor",)),
+    FitCase("s4_motor_drive", "first_kind_torsional", "Section 4, geared motor, 1000 V from rest: k_m +10 %, L_m "
+            "+20 %, J_m +10 %: k_m, R_m, L_m, J_m",
+            ("drive.kind=motor", "drive.torque_constant=5.5", "drive.inductance=0.012", "structure.input_inertia=0.22"),
+            {_KM: 5.5, "drive.resistance": 10.0, "drive.inductance": 0.012, "structure.input_inertia": 0.22},
             (1000.0,), 10.0, model=("drive.kind=motor",)),
 )
 

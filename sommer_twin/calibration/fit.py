@@ -44,6 +44,9 @@ INPUT_DRAWS = 16
 _SIGMA_FLOOR = 1e-7
 #: residual RMS beyond this multiple of a channel's sensor noise: the model does not follow the data
 _ADEQUACY = 3.0
+#: ... unless it is below this fraction of the channel's RMS (a noise-free bag of the twin's own
+#: co-simulation differs from the monolithic model by ~3e-5 of the speed: not worth a warning)
+_NEGLIGIBLE = 1e-3
 #: a segment whose mean squared weighted residual exceeds this multiple of the median is re-seeded
 _MISFIT = 4.0
 #: iterations of the first pass before stuck segments are looked for
@@ -51,7 +54,7 @@ _FIRST_PASS = 10
 #: rounds of re-seeding
 _REPAIRS = 3
 #: reweighting passes of the channel sigmas (stop once all change by < 5 %)
-_REWEIGHTS = 4
+_REWEIGHTS = 2
 
 
 def _sigma_floor(values) -> float:
@@ -279,7 +282,8 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
         warnings.append(res.message)
     for name in present:
         ratio = sigma[name] / sensor_noise[name]
-        if ratio > _ADEQUACY:
+        signal = float(np.sqrt(np.mean(np.square(run.channel(name).values))))
+        if ratio > _ADEQUACY and sigma[name] > _NEGLIGIBLE * signal:
             warnings.append(f"{name}: the model misses the data by {ratio:.1f}x the sensor noise estimated from "
                             "the samples (a shorter --segment, more free keys, or a different model)")
 

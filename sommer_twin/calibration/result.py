@@ -234,7 +234,13 @@ class FitResult:
             t, y, f = c.time[::step], c.measured[::step], c.fitted[::step]
             ax = axes[row, 0]
             ax.plot(t, y, ".", ms=1.0, color="0.55", label="measured")
-            ax.plot(t, f, "-", lw=0.7, color="tab:blue", label="fitted")
+            # the model is not drawn across gaps of the record
+            if t.size > 2:
+                gaps = np.flatnonzero(np.diff(t) > 10 * np.median(np.diff(t))) + 1
+                tf, ff = np.insert(t, gaps, np.nan), np.insert(f, gaps, np.nan)
+            else:
+                tf, ff = t, f
+            ax.plot(tf, ff, "-", lw=0.7, color="tab:blue", label="fitted")
             ax.set_ylabel(f"{c.name}\n[{c.unit}]", fontsize=8)
             ax.grid(alpha=0.3)
             if row == 0:
@@ -249,7 +255,7 @@ class FitResult:
         for ax in axes[-1]:
             ax.set_xlabel("time [s]")
         est = ", ".join(f"{p.key.split('.')[-1]} {p.value:.4g}±{p.std:.2g}" for p in self.parameters)
-        fig.suptitle(f"{self.scenario.name} fitted to {Path(self.bag).name}: {est}", fontsize=9)
+        fig.suptitle(f"{self.model_name or self.scenario.name} fitted to {Path(self.bag).name}: {est}", fontsize=9)
         fig.tight_layout()
         fig.savefig(path, dpi=100)
         plt.close(fig)

@@ -26,7 +26,8 @@ through log/logit transforms (:class:`~.problem.FreeParameter`).
 
 Convergence: the cost is half the sum of residuals weighted by 1/sigma, so a cost
 decrease below ``tol`` (1e-3) moves the estimate by well under a tenth of a standard
-error.
+error; once the weights are the residuals' own (cost ~ rows/2), ``rtol`` 1e-8 of the
+cost is of the same order.
 """
 from __future__ import annotations
 
@@ -167,7 +168,7 @@ def jacobian(residual, phi, nuisance, r0, phi_steps, state_scales, seg_rows):
 
 
 def levenberg_marquardt(residual, phi0, nuisance0, phi_steps, state_scales, seg_rows, *, tol: float = 1e-3,
-                        max_iterations: int = 60, mu0: float = 1.0, callback=None) -> LMResult:
+                        rtol: float = 1e-8, max_iterations: int = 60, mu0: float = 1.0, callback=None) -> LMResult:
     """Minimise ``0.5 |residual(phi, nuisance)|^2`` over parameters and initial states.
 
     Parameters
@@ -184,8 +185,10 @@ def levenberg_marquardt(residual, phi0, nuisance0, phi_steps, state_scales, seg_
         Typical size of each state (relative steps below it become absolute).
     seg_rows : list of slice
         Residual rows of each segment.
-    tol : float
-        Stop when an accepted step lowers the cost by less than this.
+    tol, rtol : float
+        Stop when an accepted step lowers the cost by less than ``tol`` or ``rtol`` times
+        the cost (the second ends the first pass early when the residual weights are still
+        far too large, as for a noise-free bag, where the first guess of the noise is tiny).
     mu0 : float
         Initial Marquardt damping (1: cautious first steps; a Gauss-Newton first step
         from a 10 % wrong model overshoots into another basin).
@@ -229,7 +232,8 @@ def levenberg_marquardt(residual, phi0, nuisance0, phi_steps, state_scales, seg_
             callback(it, cost, phi)
         if not accepted:
             return LMResult(phi, nu, r, cost, it, True, "no damped step lowers the cost further", (jp, js))
-        if decrease < tol:
-            return LMResult(phi, nu, r, cost, it, True, f"cost decrease {decrease:.2g} < {tol:g}", (jp, js))
+        if decrease < max(tol, rtol * cost):
+            return LMResult(phi, nu, r, cost, it, True, f"cost decrease {decrease:.2g} < {max(tol, rtol * cost):.2g}",
+                            (jp, js))
     return LMResult(phi, nu, r, cost, max_iterations, False, f"not converged in {max_iterations} iterations",
                     (jp, js))
