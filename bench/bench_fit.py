@@ -16,6 +16,7 @@ Run: ``.venv/bin/python bench/bench_fit.py [--duration 70] [--rate 500] [--repea
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -65,32 +66,38 @@ def main():
         sched_t, sched_v, _ = model.schedule(model.input_values)
         dt = sc.settings.time_step
         n_steps = int(round(args.duration / dt))
-        best_sim = np.inf
+        best_sim = best_sim_cpu = np.inf
         for _ in range(5):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             sc.model.kernels.run(sc.initial_state(), 0.0, dt, n_steps, model.stride, sched_t, sched_v,
                                  sc.structure.to_array(), drive_array(sc.drive))
             best_sim = min(best_sim, time.perf_counter() - t0)
+            best_sim_cpu = min(best_sim_cpu, time.process_time() - c0)
         print(f"baseline: one {args.duration:g} s simulation (dt {dt:g} s, {n_steps} RK4 steps, best of 5) "
-              f"{best_sim * 1e3:.1f} ms")
+              f"{best_sim * 1e3:.1f} ms wall, {best_sim_cpu * 1e3:.1f} ms CPU")
 
-        best = None
+        best, best_cpu = None, np.inf
         for _ in range(max(1, args.repeat)):
+            cpu = time.process_time()
             res = fit(bag, "second_kind", FREE)
+            cpu = time.process_time() - cpu
             if best is None or res.seconds < best.seconds:
-                best = res
+                best, best_cpu = res, cpu
     res = best
-    print(f"fit of {len(FREE)} parameters: {res.seconds:.1f} s wall, {res.evaluations} model evaluations, "
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"fit of {len(FREE)} parameters: {res.seconds:.1f} s wall ({best_cpu:.1f} s of CPU in this process; "
+          f"load average {load:.1f} on {os.cpu_count()} cores), {res.evaluations} model evaluations, "
           f"{res.iterations} iterations, {len(res.segments)} segments, converged {res.converged}")
-    per_eval = res.seconds / res.evaluations
-    print(f"  = {res.seconds / best_sim:.0f}x the baseline simulation; {per_eval * 1e3:.1f} ms of wall time per "
-          f"evaluation = {per_eval / best_sim:.2f}x the baseline (the rest: Jacobian algebra, starting states, "
-          "input-noise draws)")
+    per_eval = best_cpu / res.evaluations
+    print(f"  = {best_cpu / best_sim_cpu:.0f}x the baseline's CPU time ({res.seconds / best_sim:.0f}x its wall time); "
+          f"{per_eval * 1e3:.1f} ms of CPU per model evaluation = {per_eval / best_sim_cpu:.2f}x the baseline "
+          "(the rest: Jacobian algebra, starting states, input-noise draws)")
     for p in res.parameters:
         t = TRUE[p.key]
         print(f"  {p.key:<24} {p.value:.6g} ± {p.std:.2g} (true {t:g}: {100 * (p.value / t - 1):+.3f} %, "
               f"{(p.value - t) / p.std:+.2f} std)")
-    print(f"  issue 16 asks <= 30 s on 2 cores: {'met' if res.seconds <= 30 else 'NOT met'}")
+    print(f"  issue 16 asks <= 30 s on 2 cores: {'met' if res.seconds <= 30 else 'NOT met'} "
+          f"({res.seconds:.1f} s wall, {best_cpu:.1f} s CPU)")
 
 
 if __name__ == "__main__":

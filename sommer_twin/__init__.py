@@ -3,7 +3,8 @@
 The sub-packages are the architecture, bottom to top (the README's layout table;
 ``tests/test_layers.py`` keeps every import pointing down): ``physics``, ``simulation``,
 ``cosim``, ``analyses``, ``sweep``, ``supervision``, ``reproduce`` (no ROS), then
-``interface``, ``ros``, ``recording``, ``viz``, ``nodes``, ``tools`` and ``cli``.
+``interface``, ``ros``, ``recording``, ``calibration`` (no ROS), ``viz``, ``nodes``, ``tools`` and
+``cli``.
 """
 __version__ = "0.1.0"
 

@@ -231,15 +231,15 @@ class Segment:
     end: float
 
 
-def _segment_starts(times: np.ndarray, t_end: float, length: float) -> list[float]:
-    """Segment start instants: input stamps about ``length`` s apart, and every input
-    stamp after a gap (> 10 sample periods and > 50 ms); a tail shorter than half a
-    segment joins the segment before it."""
+def _segment_starts(times: np.ndarray, t_end: float, length: float, at_gaps: bool = True) -> list[float]:
+    """Segment start instants: input stamps about ``length`` s apart (none for 0), and
+    with ``at_gaps`` every input stamp after a gap (> 10 sample periods and > 50 ms); a
+    tail shorter than half a segment joins the segment before it."""
     if times.size < 2:
         raise ParameterError("the window holds fewer than two input samples")
     period = float(np.median(np.diff(times)))
     gap = max(10.0 * period, 0.05)
-    after_gap = set(float(times[k + 1]) for k in np.flatnonzero(np.diff(times) > gap))
+    after_gap = set(float(times[k + 1]) for k in np.flatnonzero(np.diff(times) > gap)) if at_gaps else set()
     starts = [float(times[0])]
     next_cut = starts[0] + length if length > 0 else math.inf
     for t in times[1:]:
@@ -297,7 +297,8 @@ class SegmentedModel:
             segment_length = 0.0  # states nobody measured cannot be restarted: single shooting
             self.nuisance_states = [q for q in self.nuisance_states if measured[q]]
         self.segment_length = float(segment_length)
-        starts = _segment_starts(self.input_time, t_end, self.segment_length)
+        # a state nobody measured cannot restart after a gap either
+        starts = _segment_starts(self.input_time, t_end, self.segment_length, at_gaps=not self.unmeasured)
         ends = []
         for k, start in enumerate(starts):
             nxt = starts[k + 1] if k + 1 < len(starts) else math.inf
@@ -315,7 +316,6 @@ class SegmentedModel:
         _, names, _ = self.sources[q]
         if any(self.run.channel(c) is not None for c in names):
             return True
-        name = self.sources[q][0]
         m = self.scenario.model
         for joint, (a, w) in zip(m.spin_joints, m.spin_joint_index):  # an angle from its speed
             if q == a:

@@ -191,8 +191,9 @@ class FitResult:
         for c in self.channels:
             lines.append(f"    {c.name:<22} {c.residual_rms:10.4g} {c.unit}  ({c.sigma:.4g})")
         if self.input_noise > 0:
-            lines.append(f"  input noise {self.input_noise:.3g} {self.input_unit} (carried into the standard errors "
-                         f"by {self.input_draws} draws)")
+            how = (f"carried into the standard errors by {self.input_draws} draws" if self.input_draws
+                   else "not in the standard errors: no draws")
+            lines.append(f"  input noise {self.input_noise:.3g} {self.input_unit} ({how})")
         state = "converged" if self.converged else "NOT converged"
         lines.append(f"  {state} ({self.message}) after {self.iterations} iterations, {self.evaluations} model "
                      f"evaluations, {self.seconds:.1f} s")

@@ -19,7 +19,6 @@ clock); log times trail them by 1 ms.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +27,6 @@ import numpy as np
 
 from ..interface.cdr import joint_state_payloads
 from ..interface.topics import MOTOR_JOINTS, MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL
-from ..physics.motor import drive_array
 from ..physics.parameter_set import ParameterError
 from ..recording.bag_writer import BagWriter, custom_data_for
 from ..simulation.profiles import InputProfile
@@ -153,7 +151,7 @@ def record_rig_bag(path, recipe: RigRecipe, compression_level: int = 3) -> Path:
     states, current = res.states, res.armature_current
     # motor/state: charge, shaft angle | current, shaft speed | terminal voltage, torque
     charge = np.concatenate([[0.0], np.cumsum(0.5 * (current[1:] + current[:-1]) * np.diff(t_grid))])
-    ps, pd = plant.structure.to_array(), drive_array(plant.drive)
+    ps = plant.structure.to_array()
     rates = np.zeros((t_grid.size, m.n_states))
     whirl_rate_missing = [k for k, r in enumerate(m.whirl_rate_index) if r is None]
     if whirl_rate_missing:  # a coordinate whose rate is not a state (the coupler twist)
@@ -162,7 +160,6 @@ def record_rig_bag(path, recipe: RigRecipe, compression_level: int = 3) -> Path:
         for i in sel:
             m.derivative(t_grid[i], states[i], res.drive_torque[i], ps, ds)
             rates[i] = ds[:m.n_states]
-    del pd
 
     def names(twin):
         return tuple(recipe.joints.get(j, j) for j in twin)
