@@ -402,6 +402,7 @@ class SegmentedModel:
         self.row_channel = np.concatenate(rows_chan)
         self.seg_rows = seg_rows
         self._record = np.empty((int(self.rec_offsets[-1]), self.scenario.model.n_states + 1))
+        self._on_grid = bool(np.all(self.w4[:, 0] == 1.0) and not np.any(self.w4[:, 1:]))
 
     @property
     def n_rows(self) -> int:
@@ -492,7 +493,10 @@ class SegmentedModel:
             if status != 0 or n != b - a:
                 return None
             rec[a:b] = s
-        pred = np.einsum("ij,ij->i", rec[self.idx4, self.row_column[:, None]], self.w4)
+        if self._on_grid:  # every stamp is a recorded instant: read it off
+            pred = rec[self.idx4[:, 0], self.row_column]
+        else:
+            pred = np.einsum("ij,ij->i", rec[self.idx4, self.row_column[:, None]], self.w4)
         if not np.all(np.isfinite(pred)):
             return None
         return pred
