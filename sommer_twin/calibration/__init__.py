@@ -10,7 +10,7 @@ fitted scenario as a parameter file the nodes and the supervision run on.
 ``conditioning``  noise levels, the input's conditioning (total variation), state estimates
 ``problem``       free parameters, what the model predicts, the shooting segments
 ``solver``        Levenberg-Marquardt on the arrow-structured normal equations
-``fit``           :func:`fit`: the whole estimate
+``fit``           :func:`fit.fit`: the whole estimate
 ``result``        :class:`FitResult` (text, JSON, plot, the fitted scenario file)
 ``rig``           rig-like bags from a perturbed plant (:func:`record_rig_bag`)
 ``evaluation``    the evaluation rows: mismatched plants, true values recovered
@@ -20,8 +20,9 @@ ROS-free (it reads bags with :mod:`sommer_twin.recording.mcap_scan`); the comman
 """
 from .. import lazy_exports
 
+# (the estimate itself is ``sommer_twin.calibration.fit.fit``: a package attribute ``fit``
+# would be shadowed by the submodule of that name once it is imported)
 _EXPORTS = {
-    "fit": ("fit",),
     "recorded": ("read_run", "RecordedRun", "Channel"),
     "result": ("FitResult", "ParameterEstimate", "write_scenario_file"),
     "rig": ("RigRecipe", "record_rig_bag", "SAMPLE_RIG_BAG"),
