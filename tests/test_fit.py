@@ -312,3 +312,25 @@ def test_sample_rig_bag_is_the_recipes():
     v = run.channel("spin_speed")
     assert abs(1.0 / v.period - SAMPLE_RIG_BAG.rate_hz) < 5 and abs(v.time[-1] - SAMPLE_RIG_BAG.duration) < 0.01
     assert run.custom_data == {}
+
+
+def test_the_loop_closes_record_fit_supervise(tmp_path):
+    """Issue 16's loop: a rig-like run-up of a Section 5 plant whose k_m is 10 % above the
+    model's, fitted, then 130 rad/s supervised on that plant with the nominal and with the
+    fitted model: the fitted one reaches it on the plant's record, in fewer boosts (its
+    first boost is the one this plant needs)."""
+    from sommer_twin.calibration.evaluation import LOOP_CASES, loop_row, loop_verdict
+
+    row = loop_row(next(c for c in LOOP_CASES if c.id == "loop_s5_km055"), workdir=tmp_path)
+    f = row["figures"]
+    assert row["pass"] and loop_verdict(f)
+    assert f["fit"]["drive.torque_constant"]["value"] == pytest.approx(0.55, rel=0.01)
+    assert f["fitted"]["reached"] and abs(f["fitted"]["mean_speed_rad_s"] - 130.0) <= 1.3
+    assert f["fitted"]["attempts"] < f["nominal"]["attempts"]
+    # the verdict is the figures': a fitted model that needed as many boosts, or missed, fails
+    worse = json.loads(json.dumps(f))
+    worse["fitted"]["attempts"] = worse["nominal"]["attempts"]
+    assert not loop_verdict(worse)
+    worse["fitted"]["reached"] = False
+    worse["nominal"]["reached"] = False
+    assert not loop_verdict(worse)

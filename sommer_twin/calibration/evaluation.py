@@ -17,11 +17,15 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..simulation.scenario import load_scenario
+from ..supervision.harness import run_supervised
+from ..supervision.sensors import SensorSettings
+from ..supervision.verdicts import plant_holds, plant_state
 from .fit import fit
 from .rig import RigRecipe, record_rig_bag
 
 __all__ = ["FitCase", "FIT_CASES", "fit_rows", "fit_case", "verdict", "table", "RATES", "NOISE", "Z_LIMIT",
-           "TOLERANCE"]
+           "TOLERANCE", "LoopCase", "LOOP_CASES", "loop_row", "loop_rows", "loop_verdict", "loop_table"]
 
 #: sample rates of the evaluation bags, Hz
 RATES = (500.0, 1000.0)
@@ -150,7 +154,19 @@ def fit_case(case: FitCase, rate_hz: float, noise: float = NOISE, seed: int = 1,
             "pass": verdict(figures), "figures": figures}
 
 
-def fit_rows(rates=RATES, noise: float = NOISE, cases=FIT_CASES, ids=None, workdir=None, progress=None) -> list:
+def _pool_map(fn, args, workers: int):
+    """``fn`` over ``args`` in ``workers`` forked processes (in order), or here."""
+    if workers <= 1 or len(args) <= 1:
+        return [fn(*a) for a in args]
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork")) as pool:
+        return list(pool.map(fn, *zip(*args)))
+
+
+def fit_rows(rates=RATES, noise: float = NOISE, cases=FIT_CASES, ids=None, workdir=None, progress=None,
+             workers: int = 1) -> list:
     """The evaluation rows: every case (or those whose id is in ``ids``) at every rate.
 
     Parameters
@@ -166,20 +182,19 @@ def fit_rows(rates=RATES, noise: float = NOISE, cases=FIT_CASES, ids=None, workd
         Where the temporary bags go.
     progress : callable, optional
         ``progress(row)`` after each row.
+    workers : int
+        Processes to run the rows in (``progress`` is then called once each is back).
 
     Returns
     -------
     list of dict
     """
-    rows = []
-    for k, case in enumerate(cases):
-        if ids is not None and case.id not in ids:
-            continue
-        for rate in rates:
-            row = fit_case(case, float(rate), noise, seed=k + 1, workdir=workdir)
-            rows.append(row)
-            if progress is not None:
-                progress(row)
+    args = [(case, float(rate), noise, k + 1, workdir) for k, case in enumerate(cases)
+            if ids is None or case.id in ids for rate in rates]
+    rows = _pool_map(fit_case, args, workers)
+    for row in rows:
+        if progress is not None:
+            progress(row)
     return rows
 
 
@@ -190,4 +205,109 @@ def table(rows) -> str:
         for key, f in row["figures"]["parameters"].items():
             lines.append(f"| `{row['id']}` | `{key}` | {f['true']:.6g} | {f['fitted']:.6g} | {f['std']:.2g} | "
                          f"{100 * f['relative_error']:+.3f} % | {f['z']:+.2f} | {'yes' if row['pass'] else 'NO'} |")
+    return "\n".join(lines)
+
+
+# -- the loop closed: record, fit, supervise with the fit ------------------------------------------
+
+@dataclass(frozen=True)
+class LoopCase:
+    """Record a run-up of ``plant``, fit ``free`` from it, then supervise ``target`` (rad/s)
+    on that plant twice: with the nominal model and with the fitted one (SI units)."""
+
+    id: str
+    scenario: str
+    what: str
+    plant: tuple
+    free: tuple
+    profile: tuple
+    record_s: float
+    target: float
+    duration: float
+
+
+LOOP_CASES = (
+    LoopCase("loop_s5_km055", "second_kind", "Section 5, plant k_m 0.55 (model 0.5): fit k_m and R_m from a 60 V "
+             "run-up, then target 130 rad/s", ("drive.torque_constant=0.55",),
+             (_KM, "drive.resistance"), (60.0,), 12.0, 130.0, 40.0),
+    LoopCase("loop_s3_ky09_70", "first_kind_lateral", "Section 3, plant K_y -10 % (1FW 65.5-69.0 rad/s; the model "
+             "says 69.0-72.8): fit K_y and e from a 50 V run-up, then target 70 rad/s",
+             ("structure.bearing_stiffness_y=36000",), ("structure.bearing_stiffness_y", "structure.eccentricity"),
+             (50.0,), 40.0, 70.0, 150.0),
+)
+
+
+def loop_verdict(figures: dict) -> bool:
+    """Pass/fail from the figures: the plant holds the target; with the fitted model the
+    plant's final mean is within 1 % of it and free; and the fitted model did better than
+    the nominal one -- it reached a target the nominal one missed or refused, or reached
+    it in fewer boosts."""
+    fitted, nominal = figures["fitted"], figures["nominal"]
+    if not (figures["holdable"] and fitted["reached"]):
+        return False
+    return (not nominal["reached"]) or fitted["attempts"] < nominal["attempts"]
+
+
+def _supervised(model, plant, case, sensors) -> dict:
+    run = run_supervised(model, case.target, case.duration, plant=plant, sensors=sensors)
+    state = plant_state(plant, run.time, run.speed, run.whirl, run.command)
+    reached = abs(state.mean_speed - case.target) <= 0.01 * case.target and state.free
+    return {"outcome": run.outcome, "attempts": run.attempts, "mean_speed_rad_s": state.mean_speed,
+            "free": state.free, "reached": bool(reached and run.outcome not in ("refused", "failed")),
+            "time_to_target_s": run.time_to_target, "energy_j": run.energy_j, "reason": run.reason}
+
+
+def loop_row(case: LoopCase, rate_hz: float = 500.0, noise: float = NOISE, seed: int = 11, workdir=None) -> dict:
+    """Record ``case``'s plant as a rig would, fit the model from the bag, and supervise the
+    target with the nominal and the fitted model on the same plant (sensors with the same
+    noise); returns the row."""
+    with tempfile.TemporaryDirectory(dir=workdir) as tmp:
+        recipe = RigRecipe(case.scenario, case.plant, case.profile, case.record_s, rate_hz, noise, seed=seed)
+        bag = record_rig_bag(Path(tmp) / case.id, recipe)
+        result = fit(bag, case.scenario, list(case.free))
+    nominal = load_scenario(case.scenario)
+    fitted = nominal.replace({e.key: e.value for e in result.parameters})
+    plant = nominal.replace(list(case.plant))
+    sensors = SensorSettings(noise=noise, seed=seed)
+    scan = plant_holds(plant, case.target, case.duration)
+    figures = {"rate_hz": rate_hz, "noise": noise, "holdable": scan.holdable,
+               "fit": {e.key: {"value": e.value, "std": e.std, "initial": e.initial} for e in result.parameters},
+               "nominal": _supervised(nominal, plant, case, sensors),
+               "fitted": _supervised(fitted, plant, case, sensors)}
+
+    def said(f):
+        return (f"{f['outcome']} after {f['attempts']} boost{'s' if f['attempts'] != 1 else ''}, plant "
+                f"{f['mean_speed_rad_s']:.2f} rad/s")
+
+    return {"id": case.id, "scenario": case.scenario, "what": case.what,
+            "expected": f"the fitted model reaches {case.target:g} rad/s on the plant, where the nominal one "
+                        f"misses it or needs more boosts",
+            "measured": f"nominal model: {said(figures['nominal'])}; fitted model ("
+                        + ", ".join(f"{k.split('.')[-1]} {v['value']:.5g}" for k, v in figures["fit"].items())
+                        + f"): {said(figures['fitted'])}",
+            "pass": loop_verdict(figures), "figures": figures}
+
+
+def loop_rows(cases=LOOP_CASES, ids=None, workdir=None, progress=None, workers: int = 1) -> list:
+    """The loop-closing rows (:data:`LOOP_CASES`, or those whose id is in ``ids``)."""
+    args = [(case, 500.0, NOISE, 11, workdir) for case in cases if ids is None or case.id in ids]
+    rows = _pool_map(loop_row, args, workers)
+    for row in rows:
+        if progress is not None:
+            progress(row)
+    return rows
+
+
+def loop_table(rows) -> str:
+    """A markdown table of the loop-closing rows."""
+    lines = ["| id | what | nominal model | fitted model | pass |", "|---|---|---|---|---|"]
+    for row in rows:
+        f = row["figures"]
+
+        def cell(x):
+            return (f"{x['outcome']} after {x['attempts']} boost{'s' if x['attempts'] != 1 else ''}, "
+                    f"{x['mean_speed_rad_s']:.2f} rad/s")
+
+        lines.append(f"| `{row['id']}` | {row['what']} | {cell(f['nominal'])} | {cell(f['fitted'])} | "
+                     f"{'yes' if row['pass'] else 'NO'} |")
     return "\n".join(lines)

@@ -51,24 +51,44 @@ def _cmd_supervise(args) -> int:
     return 0 if ok else 1
 
 
+GROUPS = ("detection", "false_alarm", "control", "fit", "loop")
+
+
 def _cmd_evaluate(args) -> int:
     from pathlib import Path
 
-    from ..supervision.evaluation import CONFIGURATIONS, evaluate, markdown, table
+    from ..calibration import evaluation as calibration
+    from ..supervision.evaluation import CONFIGURATIONS, EvaluationRow, evaluate, markdown, table
+    from ..supervision.evaluation import GROUPS as SUPERVISION
 
     known = {c[0] or "exact": c[0] for c in CONFIGURATIONS}
     configs = None if not args.configuration else [known[c] for c in args.configuration]
-    rows = evaluate(ids=set(args.only) if args.only else None, configurations=configs, workers=args.workers,
-                    plant_set=args.plant_overrides)
-    if not rows:
-        print("error: no evaluation row matches --only" + (" and takes every --plant-set key"
-                                                           if args.plant_overrides else ""))
+    groups = set(args.group or GROUPS)
+    only = set(args.only) if args.only else None
+    ids = {c.id for g in groups & set(SUPERVISION) for c in SUPERVISION[g][0]}
+    rows = evaluate(ids=ids if only is None else ids & only, configurations=configs, workers=args.workers,
+                    plant_set=args.plant_overrides) if groups & set(SUPERVISION) else []
+    fits = loops = []
+    if "fit" in groups and not args.plant_overrides:
+        fits = calibration.fit_rows(ids=only, workers=args.workers)
+    if "loop" in groups and not args.plant_overrides:
+        loops = calibration.loop_rows(ids=only, workers=args.workers)
+    extra = [EvaluationRow(r["id"], r["scenario"], r["what"], r["expected"], r["measured"], r["pass"], r["figures"])
+             for r in fits + loops]
+    if not rows and not extra:
+        print("error: no evaluation row matches --only/--group" + (" and takes every --plant-set key"
+                                                                   if args.plant_overrides else ""))
         return 2
-    print(table(rows))
-    write_json(args.json, {"rows": [r.to_dict() for r in rows]})
+    print(table(rows + extra))
+    write_json(args.json, {"rows": [r.to_dict() for r in rows + extra]})
     if args.markdown:
-        Path(args.markdown).write_text(markdown(rows) + "\n")
-    return 0 if all(r.passed for r in rows) else 1
+        parts = [markdown(rows)] if rows else []
+        if fits:
+            parts.append(calibration.table(fits))
+        if loops:
+            parts.append(calibration.loop_table(loops))
+        Path(args.markdown).write_text("\n\n".join(parts) + "\n")
+    return 0 if all(r.passed for r in rows + extra) else 1
 
 
 def register(sub) -> None:
@@ -96,7 +116,9 @@ def register(sub) -> None:
     p = sub.add_parser("evaluate", help="the detector's and supervisor's evaluation suite",
                        description="Detection, false alarms and control, on plants equal to the model and on "
                                    "plants that differ from it, every verdict from the plant's own record; with "
-                                   "exact sensors, 1 %% noise on every channel, and 250 Hz sensors 5 ms late.")
+                                   "exact sensors, 1 %% noise on every channel, and 250 Hz sensors 5 ms late. "
+                                   "Then the calibration: fits of rig-like bags of mismatched plants, and the loop "
+                                   "record -> fit -> supervise with the fit.")
     p.add_argument("--json", help='write {"rows": [{"id", "scenario", "what", "expected", "measured", "pass", '
                                   '"figures"}]}')
     p.add_argument("--markdown", metavar="FILE", help="write the rows as a Markdown table (one column per "
@@ -104,7 +126,11 @@ def register(sub) -> None:
     p.add_argument("--only", action="append", default=[], metavar="ID",
                    help="run only this row (its id without a configuration suffix; repeatable)")
     p.add_argument("--configuration", action="append", default=[], choices=("exact", "_noise", "_sensors"),
-                   help="run only this configuration (repeatable; default all three)")
+                   help="run only this sensor configuration of the supervision rows (repeatable; default all "
+                        "three)")
+    p.add_argument("--group", action="append", default=[], choices=GROUPS,
+                   help="run only this group (repeatable; default all: the detector's, the supervisor's, the "
+                        "calibration's fits of mismatched plants, and the loop record -> fit -> supervise)")
     p.add_argument("--plant-set", dest="plant_overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="make every row's plant differ further from its model (the rows whose scenario takes the "
                         "key; their ids get +plant), e.g. drive.resistance=5.5 (repeatable)")

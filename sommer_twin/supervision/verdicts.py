@@ -209,8 +209,8 @@ def plant_holds(plant, target: float, duration: float, tolerance: float = 0.01,
     first boost (``boosts`` x the plant's hold command) that brings the speed up to the
     target (or past the zone and short of the next one) is held until it does; then the
     hold command, ``holds`` x the plant's hold command of the target, to the end of
-    ``duration`` s.  The two hold commands whose final means bracket the target are
-    refined by one secant step.  Holdable: a profile ends with its mean within
+    ``duration`` s.  Between the two hold commands whose final means bracket the target a
+    secant step, then bisection (up to 8 more runs) look for one that holds it.  Holdable: a profile ends with its mean within
     ``tolerance`` of the target and outside every zone (:class:`PlantState`).
     """
     key = (_key(plant), float(target), float(duration), float(tolerance), tuple(holds), tuple(boosts))
@@ -249,9 +249,20 @@ def _hold_scan(plant, target, duration, tolerance, holds, boosts) -> HoldScan:
     tried = [(f * h0, *run(f * h0)) for f in holds]
     pairs = sorted(tried)
     for (ha, ma, fa), (hb, mb, fb) in zip(pairs, pairs[1:]):
-        if fa and fb and ma <= target <= mb and mb > ma:  # refine between a bracketing pair
+        if ma <= target <= mb and mb > ma:  # refine within the bracketing pair
+            # secant first, then bisection: near a jump (the upper branch just past a critical
+            # speed ends) the final speed is not continuous in the hold command
             h = ha + (target - ma) * (hb - ha) / (mb - ma)
-            tried.append((h, *run(h)))
+            for _ in range(8):
+                m, f = run(h)
+                tried.append((h, m, f))
+                if f and abs(m - target) <= tolerance * target:
+                    break
+                if m < target:
+                    ha = h
+                else:
+                    hb = h
+                h = 0.5 * (ha + hb)
             break
     good = [x for x in tried if x[2]]
     best = min(good or tried, key=lambda x: abs(x[1] - target))
