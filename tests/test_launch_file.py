@@ -7,7 +7,7 @@ arguments the real classes take (launch 3.7 / launch_ros 0.28), so a misspelt ke
 fails here -- and by checking what it hands them: the arguments ``--show-args`` lists,
 the nodes, their parameter files, namespace and remappings.  :mod:`sommer_twin.tools.launch_plan`
 (the decisions) is tested directly, every bad argument included.  That the file runs
-under the real ``ros2 launch`` was checked by hand (README, "ros2 launch").
+under the real ``ros2 launch`` was checked by hand (docs/interface.md, "ros2 launch").
 """
 import ast
 import importlib.util

@@ -1,4 +1,4 @@
-"""The state topics' QoS as the README states it (issue 11, item 4), both cases measured.
+"""The state topics' QoS as docs/interface.md states it (issue 11, item 4), both cases measured.
 
 A reader in its own process (as ``ros2 topic echo`` or a recorder) that joins late with
 the publishers' own QoS (reliable, transient-local, depth 10,000) receives the last

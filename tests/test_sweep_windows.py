@@ -53,7 +53,7 @@ def test_third_kind_c100_narrow_window_below_the_escape():
     assert [e.escapes_above for e in w.edges] == [True, False, True, False]
     lo1, hi1, esc, perm = (e.command for e in w.edges)
     assert 65.5 < lo1 < hi1 < 66.3 and hi1 - lo1 < 0.6
-    assert esc == pytest.approx(69.89, abs=0.03)  # the chapter's 69.9 V (README: 69.89)
+    assert esc == pytest.approx(69.89, abs=0.03)  # the chapter's 69.9 V (docs/analyses.md: 69.89)
     assert 84.0 < perm < 85.0
     assert classify(sc, perm + 0.05).mean_speed == pytest.approx(151.9, abs=0.5)
     _agrees_with_bisection(sc, w, 0.02)

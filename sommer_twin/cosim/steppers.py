@@ -19,7 +19,7 @@ default; 1 linear; 0 a zero-order hold):
 
 A zero-order hold of the same variables every 1 ms was measured ~1 % off on the
 Section 4 motor-driven escapes; quadratic extrapolation keeps every scenario's
-thresholds within 0.06 % of the monolithic kernel (README, tests/test_cosim.py).
+thresholds within 0.06 % of the monolithic kernel (docs/timing.md, tests/test_cosim.py).
 
 The contract both steppers keep (:class:`Stepper`): ``start() -> sample`` gives the
 outputs at t_0; ``step(k, peer_sample) -> sample`` advances t_k -> t_k+1 from the peer's

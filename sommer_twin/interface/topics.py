@@ -141,7 +141,7 @@ SUPERVISOR_STATUS = TopicSpec(
     "one DiagnosticStatus per control period, stamped with its instant: values mode, target_rad_s, "
     "goal_rad_s, outcome, plan, reason, command, attempt, commands_sent")
 
-#: every topic, in the order the README lists them
+#: every topic, in the order docs/interface.md lists them
 TOPICS = (VOLTAGE_CMD, VOLTAGE_PROFILE, MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL, CLOCK, DIAGNOSTICS, SPEED_TARGET,
           CAPTURE_STATUS, SUPERVISOR_STATUS, MOTOR_LAST, ROTOR_LAST)
 #: the lockstep state streams (JointState, one per exchange)

@@ -29,7 +29,7 @@ Evidence (all from the block history, SI units)
   drive's own losses (spin damping b w^2 and the rotor's kinetic-energy change): the
   power the vibration swallows, as a fraction of the input power V i.
 
-States and what decides them (the README has the reasoning)
+States and what decides them (docs/supervision.md has the reasoning)
 
 ``captured``    the speed is held: below ``capture_ratio`` x the free speed within
                 ``zone_margin`` of a predicted zone's band (a deficit far from every

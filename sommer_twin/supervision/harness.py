@@ -7,7 +7,7 @@ The detector and supervisor are given the *model* -- the scenario as the user kn
 noise).  By default plant and model are the same scenario; pass ``plant`` to make them
 differ, as a real machine always does.
 
-The timing is the node graph's (README, "Supervised lockstep"): every control period P
+The timing is the node graph's (docs/supervision.md, "Supervised lockstep"): every control period P
 (``control_period``) the detector takes the samples up to the control instant t_c, the
 supervisor decides, and its command takes effect at t_c + P -- the instant at which the
 motor node, in supervised mode, waits for the supervisor's status of t_c.

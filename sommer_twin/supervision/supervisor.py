@@ -11,7 +11,7 @@ scenario it was started with); the machine it drives may differ.  The first plan
 from the model's analyses and step transients; everything after that is decided by what
 the detector measures, and what it measured is kept for the rest of the run.
 
-Plans (the README and docs/supervision.md have the reasoning)
+Plans (docs/supervision.md has the reasoning)
 
 * **refuse** a target inside a zone's band -- the model's, or one the run has *observed*
   (a capture the model did not predict extends the band to where it was seen) -- or one
