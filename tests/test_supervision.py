@@ -229,3 +229,26 @@ def test_a_speed_rippling_across_a_zone_edge_does_not_toggle_approaching():
              if s0 == "approaching" and s1 == "none" and t1 - t0 < det.settings.confirm_time]
     assert not flips, flips
     assert len(states) <= 20, states
+
+
+def test_plan_tables_are_kept_on_disk_per_scenario_and_parameter_set(tmp_path, monkeypatch):
+    """A restarted supervisor has its plan tables at once: they are cached on disk, keyed on
+    the scenario's values and the code they come from; another parameter set is scanned anew."""
+    from sommer_twin.supervision import planning
+
+    monkeypatch.setenv("SOMMER_TWIN_CACHE", str(tmp_path))
+    planning._cached_windows.cache_clear()
+    sc = load_scenario("second_kind", ["simulation.duration=20"])
+    first = planning.cached_escape_windows(sc, 127.5, 1e300, 60.0, 100.0, points=6)
+    assert first and list((tmp_path / "plans").glob("*.json"))
+    planning._cached_windows.cache_clear()
+
+    def no_scan(*args, **kwargs):
+        raise AssertionError("scanned again")
+
+    monkeypatch.setattr(planning, "simulate", no_scan)
+    assert planning.cached_escape_windows(sc, 127.5, 1e300, 60.0, 100.0, points=6) == first
+    with pytest.raises(AssertionError, match="scanned again"):  # another parameter set is not the same table
+        planning.cached_escape_windows(sc.replace(["structure.external_damping=80"]), 127.5, 1e300, 60.0, 100.0,
+                                       points=6)
+    planning._cached_windows.cache_clear()

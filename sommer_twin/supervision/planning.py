@@ -18,9 +18,13 @@ past.  Speeds rad/s, commands V (or N·m), times s.
 """
 from __future__ import annotations
 
+import hashlib
+import json
 import math
+import os
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -28,7 +32,7 @@ from ..simulation.scenario import load_scenario
 from ..simulation.transient import simulate
 
 __all__ = ["EscapeWindow", "escape_windows", "passage_windows", "choose_boost", "crossing_duration",
-           "cached_escape_windows", "cached_passage_windows"]
+           "cached_escape_windows", "cached_passage_windows", "cache_dir"]
 
 
 @dataclass(frozen=True)
@@ -144,12 +148,66 @@ def choose_boost(windows: list, margin: float, attempt: int = 0) -> float | None
     return float(w.low + step * (1 + extra))
 
 
+def cache_dir() -> Path:
+    """Where plan tables are kept between processes: ``$SOMMER_TWIN_CACHE``, else
+    ``$XDG_CACHE_HOME/sommer_twin``, else ``~/.cache/sommer_twin`` (``plans/`` in it)."""
+    root = os.environ.get("SOMMER_TWIN_CACHE")
+    if not root:
+        root = str(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "sommer_twin")
+    return Path(root) / "plans"
+
+
+@lru_cache(maxsize=1)
+def _code_digest() -> str:
+    """Hash of the code a plan table depends on (the physics, the transients, this file):
+    an edit of any of them makes every cached table stale."""
+    here = Path(__file__).resolve().parent
+    files = sorted((here.parent / "physics").glob("*.py")) + sorted((here.parent / "simulation").glob("*.py"))
+    h = hashlib.sha256()
+    for f in files + [Path(__file__).resolve()]:
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def _disk_path(key) -> Path:
+    text = json.dumps([_code_digest(), key], sort_keys=True, default=str)
+    return cache_dir() / (hashlib.sha256(text.encode()).hexdigest()[:32] + ".json")
+
+
+def _disk_get(key):
+    try:
+        data = json.loads(_disk_path(key).read_text())
+        return tuple(EscapeWindow(float(w["low"]), float(w["high"]), bool(w["open"])) for w in data["windows"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def _disk_put(key, windows) -> None:
+    """Best effort: a read-only or full cache directory only costs the next process the scan."""
+    path = _disk_path(key)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps({"key": key, "windows": [w.to_dict() for w in windows]}, default=str))
+        os.replace(tmp, path)
+    except OSError:
+        pass
+
+
 @lru_cache(maxsize=64)
 def _cached_windows(source, values, above, below, lo, hi, points):
+    key = [str(source), [list(kv) for kv in values], above, below, lo, hi, points]
+    hit = _disk_get(key)
+    if hit is not None:
+        return hit
     sc = load_scenario(source, dict(values))
     if below is None:
-        return tuple(passage_windows(sc, above, lo, hi, points))
-    return tuple(escape_windows(sc, above, below, lo, hi, points))
+        windows = tuple(passage_windows(sc, above, lo, hi, points))
+    else:
+        windows = tuple(escape_windows(sc, above, below, lo, hi, points))
+    _disk_put(key, windows)
+    return windows
 
 
 def _key(scenario):
@@ -157,7 +215,9 @@ def _key(scenario):
 
 
 def cached_escape_windows(scenario, above: float, below: float, lo: float, hi: float, points: int = 24):
-    """:func:`escape_windows`, computed once per scenario and band in a process."""
+    """:func:`escape_windows`, computed once per scenario, parameter set and band: kept in
+    the process and on disk (:func:`cache_dir`), so a restarted supervisor has its plan
+    tables at once."""
     if not math.isfinite(below):
         below = 1e300
     return list(_cached_windows(scenario.source, _key(scenario), round(above, 9), round(below, 9), round(lo, 9),
@@ -165,6 +225,6 @@ def cached_escape_windows(scenario, above: float, below: float, lo: float, hi: f
 
 
 def cached_passage_windows(scenario, above: float, lo: float, hi: float, points: int = 24):
-    """:func:`passage_windows`, computed once per scenario and band in a process."""
+    """:func:`passage_windows`, cached as :func:`cached_escape_windows` is."""
     return list(_cached_windows(scenario.source, _key(scenario), round(above, 9), None, round(lo, 9),
                                 round(hi, 9), points))
