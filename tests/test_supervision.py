@@ -252,3 +252,19 @@ def test_plan_tables_are_kept_on_disk_per_scenario_and_parameter_set(tmp_path, m
         planning.cached_escape_windows(sc.replace(["structure.external_damping=80"]), 127.5, 1e300, 60.0, 100.0,
                                        points=6)
     planning._cached_windows.cache_clear()
+
+
+def test_a_supervisor_given_only_parameters_plans(tmp_path, monkeypatch):
+    """``supervisor --ros-args --params-file config/second_kind.yaml`` builds its scenario from
+    the parameters alone (source "parameters"): its plan tables come from those values, not
+    from a scenario file of that name (it exited 2, "unknown scenario 'parameters'")."""
+    from sommer_twin.simulation.scenario import build_scenario
+    from sommer_twin.supervision import planning
+
+    monkeypatch.setenv("SOMMER_TWIN_CACHE", str(tmp_path))
+    planning._cached_windows.cache_clear()
+    values = dict(load_scenario("second_kind").values)
+    sup = Supervisor(build_scenario(values, "parameters")).prepare()
+    windows, _ = sup._windows_past(sup.zones.zones[0])
+    assert windows and windows[-1].open and 83.0 < windows[-1].low < 83.2
+    planning._cached_windows.cache_clear()

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..simulation.scenario import load_scenario
+from ..simulation.scenario import build_scenario
 from ..simulation.transient import simulate
 
 __all__ = ["EscapeWindow", "escape_windows", "passage_windows", "choose_boost", "crossing_duration",
@@ -201,7 +201,7 @@ def _cached_windows(source, values, above, below, lo, hi, points):
     hit = _disk_get(key)
     if hit is not None:
         return hit
-    sc = load_scenario(source, dict(values))
+    sc = build_scenario(dict(values), source)  # the scenario's own values: a parameter file's, too
     if below is None:
         windows = tuple(passage_windows(sc, above, lo, hi, points))
     else:
