@@ -202,14 +202,18 @@ SUBSCRIBES = {
                      "supervisor/status"),
 }
 
+#: the package's installed scenario files (``ros2 pkg prefix`` prints the install prefix)
+SHARE_CONFIG = "$(ros2 pkg prefix sommer_twin)/share/sommer_twin/config"
+
 EXAMPLES = {
-    "motor_node": "ros2 run sommer_twin motor_node --ros-args --params-file config/second_kind.yaml "
+    "motor_node": f"ros2 run sommer_twin motor_node --ros-args --params-file {SHARE_CONFIG}/second_kind.yaml "
                   "-p real_time_factor:=1.0 -p voltage_profile:=[0.0,60.0]",
-    "rotor_node": "ros2 run sommer_twin rotor_node --ros-args --params-file config/second_kind.yaml "
+    "rotor_node": f"ros2 run sommer_twin rotor_node --ros-args --params-file {SHARE_CONFIG}/second_kind.yaml "
                   "-p real_time_factor:=1.0",
-    "clock_node": "ros2 run sommer_twin clock_node --ros-args --params-file config/second_kind.yaml",
-    "capture_detector": "ros2 run sommer_twin capture_detector --ros-args --params-file config/second_kind.yaml",
-    "supervisor": "ros2 run sommer_twin supervisor --ros-args --params-file config/second_kind.yaml; "
+    "clock_node": f"ros2 run sommer_twin clock_node --ros-args --params-file {SHARE_CONFIG}/second_kind.yaml",
+    "capture_detector": f"ros2 run sommer_twin capture_detector --ros-args --params-file "
+                        f"{SHARE_CONFIG}/second_kind.yaml",
+    "supervisor": f"ros2 run sommer_twin supervisor --ros-args --params-file {SHARE_CONFIG}/second_kind.yaml; "
                   "ros2 param set /supervisor speed_target 130.0",
     "recorder": "ros2 run sommer_twin recorder --ros-args -p out:=runs/bag1 -p scenario:=second_kind",
     "rerun_bridge": "ros2 run sommer_twin rerun_bridge --ros-args -p spawn:=true -p scenario:=second_kind",

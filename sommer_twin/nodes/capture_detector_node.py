@@ -17,7 +17,8 @@ Parameters (besides the scenario's): ``exchange_rate_hz`` (1000), ``control_peri
 voltage, current, speeds and whirl), ``sensor_rate_hz`` (Hz, 0 = every exchange),
 ``measurement_delay`` (s, 0) and ``noise_seed`` (0).
 
-    ros2 run sommer_twin capture_detector --ros-args --params-file config/second_kind.yaml
+    ros2 run sommer_twin capture_detector --ros-args \
+        --params-file $(ros2 pkg prefix sommer_twin)/share/sommer_twin/config/second_kind.yaml
 """
 from __future__ import annotations
 

@@ -25,7 +25,8 @@ from the same parameter file --, ``detector_timeout`` (s, 2), ``speed_target`` (
 NaN: none until one is published) and ``speed_target_time`` (s of simulated time at
 which that target takes effect, 0).
 
-    ros2 run sommer_twin supervisor --ros-args --params-file config/second_kind.yaml
+    ros2 run sommer_twin supervisor --ros-args \
+        --params-file $(ros2 pkg prefix sommer_twin)/share/sommer_twin/config/second_kind.yaml
     ros2 topic pub --once supervisor/speed_target std_msgs/msg/Float64 "{data: 130.0}"
 """
 from __future__ import annotations
