@@ -151,6 +151,46 @@ def test_bad_targets_on_the_topic_are_rejected_and_the_last_valid_kept():
             pub.publish(Float64(data=bad))
         assert twin.spin_until(lambda: node.targets_received >= before + 3, 20)
         assert node.supervisor.target == 120.0
+        # a flood of bad targets and of repeats of the valid one costs counters, not log lines
+        before, start = node.targets_received, time.monotonic()
+        for i in range(2000):
+            pub.publish(Float64(data=-1.0))
+            pub.publish(Float64(data=120.0))
+            if i % 4 == 0:
+                twin.session.spin_once(0.0)
+        twin.spin_for(1.0)
+        received = node.targets_received - before
+        elapsed = time.monotonic() - start
+        assert received >= 200 and node.supervisor.target == 120.0  # (a depth-10 publisher drops some)
+        logged = received / 2 - node.log.suppressed.get("rejected targets", 0)
+        assert logged <= 5 * (elapsed + 1), (received, logged, elapsed)  # at most 5 lines a second
+        assert "new targets" not in node.log.suppressed  # the same target again is no new target: not logged
+
+
+def test_a_target_publisher_of_the_wrong_type_is_named(monkeypatch):
+    """DDS never matches a std_msgs/String publisher (here from a participant of its own, as
+    another process is) with the Float64 subscription; the supervisor names it with an ERROR,
+    once, instead of ignoring it without a word."""
+    import rclpy
+    from rclpy.node import Node
+    from std_msgs.msg import String
+
+    isolate(76)
+    with InProcessTwin("second_kind", node_parameters={"stop_time": 60.0}, domain_id=76, supervised=True) as twin:
+        node = twin.supervisor
+        errors = []
+        monkeypatch.setattr(node.get_logger(), "error", lambda text, *a, **k: errors.append(text))
+        other = rclpy.Context()
+        rclpy.init(context=other, domain_id=76)
+        try:
+            tool = Node("wrong_tool", context=other)
+            tool.create_publisher(String, itf.SPEED_TARGET.name, 10)
+            assert twin.spin_until(lambda: errors, 20), "no error about the wrong type"
+            twin.spin_for(2.5)
+            tool.destroy_node()
+        finally:
+            rclpy.shutdown(context=other)
+    assert len(errors) == 1 and "wrong_tool" in errors[0] and "std_msgs/msg/String" in errors[0], errors
 
 
 def test_up_supervised_follows_a_target_from_a_tool(tmp_path):

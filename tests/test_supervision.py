@@ -268,3 +268,30 @@ def test_a_supervisor_given_only_parameters_plans(tmp_path, monkeypatch):
     windows, _ = sup._windows_past(sup.zones.zones[0])
     assert windows and windows[-1].open and 83.0 < windows[-1].low < 83.2
     planning._cached_windows.cache_clear()
+
+
+def test_a_throttled_log_lets_a_few_lines_a_second_through_and_counts_the_rest():
+    from sommer_twin.ros.throttle import ThrottledLog
+
+    class Logger:
+        def __init__(self):
+            self.lines = []
+
+        def warning(self, text):
+            self.lines.append(("warning", text))
+
+        def info(self, text):
+            self.lines.append(("info", text))
+
+    now = [0.0]
+    log = ThrottledLog(Logger(), per_second=3, clock=lambda: now[0])
+    for _ in range(1000):
+        log.log("rejected targets", "warning", "rejected")
+        log.log("new targets", "info", "new")
+    assert log.logger.lines.count(("warning", "rejected")) == 3 and log.logger.lines.count(("info", "new")) == 3
+    now[0] = 1.5
+    log.log("rejected targets", "warning", "rejected")
+    assert ("warning", "... and 997 more rejected targets in the last 1.5 s") in log.logger.lines
+    assert log.suppressed == {"rejected targets": 997, "new targets": 997}
+    log.flush()
+    assert log.logger.lines[-1] == ("warning", "... and 997 more new targets in the last 1.5 s")

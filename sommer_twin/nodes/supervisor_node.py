@@ -48,6 +48,7 @@ from ..physics.parameter_set import ParameterError
 from ..ros.diagnostics import diagnostic, read_status
 from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters, watch_parameters
 from ..ros.session import node_main
+from ..ros.throttle import ThrottledLog
 from ..ros.topics import create_publisher, create_subscription
 from ..supervision.detector import CaptureStatus
 from ..supervision.supervisor import Supervisor, SupervisorSettings
@@ -91,7 +92,11 @@ class SupervisorNode(Node):
         create_subscription(self, itf.SPEED_TARGET, self._on_target)
         create_subscription(self, itf.CAPTURE_STATUS, self._on_capture)
         self._motor_sub = None  # motor/state, only while the detector is stale
-        self.create_timer(0.1, self._check_detector, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.1, self._check_detector, clock=steady)
+        self.log = ThrottledLog(self.get_logger())
+        self._wrong_types: set = set()
+        self.create_timer(1.0, self._check_target_publishers, clock=steady)
         self._scheduled = None
         initial = float(declare(self, "speed_target"))
         at = float(declare(self, "speed_target_time"))
@@ -121,11 +126,23 @@ class SupervisorNode(Node):
         self._on_target_value(msg.data, itf.SPEED_TARGET.name)
 
     def _on_target_value(self, value, source):
+        before = self.supervisor.target
         warning = self.supervisor.set_target(value, source)
         if warning:
-            self.get_logger().warning(warning)
-        else:
-            self.get_logger().info(f"speed target {float(value):g} rad/s from {source}")
+            self.log.log("rejected targets", "warning", warning)
+        elif self.supervisor.target != before:
+            self.log.log("new targets", "info", f"speed target {float(value):g} rad/s from {source}")
+
+    def _check_target_publishers(self):
+        """A publisher of another type on the target topic never matches (DDS drops it without
+        a word): name it once, with an ERROR."""
+        expected = itf.SPEED_TARGET.msgtype
+        for info in self.get_publishers_info_by_topic(self.resolve_topic_name(itf.SPEED_TARGET.name)):
+            if info.topic_type != expected and (info.node_name, info.topic_type) not in self._wrong_types:
+                self._wrong_types.add((info.node_name, info.topic_type))
+                self.get_logger().error(f"{info.node_namespace.rstrip('/')}/{info.node_name} publishes "
+                                        f"{itf.SPEED_TARGET.name} as {info.topic_type}: ignored, the supervisor "
+                                        f"takes {expected}")
 
     def _on_motor(self, raw):
         try:
