@@ -1,55 +1,137 @@
-"""Real-time factor of the lockstep node set at 1 kHz exchange (second kind, 60 V).
+"""Real-time factor of the lockstep node set at 1 kHz exchange (second kind, 60 V),
+optionally beside a reference commit measured in the same run.
 
-Prints, measured in the same run:
+Prints, for this tree and (``--reference DIR``) a worktree of another commit:
   * the monolithic compiled integration (baseline, no ROS),
-  * the plain co-simulation loop (the node protocol without ROS),
+  * the plain co-simulation loop (``cosim.run.cosimulate``, the node protocol without
+    ROS), warm (kernels loaded, one short run first), best of three 10 s runs,
   * the three-node set (clock, motor, rotor) in one process (EventsExecutor) and as
     three processes,
   * the five-node supervised set (+ capture_detector, supervisor; the motor in
-    supervised lockstep) in one process and as five processes, as ratios against the
-    three-node set of the same run,
-  * CPU per node process in real-time mode (real_time_factor 1).
-Rates are taken from 1 s of simulated time on (start-up and the supervisor's plan tables
-excluded).  Figures only; nothing is asserted.  Run: .venv/bin/python bench/bench_graph.py
+    supervised lockstep) in one process and as five processes, where the tree has it,
+  * CPU per node process in real-time mode (real_time_factor 1), with ``--cpu``.
+Each figure is the best of ``--repeat`` (3) measurements, each in a fresh process, the
+trees alternating (current, reference, reference, current, ...), so a regression shows
+as a ratio measured side by side on the same loaded machine.  Graph rates are taken
+from 1 s of simulated time on (start-up and the supervisor's plan tables excluded).
+Figures only; nothing is asserted.
+
+Run:  .venv/bin/python bench/bench_graph.py --reference ../wt-ref   (a ``git worktree``
+of the reference commit; its own ``.venv/bin/python`` is used if it has one, else this
+interpreter, and the tree is put first on ``PYTHONPATH`` for the measuring process and
+the node processes it starts; each measurement reports which ``sommer_twin`` it
+imported, and a mismatch is an error).
 """
 from __future__ import annotations
 
+import argparse
+import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="bench_graph_"))
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+HERE = Path(__file__).resolve().parents[1]
 DOMAIN = 77
-
-import rclpy  # noqa: E402
-from rclpy.experimental import EventsExecutor  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-
-from sommer_twin.cosim.run import cosimulate  # noqa: E402
-from sommer_twin.interface import topics as itf  # noqa: E402
-from sommer_twin.interface.cdr import decode_stamp_ns  # noqa: E402
-from sommer_twin.nodes.graph import InProcessTwin  # noqa: E402
-from sommer_twin.ros.topics import create_subscription  # noqa: E402
-from sommer_twin.simulation.scenario import load_scenario  # noqa: E402
-from sommer_twin.simulation.transient import simulate  # noqa: E402
-from sommer_twin.tools.launch import TwinProcesses, graph_environment, twin_params_file  # noqa: E402
+RESULT = "BENCH_RESULT "
+#: (key, label, unit of the ratio column)
+FIGURES = [
+    ("mono", "monolithic compiled RK4 (baseline)"),
+    ("loop", "plain co-simulation loop (no ROS), warm"),
+    ("one3", "three nodes, one process"),
+    ("proc3", "three nodes, three processes"),
+    ("one5", "five nodes (supervised), one process"),
+    ("proc5", "five nodes (supervised), five processes"),
+]
 
 
-def cpu_seconds(pid: int) -> float:
+# -- measurements (run in a fresh process whose sommer_twin is the tree under test) ----------
+def _cpu_seconds(pid: int) -> float:
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def processes(sim_seconds: float, rtf: float, supervised: bool = False, wall_limit: float = 300.0):
+def measure_mono(sim: float) -> float:
+    from sommer_twin.simulation.scenario import load_scenario
+    from sommer_twin.simulation.transient import simulate
+
+    sc = load_scenario("second_kind")
+    simulate(sc, 60.0, duration=0.01)
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        simulate(sc, 60.0, duration=60.0)
+        best = min(best, time.perf_counter() - t0)
+    return 60.0 / best
+
+
+def measure_loop(sim: float) -> float:
+    from sommer_twin.cosim.run import cosimulate
+    from sommer_twin.simulation.scenario import load_scenario
+
+    sc = load_scenario("second_kind")
+    cosimulate(sc, 60.0, duration=0.5)  # warm: kernels loaded, every code path run once
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        cosimulate(sc, 60.0, duration=10.0)
+        best = min(best, time.perf_counter() - t0)
+    return 10.0 / best
+
+
+def _in_process_twin():
+    try:
+        from sommer_twin.nodes.graph import InProcessTwin
+    except ImportError:  # before the interface/ros split
+        from sommer_twin.ros.graph import InProcessTwin
+    return InProcessTwin
+
+
+def _supports_supervised() -> bool:
+    import inspect
+
+    return "supervised" in inspect.signature(_in_process_twin()).parameters
+
+
+def measure_one(sim: float, supervised: bool) -> float | None:
+    InProcessTwin = _in_process_twin()
+    if supervised and not _supports_supervised():
+        return None
+    kwargs = {"supervised": True} if supervised else {}
+    with InProcessTwin("second_kind", node_parameters={"voltage_profile": [0.0, 60.0]}, domain_id=DOMAIN,
+                       **kwargs) as twin:
+        twin.run_until(1.0, timeout=120)
+        t0 = time.perf_counter()
+        twin.run_until(1.0 + sim, timeout=600)
+        return sim / (time.perf_counter() - t0)
+
+
+def _params_file(path: Path, node_parameters: dict) -> Path:
+    from sommer_twin.tools import launch
+
+    write = getattr(launch, "twin_params_file", None) or launch.write_params_file
+    return write(path, "second_kind", None, node_parameters)
+
+
+def measure_processes(sim: float, rtf: float, supervised: bool, wall_limit: float = 300.0):
     """(simulated s per wall s from t = 1 s on, CPU share per node) of the node set as processes."""
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    from sommer_twin.tools.launch import TwinProcesses, graph_environment
+
+    if supervised and not _supports_supervised():
+        return None, {}
     tmp = tempfile.mkdtemp(prefix="bench_graph_p_")
-    params = twin_params_file(Path(tmp) / "p.yaml", "second_kind", None,
-                               {"voltage_profile": [0.0, 60.0], "real_time_factor": rtf, "stop_time": sim_seconds,
-                                "supervised": supervised})
+    node_parameters = {"voltage_profile": [0.0, 60.0], "real_time_factor": rtf, "stop_time": sim + 1.0}
+    if supervised:
+        node_parameters["supervised"] = True
+    params = _params_file(Path(tmp) / "p.yaml", node_parameters)
     env = graph_environment(DOMAIN, True, tmp)
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=DOMAIN)
@@ -57,70 +139,158 @@ def processes(sim_seconds: float, rtf: float, supervised: bool = False, wall_lim
     seen = {"first": None, "last": -1, "t_first": None, "t_last": None}
 
     def on_rotor(raw):
-        ns = decode_stamp_ns(raw)
+        sec, nsec = int.from_bytes(raw[4:8], "little", signed=True), int.from_bytes(raw[8:12], "little")
+        ns = sec * 1_000_000_000 + nsec
         now = time.perf_counter()
         if seen["first"] is None and ns >= 1_000_000_000:
             seen["first"], seen["t_first"] = ns, now
         if ns > seen["last"]:
             seen["last"], seen["t_last"] = ns, now
 
-    create_subscription(node, itf.ROTOR_STATE, on_rotor, raw=True)
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
+    node.create_subscription(JointState, "rotor/state", on_rotor, qos, raw=True)
     ex = EventsExecutor(context=context)
     ex.add_node(node)
-    target = int(round(sim_seconds * 1e9))
-    with TwinProcesses(params, env, supervised=supervised) as procs:
+    target = int(round((sim + 1.0) * 1e9))
+    kwargs = {"supervised": True} if supervised else {}
+    with TwinProcesses(params, env, **kwargs) as procs:
         pids = {n: p.pid for n, p in procs.procs.items()}
         end = time.monotonic() + wall_limit
         cpu0 = None
         while seen["last"] < target and time.monotonic() < end:
             ex.spin_once(timeout_sec=0.05)
             if cpu0 is None and seen["first"] is not None:
-                cpu0 = {n: cpu_seconds(pid) for n, pid in pids.items()}
-        cpu1 = {n: cpu_seconds(pid) for n, pid in pids.items()}
+                cpu0 = {n: _cpu_seconds(pid) for n, pid in pids.items()}
+        cpu1 = {n: _cpu_seconds(pid) for n, pid in pids.items()}
     ex.shutdown()
     node.destroy_node()
     rclpy.shutdown(context=context)
+    if seen["first"] is None or seen["last"] < target:
+        raise RuntimeError(f"the node processes reached t = {max(seen['last'], 0) * 1e-9:.3f} s of {sim + 1.0:g} s "
+                           f"in {wall_limit:g} s (another graph on ROS_DOMAIN_ID {DOMAIN}? use --domain)")
     wall = seen["t_last"] - seen["t_first"]
-    sim = (seen["last"] - seen["first"]) * 1e-9
+    simulated = (seen["last"] - seen["first"]) * 1e-9
     cpu = {n: (cpu1[n] - cpu0[n]) / wall for n in pids} if cpu0 else {}
-    return sim / wall, cpu
+    return simulated / wall, cpu
 
 
-def main():
-    sc = load_scenario("second_kind")
-    simulate(sc, 60.0, duration=0.01)
-    t0 = time.perf_counter()
-    simulate(sc, 60.0, duration=60.0)
-    rtf_mono = 60.0 / (time.perf_counter() - t0)
-    t0 = time.perf_counter()
-    cosimulate(sc, 60.0, duration=20.0)
-    rtf_loop = 20.0 / (time.perf_counter() - t0)
-    rtf_one = one_process(False)
-    rtf_one_sup = one_process(True)
-    rtf_three, _ = processes(21.0, 0.0)
-    rtf_five, _ = processes(21.0, 0.0, supervised=True)
-    _, cpu_rt = processes(10.0, 1.0)
-    _, cpu_rt_sup = processes(10.0, 1.0, supervised=True)
-    print("Real-time factor, second kind at 60 V, 1 kHz exchange (simulated s per wall s)")
-    print(f"  monolithic compiled RK4 (baseline)      : {rtf_mono:9.1f} x")
-    print(f"  plain co-simulation loop (no ROS)       : {rtf_loop:9.1f} x   ({rtf_loop / rtf_mono:.3f} of baseline)")
-    print(f"  three nodes, one process                : {rtf_one:9.1f} x   ({rtf_one / rtf_mono:.4f} of baseline)")
-    print(f"  three nodes, three processes            : {rtf_three:9.1f} x   ({rtf_three / rtf_mono:.4f} of baseline)")
-    print(f"  five nodes (supervised), one process    : {rtf_one_sup:9.1f} x   ({rtf_one_sup / rtf_one:.2f} of three nodes)")
-    print(f"  five nodes (supervised), five processes : {rtf_five:9.1f} x   ({rtf_five / rtf_three:.2f} of three nodes)")
-    for label, cpu in (("three nodes", cpu_rt), ("five nodes", cpu_rt_sup)):
-        print(f"  real-time mode (factor 1), {label}, CPU per node process:")
-        for name, frac in cpu.items():
-            print(f"    {name:16s}: {100 * frac:5.1f} % of one core")
+def worker(kind: str, sim: float, domain: int) -> dict:
+    global DOMAIN
+    import sommer_twin
+
+    DOMAIN = domain
+
+    out = {"kind": kind, "module": str(Path(sommer_twin.__file__).resolve().parents[1])}
+    if kind == "mono":
+        out["rtf"] = measure_mono(sim)
+    elif kind == "loop":
+        out["rtf"] = measure_loop(sim)
+    elif kind in ("one3", "one5"):
+        out["rtf"] = measure_one(sim, kind == "one5")
+    elif kind in ("proc3", "proc5"):
+        out["rtf"], _ = measure_processes(sim, 0.0, kind == "proc5")
+    elif kind in ("rt3", "rt5"):
+        _, out["cpu"] = measure_processes(min(sim, 10.0), 1.0, kind == "rt5")
+    else:
+        raise SystemExit(f"unknown measurement {kind!r}")
+    return out
 
 
-def one_process(supervised: bool) -> float:
-    with InProcessTwin("second_kind", node_parameters={"voltage_profile": [0.0, 60.0]}, domain_id=DOMAIN,
-                       supervised=supervised) as twin:
-        twin.run_until(1.0, timeout=120)
-        t0 = time.perf_counter()
-        twin.run_until(21.0, timeout=300)
-        return 20.0 / (time.perf_counter() - t0)
+# -- the driver: fresh processes, trees alternating ------------------------------------------
+def interpreter(tree: Path) -> str:
+    own = tree / ".venv" / "bin" / "python"
+    return str(own) if own.exists() else sys.executable
+
+
+def run_worker(tree: Path, kind: str, sim: float, domain: int) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(tree)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    env.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="bench_graph_"))
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    cmd = [interpreter(tree), str(Path(__file__).resolve()), "--worker", kind, "--sim", str(sim), "--tree", str(tree),
+           "--domain", str(domain)]
+    proc = subprocess.run(cmd, env=env, cwd=str(tree), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for line in proc.stdout.splitlines():
+        if line.startswith(RESULT):
+            got = json.loads(line[len(RESULT):])
+            if Path(got["module"]) != tree.resolve():
+                raise SystemExit(f"error: measuring {tree} imported sommer_twin from {got['module']}")
+            return got
+    raise SystemExit(f"error: {kind} in {tree} failed (exit {proc.returncode}):\n{proc.stderr[-3000:]}")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--reference", type=Path, help="worktree of the reference commit")
+    ap.add_argument("--repeat", type=int, default=3, help="measurements per figure and tree (best kept)")
+    ap.add_argument("--sim", type=float, default=20.0, help="simulated seconds timed per graph run")
+    ap.add_argument("--only", default="", help="comma-separated subset of " + ",".join(k for k, _ in FIGURES))
+    ap.add_argument("--domain", type=int, default=DOMAIN, help=f"ROS_DOMAIN_ID of the graphs ({DOMAIN})")
+    ap.add_argument("--cpu", action="store_true", help="also CPU per node process in real-time mode")
+    ap.add_argument("--worker", help=argparse.SUPPRESS)
+    ap.add_argument("--tree", type=Path, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.worker:
+        sys.path.insert(0, str(args.tree))
+        print(RESULT + json.dumps(worker(args.worker, args.sim, args.domain)), flush=True)
+        return
+    trees = [("current", HERE)]
+    if args.reference is not None:
+        ref = args.reference.resolve()
+        if not (ref / "sommer_twin" / "__init__.py").exists():
+            raise SystemExit(f"error: {ref} is not a sommer_twin tree")
+        trees.append(("reference", ref))
+    kinds = [k for k, _ in FIGURES if not args.only or k in args.only.split(",")]
+    best: dict = {}
+    for kind in kinds:
+        for rep in range(args.repeat):
+            order = trees if rep % 2 == 0 else trees[::-1]
+            for label, tree in order:
+                rtf = run_worker(tree, kind, args.sim, args.domain)["rtf"]
+                if rtf is not None:
+                    best[label, kind] = max(best.get((label, kind), 0.0), rtf)
+                print(f"  {kind:5s} {label:9s} run {rep + 1}: " + ("n/a" if rtf is None else f"{rtf:7.2f} x"),
+                      file=sys.stderr, flush=True)
+    print("Real-time factor, second kind at 60 V, 1 kHz exchange (simulated s per wall s), "
+          f"best of {args.repeat}")
+    if len(trees) > 1:
+        print(f"  reference: {trees[1][1]} ({_describe(trees[1][1])})")
+    print(f"  current  : {HERE} ({_describe(HERE)})")
+    head = f"  {'':42s} {'current':>9s}"
+    if len(trees) > 1:
+        head += f" {'reference':>10s} {'ratio':>7s}"
+    print(head)
+    for kind, label in FIGURES:
+        if kind not in kinds:
+            continue
+        cur = best.get(("current", kind))
+        line = f"  {label:42s} {_fmt(cur):>9s}"
+        if len(trees) > 1:
+            ref = best.get(("reference", kind))
+            ratio = f"{cur / ref:.2f}" if cur and ref else "n/a"
+            line += f" {_fmt(ref):>10s} {ratio:>7s}"
+        print(line)
+    if args.cpu:
+        for label, tree in trees:
+            for kind, name in (("rt3", "three nodes"), ("rt5", "five nodes")):
+                cpu = run_worker(tree, kind, args.sim, args.domain).get("cpu") or {}
+                if cpu:
+                    print(f"  real-time mode (factor 1), {name}, {label}, CPU per node process:")
+                    for node, frac in cpu.items():
+                        print(f"    {node:16s}: {100 * frac:5.1f} % of one core")
+
+
+def _fmt(value) -> str:
+    return "n/a" if value is None else f"{value:.1f} x"
+
+
+def _describe(tree: Path) -> str:
+    try:
+        return subprocess.run(["git", "-C", str(tree), "log", "-1", "--format=%h %s"], capture_output=True,
+                              text=True, check=True).stdout.strip()[:72]
+    except (OSError, subprocess.CalledProcessError):
+        return "not a git tree"
 
 
 if __name__ == "__main__":
