@@ -41,28 +41,52 @@ def cosimulate(scenario: Scenario, profile: InputProfile | float | None = None, 
     command = np.empty(n + 1)
     torque = np.empty(n + 1)
     load = np.empty(n + 1)
+    # the record goes through Python lists, written to the arrays in blocks: one numpy
+    # assignment per exchange and column costs more than the rest of the loop's Python
+    columns = ([], [], [], [], [], [])  # time, structure state, current, command, drive torque, load torque
+    t_col, s_col, i_col, u_col, tq_col, ld_col = (c.append for c in columns)
+    written = 0
 
-    def record(j, m, r):
-        time[j] = r.time
-        states[j, :-1] = r.state
-        states[j, -1] = m.current
-        command[j] = m.voltage
-        torque[j] = m.torque
-        load[j] = r.load_torque
+    def record(m, r):
+        t_col(r.time)
+        s_col(r.state)
+        i_col(m.current)
+        u_col(m.voltage)
+        tq_col(m.torque)
+        ld_col(r.load_torque)
 
-    record(0, m, r)
+    def flush():
+        nonlocal written
+        end = written + len(columns[0])
+        rows = slice(written, end)
+        if end > written:
+            time[rows] = columns[0]
+            states[rows, :-1] = columns[1]
+            states[rows, -1] = columns[2]
+            command[rows] = columns[3]
+            torque[rows] = columns[4]
+            load[rows] = columns[5]
+        for c in columns:
+            c.clear()
+        written = end
+
+    record(m, r)
     status = 0
     j = 0
+    motor_step, rotor_step = motor.step, rotor.step
     try:
         for j in range(1, n + 1):
             k = j - 1
-            m_next = motor.step(k, r)  # Jacobi: both step from the samples of exchange k
-            r = rotor.step(k, m)
+            m_next = motor_step(k, r)  # Jacobi: both step from the samples of exchange k
+            r = rotor_step(k, m)
             m = m_next
-            record(j, m, r)
+            record(m, r)
+            if j % 1024 == 0:
+                flush()
     except SimulationDiverged:
         status = 1
         j -= 1
+    flush()
     k = j + 1
     return TransientResult(scenario=scenario, profile=profile, time=time[:k], states=states[:k],
                            command=command[:k], drive_torque=torque[:k], load_torque=load[:k], status=status)

@@ -58,6 +58,10 @@ class VoltageSupply:
     _values: np.ndarray = field(default_factory=lambda: np.array([0.0]))
     warnings: list = field(default_factory=list)
     _slewing: bool = False
+    #: (times, values, single, t_first, v_first, t_last, v_last) of the schedule last evaluated: the
+    #: held ends as floats, so an exchange outside the schedule's ramps (a constant command,
+    #: nearly always) costs no kernel call.  Every writer assigns new arrays, which renews it.
+    _ends: tuple = field(default=(None, None, True, 0.0, 0.0, 0.0, 0.0), repr=False, compare=False)
 
     def _warn(self, text: str):
         self.warnings.append(text)
@@ -140,7 +144,18 @@ class VoltageSupply:
     def target(self, t: float) -> float:
         """Target voltage at simulated time ``t`` (held outside the schedule; the kernels'
         own piecewise-linear evaluation)."""
-        return float(schedule_value(self._times, self._values, float(t)))
+        times, values, single, t_first, v_first, t_last, v_last = self._ends
+        if times is not self._times or values is not self._values:
+            times, values = self._times, self._values
+            single = times.shape[0] == 1
+            t_first, v_first, t_last, v_last = float(times[0]), float(values[0]), float(times[-1]), float(values[-1])
+            self._ends = (times, values, single, t_first, v_first, t_last, v_last)
+        # the kernel's own first two cases (schedule_value), then its interpolation
+        if single or t <= t_first:
+            return v_first
+        if t >= t_last:
+            return v_last
+        return float(schedule_value(times, values, float(t)))
 
     def advance(self, t_next: float, step: float) -> float:
         """Applied voltage at exchange instant ``t_next`` after an interval ``step`` s."""

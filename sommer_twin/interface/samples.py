@@ -46,8 +46,9 @@ class RotorStateCodec:
 
     def encode(self, sample, stamp_ns: int) -> tuple[bytes, bytes]:
         """(``rotor/state`` payload, ``rotor/whirl`` payload)."""
-        return (self._state.encode(stamp_ns, sample.joint_position, sample.joint_velocity, sample.joint_effort),
-                self._whirl.encode(stamp_ns, sample.whirl_position, sample.whirl_velocity))
+        pos, vel, eff = sample.joint_state()
+        wpos, wvel = sample.whirl_state()
+        return self._state.encode(stamp_ns, pos, vel, eff), self._whirl.encode(stamp_ns, wpos, wvel)
 
 
 def _decode_on_grid(buf, period_ns: int):

@@ -123,9 +123,7 @@ class MotorNode(LockstepNode):
         supply.set_limits(SupplyLimits(supply.limits.max_voltage, float(value)))
 
     def _resume_from(self, k, own, earlier):
-        self.motor.resume(own, [s.shaft_speed for s in earlier])
-        # the lost process's commands are on no topic: hold the terminal voltage it applied
-        self.motor.supply.command(own.voltage, "the rejoin", own.time)
+        self.motor.resume(k, own, earlier)  # holds the terminal voltage the lost process applied
         self._resync_commands = True
 
     def _on_voltage(self, msg):

@@ -47,7 +47,7 @@ from .motor import STATIC_MOTOR, motor_derivative, steady_current
 
 __all__ = [
     "schedule_value", "Kernels", "kernels_for", "make_kernels", "model_id", "generic_run", "generic_advance_structure",
-    "advance_motor",
+    "advance_motor", "advance_motor_linear",
     "STRUCTURES", "STATUS_OK", "STATUS_NONFINITE",
 ]
 
@@ -370,3 +370,17 @@ def advance_motor(current, t0, dt, n_sub, sched_t, sched_v, speed0, speed_rate, 
         i = steady_current(pd, u, w)
     _, torque = motor_derivative(pd, i, u, w)
     return i, torque
+
+
+@kernel(depends=(motor,))
+def advance_motor_linear(current, t0, dt, n_sub, t1, v0, v1, speed0, speed_rate, speed_curvature, pd):
+    """:func:`advance_motor` with the terminal voltage linear from ``v0`` at ``t0`` to ``v1``
+    at ``t1`` (V, s): the co-simulation's exchange interval, without building the two-point
+    schedule arrays in Python (four numpy item writes cost more than this call)."""
+    sched_t = np.empty(2)
+    sched_v = np.empty(2)
+    sched_t[0] = t0
+    sched_t[1] = t1
+    sched_v[0] = v0
+    sched_v[1] = v1
+    return advance_motor(current, t0, dt, n_sub, sched_t, sched_v, speed0, speed_rate, speed_curvature, pd)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from operator import itemgetter
 from typing import Any, Callable
 
 import numpy as np
@@ -31,6 +32,15 @@ def whirl_magnitude(positions):
     if p.shape[-1] == 1:
         return np.abs(p[..., 0])
     return np.hypot(p[..., 0], p[..., 1])
+
+
+def _picker(indices):
+    """``seq -> tuple(seq[i] for i in indices)``, as one C call (``itemgetter``)."""
+    indices = tuple(indices)
+    if len(indices) == 1:
+        only = indices[0]
+        return lambda seq: (seq[only],)
+    return itemgetter(*indices)
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,16 +118,31 @@ class StructureModel:
         return make_kernels(self.derivative, self.n_states, self.spin_index)
 
     # -- what the rotor node publishes -----------------------------------------------------------
+    @cached_property
+    def _pickers(self):
+        """Index getters of the spin angles, spin speeds and whirl coordinates (each returns a tuple)."""
+        return tuple(_picker(idx) for idx in ([a for a, _ in self.spin_joint_index],
+                                              [w for _, w in self.spin_joint_index], self.whirl_index))
+
     def joint_state(self, state, load_torque: float, structure) -> tuple[tuple, tuple, tuple]:
-        """``rotor/state`` arrays: (angles rad, speeds rad/s, efforts N·m) of the spin joints."""
-        pos = tuple(float(state[a]) for a, _ in self.spin_joint_index)
-        vel = tuple(float(state[w]) for _, w in self.spin_joint_index)
-        return pos, vel, tuple(float(e) for e in self.joint_efforts(state, load_torque, structure))
+        """``rotor/state`` arrays: (angles rad, speeds rad/s, efforts N·m) of the spin joints.
+
+        ``state``: a sequence of floats (a tuple or list; an array is converted first).
+        """
+        if isinstance(state, np.ndarray):
+            state = state.tolist()
+        angles, speeds, _ = self._pickers
+        return angles(state), speeds(state), tuple(map(float, self.joint_efforts(state, load_torque, structure)))
 
     def whirl_state(self, state, state_rate) -> tuple[tuple, tuple]:
-        """``rotor/whirl`` arrays: coordinates (m, rad) and their rates (m/s, rad/s)."""
-        return (tuple(float(state[i]) for i in self.whirl_index),
-                tuple(float(state_rate[i]) for i in self.whirl_index))
+        """``rotor/whirl`` arrays: coordinates (m, rad) and their rates (m/s, rad/s), from the
+        state and its time derivative (sequences of floats; arrays are converted first)."""
+        if isinstance(state, np.ndarray):
+            state = state.tolist()
+        if isinstance(state_rate, np.ndarray):
+            state_rate = state_rate.tolist()
+        pick = self._pickers[2]
+        return pick(state), pick(state_rate)
 
     def whirl_magnitude(self, state) -> float:
         """Whirl radius (m) or |twist| (rad) of a structure state (or of (N, n) states)."""
