@@ -109,13 +109,26 @@ class StructureModel:
         """State index of the drive-shaft angle (rad)."""
         return self.spin_joint_index[0][0]
 
-    @cached_property
+    @property
     def kernels(self):
         """:class:`~sommer_twin.physics.integrator.Kernels` (run, advance_structure,
-        advance_motor) of this model, loaded from numba's disk cache on first use."""
-        from .integrator import make_kernels
+        advance_motor) of this model, loaded from numba's disk cache on first call.
 
-        return make_kernels(self.derivative, self.n_states, self.spin_index)
+        The registry (:mod:`.models`, imported with the package) binds them: the kernels
+        are built from the model modules, so this module, below those, cannot import them.
+        """
+        try:
+            return self.__dict__["_kernels"]
+        except KeyError:
+            raise RuntimeError(f"structure model {self.name!r} has no kernels bound: it is not in "
+                               "sommer_twin.physics.models") from None
+
+    def bind_kernels(self, kernels) -> None:
+        """Attach the compiled kernels of this model (once, by the registry)."""
+        bound = self.__dict__.get("_kernels")
+        if bound is not None and bound != kernels:
+            raise ValueError(f"structure model {self.name!r} already has other kernels bound")
+        self.__dict__["_kernels"] = kernels
 
     # -- what the rotor node publishes -----------------------------------------------------------
     @cached_property
