@@ -41,9 +41,10 @@ class Lockstep:
         self.rtf = float(real_time_factor)
         self._wall_start = None
 
-    def receive(self, k: int, sample) -> None:
-        """Store the peer's sample for exchange ``k`` (older ones are ignored)."""
-        self.last_peer_wall = self._wall()
+    def receive(self, k: int, sample, now: float | None = None) -> None:
+        """Store the peer's sample for exchange ``k`` (older ones are ignored); ``now`` is the
+        wall-clock time of its arrival if the caller has read the clock already."""
+        self.last_peer_wall = self._wall() if now is None else now
         if k >= self.k:
             self.peer[k] = sample
 

@@ -80,6 +80,14 @@ class ExchangeClock:
     def ns(self, k: int) -> int:
         return k * self.period_ns
 
+    def exchanges(self, period: float, name: str = "control_period") -> int:
+        """Exchanges in ``period`` s; a ParameterError naming ``name`` unless it is a whole number >= 1."""
+        n = round(float(period) / self.step) if math.isfinite(period) else 0
+        if not (n >= 1 and abs(n * self.step - period) <= 1e-9 * max(1.0, period)):
+            raise ParameterError(f"{name} must be a whole number (>= 1) of exchange intervals "
+                                 f"({self.step:g} s), got {period!r}")
+        return int(n)
+
 
 class Extrapolator:
     """Polynomial extrapolation of an exchanged variable from its last samples.

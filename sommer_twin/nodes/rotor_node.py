@@ -14,6 +14,7 @@ the Jeffcott shaft covers both the second kind and, with
 from __future__ import annotations
 
 import sys
+from collections import deque
 
 from ..cosim.steppers import StructureStepper
 from ..interface import topics as itf
@@ -25,60 +26,59 @@ from .lockstep_node import LockstepNode
 
 __all__ = ["RotorNode", "main"]
 
+#: raw motor messages kept for the motor's mirror (the stalled instant and a few before)
+RAW_KEPT = 8
+
 
 class RotorNode(LockstepNode):
     EXECUTABLE = "rotor_node"
 
     def __init__(self, name: str = "rotor_node", **kwargs):
-        super().__init__(name, itf.MOTOR_STATE, **kwargs)
+        super().__init__(name, itf.MOTOR_STATE, itf.ROTOR_LAST, **kwargs)
         model = declare(self, "model", self.scenario.model.name)
         if model != self.scenario.model.name:
             self.scenario = self.scenario.replace({"structure.model": model})
-        self.rotor = self.stepper = StructureStepper(self.scenario, self.clock_grid, self.extrapolation_order)
+        self.rotor = StructureStepper(self.scenario, self.clock_grid, self.extrapolation_order)
         self._codec = RotorStateCodec(self.scenario.model, frame_id=self.identity)
         self.state_pub = create_publisher(self, itf.ROTOR_STATE)
         self.whirl_pub = create_publisher(self, itf.ROTOR_WHIRL)
         self.mirror_pub = create_publisher(self, itf.MOTOR_LAST)
-        self.own_mirror = itf.ROTOR_LAST
-        self._motor_raw: dict = {}  # recent raw motor/state, for the motor's mirror
+        self._motor_raw = deque(maxlen=RAW_KEPT)  # (k, identity, raw motor/state), for the motor's mirror
         create_subscription(self, itf.MOTOR_STATE, self._on_motor, raw=True)
         create_subscription(self, itf.ROTOR_LAST, self._on_mirror, raw=True)
-        self._begin()
+        self._begin(self.rotor)
         self.get_logger().info(f"scenario {self.scenario.name}: model {self.scenario.model.name}")
 
     def _on_motor(self, raw):
         got = decode_motor_state(raw, self.clock_grid.period_ns)
-        if got is not None:
-            self._motor_raw[got[0]] = bytes(raw)
-            if len(self._motor_raw) > 8:
-                del self._motor_raw[min(self._motor_raw)]
-        self._receive(got)
-
-    def _publish_mirror(self) -> bool:
-        k = self.lockstep.k - 1
-        if k not in self._motor_raw:
-            return False
-        self.mirror_pub.publish(self._motor_raw[k])
-        return True
+        if got is None:
+            self.get_logger().warning(f"ignoring a malformed or off-grid {itf.MOTOR_STATE.name} message")
+            return
+        self._motor_raw.append((got[0], got[2], raw))
+        self.participant.peer_sample(*got)
 
     def _on_mirror(self, raw):
         model = self.scenario.model
         got = decode_rotor_mirror(raw, self.clock_grid.period_ns, len(model.spin_joints))
         if got is not None:
             k, jp, jv, wp, wv = got
-            self._on_own_mirror(k, model.state_from_topics(jp, jv, wp, wv))
+            self.participant.own_mirror(k, model.state_from_topics(jp, jv, wp, wv))
 
-    def _resume_from(self, k, own, earlier):
-        self.rotor.resume(k, own, earlier)
-
-    def _publish(self, sample):
+    def _send_sample(self, sample) -> None:
         state, whirl = self._codec.encode(sample, self.clock_grid.ns(sample.k))
         # whirl first: whoever holds an instant's rotor/state (the motor steps on it) has
         # been sent its whirl too, so the motor can always mirror the full state
-        self.whirl_pub.publish(whirl)
-        self.state_pub.publish(state)
-        self._count(self.whirl_pub)
-        self._count(self.state_pub)
+        self._send(self.whirl_pub, whirl)
+        self._send(self.state_pub, state)
+
+    def publish_mirror(self, k: int) -> bool:
+        """The motor's sample of exchange ``k`` on ``motor/last_state`` (its raw message)."""
+        motor = self.participant.peer_identity
+        raw = next((r for j, who, r in reversed(self._motor_raw) if j == k and who == motor), None)
+        if raw is None:
+            return False
+        self._send(self.mirror_pub, raw)
+        return True
 
 
 def main(args=None):

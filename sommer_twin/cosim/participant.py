@@ -1,0 +1,526 @@
+"""One side of the lockstep pair as a plain object: everything a motor or rotor node decides.
+
+In the spirit of a ros2_control hardware component, the logic has no ROS I/O: a node
+(``motor_node``, ``rotor_node``) turns messages into calls on a
+:class:`LockstepParticipant` and the participant's requests back into messages, through
+a small port (:class:`ParticipantIO`).  A wall clock (``wall_clock``, seconds, monotonic)
+is injected, so the timing rules below are tested by driving time by hand
+(``tests/test_participant.py``); the process-level fault tests (``tests/test_faults.py``)
+check the same rules on real processes.
+
+The participant owns
+  * the **stepper** (:class:`~sommer_twin.cosim.steppers.Stepper`) and the **peer buffer**
+    (:class:`~sommer_twin.cosim.lockstep.Lockstep`: it steps t_k -> t_k+1 only holding the
+    peer's sample of exchange k, paced to the wall clock if ``real_time_factor`` > 0);
+  * the **peer identity**: samples carry their publisher's identity; it follows one and
+    ignores another's (a duplicate node, a second twin) with an ERROR, until the one
+    followed has been silent for ``peer_timeout`` s (it was restarted); a second
+    publisher on its own state topics is an ERROR as well;
+  * the **join/rejoin decision**: a starting participant (``join_wait`` > 0) waits for its
+    peer.  Its peer's transient-local history tells it what it joins: nothing, or t = 0
+    only (the peer is starting too) -> it starts fresh once the peer has been discovered
+    for 0.3 s with that history, or :data:`HISTORY_WAIT` s without any, or after
+    ``join_wait`` s with no peer at all; samples past t = 0 (a running twin, stalled and
+    waiting for it) -> it never starts from t = 0, and resumes from its own last state,
+    which the stalled peer offers on its mirror (:meth:`own_mirror`), once the peer's
+    history has been quiet for :data:`JOIN_QUIET` s and only from the *present* mirror
+    (instant k with the peer's newest sample at most k + 1; a latched mirror of an
+    earlier stall is older and would re-send published instants).  A mirror of an
+    instant past 0 on offer also rules out a fresh start, however long the history takes
+    to arrive.  Joining never happens while another publisher holds its own state topic.
+    A participant whose peer stalls for 0.3 s offers that peer's last state on the peer's
+    mirror, once per stall (:meth:`ParticipantIO.publish_mirror`);
+  * the **supervised command gate** (:class:`CommandGate`, motor only).
+
+Calls in (what the node translates messages and timers into)
+    ``start()`` once publishers and subscriptions exist; ``peer_sample(k, sample,
+    identity)``; ``own_mirror(k, own)``; ``command_arrived(command)``;
+    ``status_arrived(k, commands_sent)``; ``tick(own_publishers, peer_publishers)`` from
+    a 0.1 s steady timer; ``advance()`` from the pacing timer while ``pacing``;
+    ``set_stop_time``, ``set_real_time_factor``, ``set_peer_timeout`` (run-time parameters).
+Calls out (:class:`ParticipantIO`)
+    ``publish(sample)``, ``publish_mirror(k) -> bool``, ``log(level, text)``,
+    ``error(text, stamp_ns)``, ``stopped(k, text)``.
+
+The supervised command gate (:class:`CommandGate`)
+--------------------------------------------------
+With control period P = N exchanges: the motor steps past a control instant k (a
+multiple of N, k >= N) only once it holds the supervisor's status stamped k - N or
+later and has received every command that status counts (``commands_sent``); commands
+received meanwhile take effect at the next control instant (profile times relative to
+it).  The supervisor's decision of t_c therefore lands at t_c + P in every run.  The API,
+for the nodes and for a ROS-free loop alike::
+
+    gate = CommandGate(control_exchanges=N)
+    gate.command_arrived(command)              # any object; a node passes callables
+    gate.status_arrived(k, commands_sent)      # False (ignored) unless newer than the last
+    gate.may_step(k) -> bool                   # may the motor step from exchange k?
+    gate.due(k) -> list                        # commands that take effect at k (taken once)
+    gate.held_at(k) -> int | None              # the status instant awaited at k, if held
+    gate.resync()                              # after a rejoin: the next status's count is met
+
+A ROS-free supervised loop keeps the node's timing with it: at each control instant
+t_c = k_c h the supervisor decides; its command goes to ``command_arrived`` and its status
+to ``status_arrived(k_c, commands_sent)``; the plant advances N exchanges; at
+k = k_c + N, ``may_step(k)`` holds and ``due(k)`` returns that command, applied at t_k.
+A :class:`LockstepParticipant` with a gate calls ``command(t_k)`` for each due command
+(commands are then callables taking the instant, s, at which they take effect); without
+a gate ``command_arrived`` applies a command at once, at the stepper's present instant.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable, Protocol
+
+from ..physics.parameter_set import ParameterError
+from .lockstep import Lockstep
+from .steppers import ExchangeClock, SimulationDiverged, Stepper
+
+__all__ = ["LockstepParticipant", "ParticipantIO", "ParticipantNames", "CommandGate", "HISTORY_WAIT",
+           "JOIN_QUIET", "STALL_MIRROR_AFTER", "PEER_BUFFER", "ERROR_EVERY"]
+
+#: s a starting participant waits, once its peer's publisher is discovered, for that peer's
+#: transient-local history before concluding the peer has published nothing (it is
+#: starting too) and starting from t = 0.  Fast DDS took ~1.1 s to deliver the first
+#: sample of a 10,000-deep history to a new reader here.
+HISTORY_WAIT = 3.0
+#: s without a new peer sample after which a rejoining participant takes the peer's
+#: history as complete (the peer is stalled, waiting for it) and may resume from its
+#: mirror.  0.2 s was too short on a loaded CI machine (a 10,000-deep history in bursts).
+JOIN_QUIET = 1.0
+#: s a joining participant that holds only t = 0 of its discovered peer waits before starting fresh
+FRESH_AFTER_T0 = 0.3
+#: s a stall must last before the peer's last state is offered on its mirror
+STALL_MIRROR_AFTER = 0.3
+#: peer samples kept while joining, and per ignored publisher (newest)
+PEER_BUFFER = 64
+#: s between two reports of the same ERROR text
+ERROR_EVERY = 5.0
+
+
+class CommandGate:
+    """Supervised lockstep: when the motor may pass a control instant, and which commands
+    take effect there (module docstring).
+
+    Parameters
+    ----------
+    control_exchanges : int
+        N, exchanges per control period (>= 1).
+    """
+
+    def __init__(self, control_exchanges: int):
+        if int(control_exchanges) != control_exchanges or control_exchanges < 1:
+            raise ParameterError(f"a control period must be a whole number >= 1 of exchanges, "
+                                 f"got {control_exchanges!r}")
+        self.n = int(control_exchanges)
+        #: exchange index of the newest supervisor status (-1: none yet)
+        self.status_k = -1
+        #: commands the newest status counts
+        self.commands_sent = 0
+        #: commands received so far (from the supervisor or anyone else)
+        self.commands_received = 0
+        self._queued: list = []
+        self._resync = False
+
+    def command_arrived(self, command) -> None:
+        """A command arrived; it takes effect at the next control instant the motor passes."""
+        self._queued.append(command)
+        self.commands_received += 1
+
+    def status_arrived(self, k: int, commands_sent: int) -> bool:
+        """The supervisor's status of exchange ``k``, counting ``commands_sent`` commands.
+        Returns False (and ignores it) unless it is newer than the newest so far."""
+        if k <= self.status_k:
+            return False
+        self.status_k = int(k)
+        self.commands_sent = int(commands_sent)
+        if self._resync:  # rejoined: the commands before now went to the lost process
+            self.commands_received = max(self.commands_received, self.commands_sent)
+            self._resync = False
+        return True
+
+    def may_step(self, k: int) -> bool:
+        """May the motor step from exchange ``k``?  Always, except at a control instant
+        k >= N without the status of k - N (or later) and every command it counts."""
+        if k % self.n or k < self.n:
+            return True
+        return self.status_k >= k - self.n and self.commands_received >= self.commands_sent
+
+    def due(self, k: int) -> list:
+        """The commands that take effect at exchange ``k`` (all received so far, at a
+        control instant the motor may pass; else none).  Each is returned once."""
+        if k % self.n or not self.may_step(k):
+            return []
+        due, self._queued = self._queued, []
+        return due
+
+    def held_at(self, k: int) -> int | None:
+        """The exchange index of the status the gate waits for at ``k``, or None if it does not."""
+        return None if self.may_step(k) else k - self.n
+
+    def resync(self) -> None:
+        """After a rejoin: the commands counted by the next status went to the lost
+        process (they are on no topic), so that status's count is taken as received."""
+        self._resync = True
+
+    @property
+    def queued(self) -> int:
+        """Commands waiting for the next control instant."""
+        return len(self._queued)
+
+
+class ParticipantIO(Protocol):
+    """What a participant asks of its node (the node's ROS I/O)."""
+
+    def publish(self, sample) -> None:
+        """Publish an own sample (t_0 at a fresh start, then one per step)."""
+
+    def publish_mirror(self, k: int) -> bool:
+        """Offer the peer's state of exchange ``k`` on the peer's mirror topic; False if
+        not all of it has arrived yet (asked again at the next tick)."""
+
+    def log(self, level: str, text: str) -> None:
+        """A log line; ``level`` is ``"info"`` or ``"warning"``."""
+
+    def error(self, text: str, stamp_ns: int) -> None:
+        """An ERROR (log and ``/diagnostics``), stamped with the present exchange instant."""
+
+    def stopped(self, k: int, text: str) -> None:
+        """The simulation stopped at exchange ``k`` (the stepper diverged): report it."""
+
+
+@dataclass(frozen=True)
+class ParticipantNames:
+    """Names the participant's messages use (nodes and topics; no ROS objects)."""
+
+    own: str                      #: this node, e.g. ``motor_node``
+    peer_topic: str               #: e.g. ``rotor/state``
+    peer_node: str                #: e.g. ``rotor_node``
+    own_mirror: str               #: the topic the peer mirrors this node's state on
+    gate_topic: str = "supervisor/status"
+    gate_node: str = "the supervisor"
+
+
+class LockstepParticipant:
+    """One side of the lockstep pair: stepper, peer buffer, identity, join/rejoin and gate.
+
+    Parameters
+    ----------
+    stepper : Stepper
+        The motor or structure stepper (``start``, ``step``, ``resume``).
+    clock : ExchangeClock
+        The exchange grid.
+    io : ParticipantIO
+        The node's side.
+    names : ParticipantNames
+        For messages.
+    real_time_factor : float
+        0 = as fast as the peer allows; > 0 paces t_k to the wall clock.
+    stop_time : float
+        s of simulated time after which it does not step (inf: never).
+    peer_timeout : float
+        s: a silent peer is warned about, and a followed publisher silent this long may be replaced.
+    join_wait : float
+        s to wait for a peer before starting fresh (0: start at :meth:`start`).
+    gate : CommandGate, optional
+        Supervised lockstep (the motor with ``supervised``).
+    wall_clock : callable
+        Monotonic wall-clock seconds (``time.monotonic``; tests pass their own).
+    """
+
+    def __init__(self, stepper: Stepper, clock: ExchangeClock, io: ParticipantIO, names: ParticipantNames, *,
+                 real_time_factor: float = 0.0, stop_time: float = math.inf, peer_timeout: float = 2.0,
+                 join_wait: float = 5.0, gate: CommandGate | None = None,
+                 wall_clock: Callable[[], float] = time.monotonic):
+        self.stepper = stepper
+        self.clock = clock
+        self.io = io
+        self.names = names
+        self.gate = gate
+        self._wall = wall_clock
+        self.lockstep = Lockstep(clock.step, real_time_factor, stop_time, wall_clock=wall_clock)
+        self.peer_timeout = float(peer_timeout)
+        self.join_wait = float(join_wait)
+        self.exit_code = 0
+        now = wall_clock()
+        self.peer_identity = None
+        self._peer_last_wall = now
+        self.foreign: dict[str, int] = {}      # ignored samples by publisher identity
+        self._foreign_buffer: dict = {}        # the newest of them, in case that publisher takes over
+        self._reported: dict = {}              # ERROR text -> wall time last reported
+        self.joining = True
+        self._join_history: dict = {}          # peer samples (sample, identity) seen while deciding how to start
+        self._join_last_wall = -math.inf       # when the last of them arrived
+        self._join_started = now
+        self._join_warned = 0                  # "waiting for the mirror" warnings so far
+        self._peer_seen = None                 # when the peer's publisher was discovered
+        self._own_mirror = None                # (k, own state) from the peer's mirror
+        self._mirrored_at = None               # own exchange index at which the peer's state was mirrored
+        self._own_duplicated = False           # the last tick saw another publisher on an own state topic
+        self._next_peer_check = now + self._peer_check_period
+
+    # -- state ----------------------------------------------------------------------------------
+    @property
+    def k(self) -> int:
+        """The present exchange index (the last one stepped to)."""
+        return self.lockstep.k
+
+    @property
+    def finished(self) -> bool:
+        return self.lockstep.finished
+
+    @property
+    def pacing(self) -> bool:
+        """Whether steps wait for the wall clock (the node then calls :meth:`advance` from a timer)."""
+        return self.lockstep.rtf > 0
+
+    @property
+    def _peer_check_period(self) -> float:
+        return max(0.1, self.peer_timeout)
+
+    def held_by(self) -> str | None:
+        """What, besides the peer, holds the participant at its present exchange (None: nothing)."""
+        k = self.lockstep.k
+        if self.gate is None or k not in self.lockstep.peer:
+            return None
+        awaited = self.gate.held_at(k)
+        if awaited is None:
+            return None
+        return f"{self.names.gate_topic} of t = {self.clock.time(awaited):.3f} s (is {self.names.gate_node} running?)"
+
+    # -- run-time settings ----------------------------------------------------------------------
+    def set_stop_time(self, value: float) -> None:
+        """A new stop time (s; 0 or inf: never); refused if already past.  A later stop
+        lets a finished participant step on at once."""
+        value = float(value)
+        now = self.clock.time(self.lockstep.k)
+        if 0 < value < now:
+            raise ParameterError(f"the node is at t = {now:.3f} s already (0 = never stop)")
+        self.lockstep.stop_time = value if value > 0 else math.inf
+        self.advance()
+
+    def set_real_time_factor(self, value: float) -> None:
+        """A new real-time factor, counted from the present step; stepping on at once if 0."""
+        self.lockstep.set_pace(float(value))
+        if not self.pacing:
+            self.advance()
+
+    def set_peer_timeout(self, value: float) -> None:
+        self.peer_timeout = float(value)
+        self._next_peer_check = self._wall() + self._peer_check_period
+
+    # -- starting: fresh, or rejoining a running twin -------------------------------------------
+    def start(self) -> None:
+        """The node is ready (publishers, subscriptions): start at once if ``join_wait`` is 0."""
+        if self.join_wait <= 0 and self.joining:
+            self._start_fresh()
+
+    def _start_fresh(self) -> None:
+        self.joining = False
+        self.io.publish(self.stepper.start())
+        for k in sorted(self._join_history):
+            sample, identity = self._join_history[k]
+            self._accept(k, sample, identity, self._wall())
+        self._join_history.clear()
+        self.advance()
+
+    def _rejoining(self) -> bool:
+        """The peer's history shows a twin that has been running (samples past t = 0)."""
+        return bool(self._join_history) and max(self._join_history) > 0
+
+    def own_mirror(self, k: int, own) -> None:
+        """The peer's copy of this participant's last state (exchange ``k``) arrived.  It
+        may come before the peer's history does: kept, and used once that is in."""
+        if self.joining:
+            self._own_mirror = (int(k), own)
+            self._try_resume()
+
+    def _try_resume(self) -> None:
+        if not (self.joining and self._own_mirror is not None and not self._own_duplicated and self._rejoining()):
+            return
+        k, own = self._own_mirror
+        history = self._join_history
+        if k not in history:
+            return
+        # The stalled peer's newest sample is one past what it mirrors of ours.  A latched
+        # mirror from an earlier stall is older: resuming from it would re-send instants
+        # already published.  Decide only once the peer's history has stopped arriving,
+        # and then only from the present mirror.
+        if self._wall() - self._join_last_wall < JOIN_QUIET or k < max(history) - 1:
+            return
+        earlier = [history[j][0] for j in (k - 2, k - 1) if j in history]
+        self.stepper.resume(k, own, earlier)
+        self.joining = False
+        if self.gate is not None:
+            self.gate.resync()
+        self.peer_identity = history[k][1]
+        self._peer_last_wall = self._wall()
+        self.lockstep.k = k
+        for j in sorted(history):
+            if j >= k:
+                self.lockstep.receive(j, history[j][0])
+        history.clear()
+        self.io.log("info", f"rejoined the running twin at t = {self.clock.time(k):.3f} s "
+                            f"(own last state from {self.names.peer_node}'s mirror)")
+        self.advance()
+
+    # -- the peer's samples ---------------------------------------------------------------------
+    def peer_sample(self, k: int, sample, identity: str) -> None:
+        """A decoded peer sample of exchange ``k`` from publisher ``identity``: buffer it and
+        step as far as the rules allow."""
+        now = self._wall()
+        if self.joining:
+            history = self._join_history
+            history[k] = (sample, identity)
+            self._join_last_wall = now
+            if len(history) > PEER_BUFFER:
+                for old in sorted(history)[:-PEER_BUFFER]:
+                    del history[old]
+            self._try_resume()
+            return
+        if identity == self.peer_identity:  # the hot path: the peer followed
+            self._peer_last_wall = now
+            self.lockstep.receive(k, sample, now)
+        else:
+            self._accept(k, sample, identity, now)
+        self.advance()
+
+    def _accept(self, k: int, sample, identity: str, now: float) -> None:
+        if self.peer_identity is None:
+            self.peer_identity = identity
+        if identity != self.peer_identity:
+            if now - self._peer_last_wall < self.peer_timeout:
+                self.foreign[identity] = self.foreign.get(identity, 0) + 1
+                buf = self._foreign_buffer.setdefault(identity, {})
+                buf[k] = sample
+                if len(buf) > PEER_BUFFER:
+                    for old in sorted(buf)[:-PEER_BUFFER]:
+                        del buf[old]
+                self._error(f"ignoring {self.names.peer_topic} from another publisher ({identity}; taking "
+                            f"{self.peer_identity}): a duplicate node or a second twin on this domain")
+                return
+            # the peer followed has been silent for peer_timeout: it was restarted
+            self.io.log("info", f"{self.names.peer_topic}: following {identity} (was {self.peer_identity})")
+            self.peer_identity = identity
+            for j, earlier in sorted(self._foreign_buffer.pop(identity, {}).items()):
+                self.lockstep.receive(j, earlier, now)
+        self._peer_last_wall = now
+        self.lockstep.receive(k, sample, now)
+
+    # -- commands (the motor) -------------------------------------------------------------------
+    def command_arrived(self, command: Callable[[float], object]) -> None:
+        """A command (a callable taking the instant, s, at which it takes effect).  Without
+        a gate it takes effect at once, at the stepper's present instant; with one, at the
+        next control instant the gate lets the participant pass."""
+        if self.gate is None:
+            command(self.clock.time(self.stepper.k))
+            return
+        self.gate.command_arrived(command)
+        self.advance()  # the participant may be waiting for this command
+
+    def status_arrived(self, k: int, commands_sent: int) -> None:
+        """The supervisor's status of exchange ``k`` (supervised lockstep)."""
+        if self.gate is not None and self.gate.status_arrived(k, commands_sent):
+            self.advance()
+
+    # -- stepping -------------------------------------------------------------------------------
+    def advance(self) -> None:
+        """Step as far as the peer's samples, the pacing, the stop time and the gate allow,
+        publishing every new sample."""
+        lockstep, gate, stepper, publish = self.lockstep, self.gate, self.stepper, self.io.publish
+        while True:
+            peer_sample = lockstep.next_step()
+            if peer_sample is None:
+                return
+            k = lockstep.k
+            if gate is not None:
+                if not gate.may_step(k):
+                    return
+                due = gate.due(k)
+                if due:
+                    t = self.clock.time(k)
+                    for command in due:  # they take effect at this control instant
+                        command(t)
+            try:
+                sample = stepper.step(k, peer_sample)
+            except SimulationDiverged as exc:
+                self._stop(str(exc))
+                return
+            lockstep.advanced()
+            publish(sample)
+
+    def _stop(self, text: str) -> None:
+        k = self.lockstep.k
+        self.lockstep.stop_time = self.clock.time(k) - self.clock.step
+        self.exit_code = 1
+        self.io.stopped(k, text)
+
+    # -- health: duplicates, joining, mirrors, warnings -----------------------------------------
+    def _error(self, text: str) -> None:
+        """An ERROR, at most once per :data:`ERROR_EVERY` s for one text."""
+        now = self._wall()
+        if now - self._reported.get(text, -math.inf) < ERROR_EVERY:
+            return
+        self._reported[text] = now
+        self.io.error(text, self.clock.ns(self.lockstep.k))
+
+    def tick(self, own_publishers: dict[str, int], peer_publishers: int) -> None:
+        """The periodic check (every 0.1 s): ``own_publishers`` counts the publishers on
+        each of this node's state topics (by name), ``peer_publishers`` those on the peer topic."""
+        now = self._wall()
+        if self.joining:
+            self._tick_joining(now, own_publishers, peer_publishers)
+            return
+        for topic, count in own_publishers.items():
+            if count > 1:
+                self._error(f"another publisher on {topic}: a duplicate {self.names.own} or a second "
+                            f"twin on this domain (use another ROS_DOMAIN_ID or namespace)")
+        lockstep = self.lockstep
+        if (lockstep.waiting_for_peer() and lockstep.seconds_since_peer() > STALL_MIRROR_AFTER
+                and self._mirrored_at != lockstep.k and self.io.publish_mirror(lockstep.k - 1)):
+            self._mirrored_at = lockstep.k  # what a restarted peer needs to resume, once per stall
+        if now >= self._next_peer_check:
+            self._next_peer_check = now + self._peer_check_period
+            self._check_peer()
+
+    def _tick_joining(self, now: float, own_publishers: dict[str, int], peer_publishers: int) -> None:
+        self._own_duplicated = any(count > 1 for count in own_publishers.values())
+        if self._rejoining():
+            if self._own_duplicated:
+                self._error(f"a {self.names.own} is already running on this graph: not joining (stop "
+                            f"it first, or use another ROS_DOMAIN_ID or namespace)")
+                return
+            self._try_resume()  # the peer's history may have gone quiet since the last sample
+            if not self.joining:
+                return
+            warnings = int((now - self._join_started) / self.peer_timeout)
+            if warnings > self._join_warned:
+                self._join_warned = warnings
+                self.io.log("warning", f"joining a running twin at t = {self.clock.time(max(self._join_history)):.3f} s: "
+                                       f"waiting for {self.names.own_mirror} from {self.names.peer_node}")
+            return
+        if self._peer_seen is None and peer_publishers > 0:
+            self._peer_seen = now  # discovered: its history (transient-local) is on its way
+        if self._own_mirror is not None and self._own_mirror[0] > 0:
+            # the peer offers this participant's last state: a twin is running and waiting
+            # for it, however long its history takes to arrive (seconds on a loaded machine)
+            fresh = False
+        elif self._peer_seen is None:
+            fresh = now - self._join_started >= self.join_wait  # no peer yet: it will find our t = 0
+        else:  # a history holding t = 0 only, or none at all: the peer is starting as well
+            fresh = now - self._peer_seen >= (FRESH_AFTER_T0 if self._join_history else HISTORY_WAIT)
+        if fresh:
+            self._start_fresh()
+
+    def _check_peer(self) -> None:
+        held = self.held_by()
+        lockstep = self.lockstep
+        if held and not lockstep.waiting_for_peer():
+            self.io.log("warning", f"waiting for {held} at t = {self.clock.time(lockstep.k):.3f} s")
+            return
+        if lockstep.waiting_for_peer() and lockstep.seconds_since_peer() >= self.peer_timeout:
+            self.io.log("warning",
+                        f"waiting for {self.names.peer_topic} at t = {self.clock.time(lockstep.k):.3f} s: no message "
+                        f"for {lockstep.seconds_since_peer():.1f} s (is {self.names.peer_node} running?)")

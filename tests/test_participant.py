@@ -1,0 +1,506 @@
+"""The lockstep participant and the supervised command gate without ROS.
+
+A motor and a rotor participant (the real steppers) exchange samples through an
+in-memory bus that behaves as the node graph does: deliveries queue and are taken one
+at a time (an executor), every published sample stays in its topic's history (the
+transient-local state topics) and a mirror is latched (depth 1).  The wall clock is a
+number the tests move, so the join/rejoin rules (JOIN_QUIET, HISTORY_WAIT, the latched
+mirror of an earlier stall) are driven exactly; the same rules on real processes are
+tests/test_faults.py.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+import pytest
+
+from sommer_twin.cosim.participant import (HISTORY_WAIT, JOIN_QUIET, CommandGate, LockstepParticipant,
+                                           ParticipantNames)
+from sommer_twin.cosim.run import cosimulate
+from sommer_twin.cosim.steppers import ExchangeClock, MotorStepper, StructureStepper
+from sommer_twin.physics.parameter_set import ParameterError
+from sommer_twin.simulation.scenario import load_scenario
+
+VOLTS = 60.0
+SCENARIO = load_scenario("second_kind")
+CLOCK = ExchangeClock.from_rate(1000.0)
+NAMES = {
+    "motor": ParticipantNames(own="motor_node", peer_topic="rotor/state", peer_node="rotor_node",
+                              own_mirror="motor/last_state"),
+    "rotor": ParticipantNames(own="rotor_node", peer_topic="motor/state", peer_node="motor_node",
+                              own_mirror="rotor/last_state"),
+}
+PEER = {"motor": "rotor", "rotor": "motor"}
+
+
+@pytest.fixture(scope="module")
+def reference():
+    """The uninterrupted plain co-simulation of the first 1.2 s."""
+    return cosimulate(SCENARIO, VOLTS, duration=1.2)
+
+
+class WallClock:
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+class Port:
+    """One node's side (:class:`ParticipantIO`) in memory: records what the participant asks for."""
+
+    def __init__(self, bus: "Bus", role: str, identity: str):
+        self.bus, self.role, self.identity = bus, role, identity
+        self.published, self.mirrors, self.lines, self.errors, self.stops = [], [], [], [], []
+        self.mirror_complete = True
+
+    def publish(self, sample):
+        self.published.append(sample)
+        self.bus.send(self, sample)
+
+    def publish_mirror(self, k: int) -> bool:
+        self.mirrors.append(k)
+        return self.mirror_complete and self.bus.mirror(PEER[self.role], k)
+
+    def log(self, level, text):
+        self.lines.append((level, text))
+
+    def error(self, text, stamp_ns):
+        self.errors.append(text)
+
+    def stopped(self, k, text):
+        self.stops.append((k, text))
+
+
+class Bus:
+    """The graph: queued deliveries, topic histories, latched mirrors."""
+
+    def __init__(self, wall: WallClock):
+        self.wall = wall
+        self.nodes: dict[str, LockstepParticipant] = {}
+        self.ports: dict[str, Port] = {}
+        self.history = {"motor": [], "rotor": []}     # (k, sample, identity) as published
+        self.latched: dict[str, tuple] = {}            # role -> (k, own state) on its mirror
+        self.queue = deque()
+        self.started = 0
+
+    def add(self, role: str, gate: CommandGate | None = None, join_wait: float = 0.0, stepper=None,
+            **settings) -> LockstepParticipant:
+        self.started += 1
+        if stepper is None:
+            stepper = (MotorStepper(SCENARIO, CLOCK) if role == "motor" else StructureStepper(SCENARIO, CLOCK))
+            if role == "motor":
+                stepper.supply.schedule([0.0], [VOLTS])
+        port = Port(self, role, f"{role}_node/{self.started}")
+        node = LockstepParticipant(stepper, CLOCK, port, NAMES[role], gate=gate, join_wait=join_wait,
+                                   wall_clock=self.wall, **settings)
+        self.nodes[role], self.ports[role] = node, port
+        return node
+
+    def kill(self, role: str):
+        """kill -9: the node and its undelivered messages are gone; its history stays
+        with the peer only as far as it was delivered (a lost writer's history is gone)."""
+        self.nodes.pop(role)
+        self.ports.pop(role)
+        self.queue = deque(m for m in self.queue if m[0] != role)
+
+    def send(self, port: Port, sample):
+        self.history[port.role].append((sample.k, sample, port.identity))
+        self.queue.append((PEER[port.role], sample.k, sample, port.identity))
+
+    def join(self, role: str, last: int = 64, mirror: bool = True):
+        """A new node's subscriptions match: the peer's history (its newest ``last``
+        samples) and (``mirror``) the latched mirror of this node's state arrive."""
+        node = self.nodes[role]
+        if mirror and role in self.latched:
+            node.own_mirror(*self.latched[role])
+        for k, sample, identity in self.history[PEER[role]][-last:]:
+            self.queue.append((role, k, sample, identity))
+
+    def mirror(self, stalled_peer_role: str, k: int) -> bool:
+        """The node ``PEER[stalled]`` offers the stalled peer's state of ``k`` (from what it received)."""
+        got = [s for j, s, _ in self.history[stalled_peer_role] if j == k]
+        if not got:
+            return False
+        sample = got[-1]
+        if stalled_peer_role == "rotor":
+            model = SCENARIO.model
+            pos, vel, _ = sample.joint_state()
+            wpos, wvel = sample.whirl_state()
+            own = model.state_from_topics(pos, vel, wpos, wvel)
+        else:
+            own = sample
+        self.latched[stalled_peer_role] = (k, own)
+        if stalled_peer_role in self.nodes:
+            self.nodes[stalled_peer_role].own_mirror(k, own)
+        return True
+
+    def pump(self, until=lambda: False, limit: int = 100_000) -> int:
+        """Deliver queued messages one at a time; returns how many."""
+        n = 0
+        while self.queue and n < limit and not until():
+            role, k, sample, identity = self.queue.popleft()
+            if role in self.nodes:
+                self.nodes[role].peer_sample(k, sample, identity)
+            n += 1
+        return n
+
+    def tick(self, seconds: float, step: float = 0.1):
+        """Let wall time pass, ticking every node every ``step`` s (the nodes' health timers)."""
+        end = self.wall.t + seconds
+        while self.wall.t < end - 1e-12:
+            self.wall.t += step
+            for role, node in list(self.nodes.items()):
+                own = {f"/{role}/state": 1}
+                node.tick(own, 1 if PEER[role] in self.nodes else 0)
+            self.pump()
+
+    def states(self, role: str) -> dict:
+        """Every exchange instant published, and how many times."""
+        out: dict = {}
+        for k, sample, _ in self.history[role]:
+            out.setdefault(k, []).append(sample)
+        return out
+
+
+def fresh_pair(**settings) -> Bus:
+    settings.setdefault("stop_time", 1.2)
+    bus = Bus(WallClock())
+    for role in ("motor", "rotor"):
+        bus.add(role, **settings)
+    for role in ("motor", "rotor"):
+        bus.nodes[role].start()
+    return bus
+
+
+def run_to(bus: Bus, k: int):
+    bus.pump(until=lambda: all(n.k >= k for n in bus.nodes.values()))
+
+
+def assert_exact(bus: Bus, reference, upto: int):
+    """Each instant published once, equal bit for bit to the uninterrupted plain loop."""
+    model = SCENARIO.model
+    rotor, motor = bus.states("rotor"), bus.states("motor")
+    assert sorted(rotor)[:upto + 1] == list(range(upto + 1)) and sorted(motor)[:upto + 1] == list(range(upto + 1))
+    assert all(len(v) == 1 for v in rotor.values()), [k for k, v in rotor.items() if len(v) > 1][:5]
+    assert all(len(v) == 1 for v in motor.values()), [k for k, v in motor.items() if len(v) > 1][:5]
+    for k in range(upto + 1):
+        assert rotor[k][0].state == tuple(reference.states[k, :model.n_states].tolist()), k
+        assert motor[k][0].current == reference.states[k, -1], k
+
+
+# -- the lockstep pair ------------------------------------------------------------------------
+def test_a_fresh_pair_reproduces_the_plain_loop_bit_for_bit(reference):
+    bus = fresh_pair()
+    run_to(bus, 600)
+    assert_exact(bus, reference, 600)
+    assert not any(p.errors or p.stops for p in bus.ports.values())
+
+
+def test_a_stop_time_holds_both_and_a_later_one_lets_them_step_on():
+    bus = fresh_pair(stop_time=0.2)
+    bus.pump()
+    assert bus.nodes["motor"].k == 200 and bus.nodes["rotor"].k == 200 and bus.nodes["rotor"].finished
+    with pytest.raises(ParameterError, match="at t = 0.200 s already"):
+        bus.nodes["rotor"].set_stop_time(0.1)
+    for node in bus.nodes.values():
+        node.set_stop_time(0.3)
+    bus.pump()
+    assert bus.nodes["rotor"].k == 300
+
+
+def test_pacing_steps_only_as_the_wall_clock_allows():
+    bus = fresh_pair(real_time_factor=1.0)
+    bus.pump()
+    assert bus.nodes["rotor"].k <= 1  # t_1 = 1 ms of wall time not yet passed
+    bus.wall.t += 0.0505
+    for node in bus.nodes.values():
+        node.advance()  # the nodes' pacing timers
+    bus.pump()
+    for _ in range(3):
+        for node in bus.nodes.values():
+            node.advance()
+        bus.pump()
+    assert 45 <= bus.nodes["rotor"].k <= 51
+
+
+def test_divergence_stops_once_and_keeps_the_last_good_instant():
+    bus = Bus(WallClock())
+    rotor = StructureStepper(load_scenario("second_kind", ["simulation.whirl_limit=1e-5"]), CLOCK)
+    bus.add("motor")
+    bus.add("rotor", stepper=rotor)
+    for node in bus.nodes.values():
+        node.start()
+    bus.pump()
+    port, node = bus.ports["rotor"], bus.nodes["rotor"]
+    assert len(port.stops) == 1 and "whirl_limit" in port.stops[0][1]
+    assert node.exit_code == 1 and node.finished and port.stops[0][0] == node.k == rotor.k
+    assert bus.nodes["motor"].k == node.k + 1  # the motor had the rotor's last good sample
+
+
+# -- starting: fresh or rejoining ---------------------------------------------------------------
+def test_join_wait_without_any_peer_then_a_fresh_start():
+    bus = Bus(WallClock())
+    node = bus.add("rotor", join_wait=5.0)
+    node.start()
+    bus.tick(4.9)
+    assert node.joining and not bus.ports["rotor"].published
+    bus.tick(0.2)
+    assert not node.joining and [s.k for s in bus.ports["rotor"].published] == [0]
+
+
+def test_a_discovered_peer_with_no_history_is_starting_too():
+    bus = Bus(WallClock())
+    bus.add("motor", join_wait=5.0).start()
+    bus.add("rotor", join_wait=5.0).start()
+    bus.tick(HISTORY_WAIT - 0.2)
+    assert bus.nodes["motor"].joining and bus.nodes["rotor"].joining
+    bus.tick(0.4)  # HISTORY_WAIT s after discovery and nothing arrived: both start fresh
+    assert not bus.nodes["motor"].joining and not bus.nodes["rotor"].joining
+    bus.pump(limit=2000)
+    assert bus.nodes["rotor"].k > 100
+
+
+def test_a_peer_history_of_t0_only_means_a_fresh_start_after_0_3_s():
+    bus = Bus(WallClock())
+    motor = bus.add("motor")
+    motor.start()  # a motor that started alone and waits at t = 0
+    rotor = bus.add("rotor", join_wait=5.0)
+    rotor.start()
+    bus.join("rotor")
+    bus.pump()
+    rotor.tick({"/rotor/state": 1}, 1)  # its publisher discovered now
+    bus.wall.t += 0.25
+    rotor.tick({"/rotor/state": 1}, 1)
+    assert rotor.joining
+    bus.wall.t += 0.1
+    rotor.tick({"/rotor/state": 1}, 1)
+    assert not rotor.joining and bus.ports["rotor"].published[0].k == 0
+    bus.pump(until=lambda: rotor.k >= 50)
+    assert motor.k >= 50
+
+
+def _stalled_after_a_kill(reference, killed: str, at: int = 500, gate=None):
+    """A pair run to ``at``; ``killed`` is killed, its peer stalls and mirrors it; a new
+    ``killed`` is started and joins."""
+    bus = fresh_pair()
+    run_to(bus, at)
+    bus.kill(killed)
+    bus.pump()
+    survivor = bus.nodes[PEER[killed]]
+    stalled_at = survivor.k
+    bus.tick(0.2)
+    assert not bus.ports[PEER[killed]].mirrors, "mirrored before the stall lasted 0.3 s"
+    bus.tick(0.3)
+    assert bus.ports[PEER[killed]].mirrors == [stalled_at - 1]
+    bus.tick(1.0)
+    assert bus.ports[PEER[killed]].mirrors == [stalled_at - 1], "one mirror per stall"
+    new = bus.add(killed, join_wait=5.0, gate=gate, stop_time=1.2)
+    new.start()
+    return bus, new, stalled_at
+
+
+@pytest.mark.parametrize("killed", ["rotor", "motor"])
+def test_a_killed_node_restarted_rejoins_from_its_mirror_and_the_run_stays_exact(reference, killed):
+    bus, new, _ = _stalled_after_a_kill(reference, killed)
+    bus.join(killed)
+    bus.pump()
+    assert new.joining, "resumed before the peer's history was quiet"
+    bus.tick(JOIN_QUIET - 0.15)
+    assert new.joining
+    bus.tick(0.3)
+    assert not new.joining and any("rejoined the running twin" in t for _, t in bus.ports[killed].lines)
+    assert not bus.ports[killed].published[:1] or bus.ports[killed].published[0].k > 0, "published t = 0"
+    run_to(bus, 1100)
+    assert_exact(bus, reference, 1100)
+
+
+def test_a_mirror_arriving_before_the_history_is_kept_and_used(reference):
+    bus, new, _ = _stalled_after_a_kill(reference, "rotor")
+    new.own_mirror(*bus.latched["rotor"])  # the latched mirror first
+    bus.tick(HISTORY_WAIT + 1.0)  # however long the history takes: no fresh start
+    assert new.joining and not bus.ports["rotor"].published
+    bus.join("rotor")
+    bus.pump()
+    bus.tick(JOIN_QUIET + 0.1)
+    assert not new.joining
+    run_to(bus, 1000)
+    assert_exact(bus, reference, 1000)
+
+
+def test_a_latched_mirror_of_an_earlier_stall_is_not_resumed_from(reference):
+    bus, new, stalled_at = _stalled_after_a_kill(reference, "rotor")
+    # a mirror left from an earlier, shorter stall (300 instants before) is what arrives
+    k_old = stalled_at - 301
+    sample = bus.states("rotor")[k_old][0]
+    pos, vel, _ = sample.joint_state()
+    new.own_mirror(k_old, SCENARIO.model.state_from_topics(pos, vel, *sample.whirl_state()))
+    bus.join("rotor", last=400, mirror=False)
+    bus.pump()
+    bus.tick(JOIN_QUIET + 0.5)
+    assert new.joining, "resumed from an old mirror: it would re-send published instants"
+    new.own_mirror(*bus.latched["rotor"])  # the present mirror
+    assert not new.joining
+    run_to(bus, 1000)
+    assert_exact(bus, reference, 1000)
+
+
+def test_an_incomplete_mirror_is_retried_until_it_is_complete(reference):
+    bus = fresh_pair()
+    run_to(bus, 300)
+    bus.kill("rotor")
+    bus.pump()
+    bus.ports["motor"].mirror_complete = False  # the rotor's whirl of that instant not in yet
+    bus.tick(0.5)
+    tries = len(bus.ports["motor"].mirrors)
+    assert tries >= 2 and "rotor" not in bus.latched
+    bus.ports["motor"].mirror_complete = True
+    bus.tick(0.2)
+    assert len(bus.ports["motor"].mirrors) == tries + 1 and "rotor" in bus.latched
+
+
+def test_a_node_already_running_on_the_graph_does_not_join():
+    bus = fresh_pair()
+    run_to(bus, 300)
+    dup_port = Port(bus, "rotor", "rotor_node/dup")
+    dup = LockstepParticipant(StructureStepper(SCENARIO, CLOCK), CLOCK, dup_port, NAMES["rotor"], join_wait=5.0,
+                              wall_clock=bus.wall)
+    dup.start()
+    history = bus.history["motor"][-64:]
+    for k, sample, identity in history:
+        dup.peer_sample(k, sample, identity)
+    # even with a present mirror of "its" state and the history quiet, it does not join
+    k = history[-1][0] - 1
+    sample = bus.states("rotor")[k][0]
+    pos, vel, _ = sample.joint_state()
+    for _ in range(30):
+        bus.wall.t += 0.1
+        dup.tick({"/rotor/state": 2}, 1)
+    dup.own_mirror(k, SCENARIO.model.state_from_topics(pos, vel, *sample.whirl_state()))
+    for _ in range(10):
+        bus.wall.t += 0.1
+        dup.tick({"/rotor/state": 2}, 1)
+    assert dup.joining and not dup_port.published
+    assert len(dup_port.errors) == 1 and "a rotor_node is already running on this graph" in dup_port.errors[0]
+    # the original, ticked with two publishers on its topic, reports them (once per 5 s)
+    rotor = bus.nodes["rotor"]
+    for _ in range(20):
+        bus.wall.t += 0.1
+        rotor.tick({"/rotor/state": 2}, 1)
+    assert len(bus.ports["rotor"].errors) == 1 and "another publisher on /rotor/state" in bus.ports["rotor"].errors[0]
+
+
+def test_another_publishers_samples_are_ignored_until_the_followed_one_is_silent():
+    bus = fresh_pair()
+    run_to(bus, 100)
+    rotor = bus.nodes["rotor"]
+    followed = rotor.peer_identity
+    intruder = MotorStepper(SCENARIO, CLOCK)
+    intruder.supply.schedule([0.0], [10.0])
+    fake = intruder.start()
+    k_before = rotor.k
+    rotor.peer_sample(rotor.k, fake._replace(k=rotor.k), "motor_node/other")
+    assert rotor.peer_identity == followed and rotor.foreign == {"motor_node/other": 1}
+    assert "ignoring motor/state from another publisher (motor_node/other" in bus.ports["rotor"].errors[0]
+    bus.pump(until=lambda: rotor.k >= k_before + 10)
+    assert rotor.k == k_before + 10  # the followed motor's samples still step it
+    # the followed motor goes silent for peer_timeout: the other one is followed from then on
+    bus.kill("motor")
+    bus.pump()
+    bus.wall.t += 2.5
+    k = rotor.k
+    rotor.peer_sample(k, fake._replace(k=k), "motor_node/restarted")
+    assert rotor.peer_identity == "motor_node/restarted" and rotor.k == k + 1
+    assert any("following motor_node/restarted" in t for _, t in bus.ports["rotor"].lines)
+
+
+def test_a_silent_peer_is_warned_about_every_peer_timeout():
+    bus = fresh_pair(peer_timeout=0.5)
+    run_to(bus, 50)
+    bus.kill("rotor")
+    bus.pump()
+    bus.tick(2.05)
+    warnings = [t for level, t in bus.ports["motor"].lines if level == "warning"]
+    assert 2 <= len(warnings) <= 4 and all("waiting for rotor/state at t = " in w for w in warnings)
+    assert "(is rotor_node running?)" in warnings[0]
+
+
+# -- the supervised command gate ----------------------------------------------------------------
+def test_the_gate_holds_each_control_instant_for_its_status_and_commands():
+    gate = CommandGate(20)
+    assert all(gate.may_step(k) for k in range(0, 20)) and gate.may_step(21)
+    assert not gate.may_step(20) and gate.held_at(20) == 0 and gate.held_at(21) is None
+    gate.command_arrived("a")
+    assert gate.due(5) == [] and gate.due(20) == []  # not a control instant / held
+    assert gate.status_arrived(0, 2)
+    assert not gate.may_step(20), "the status counts two commands; one arrived"
+    gate.command_arrived("b")
+    assert gate.may_step(20) and gate.due(20) == ["a", "b"] and gate.due(20) == []
+    gate.command_arrived("c")  # arrives while the motor steps on: takes effect at the next instant
+    assert not gate.status_arrived(0, 5), "a status no newer than the last is ignored"
+    assert not gate.may_step(40)
+    assert gate.status_arrived(40, 3)  # a later status also counts
+    assert gate.may_step(40) and gate.due(40) == ["c"]
+    assert gate.may_step(60) and not gate.may_step(80) and gate.status_k == 40
+
+
+def test_the_gate_after_a_rejoin_takes_the_next_status_count_as_received():
+    gate = CommandGate(10)
+    gate.resync()
+    gate.status_arrived(490, 7)  # seven commands went to the lost process
+    assert gate.commands_received == 7 and gate.may_step(500)
+    gate.status_arrived(500, 8)
+    assert not gate.may_step(510)
+    with pytest.raises(ParameterError):
+        CommandGate(0)
+    assert CLOCK.exchanges(0.02) == 20
+    with pytest.raises(ParameterError, match="control_period must be a whole number"):
+        CLOCK.exchanges(0.0105)
+
+
+def test_a_supervised_motor_applies_each_command_at_its_control_instant(reference):
+    bus = Bus(WallClock())
+    gate = CommandGate(20)
+    motor = bus.add("motor", gate=gate)
+    bus.add("rotor")
+    for node in bus.nodes.values():
+        node.start()
+    bus.pump()
+    assert motor.k == 20 and bus.nodes["rotor"].k == 21, "the motor passes t = 0.02 s only with a status"
+    assert motor.held_by() == "supervisor/status of t = 0.000 s (is the supervisor running?)"
+    applied = []
+    supply = motor.stepper.supply
+
+    def command(volts):
+        return lambda t: (applied.append((t, volts)), supply.command(volts, "test", t))
+
+    motor.command_arrived(command(80.0))  # decided at t = 0: status(0) counts it
+    assert motor.k == 20
+    motor.status_arrived(0, 1)
+    bus.pump(until=lambda: motor.k >= 35)
+    motor.command_arrived(command(90.0))  # arrives between instants: takes effect at 0.04
+    bus.pump()
+    assert motor.k == 40 and applied == [(CLOCK.time(20), 80.0)]
+    motor.status_arrived(20, 2)
+    bus.pump()
+    assert applied == [(CLOCK.time(20), 80.0), (CLOCK.time(40), 90.0)] and motor.k == 60
+    motor_samples = bus.states("motor")
+    assert motor_samples[20][0].voltage == VOLTS and motor_samples[21][0].voltage == 80.0
+    assert motor_samples[41][0].voltage == 90.0
+    # the rotor's trajectory before the first command is the plain loop's
+    for k in range(21):
+        assert bus.states("rotor")[k][0].state == tuple(reference.states[k, :SCENARIO.model.n_states].tolist())
+
+
+def test_an_unsupervised_motor_applies_a_command_at_once():
+    bus = fresh_pair()
+    run_to(bus, 100)
+    motor = bus.nodes["motor"]
+    seen = []
+    motor.command_arrived(lambda t: seen.append(t))
+    assert seen == [CLOCK.time(motor.stepper.k)]
+    assert math.isclose(seen[0], motor.k * 1e-3)
+    assert np.isfinite(seen[0])
