@@ -20,11 +20,13 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 __all__ = [
-    "JointStateEncoder", "JointLayout", "JointColumns", "joint_state_layout", "decode_joint_state", "read_frame_id",
+    "JointStateEncoder", "JointLayout", "JointFormat", "JointColumns", "joint_state_layout", "decode_joint_state",
+    "unpack_joint_state", "read_frame_id",
     "decode_joint_states", "decode_stamp_ns", "encode_clock", "joint_state_payloads", "clock_payloads",
 ]
 
@@ -43,7 +45,11 @@ def _string(text: str, offset: int) -> bytes:
 
 
 class JointStateEncoder:
-    """Encoder for JointStates with fixed names and array lengths (one per publisher)."""
+    """Encoder for JointStates with fixed names and array lengths (one per publisher).
+
+    The whole message is one precompiled ``struct.Struct``: encapsulation, stamp, the
+    fixed frame id and names, then the three arrays with their (zero) padding.
+    """
 
     def __init__(self, names, n_position: int, n_velocity: int, n_effort: int, frame_id: str = ""):
         offset = 8  # after the stamp
@@ -59,7 +65,7 @@ class JointStateEncoder:
             body += chunk
             offset += len(chunk)
         self._prefix = body
-        fmt = "<"
+        fmt = f"<4siI{len(body)}s"
         self._lengths = (n_position, n_velocity, n_effort)
         for count in self._lengths:
             fmt += "x" * _pad(offset, 4) + "I"
@@ -68,15 +74,17 @@ class JointStateEncoder:
                 fmt += "x" * _pad(offset, 8) + f"{count}d"
                 offset += _pad(offset, 8) + 8 * count
         fmt += "x" * _pad(offset, 4)
-        self._arrays = struct.Struct(fmt)
+        self._pack = struct.Struct(fmt).pack
 
     def encode(self, stamp_ns: int, position, velocity, effort=()) -> bytes:
         sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
         np_, nv, ne = self._lengths
-        return b"".join((
-            _ENCAPSULATION, _STAMP.pack(sec, nsec), self._prefix,
-            self._arrays.pack(np_, *position, nv, *velocity, ne, *effort),
-        ))
+        return self._pack(_ENCAPSULATION, sec, nsec, self._prefix, np_, *position, nv, *velocity, ne, *effort)
+
+    def encode2(self, stamp_ns: int, p0, p1, v0, v1, e0, e1) -> bytes:
+        """:meth:`encode` of an encoder made for 2, 2, 2 values, from the six values."""
+        sec, nsec = divmod(stamp_ns, 1_000_000_000)
+        return self._pack(_ENCAPSULATION, sec, nsec, self._prefix, 2, p0, p1, 2, v0, v1, 2, e0, e1)
 
 
 @dataclass(frozen=True)
@@ -145,45 +153,77 @@ def decode_stamp_ns(buf) -> int:
     return sec * 1_000_000_000 + nsec
 
 
-#: layouts seen before, by payload length: (layout, header bytes, arrays Struct)
-_LAYOUTS: dict = {}
+class JointFormat(NamedTuple):
+    """A JointState layout seen before, with everything the hot path needs precompiled."""
+
+    header_end: int     #: offset of the first array's length field
+    header: bytes       #: ``payload[12:header_end]``: frame id and names
+    values: struct.Struct  #: from offset 4: sec, nsec, then each array's count and values
+    counts: tuple       #: (position, velocity, effort) counts
+    starts: tuple       #: index in the unpacked values of each array's first value
+    n_names: int
+    frame_id: str
+
+
+#: formats seen before, by payload length (a few per length: same-length layouts differ)
+_FORMATS: dict = {}
+_FORMATS_PER_LENGTH = 8
+
+
+def _format_of(buf) -> JointFormat:
+    layout = joint_state_layout(buf)
+    if layout.endian != "<":
+        raise ValueError("not a little-endian CDR payload")
+    fmt, pos = "<iI" + "x" * (layout.header_end - 12), layout.header_end
+    starts, index = [], 2
+    for off, count in layout.arrays:
+        pad = _pad(pos - 4, 4)  # the 4-aligned length field
+        fmt += "x" * pad + "I"
+        pos += pad + 4
+        index += 1
+        starts.append(index)
+        if count:  # then the 8-aligned doubles
+            fmt += "x" * (off - pos) + f"{count}d"
+            pos = off + 8 * count
+            index += count
+    counts = tuple(c for _, c in layout.arrays)
+    return JointFormat(layout.header_end, bytes(buf[12:layout.header_end]), struct.Struct(fmt), counts,
+                       tuple(starts), len(layout.names), read_frame_id(buf))
+
+
+def unpack_joint_state(buf) -> tuple[JointFormat, tuple]:
+    """``(format, values)`` of a little-endian CDR JointState: ``values`` are sec, nsec, then
+    each array's count and values (``format.starts`` indexes each array's first value).
+
+    A payload whose length and frame-id/name bytes equal an earlier one's has that one's
+    layout, so it is unpacked by one precompiled Struct (~0.5 us); raises ValueError (or
+    ``struct.error``) for a payload that is not a JointState.
+    """
+    if buf[:2] != b"\x00\x01":
+        raise ValueError("not a little-endian CDR payload")
+    known = _FORMATS.get(len(buf))
+    if known is not None:
+        for f in known:
+            if buf[12:f.header_end] == f.header:
+                v = f.values.unpack_from(buf, 4)
+                p, w, e = f.starts
+                if (v[p - 1], v[w - 1], v[e - 1]) == f.counts:
+                    return f, v
+                break  # the same header, other array lengths: parse it afresh
+    f = _format_of(buf)
+    known = _FORMATS.setdefault(len(buf), [])
+    known[:] = [g for g in known if g.header != f.header][-(_FORMATS_PER_LENGTH - 1):] + [f]
+    return f, f.values.unpack_from(buf, 4)
 
 
 def decode_joint_state(buf):
     """``(stamp_ns, n_names, position, velocity, effort)`` of a little-endian CDR JointState.
 
     Names are skipped (their count is returned): the exchange only needs the arrays.
-    A payload whose length and frame-id/name bytes equal an earlier one's has the same
-    layout, so its arrays are unpacked with that layout's precompiled Struct (~1 us).
     """
-    if buf[:2] != b"\x00\x01":
-        raise ValueError("not a little-endian CDR payload")
-    known = _LAYOUTS.get(len(buf))
-    if known is not None and buf[12:known[0].header_end] == known[1]:
-        layout, _, arrays, counts = known
-        v = arrays.unpack_from(buf, layout.header_end)
-        np_, nv, ne = counts
-        if (v[0], v[1 + np_], v[2 + np_ + nv]) != counts:
-            known = None
-    else:
-        known = None
-    if known is None:
-        layout = joint_state_layout(buf)
-        fmt, pos = "<", layout.header_end
-        for off, count in layout.arrays:
-            pad = _pad(pos - 4, 4)  # the 4-aligned length field
-            fmt += "x" * pad + "I"
-            pos += pad + 4
-            if count:  # then the 8-aligned doubles
-                fmt += "x" * (off - pos) + f"{count}d"
-                pos = off + 8 * count
-        counts = tuple(c for _, c in layout.arrays)
-        arrays = struct.Struct(fmt)
-        _LAYOUTS[len(buf)] = (layout, bytes(buf[12:layout.header_end]), arrays, counts)
-        v = arrays.unpack_from(buf, layout.header_end)
-        np_, nv, ne = counts
-    return (decode_stamp_ns(buf), len(layout.names), v[1:1 + np_], v[2 + np_:2 + np_ + nv],
-            v[3 + np_ + nv:3 + np_ + nv + ne])
+    f, v = unpack_joint_state(buf)
+    (p, w, e), (np_, nv, ne) = f.starts, f.counts
+    return v[0] * 1_000_000_000 + v[1], f.n_names, v[p:p + np_], v[w:w + nv], v[e:e + ne]
 
 
 def encode_clock(stamp_ns: int) -> bytes:

@@ -11,10 +11,10 @@ samples for a node that restarts into a running twin.
 from __future__ import annotations
 
 from ..cosim.steppers import MotorSample, ShaftSample
-from .cdr import JointStateEncoder, decode_joint_state, read_frame_id
+from .cdr import JointStateEncoder, unpack_joint_state
 from .topics import MOTOR_JOINTS
 
-__all__ = ["exchange_index_ns", "MotorStateCodec", "RotorStateCodec", "decode_motor_state", "decode_shaft_speed",
+__all__ = ["exchange_index_ns", "stamp_and_identity", "MotorStateCodec", "RotorStateCodec", "decode_motor_state", "decode_shaft_speed",
            "RotorMirror", "decode_rotor_mirror"]
 
 
@@ -32,8 +32,8 @@ class MotorStateCodec:
         self._encoder = JointStateEncoder(MOTOR_JOINTS, 2, 2, 2, frame_id=frame_id)
 
     def encode(self, sample: MotorSample, stamp_ns: int) -> bytes:
-        return self._encoder.encode(stamp_ns, (sample.charge, sample.shaft_angle),
-                                    (sample.current, sample.shaft_speed), (sample.voltage, sample.torque))
+        return self._encoder.encode2(stamp_ns, sample.charge, sample.shaft_angle, sample.current, sample.shaft_speed,
+                                     sample.voltage, sample.torque)
 
 
 class RotorStateCodec:
@@ -51,37 +51,60 @@ class RotorStateCodec:
         return self._state.encode(stamp_ns, pos, vel, eff), self._whirl.encode(stamp_ns, wpos, wvel)
 
 
+def _on_grid(buf, period_ns: int):
+    """``(k, stamp_ns, format, values)`` of a raw JointState on the exchange grid (see
+    :func:`~sommer_twin.interface.cdr.unpack_joint_state`), or None if it is malformed or
+    its stamp is off-grid."""
+    try:
+        f, v = unpack_joint_state(buf)
+    except Exception:
+        return None
+    stamp_ns = v[0] * 1_000_000_000 + v[1]
+    k, rem = divmod(stamp_ns, period_ns)
+    return None if rem else (k, stamp_ns, f, v)
+
+
+def stamp_and_identity(buf):
+    """``(stamp_ns, identity)`` of a raw JointState (its publisher's ``frame_id``), or None if malformed."""
+    try:
+        f, v = unpack_joint_state(buf)
+    except Exception:
+        return None
+    return v[0] * 1_000_000_000 + v[1], f.frame_id
+
+
 def _decode_on_grid(buf, period_ns: int):
     """``(k, stamp_ns, position, velocity, effort, frame_id)`` of a raw JointState on the
     exchange grid, or None if it is malformed or its stamp is off-grid."""
-    try:
-        stamp_ns, _, pos, vel, eff = decode_joint_state(buf)
-        frame = read_frame_id(buf)
-    except Exception:
+    got = _on_grid(buf, period_ns)
+    if got is None:
         return None
-    k = exchange_index_ns(stamp_ns, period_ns)
-    return None if k is None else (k, stamp_ns, pos, vel, eff, frame)
+    k, stamp_ns, f, v = got
+    (p, w, e), (np_, nv, ne) = f.starts, f.counts
+    return k, stamp_ns, v[p:p + np_], v[w:w + nv], v[e:e + ne], f.frame_id
 
 
 def decode_motor_state(buf, period_ns: int):
     """``(k, MotorSample, identity)`` from raw ``motor/state``, or None if malformed or off-grid."""
-    got = _decode_on_grid(buf, period_ns)
+    got = _on_grid(buf, period_ns)
     if got is None:
         return None
-    k, stamp_ns, pos, vel, eff, frame = got
-    if len(pos) < 2 or len(vel) < 2 or len(eff) < 2:
+    k, stamp_ns, f, v = got
+    if min(f.counts) < 2:
         return None
-    return k, MotorSample(k=k, time=stamp_ns * 1e-9, charge=pos[0], shaft_angle=pos[1], current=vel[0],
-                          shaft_speed=vel[1], voltage=eff[0], torque=eff[1]), frame
+    p, w, e = f.starts
+    return k, MotorSample(k, stamp_ns * 1e-9, v[p], v[p + 1], v[w], v[w + 1], v[e], v[e + 1]), f.frame_id
 
 
 def decode_shaft_speed(buf, period_ns: int):
     """``(k, ShaftSample, identity)`` from raw ``rotor/state`` (its first joint), or None."""
-    got = _decode_on_grid(buf, period_ns)
-    if got is None or not got[3]:
+    got = _on_grid(buf, period_ns)
+    if got is None:
         return None
-    k, stamp_ns, _, vel, _, frame = got
-    return k, ShaftSample(k, stamp_ns * 1e-9, vel[0]), frame
+    k, stamp_ns, f, v = got
+    if not f.counts[1]:
+        return None
+    return k, ShaftSample(k, stamp_ns * 1e-9, v[f.starts[1]]), f.frame_id
 
 
 class RotorMirror:

@@ -16,8 +16,8 @@ from rclpy.node import Node
 
 from ..cosim.steppers import ExchangeClock
 from ..interface import topics as itf
-from ..interface.cdr import decode_stamp_ns, encode_clock, read_frame_id
-from ..interface.samples import exchange_index_ns
+from ..interface.cdr import encode_clock
+from ..interface.samples import exchange_index_ns, stamp_and_identity
 from ..ros.params import declare, freeze_other_parameters
 from ..ros.session import node_main
 from ..ros.topics import create_publisher, create_subscription
@@ -41,13 +41,17 @@ class ClockNode(Node):
         create_subscription(self, itf.ROTOR_STATE, self._on_rotor, raw=True)
 
     def _on_rotor(self, raw: bytes):
-        identity, now = read_frame_id(raw), time.monotonic()
+        got = stamp_and_identity(raw)
+        if got is None:
+            return
+        stamp_ns, identity = got
+        now = time.monotonic()
         if self._rotor is None or (identity != self._rotor and now - self._rotor_wall > 2.0):
             self._rotor = identity  # the first rotor, or its restarted successor
         if identity != self._rotor:
             return  # another twin's rotor on this domain: not our time
         self._rotor_wall = now
-        k = exchange_index_ns(decode_stamp_ns(raw), self.grid.period_ns)
+        k = exchange_index_ns(stamp_ns, self.grid.period_ns)
         if k is not None and k > self.published:
             self.published = k
             try:
