@@ -143,3 +143,62 @@ def test_motor_divergence_raises_and_keeps_the_last_good_state():
     # and the plain co-simulation loop stops on it like the node does
     res = cosimulate(sc.replace(["initial.spin_speed=1e308", "drive.inductance=1e-9"]), 60.0, duration=0.01)
     assert res.status == 1 and np.all(np.isfinite(res.states))
+
+
+def test_extrapolator_undoes_a_push_exactly():
+    """A failed step forgets its value and gets back the one the push dropped."""
+    e = Extrapolator(2, 1e-3)
+    for v in (1.0, 4.0, 9.0):
+        e.push(v)
+    before = e.coefficients()
+    e.push(16.0)
+    assert e.history == [16.0, 9.0, 4.0]
+    e.pop()
+    assert e.history == [9.0, 4.0, 1.0] and e.coefficients() == before
+    with pytest.raises(IndexError):
+        e.pop()  # one undo per push
+    short = Extrapolator(2, 1e-3)
+    short.push(2.0)
+    short.pop()
+    assert short.history == []
+
+
+def test_supply_target_is_the_schedule_kernels_value_everywhere():
+    """The held ends are read in Python, the ramps by the kernel: bit for bit the kernel's value."""
+    from sommer_twin.physics.integrator import schedule_value
+
+    s = VoltageSupply(SupplyLimits(max_voltage=1e4, max_slew_v_per_s=1e9))
+    s.schedule([0.5, 1.0, 1.0, 2.0], [10.0, 30.0, 50.0, -20.0])
+    times = np.concatenate([np.linspace(-1.0, 3.0, 4001), [0.5, 1.0, 2.0, np.nextafter(2.0, 3.0)]])
+    for t in times:
+        assert s.target(t) == schedule_value(s._times, s._values, float(t)), t
+    s.command(42.0, "test", 1.5)  # a new schedule is seen at once
+    assert s.target(1.0) == 42.0 and s.target(9.0) == 42.0
+    s.set_limits(SupplyLimits(max_voltage=40.0, max_slew_v_per_s=1e9))  # new values only
+    assert s.target(9.0) == 40.0
+
+
+def test_rotor_sample_topic_arrays_are_the_models_of_its_state():
+    """The rotor's topic arrays, derived when asked, are those of the full state and its rate."""
+    for name in ("second_kind", "first_kind_lateral", "first_kind_torsional"):
+        sc = load_scenario(name)
+        clock = ExchangeClock.from_rate(1000)
+        from sommer_twin.cosim.steppers import MotorStepper, StructureStepper
+
+        motor, rotor = MotorStepper(sc, clock), StructureStepper(sc, clock)
+        motor.supply.schedule([0.0], [sc.command])
+        m, r = motor.start(), rotor.start()
+        for k in range(50):
+            m, r = motor.step(k, r), rotor.step(k, m)
+        model, s = sc.model, np.array(r.state)
+        ds = np.zeros_like(s)
+        load = model.derivative(0.0, s, 0.0, sc.structure.to_array(), ds)
+        pos, vel, eff = r.joint_state()
+        assert pos == tuple(float(s[a]) for a, _ in model.spin_joint_index)
+        assert vel == tuple(float(s[w]) for _, w in model.spin_joint_index) and r.shaft_speed == vel[0]
+        assert eff == tuple(float(e) for e in model.joint_efforts(s, load, sc.structure)) and r.load_torque == load
+        assert r.whirl_state() == (tuple(float(s[i]) for i in model.whirl_index),
+                                   tuple(float(ds[i]) for i in model.whirl_index))
+        assert (r.joint_position, r.joint_velocity, r.joint_effort) == (pos, vel, eff)
+        assert model.joint_state(s, load, sc.structure) == (pos, vel, eff)  # arrays are read as floats too
+        assert r.whirl_magnitude == float(model.whirl_magnitude(s))
