@@ -495,7 +495,7 @@ class LockstepParticipant:
             self._try_resume()  # the peer's history may have gone quiet since the last sample
             if not self.joining:
                 return
-            warnings = int((now - self._join_started) / self.peer_timeout)
+            warnings = int((now - self._join_started) / self._peer_check_period)
             if warnings > self._join_warned:
                 self._join_warned = warnings
                 self.io.log("warning", f"joining a running twin at t = {self.clock.time(max(self._join_history)):.3f} s: "

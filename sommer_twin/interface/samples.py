@@ -10,12 +10,14 @@ samples for a node that restarts into a running twin.
 """
 from __future__ import annotations
 
+from collections import deque
+
 from ..cosim.steppers import MotorSample, ShaftSample
 from .cdr import JointStateEncoder, unpack_joint_state
 from .topics import MOTOR_JOINTS
 
 __all__ = ["exchange_index_ns", "stamp_and_identity", "MotorStateCodec", "RotorStateCodec", "decode_motor_state", "decode_shaft_speed",
-           "RotorMirror", "decode_rotor_mirror"]
+           "RotorMirror", "decode_rotor_mirror", "RecentMessages"]
 
 
 def exchange_index_ns(stamp_ns: int, period_ns: int) -> int | None:
@@ -133,3 +135,22 @@ def decode_rotor_mirror(buf, period_ns: int, n_joints: int):
         return None
     k, _, pos, vel, _, _ = got
     return k, pos[:n_joints], vel[:n_joints], pos[n_joints:], vel[n_joints:]
+
+
+class RecentMessages:
+    """The last ``n`` raw messages of a state topic, as received (a node keeps its peer's
+    so that it can offer the peer's last state on the peer's mirror).  Nothing is
+    decoded until :meth:`find` is asked."""
+
+    def __init__(self, n: int = 8):
+        self._raw = deque(maxlen=n)
+
+    def add(self, raw) -> None:
+        self._raw.append(raw)
+
+    def find(self, stamp_ns: int, identity: str):
+        """The newest message stamped ``stamp_ns`` from publisher ``identity``, or None."""
+        for raw in reversed(self._raw):
+            if stamp_and_identity(raw) == (stamp_ns, identity):
+                return raw
+        return None

@@ -27,14 +27,14 @@ which it offers a restarted rotor its last state on ``rotor/last_state``.
 from __future__ import annotations
 
 import sys
-from collections import deque
 
 from ..cosim.participant import CommandGate
 from ..cosim.steppers import MotorStepper
 from ..cosim.voltage import SupplyLimits, WarningLimiter
 from ..interface import topics as itf
-from ..interface.cdr import decode_joint_state, decode_stamp_ns, read_frame_id
-from ..interface.samples import MotorStateCodec, RotorMirror, decode_motor_state, decode_shaft_speed
+from ..interface.cdr import decode_joint_state
+from ..interface.samples import (MotorStateCodec, RecentMessages, RotorMirror, decode_motor_state,
+                                 decode_shaft_speed)
 from ..physics.parameter_set import ParameterError
 from ..ros.diagnostics import read_status
 from ..ros.params import declare
@@ -43,10 +43,6 @@ from ..ros.topics import create_publisher, create_subscription
 from .lockstep_node import LockstepNode
 
 __all__ = ["MotorNode", "main"]
-
-#: raw rotor messages kept for the rotor's mirror (the stalled instant and a few before)
-RAW_KEPT = 8
-
 
 class MotorNode(LockstepNode):
     EXECUTABLE = "motor_node"
@@ -66,9 +62,9 @@ class MotorNode(LockstepNode):
         self._mirror = RotorMirror(self.scenario.model)
         self.state_pub = create_publisher(self, itf.MOTOR_STATE)
         self.mirror_pub = create_publisher(self, itf.ROTOR_LAST)
-        self._rotor_raw, self._whirl_raw = deque(maxlen=RAW_KEPT), deque(maxlen=RAW_KEPT)
+        self._rotor_raw, self._whirl_raw = RecentMessages(), RecentMessages()  # for the rotor's mirror
         create_subscription(self, itf.ROTOR_STATE, self._on_rotor, raw=True)
-        create_subscription(self, itf.ROTOR_WHIRL, lambda raw: self._whirl_raw.append(raw), raw=True)
+        create_subscription(self, itf.ROTOR_WHIRL, self._whirl_raw.add, raw=True)
         create_subscription(self, itf.MOTOR_LAST, self._on_mirror, raw=True)
         create_subscription(self, itf.VOLTAGE_CMD, self._on_voltage)
         create_subscription(self, itf.VOLTAGE_PROFILE, self._on_profile)
@@ -85,7 +81,7 @@ class MotorNode(LockstepNode):
 
     # -- messages in -------------------------------------------------------------------------------
     def _on_rotor(self, raw):
-        self._rotor_raw.append(raw)
+        self._rotor_raw.add(raw)
         got = decode_shaft_speed(raw, self.clock_grid.period_ns)
         if got is None:
             self.get_logger().warning(f"ignoring a malformed or off-grid {itf.ROTOR_STATE.name} message")
@@ -137,13 +133,8 @@ class MotorNode(LockstepNode):
     def publish_mirror(self, k: int) -> bool:
         """The rotor's state of exchange ``k`` on ``rotor/last_state``, from its raw messages."""
         stamp, rotor = self.clock_grid.ns(k), self.participant.peer_identity
-
-        def followed(raw_messages):  # the followed rotor's message of instant k (not a duplicate's)
-            return next((r for r in reversed(raw_messages)
-                         if decode_stamp_ns(r) == stamp and read_frame_id(r) == rotor), None)
-
-        state, whirl = followed(self._rotor_raw), followed(self._whirl_raw)
-        if k < 0 or state is None or whirl is None:
+        state, whirl = self._rotor_raw.find(stamp, rotor), self._whirl_raw.find(stamp, rotor)
+        if state is None or whirl is None:
             return False  # the whirl may still be on its way: tried again at the next tick
         _, _, jp, jv, je = decode_joint_state(state)
         _, _, wp, wv, _ = decode_joint_state(whirl)

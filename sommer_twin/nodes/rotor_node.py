@@ -14,21 +14,16 @@ the Jeffcott shaft covers both the second kind and, with
 from __future__ import annotations
 
 import sys
-from collections import deque
 
 from ..cosim.steppers import StructureStepper
 from ..interface import topics as itf
-from ..interface.samples import RotorStateCodec, decode_motor_state, decode_rotor_mirror
+from ..interface.samples import RecentMessages, RotorStateCodec, decode_motor_state, decode_rotor_mirror
 from ..ros.params import declare
 from ..ros.session import node_main
 from ..ros.topics import create_publisher, create_subscription
 from .lockstep_node import LockstepNode
 
 __all__ = ["RotorNode", "main"]
-
-#: raw motor messages kept for the motor's mirror (the stalled instant and a few before)
-RAW_KEPT = 8
-
 
 class RotorNode(LockstepNode):
     EXECUTABLE = "rotor_node"
@@ -43,7 +38,7 @@ class RotorNode(LockstepNode):
         self.state_pub = create_publisher(self, itf.ROTOR_STATE)
         self.whirl_pub = create_publisher(self, itf.ROTOR_WHIRL)
         self.mirror_pub = create_publisher(self, itf.MOTOR_LAST)
-        self._motor_raw = deque(maxlen=RAW_KEPT)  # (k, identity, raw motor/state), for the motor's mirror
+        self._motor_raw = RecentMessages()  # for the motor's mirror
         create_subscription(self, itf.MOTOR_STATE, self._on_motor, raw=True)
         create_subscription(self, itf.ROTOR_LAST, self._on_mirror, raw=True)
         self._begin(self.rotor)
@@ -54,7 +49,7 @@ class RotorNode(LockstepNode):
         if got is None:
             self.get_logger().warning(f"ignoring a malformed or off-grid {itf.MOTOR_STATE.name} message")
             return
-        self._motor_raw.append((got[0], got[2], raw))
+        self._motor_raw.add(raw)
         self.participant.peer_sample(*got)
 
     def _on_mirror(self, raw):
@@ -73,8 +68,7 @@ class RotorNode(LockstepNode):
 
     def publish_mirror(self, k: int) -> bool:
         """The motor's sample of exchange ``k`` on ``motor/last_state`` (its raw message)."""
-        motor = self.participant.peer_identity
-        raw = next((r for j, who, r in reversed(self._motor_raw) if j == k and who == motor), None)
+        raw = self._motor_raw.find(self.clock_grid.ns(k), self.participant.peer_identity)
         if raw is None:
             return False
         self._send(self.mirror_pub, raw)
