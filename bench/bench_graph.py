@@ -12,7 +12,10 @@ Prints, for this tree and (``--reference DIR``) a worktree of another commit:
   * CPU per node process in real-time mode (real_time_factor 1), with ``--cpu``.
 Each figure is the best of ``--repeat`` (3) measurements, each in a fresh process, the
 trees alternating (current, reference, reference, current, ...), so a regression shows
-as a ratio measured side by side on the same loaded machine.  Graph rates are taken
+as a ratio measured side by side on the same loaded machine.  Every rate is given per
+wall second and per CPU second of the measured process(es) (for node processes, all of
+them together): on a machine shared with other jobs the wall figures follow the load,
+the CPU figures mostly the code.  Graph rates are taken
 from 1 s of simulated time on (start-up and the supervisor's plan tables excluded).
 Figures only; nothing is asserted.
 
@@ -53,32 +56,32 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def measure_mono(sim: float) -> float:
+def _best_of_three(run, simulated: float) -> tuple[float, float]:
+    """(simulated s per wall s, per CPU s of this process), each the best of three runs."""
+    wall = cpu = float("inf")
+    for _ in range(3):
+        t0, c0 = time.perf_counter(), time.process_time()
+        run()
+        wall, cpu = min(wall, time.perf_counter() - t0), min(cpu, time.process_time() - c0)
+    return simulated / wall, simulated / cpu
+
+
+def measure_mono(sim: float) -> tuple[float, float]:
     from sommer_twin.simulation.scenario import load_scenario
     from sommer_twin.simulation.transient import simulate
 
     sc = load_scenario("second_kind")
     simulate(sc, 60.0, duration=0.01)
-    best = float("inf")
-    for _ in range(3):
-        t0 = time.perf_counter()
-        simulate(sc, 60.0, duration=60.0)
-        best = min(best, time.perf_counter() - t0)
-    return 60.0 / best
+    return _best_of_three(lambda: simulate(sc, 60.0, duration=60.0), 60.0)
 
 
-def measure_loop(sim: float) -> float:
+def measure_loop(sim: float) -> tuple[float, float]:
     from sommer_twin.cosim.run import cosimulate
     from sommer_twin.simulation.scenario import load_scenario
 
     sc = load_scenario("second_kind")
     cosimulate(sc, 60.0, duration=0.5)  # warm: kernels loaded, every code path run once
-    best = float("inf")
-    for _ in range(3):
-        t0 = time.perf_counter()
-        cosimulate(sc, 60.0, duration=10.0)
-        best = min(best, time.perf_counter() - t0)
-    return 10.0 / best
+    return _best_of_three(lambda: cosimulate(sc, 60.0, duration=10.0), 10.0)
 
 
 def _in_process_twin():
@@ -95,17 +98,18 @@ def _supports_supervised() -> bool:
     return "supervised" in inspect.signature(_in_process_twin()).parameters
 
 
-def measure_one(sim: float, supervised: bool) -> float | None:
+def measure_one(sim: float, supervised: bool) -> tuple[float | None, float | None]:
+    """(simulated s per wall s, per CPU s of the process, DDS threads included)."""
     InProcessTwin = _in_process_twin()
     if supervised and not _supports_supervised():
-        return None
+        return None, None
     kwargs = {"supervised": True} if supervised else {}
     with InProcessTwin("second_kind", node_parameters={"voltage_profile": [0.0, 60.0]}, domain_id=DOMAIN,
                        **kwargs) as twin:
         twin.run_until(1.0, timeout=120)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         twin.run_until(1.0 + sim, timeout=600)
-        return sim / (time.perf_counter() - t0)
+        return sim / (time.perf_counter() - t0), sim / (time.process_time() - c0)
 
 
 def _params_file(path: Path, node_parameters: dict) -> Path:
@@ -116,7 +120,8 @@ def _params_file(path: Path, node_parameters: dict) -> Path:
 
 
 def measure_processes(sim: float, rtf: float, supervised: bool, wall_limit: float = 300.0):
-    """(simulated s per wall s from t = 1 s on, CPU share per node) of the node set as processes."""
+    """(simulated s per wall s from t = 1 s on, CPU share per node) of the node set as processes
+    (None, {} for a tree without the supervised set)."""
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
@@ -183,13 +188,15 @@ def worker(kind: str, sim: float, domain: int) -> dict:
 
     out = {"kind": kind, "module": str(Path(sommer_twin.__file__).resolve().parents[1])}
     if kind == "mono":
-        out["rtf"] = measure_mono(sim)
+        out["rtf"], out["cpu_rtf"] = measure_mono(sim)
     elif kind == "loop":
-        out["rtf"] = measure_loop(sim)
+        out["rtf"], out["cpu_rtf"] = measure_loop(sim)
     elif kind in ("one3", "one5"):
-        out["rtf"] = measure_one(sim, kind == "one5")
+        out["rtf"], out["cpu_rtf"] = measure_one(sim, kind == "one5")
     elif kind in ("proc3", "proc5"):
-        out["rtf"], _ = measure_processes(sim, 0.0, kind == "proc5")
+        out["rtf"], cpu = measure_processes(sim, 0.0, kind == "proc5")
+        # simulated s per CPU s of all node processes together (cpu: each one's share of the wall time)
+        out["cpu_rtf"] = out["rtf"] / sum(cpu.values()) if out["rtf"] and cpu else None
     elif kind in ("rt3", "rt5"):
         _, out["cpu"] = measure_processes(min(sim, 10.0), 1.0, kind == "rt5")
     else:
@@ -247,30 +254,33 @@ def main(argv=None):
         for rep in range(args.repeat):
             order = trees if rep % 2 == 0 else trees[::-1]
             for label, tree in order:
-                rtf = run_worker(tree, kind, args.sim, args.domain)["rtf"]
-                if rtf is not None:
-                    best[label, kind] = max(best.get((label, kind), 0.0), rtf)
-                print(f"  {kind:5s} {label:9s} run {rep + 1}: " + ("n/a" if rtf is None else f"{rtf:7.2f} x"),
+                got = run_worker(tree, kind, args.sim, args.domain)
+                for measure in ("rtf", "cpu_rtf"):
+                    if got.get(measure) is not None:
+                        best[label, kind, measure] = max(best.get((label, kind, measure), 0.0), got[measure])
+                print(f"  {kind:5s} {label:9s} run {rep + 1}: {_fmt(got['rtf'])} wall, {_fmt(got.get('cpu_rtf'))} CPU",
                       file=sys.stderr, flush=True)
-    print("Real-time factor, second kind at 60 V, 1 kHz exchange (simulated s per wall s), "
-          f"best of {args.repeat}")
+    print("Real-time factor, second kind at 60 V, 1 kHz exchange, best of "
+          f"{args.repeat}: simulated s per wall s, and per CPU s of the process(es) (the cost; a loaded machine "
+          "stretches wall time far more than CPU time)")
     if len(trees) > 1:
         print(f"  reference: {trees[1][1]} ({_describe(trees[1][1])})")
     print(f"  current  : {HERE} ({_describe(HERE)})")
-    head = f"  {'':42s} {'current':>9s}"
-    if len(trees) > 1:
-        head += f" {'reference':>10s} {'ratio':>7s}"
-    print(head)
-    for kind, label in FIGURES:
-        if kind not in kinds:
-            continue
-        cur = best.get(("current", kind))
-        line = f"  {label:42s} {_fmt(cur):>9s}"
+    for measure, title in (("rtf", "per wall s"), ("cpu_rtf", "per CPU s")):
+        head = f"  {title:42s} {'current':>9s}"
         if len(trees) > 1:
-            ref = best.get(("reference", kind))
-            ratio = f"{cur / ref:.2f}" if cur and ref else "n/a"
-            line += f" {_fmt(ref):>10s} {ratio:>7s}"
-        print(line)
+            head += f" {'reference':>10s} {'ratio':>7s}"
+        print(head)
+        for kind, label in FIGURES:
+            if kind not in kinds:
+                continue
+            cur = best.get(("current", kind, measure))
+            line = f"    {label:40s} {_fmt(cur):>9s}"
+            if len(trees) > 1:
+                ref = best.get(("reference", kind, measure))
+                ratio = f"{cur / ref:.2f}" if cur and ref else "n/a"
+                line += f" {_fmt(ref):>10s} {ratio:>7s}"
+            print(line)
     if args.cpu:
         for label, tree in trees:
             for kind, name in (("rt3", "three nodes"), ("rt5", "five nodes")):
