@@ -20,6 +20,7 @@ Every rejection or limitation is reported through ``warnings`` (one line each).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,7 +28,7 @@ import numpy as np
 from ..physics.integrator import schedule_value
 from ..physics.parameter_set import ParameterError
 
-__all__ = ["VoltageSupply", "SupplyLimits", "MAX_PROFILE_POINTS"]
+__all__ = ["VoltageSupply", "SupplyLimits", "WarningLimiter", "MAX_PROFILE_POINTS"]
 
 #: the longest voltage profile accepted, points (t, v): 10,000 (2.8 h at one point per second)
 MAX_PROFILE_POINTS = 10_000
@@ -58,6 +59,10 @@ class VoltageSupply:
     _values: np.ndarray = field(default_factory=lambda: np.array([0.0]))
     warnings: list = field(default_factory=list)
     _slewing: bool = False
+    #: (times, values, single, t_first, v_first, t_last, v_last) of the schedule last evaluated: the
+    #: held ends as floats, so an exchange outside the schedule's ramps (a constant command,
+    #: nearly always) costs no kernel call.  Every writer assigns new arrays, which renews it.
+    _ends: tuple = field(default=(None, None, True, 0.0, 0.0, 0.0, 0.0), repr=False, compare=False)
 
     def _warn(self, text: str):
         self.warnings.append(text)
@@ -140,7 +145,18 @@ class VoltageSupply:
     def target(self, t: float) -> float:
         """Target voltage at simulated time ``t`` (held outside the schedule; the kernels'
         own piecewise-linear evaluation)."""
-        return float(schedule_value(self._times, self._values, float(t)))
+        times, values, single, t_first, v_first, t_last, v_last = self._ends
+        if times is not self._times or values is not self._values:
+            times, values = self._times, self._values
+            single = times.shape[0] == 1
+            t_first, v_first, t_last, v_last = float(times[0]), float(values[0]), float(times[-1]), float(values[-1])
+            self._ends = (times, values, single, t_first, v_first, t_last, v_last)
+        # the kernel's own first two cases (schedule_value), then its interpolation
+        if single or t <= t_first:
+            return v_first
+        if t >= t_last:
+            return v_last
+        return float(schedule_value(times, values, float(t)))
 
     def advance(self, t_next: float, step: float) -> float:
         """Applied voltage at exchange instant ``t_next`` after an interval ``step`` s."""
@@ -166,3 +182,41 @@ class VoltageSupply:
         want = self.target(t0)
         self.applied = want
         return want
+
+
+class WarningLimiter:
+    """At most ``per_second`` of the supply's warnings logged per wall-clock second; the
+    rest are counted and summed up in one line when the next second begins, so a flood of
+    bad commands costs a counter, not a log line (and a blocked lockstep) each.
+
+    Parameters
+    ----------
+    per_second : int
+        Lines per second.
+    wall_clock : callable
+        Monotonic wall-clock seconds.
+    """
+
+    def __init__(self, per_second: int = 5, wall_clock=time.monotonic):
+        self.per_second = int(per_second)
+        self._wall = wall_clock
+        self._window = wall_clock()
+        self._logged = 0
+        self.suppressed = 0
+
+    def take(self, warnings: list) -> list[str]:
+        """The lines to log now for ``warnings`` (which is emptied)."""
+        lines = []
+        now = self._wall()
+        if now - self._window >= 1.0:
+            if self.suppressed:
+                lines.append(f"... and {self.suppressed} more supply warnings in the last second")
+            self._window, self._logged, self.suppressed = now, 0, 0
+        for text in warnings:
+            if self._logged < self.per_second:
+                lines.append(text)
+                self._logged += 1
+            else:
+                self.suppressed += 1
+        warnings.clear()
+        return lines

@@ -10,12 +10,14 @@ samples for a node that restarts into a running twin.
 """
 from __future__ import annotations
 
+from collections import deque
+
 from ..cosim.steppers import MotorSample, ShaftSample
-from .cdr import JointStateEncoder, decode_joint_state, read_frame_id
+from .cdr import JointStateEncoder, unpack_joint_state
 from .topics import MOTOR_JOINTS
 
-__all__ = ["exchange_index_ns", "MotorStateCodec", "RotorStateCodec", "decode_motor_state", "decode_shaft_speed",
-           "RotorMirror", "decode_rotor_mirror"]
+__all__ = ["exchange_index_ns", "stamp_and_identity", "MotorStateCodec", "RotorStateCodec", "decode_motor_state", "decode_shaft_speed",
+           "RotorMirror", "decode_rotor_mirror", "RecentMessages"]
 
 
 def exchange_index_ns(stamp_ns: int, period_ns: int) -> int | None:
@@ -32,8 +34,8 @@ class MotorStateCodec:
         self._encoder = JointStateEncoder(MOTOR_JOINTS, 2, 2, 2, frame_id=frame_id)
 
     def encode(self, sample: MotorSample, stamp_ns: int) -> bytes:
-        return self._encoder.encode(stamp_ns, (sample.charge, sample.shaft_angle),
-                                    (sample.current, sample.shaft_speed), (sample.voltage, sample.torque))
+        return self._encoder.encode2(stamp_ns, sample.charge, sample.shaft_angle, sample.current, sample.shaft_speed,
+                                     sample.voltage, sample.torque)
 
 
 class RotorStateCodec:
@@ -46,41 +48,65 @@ class RotorStateCodec:
 
     def encode(self, sample, stamp_ns: int) -> tuple[bytes, bytes]:
         """(``rotor/state`` payload, ``rotor/whirl`` payload)."""
-        return (self._state.encode(stamp_ns, sample.joint_position, sample.joint_velocity, sample.joint_effort),
-                self._whirl.encode(stamp_ns, sample.whirl_position, sample.whirl_velocity))
+        pos, vel, eff = sample.joint_state()
+        wpos, wvel = sample.whirl_state()
+        return self._state.encode(stamp_ns, pos, vel, eff), self._whirl.encode(stamp_ns, wpos, wvel)
+
+
+def _on_grid(buf, period_ns: int):
+    """``(k, stamp_ns, format, values)`` of a raw JointState on the exchange grid (see
+    :func:`~sommer_twin.interface.cdr.unpack_joint_state`), or None if it is malformed or
+    its stamp is off-grid."""
+    try:
+        f, v = unpack_joint_state(buf)
+    except Exception:
+        return None
+    stamp_ns = v[0] * 1_000_000_000 + v[1]
+    k, rem = divmod(stamp_ns, period_ns)
+    return None if rem else (k, stamp_ns, f, v)
+
+
+def stamp_and_identity(buf):
+    """``(stamp_ns, identity)`` of a raw JointState (its publisher's ``frame_id``), or None if malformed."""
+    try:
+        f, v = unpack_joint_state(buf)
+    except Exception:
+        return None
+    return v[0] * 1_000_000_000 + v[1], f.frame_id
 
 
 def _decode_on_grid(buf, period_ns: int):
     """``(k, stamp_ns, position, velocity, effort, frame_id)`` of a raw JointState on the
     exchange grid, or None if it is malformed or its stamp is off-grid."""
-    try:
-        stamp_ns, _, pos, vel, eff = decode_joint_state(buf)
-        frame = read_frame_id(buf)
-    except Exception:
+    got = _on_grid(buf, period_ns)
+    if got is None:
         return None
-    k = exchange_index_ns(stamp_ns, period_ns)
-    return None if k is None else (k, stamp_ns, pos, vel, eff, frame)
+    k, stamp_ns, f, v = got
+    (p, w, e), (np_, nv, ne) = f.starts, f.counts
+    return k, stamp_ns, v[p:p + np_], v[w:w + nv], v[e:e + ne], f.frame_id
 
 
 def decode_motor_state(buf, period_ns: int):
     """``(k, MotorSample, identity)`` from raw ``motor/state``, or None if malformed or off-grid."""
-    got = _decode_on_grid(buf, period_ns)
+    got = _on_grid(buf, period_ns)
     if got is None:
         return None
-    k, stamp_ns, pos, vel, eff, frame = got
-    if len(pos) < 2 or len(vel) < 2 or len(eff) < 2:
+    k, stamp_ns, f, v = got
+    if min(f.counts) < 2:
         return None
-    return k, MotorSample(k=k, time=stamp_ns * 1e-9, charge=pos[0], shaft_angle=pos[1], current=vel[0],
-                          shaft_speed=vel[1], voltage=eff[0], torque=eff[1]), frame
+    p, w, e = f.starts
+    return k, MotorSample(k, stamp_ns * 1e-9, v[p], v[p + 1], v[w], v[w + 1], v[e], v[e + 1]), f.frame_id
 
 
 def decode_shaft_speed(buf, period_ns: int):
     """``(k, ShaftSample, identity)`` from raw ``rotor/state`` (its first joint), or None."""
-    got = _decode_on_grid(buf, period_ns)
-    if got is None or not got[3]:
+    got = _on_grid(buf, period_ns)
+    if got is None:
         return None
-    k, stamp_ns, _, vel, _, frame = got
-    return k, ShaftSample(k, stamp_ns * 1e-9, vel[0]), frame
+    k, stamp_ns, f, v = got
+    if not f.counts[1]:
+        return None
+    return k, ShaftSample(k, stamp_ns * 1e-9, v[f.starts[1]]), f.frame_id
 
 
 class RotorMirror:
@@ -109,3 +135,22 @@ def decode_rotor_mirror(buf, period_ns: int, n_joints: int):
         return None
     k, _, pos, vel, _, _ = got
     return k, pos[:n_joints], vel[:n_joints], pos[n_joints:], vel[n_joints:]
+
+
+class RecentMessages:
+    """The last ``n`` raw messages of a state topic, as received (a node keeps its peer's
+    so that it can offer the peer's last state on the peer's mirror).  Nothing is
+    decoded until :meth:`find` is asked."""
+
+    def __init__(self, n: int = 8):
+        self._raw = deque(maxlen=n)
+
+    def add(self, raw) -> None:
+        self._raw.append(raw)
+
+    def find(self, stamp_ns: int, identity: str):
+        """The newest message stamped ``stamp_ns`` from publisher ``identity``, or None."""
+        for raw in reversed(self._raw):
+            if stamp_and_identity(raw) == (stamp_ns, identity):
+                return raw
+        return None

@@ -60,12 +60,14 @@ def _config_dir() -> Path:
             share = parent.parent / "share" / "sommer_twin" / "config"
             if share.is_dir():
                 return share
-    try:  # a sourced ROS 2 workspace
-        from ament_index_python.packages import get_package_share_directory
-
-        return Path(get_package_share_directory("sommer_twin")) / "config"
-    except Exception:
-        return source
+    # a sourced ROS 2 workspace: the ament index's prefixes, looked up as ament_index_python
+    # does, without importing ROS into this ROS-free layer
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if prefix and (Path(prefix) / "share" / "ament_index" / "resource_index" / "packages" / "sommer_twin").is_file():
+            share = Path(prefix) / "share" / "sommer_twin" / "config"
+            if share.is_dir():
+                return share
+    return source
 
 
 CONFIG_DIR = _config_dir()
