@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..cosim.participant import CommandGate
 from ..cosim.voltage import SupplyLimits
 from .detector import CaptureDetector, DetectorSettings
 from .plant import MonolithicPlant
@@ -186,23 +187,32 @@ def run_supervised(scenario, target: float | None, duration: float, target_time:
     if plan_windows:
         sup._windows.update({k: (list(v), False) for k, v in plan_windows.items()})
     status = det.update(sense.measure(machine.first_block))
-    pending = None
+    # the motor node's own gate: the command decided at t_c, and any a tool sent meanwhile,
+    # take effect at t_c + P, once the supervisor's status of t_c is in
+    gate = CommandGate(n)
     target_sent = target is None
     events = sorted(events)
     log = []
     while machine.time < duration - 1e-9 and not machine.diverged:
-        now = machine.time
+        now, k = machine.time, machine.k
         if not target_sent and now >= target_time - 1e-9:
             sup.set_target(target)
             target_sent = True
         cmd = sup.tick(now, status, machine._applied) if target_sent and target is not None else None
+        if cmd is not None:
+            gate.command_arrived(("supervisor", cmd.points))
+        gate.status_arrived(k, sup.status.commands_sent)
         log.append((now, status.state, status.kind, status.zone, sup.status.mode))
         block = machine.advance(n)
-        if pending is not None:  # the command decided at t_c takes effect at t_c + P
-            machine.supply.profile(list(pending.points), "supervisor", machine.time)
         while events and events[0][0] <= machine.time + 1e-9:
-            machine.supply.command(events.pop(0)[1], "tool", machine.time)
-        pending = cmd
+            gate.command_arrived(("tool", events.pop(0)[1]))
+        if not gate.may_step(machine.k):  # the supervisor ticked at k: never, in one loop
+            raise RuntimeError(f"supervised gate held at exchange {machine.k}")
+        for source, value in gate.due(machine.k):
+            if source == "supervisor":
+                machine.supply.profile(list(value), "supervisor", machine.time)
+            else:
+                machine.supply.command(value, "tool", machine.time)
         status = det.update(sense.measure(block))
     t, w, a, u, _, q = machine.record.arrays()
     return summarize(scenario, plant_sc, target, target_time, sup if target is not None else None, det,
