@@ -2,9 +2,9 @@
 
 The sub-packages are the architecture, bottom to top (the README's layout table;
 ``tests/test_layers.py`` keeps every import pointing down): ``physics``, ``simulation``,
-``cosim``, ``analyses``, ``sweep``, ``supervision``, ``reproduce`` (no ROS), then
-``interface``, ``ros``, ``recording``, ``calibration`` (no ROS), ``viz``, ``nodes``, ``tools`` and
-``cli``.
+``cosim``, ``interface`` (the ROS interface written down, without ROS), ``analyses``,
+``sweep``, ``supervision``, ``reproduce`` (no ROS), then ``ros``, ``recording``,
+``calibration`` (no ROS), ``viz``, ``nodes``, ``tools`` and ``cli``.
 """
 __version__ = "0.1.0"
 

@@ -35,25 +35,12 @@ from ..physics.parameter_set import ParameterError
 from ..ros.diagnostics import diagnostic
 from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters
 from ..ros.session import node_main
-from ..ros.topics import create_publisher, create_subscription
+from ..ros.topics import count_published, create_publisher, create_subscription
 from ..supervision.detector import CaptureDetector
 from ..supervision.sensors import Sensors, SensorSettings
 from ..supervision.stream import BlockAssembler
 
-__all__ = ["CaptureDetectorNode", "main", "control_exchanges"]
-
-
-def _count(counts: dict, spec) -> None:
-    counts[spec.qualified] = counts.get(spec.qualified, 0) + 1
-
-
-def control_exchanges(grid: ExchangeClock, period: float) -> int:
-    """Exchanges per control period; a ParameterError unless it is a whole number >= 1."""
-    n = round(float(period) / grid.step)
-    if not (math.isfinite(period) and n >= 1 and abs(n * grid.step - period) <= 1e-9 * max(1.0, period)):
-        raise ParameterError(f"control_period must be a whole number (>= 1) of exchange intervals "
-                             f"({grid.step:g} s), got {period!r}")
-    return int(n)
+__all__ = ["CaptureDetectorNode", "main"]
 
 
 class CaptureDetectorNode(Node):
@@ -65,7 +52,7 @@ class CaptureDetectorNode(Node):
         self.exit_code = 0
         self.scenario = scenario_from_parameters(self)
         self.grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz")))
-        self.period_n = control_exchanges(self.grid, float(declare(self, "control_period")))
+        self.period_n = self.grid.exchanges(float(declare(self, "control_period")))
         sensors = SensorSettings(float(declare(self, "measurement_noise")), float(declare(self, "sensor_rate_hz")),
                                  float(declare(self, "measurement_delay")), int(declare(self, "noise_seed")))
         freeze_other_parameters(self)
@@ -115,10 +102,10 @@ class CaptureDetectorNode(Node):
         stamp = int(round(instant / self.grid.step)) * self.grid.period_ns
         msg = diagnostic(self.get_name(), status.level, status.message, status.values(), stamp_ns=stamp)
         self.status_pub.publish(msg)
-        _count(self.published, itf.CAPTURE_STATUS)
+        count_published(self.published, itf.CAPTURE_STATUS)
         if status.state != self._last_state or status.time - self._last_diag >= 1.0 - 1e-9:
             self.diag_pub.publish(msg)
-            _count(self.published, itf.DIAGNOSTICS)
+            count_published(self.published, itf.DIAGNOSTICS)
             self._last_diag = status.time
             if status.state != self._last_state:
                 self.get_logger().info(f"t = {status.time:.3f} s: {status.message}"

@@ -33,6 +33,7 @@ from ..cosim.steppers import MotorStepper
 from ..cosim.voltage import SupplyLimits, WarningLimiter
 from ..interface import topics as itf
 from ..interface.cdr import decode_joint_state
+from ..interface.status import SupervisorKey
 from ..interface.samples import (MotorStateCodec, RecentMessages, RotorMirror, decode_motor_state,
                                  decode_shaft_speed)
 from ..physics.parameter_set import ParameterError
@@ -109,7 +110,7 @@ class MotorNode(LockstepNode):
         if rem:
             return
         try:
-            sent = int(values.get("commands_sent", "0"))
+            sent = int(values.get(SupervisorKey.COMMANDS_SENT, "0"))
         except ValueError:
             sent = 0
         self.participant.status_arrived(k, sent)

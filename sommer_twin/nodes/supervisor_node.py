@@ -49,10 +49,9 @@ from ..ros.diagnostics import diagnostic, read_status
 from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters, watch_parameters
 from ..ros.session import node_main
 from ..ros.throttle import ThrottledLog
-from ..ros.topics import create_publisher, create_subscription
+from ..ros.topics import count_published, create_publisher, create_subscription
 from ..supervision.detector import CaptureStatus
 from ..supervision.supervisor import Supervisor, SupervisorSettings
-from .capture_detector_node import _count, control_exchanges
 
 __all__ = ["SupervisorNode", "main"]
 
@@ -66,7 +65,7 @@ class SupervisorNode(Node):
         self.exit_code = 0
         self.scenario = scenario_from_parameters(self)
         self.grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz")))
-        self.period_n = control_exchanges(self.grid, float(declare(self, "control_period")))
+        self.period_n = self.grid.exchanges(float(declare(self, "control_period")))
         timeout = float(declare(self, "detector_timeout"))
         self.timeout_clock = str(declare(self, "detector_timeout_clock"))
         if self.timeout_clock not in ("wall", "simulated"):
@@ -189,19 +188,19 @@ class SupervisorNode(Node):
         cmd = self.supervisor.tick(k * self.grid.step, detector_status, self._applied)
         if cmd is not None:
             self.profile_pub.publish(Float64MultiArray(data=[float(x) for x in cmd.points]))
-            _count(self.published, itf.VOLTAGE_PROFILE)
+            count_published(self.published, itf.VOLTAGE_PROFILE)
         st = self.supervisor.status
         stamp = k * self.grid.period_ns
         text = f"{st.mode}: {st.plan}" if st.plan else st.mode
         msg = diagnostic(self.get_name(), st.level, text, st.values(), stamp_ns=stamp)
         self.status_pub.publish(msg)
-        _count(self.published, itf.SUPERVISOR_STATUS)
+        count_published(self.published, itf.SUPERVISOR_STATUS)
         self._ticked_k = max(self._ticked_k, k)
         self.ticks += 1
         t = k * self.grid.step
         if st.mode != self._last_mode or t - self._last_diag >= 1.0 - 1e-9:
             self.diag_pub.publish(msg)
-            _count(self.published, itf.DIAGNOSTICS)
+            count_published(self.published, itf.DIAGNOSTICS)
             self._last_diag = t
             if st.mode != self._last_mode:
                 line = f"t = {t:.3f} s: {text} ({st.reason})"

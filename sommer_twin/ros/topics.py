@@ -8,7 +8,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..interface.topics import QosSpec, TopicSpec
 
-__all__ = ["qos_profile", "message_class", "create_publisher", "create_subscription", "subscriber_qos",
+__all__ = ["qos_profile", "message_class", "create_publisher", "create_subscription", "count_published", "subscriber_qos",
            "SUBSCRIPTION_DEPTH"]
 
 #: history a recording or viewing subscriber keeps (10 s at 1 kHz) so a busy executor loses nothing
@@ -47,3 +47,8 @@ def create_subscription(node, spec: TopicSpec, callback, raw: bool = False, qos:
     """A subscription to ``spec`` on ``node`` (the spec's QoS unless ``qos`` is given)."""
     return node.create_subscription(message_class(spec.msgtype), spec.name, callback,
                                     qos if qos is not None else qos_profile(spec), raw=raw)
+
+
+def count_published(counts: dict, spec) -> None:
+    """Count one message published on ``spec``'s topic in ``counts`` (by qualified name)."""
+    counts[spec.qualified] = counts.get(spec.qualified, 0) + 1

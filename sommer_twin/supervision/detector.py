@@ -55,6 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..analyses.zones import ZonePrediction, predict_zones
+from ..interface.status import CAPTURE_KEYS
 from ..physics.parameter_set import ParameterError
 from ..physics.structure import whirl_magnitude
 from .reference import FreeRunningModel
@@ -142,22 +143,14 @@ class CaptureStatus:
         return LEVELS[self.state]
 
     def values(self) -> dict:
-        """Key values for diagnostic_msgs/KeyValue (strings, SI units in the keys)."""
+        """Key values for diagnostic_msgs/KeyValue (strings, SI units in the keys:
+        :data:`~sommer_twin.interface.status.CAPTURE_KEYS`)."""
         def f(x, fmt="{:.6g}"):  # not known yet: an empty value, never "nan"
+            if isinstance(x, str):
+                return x
             return "" if x is None or (isinstance(x, float) and math.isnan(x)) else fmt.format(x)
 
-        return {
-            "state": self.state, "kind": self.kind, "zone": self.zone,
-            "zone_low_rad_s": f(self.zone_low), "zone_high_rad_s": f(self.zone_high),
-            "speed_rad_s": f(self.speed), "mean_speed_rad_s": f(self.mean_speed),
-            "free_speed_rad_s": f(self.free_speed),
-            "speed_ratio": f(self.speed_ratio), "closing": f(self.closing),
-            "acceleration_rad_s2": f(self.acceleration), "whirl": f(self.whirl),
-            "whirl_growth_1_s": f(self.whirl_growth), "whirl_frequency_ratio": f(self.whirl_frequency_ratio),
-            "command": f(self.command), "input_power_w": f(self.input_power),
-            "vibration_power_w": f(self.vibration_power),
-            "since_s": f(self.since), "reason": self.reason,
-        }
+        return {key: f(getattr(self, name)) for name, key in CAPTURE_KEYS.items()}
 
     @property
     def message(self) -> str:
@@ -176,14 +169,10 @@ class CaptureStatus:
             except ValueError:
                 return math.nan
 
-        return cls(time=time, state=values.get("state", "none"), kind=values.get("kind", ""),
-                   zone=values.get("zone", ""), zone_low=num("zone_low_rad_s"), zone_high=num("zone_high_rad_s"),
-                   speed=num("speed_rad_s"), mean_speed=num("mean_speed_rad_s"), free_speed=num("free_speed_rad_s"),
-                   speed_ratio=num("speed_ratio"), closing=num("closing"), acceleration=num("acceleration_rad_s2"),
-                   whirl=num("whirl"), whirl_growth=num("whirl_growth_1_s"),
-                   whirl_frequency_ratio=num("whirl_frequency_ratio"), command=num("command"),
-                   input_power=num("input_power_w"),
-                   vibration_power=num("vibration_power_w"), reason=values.get("reason", ""), since=num("since_s"))
+        text = {"state": "none", "kind": "", "zone": "", "reason": ""}
+        fields = {name: (values.get(key, text[name]) if name in text else num(key))
+                  for name, key in CAPTURE_KEYS.items()}
+        return cls(time=time, **fields)
 
     def to_dict(self) -> dict:
         d = {k: v for k, v in self.__dict__.items()}

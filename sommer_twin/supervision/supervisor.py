@@ -61,6 +61,7 @@ import math
 from dataclasses import dataclass
 
 from ..analyses.zones import ZonePrediction, predict_zones
+from ..interface.status import SUPERVISOR_KEYS
 from ..physics.parameter_set import ParameterError
 from .detector import CaptureStatus
 from .planning import EscapeWindow, cached_escape_windows, cached_passage_windows, choose_boost
@@ -143,12 +144,11 @@ class SupervisorStatus:
     commands_sent: int = 0
 
     def values(self) -> dict:
+        """Key values for diagnostic_msgs/KeyValue (:data:`~sommer_twin.interface.status.SUPERVISOR_KEYS`)."""
         def f(x):  # not known: an empty value, never "nan"
             return "" if isinstance(x, float) and math.isnan(x) else f"{x:.6g}" if isinstance(x, float) else str(x)
 
-        return {"mode": self.mode, "target_rad_s": f(self.target), "goal_rad_s": f(self.goal),
-                "outcome": self.outcome, "plan": self.plan, "reason": self.reason, "command": f(self.command),
-                "attempt": str(self.attempt), "commands_sent": str(self.commands_sent)}
+        return {key: f(getattr(self, name)) for name, key in SUPERVISOR_KEYS.items()}
 
 
 @dataclass

@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 from ..interface import topics as itf
+from ..interface.status import SupervisorKey
 from ..ros.params import scenario_parameter_values, write_params_file
 
 __all__ = ["TwinProcesses", "ParamsFile", "twin_node_parameters", "graph_environment", "twin_params_file",
@@ -249,9 +250,9 @@ class StatusMonitor:
     def _supervisor(self, msg):
         if msg.status:
             kv = {k.key: k.value for k in msg.status[0].values}
-            goal = kv.get("goal_rad_s", "")
-            self.values["mode"] = (f"{kv.get('mode', '-')} -> {goal} rad/s ({kv.get('outcome', '')})"
-                                   if goal not in ("", "nan") else f"{kv.get('mode', '-')} (no target)")
+            goal = kv.get(SupervisorKey.GOAL, "")
+            self.values["mode"] = (f"{kv.get(SupervisorKey.MODE, '-')} -> {goal} rad/s ({kv.get(SupervisorKey.OUTCOME, '')})"
+                                   if goal not in ("", "nan") else f"{kv.get(SupervisorKey.MODE, '-')} (no target)")
 
     @property
     def started(self) -> bool:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import time
 
+from ..interface.status import SupervisorKey
 from ..physics.parameter_set import ParameterError
 
 __all__ = ["send_target"]
@@ -44,7 +45,7 @@ def send_target(value: float, namespace: str = "", domain_id: int | None = None,
 
         def confirmed():
             try:
-                return abs(float(seen.get("target_rad_s") or "nan") - value) <= 1e-5 * max(1.0, value)  # status values carry 6 digits
+                return abs(float(seen.get(SupervisorKey.TARGET) or "nan") - value) <= 1e-5 * max(1.0, value)  # status values carry 6 digits
             except ValueError:
                 return False
 

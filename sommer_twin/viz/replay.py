@@ -24,6 +24,7 @@ import numpy as np
 
 from ..analyses.zones import reference_speeds
 from ..interface.cdr import JointColumns, decode_joint_states
+from ..interface.status import CaptureKey, SupervisorKey
 from ..interface.topics import (CAPTURE_STATUS, MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL, STATE_TOPICS,
                                 SUPERVISOR_STATUS)
 from ..physics.structure import whirl_magnitude
@@ -275,7 +276,7 @@ class TwinLogger:
         if not records:
             return
         t = _seconds([r[0] for r in records])
-        codes = np.array([STATES.index(r[3].get("state", "none")) if r[3].get("state") in STATES else 0
+        codes = np.array([STATES.index(r[3].get(CaptureKey.STATE, "none")) if r[3].get(CaptureKey.STATE) in STATES else 0
                           for r in records], dtype=np.float64)
         self._style(ENTITIES["capture_state"],
                     "capture state [" + ", ".join(f"{i} {name}" for i, name in enumerate(STATES)) + "]", _COLORS[5])
@@ -287,7 +288,7 @@ class TwinLogger:
         texts = []
         for i in changes:
             _, level, message, values = records[i]
-            reason = values.get("reason", "")
+            reason = values.get(CaptureKey.REASON, "")
             texts.append(message + (f" ({reason})" if reason else ""))
         self.text(ENTITIES["capture_events"], [records[i][0] for i in changes], texts,
                   [_LEVELS.get(records[i][1], "INFO") for i in changes])
@@ -296,11 +297,11 @@ class TwinLogger:
         """The supervisor's mode changes as text, its goal speed as a line on the speed plot."""
         if not records:
             return
-        goals = [(r[0], float(r[3]["goal_rad_s"])) for r in records if r[3].get("goal_rad_s")]
+        goals = [(r[0], float(r[3][SupervisorKey.GOAL])) for r in records if r[3].get(SupervisorKey.GOAL)]
         if goals:
             self._style(ENTITIES["goal"], "supervisor goal speed [rad/s]", (0, 0, 0))
             self._scalars(ENTITIES["goal"], _seconds([g[0] for g in goals]), np.array([g[1] for g in goals]))
-        modes = [r[3].get("mode") for r in records]
+        modes = [r[3].get(SupervisorKey.MODE) for r in records]
         prev = [self._last_mode] + modes[:-1]
         changes = [i for i in range(len(records)) if modes[i] != prev[i]]
         self._last_mode = modes[-1]
@@ -319,8 +320,8 @@ class TwinLogger:
 
 def _supervisor_text(values: dict) -> str:
     """``supervisor <mode>: <plan> (<reason>)``, leaving out what is empty."""
-    plan, reason = values.get("plan", ""), values.get("reason", "")
-    return (f"supervisor {values.get('mode', '?')}" + (f": {plan}" if plan else "")
+    plan, reason = values.get(SupervisorKey.PLAN, ""), values.get(SupervisorKey.REASON, "")
+    return (f"supervisor {values.get(SupervisorKey.MODE, '?')}" + (f": {plan}" if plan else "")
             + (f" ({reason})" if reason else ""))
 
 
