@@ -54,3 +54,81 @@ def test_clock_and_stamp():
     assert decode_stamp_ns(JointStateEncoder(["spin"], 1, 1, 1).encode(9_000_000_001, [0.0], [0.0], [0.0])) == 9_000_000_001
     with pytest.raises(ValueError):
         decode_joint_state(b"\x00\x00\x00\x00" + bytes(40))
+
+
+@pytest.mark.parametrize("name, message, values", [
+    ("capture_detector", "captured: second kind, parametric 89.6-126.2 rad/s",
+     {"state": "captured", "speed_rad_s": "89.6523", "zone_high_rad_s": "inf", "reason": "ratio 0.799, ä"}),
+    ("s", "", {}),
+    ("supervisor", "hold: hold 130.0 rad/s", {"mode": "hold", "goal_rad_s": "", "commands_sent": "17"}),
+])
+@pytest.mark.parametrize("level", [0, 1, 2])
+def test_diagnostic_codec_against_rclpy(name, message, values, level):
+    """The statuses go out as raw CDR (a tenth of an rclpy message's cost): byte-compatible
+    both ways with rclpy's DiagnosticArray, and the gate's one-key read agrees."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from sommer_twin.interface.cdr import decode_diagnostic, diagnostic_value, encode_diagnostic
+    from sommer_twin.ros.diagnostics import diagnostic, read_status
+
+    msg = diagnostic(name, level, message, values, stamp_ns=1_234_567_890_123)
+    ours = encode_diagnostic(1_234_567_890_123, level, name, message, values)
+    assert read_status(deserialize_message(ours, DiagnosticArray)) == read_status(msg)
+    assert decode_diagnostic(serialize_message(msg)) == read_status(msg)
+    assert len(ours) == len(serialize_message(msg))
+    stamp, sent = diagnostic_value(ours, "commands_sent")
+    assert stamp == 1_234_567_890_123 and sent == values.get("commands_sent")
+    with pytest.raises(ValueError):
+        decode_diagnostic(ours[:30])
+
+
+@pytest.mark.parametrize("rows", [1, 3, 20])
+def test_samples_blocks_round_trip_through_rclpy(rows):
+    """``rotor/samples``: the raw Float64MultiArray equals rclpy's, and the block decodes to
+    its instants, voltage, current, speeds and whirl; a torn or inconsistent block is refused."""
+    import numpy as np
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+
+    from sommer_twin.interface.cdr import decode_float64_array, encode_float64_array
+    from sommer_twin.interface.samples import SamplesCodec
+
+    codec = SamplesCodec(1, 2, ("spin",), ("x", "y"))
+    ks = np.arange(40, 40 + rows)
+    rng = np.random.default_rng(rows)
+    data = codec.encode(ks, rng.random(rows), rng.random(rows), rng.random((rows, 1)), rng.random((rows, 2)))
+    dims = codec.dims(rows)
+    raw = encode_float64_array(data, dims)
+    msg = deserialize_message(raw, Float64MultiArray)
+    assert list(msg.data) == data and [(d.label, d.size, d.stride) for d in msg.layout.dim] == dims
+    ref = Float64MultiArray(layout=MultiArrayLayout(dim=[MultiArrayDimension(label=a, size=b, stride=c)
+                                                         for a, b, c in dims]), data=data)
+    assert decode_float64_array(serialize_message(ref))[0] == dims
+    k, v, i, w, x = codec.decode(decode_float64_array(raw)[1])
+    assert k.tolist() == ks.tolist() and v.tolist() == data[1::6] and x[:, 1].tolist() == data[5::6]
+    assert codec.decode(data[:-1]) is None                        # not a whole number of rows
+    bad = list(data)
+    bad[0] = 39.5                                                 # not an instant
+    assert codec.decode(bad) is None
+
+
+def test_period_rows_join_motor_and_rotor_samples_in_either_order():
+    from sommer_twin.interface.samples import PeriodRows
+
+    rows, blocks = PeriodRows(2), []
+
+    def got(b):
+        if b is not None:
+            blocks.append(b)
+
+    got(rows.own(0, (1.0,), (0.1, 0.2)))
+    got(rows.motor(0, 60.0, 1.0))                                 # instant 0 alone first
+    got(rows.motor(1, 60.0, 1.1))
+    got(rows.own(1, (2.0,), (0.3, 0.4)))
+    got(rows.own(2, (3.0,), (0.5, 0.6)))
+    got(rows.motor(2, 60.0, 1.2))
+    assert blocks == [[0, 60.0, 1.0, 1.0, 0.1, 0.2], [1, 60.0, 1.1, 2.0, 0.3, 0.4, 2, 60.0, 1.2, 3.0, 0.5, 0.6]]
+    got(rows.motor(9, 61.0, 1.0))                                 # a rejoin: the rows start again
+    got(rows.own(9, (9.0,), (0.0, 0.0)))
+    got(rows.own(10, (10.0,), (0.0, 0.0)))
+    got(rows.motor(10, 61.0, 1.0))
+    assert blocks[-1] == [9, 61.0, 1.0, 9.0, 0.0, 0.0, 10, 61.0, 1.0, 10.0, 0.0, 0.0]

@@ -295,3 +295,16 @@ def test_a_throttled_log_lets_a_few_lines_a_second_through_and_counts_the_rest()
     assert log.suppressed == {"rejected targets": 997, "new targets": 997}
     log.flush()
     assert log.logger.lines[-1] == ("warning", "... and 997 more new targets in the last 1.5 s")
+
+
+def test_the_detectors_kernel_sums_as_numpy_does():
+    """The detector's per-block evidence is summed in a compiled kernel: numpy's pairwise
+    summation replayed bit for bit (short, 8-way, halved above 128; strided too)."""
+    from sommer_twin.supervision.detector import _pairwise_sum
+
+    rng = np.random.default_rng(3)
+    for n in list(range(1, 140)) + [257, 1000, 4097]:
+        x = rng.standard_normal(n) * 10 ** rng.uniform(-3, 3, n)
+        assert 0.0 + _pairwise_sum(x, 0, n) == x.sum(), n
+        y = x[::3]
+        assert 0.0 + _pairwise_sum(y, 0, y.size) == y.sum(), n

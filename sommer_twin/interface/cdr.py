@@ -28,6 +28,7 @@ __all__ = [
     "JointStateEncoder", "JointLayout", "JointFormat", "JointColumns", "joint_state_layout", "decode_joint_state",
     "unpack_joint_state", "read_frame_id",
     "decode_joint_states", "decode_stamp_ns", "encode_clock", "joint_state_payloads", "clock_payloads",
+    "encode_diagnostic", "decode_diagnostic", "diagnostic_value", "encode_float64_array", "decode_float64_array",
 ]
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR_LE, no options
@@ -230,6 +231,190 @@ def encode_clock(stamp_ns: int) -> bytes:
     """rosgraph_msgs/Clock."""
     sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
     return _ENCAPSULATION + _STAMP.pack(sec, nsec)
+
+
+# -- diagnostic_msgs/DiagnosticArray (the statuses, 50 a second each) ---------------------------------
+_KEYS: dict = {}  # key -> its CDR string (length, text, NUL): the keys repeat in every status
+
+
+def _cdr_string(text: str, cache: dict | None = None) -> bytes:
+    if cache is not None:
+        got = cache.get(text)
+        if got is None:
+            data = text.encode() + b"\x00"
+            got = cache[text] = _U32.pack(len(data)) + data
+        return got
+    data = text.encode() + b"\x00"
+    return _U32.pack(len(data)) + data
+
+
+def encode_diagnostic(stamp_ns: int, level: int, name: str, message: str, values: dict,
+                      hardware_id: str = "sommer_twin") -> bytes:
+    """A DiagnosticArray with one status (header stamp ``stamp_ns``, empty frame id):
+    ``level`` (0 OK, 1 WARN, 2 ERROR), ``name``, ``message``, ``hardware_id`` and the key
+    values -- what :func:`sommer_twin.ros.diagnostics.diagnostic` builds as an rclpy
+    message, in a fraction of the time.  (Alignment: relative to the byte after the
+    4-byte encapsulation header; strings and sequence lengths 4-aligned.)"""
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    parts = [_ENCAPSULATION, _STAMP.pack(sec, nsec), b"\x01\x00\x00\x00\x00\x00\x00\x00",  # frame_id ""
+             _U32.pack(1), bytes((int(level) & 0xFF,))]
+    pos = 8 + 5 + 3 + 4 + 1  # stamp, frame_id (5 + 3 padding), status count, level
+    for text in (name, message, hardware_id):
+        chunk = _cdr_string(text)
+        pad = -pos % 4
+        parts.append(b"\x00" * pad)
+        parts.append(chunk)
+        pos += pad + len(chunk)
+    pad = -pos % 4
+    parts.append(b"\x00" * pad)
+    parts.append(_U32.pack(len(values)))
+    pos += pad + 4
+    for key, value in values.items():
+        for chunk in (_cdr_string(key, _KEYS), _cdr_string(value)):
+            pad = -pos % 4
+            if pad:
+                parts.append(b"\x00" * pad)
+            parts.append(chunk)
+            pos += pad + len(chunk)
+    return b"".join(parts)
+
+
+def decode_diagnostic(buf):
+    """``(stamp_ns, level, name, message, values)`` of the first status of a raw
+    little-endian DiagnosticArray (as :func:`sommer_twin.ros.diagnostics.read_status` gives
+    them from a message); ValueError if it is malformed."""
+    try:
+        return _decode_diagnostic(bytes(buf))
+    except (struct.error, IndexError, UnicodeDecodeError) as exc:
+        raise ValueError(f"malformed DiagnosticArray: {exc}") from None
+
+
+def _decode_diagnostic(data: bytes):
+    if len(data) < 16 or data[0] != 0 or data[1] != 1:
+        raise ValueError("not a little-endian CDR payload")
+    sec, nsec = _STAMP.unpack_from(data, 4)
+    stamp = sec * 1_000_000_000 + nsec
+    unpack = _U32.unpack_from
+    size = len(data)
+    strings = []
+    pos = 12
+    (n,) = unpack(data, pos)          # frame_id
+    pos += 4 + n
+    pos += -(pos - 4) % 4
+    (count,) = unpack(data, pos)
+    pos += 4
+    if count == 0:
+        return stamp, 0, "", "", {}
+    level = data[pos]
+    pos += 1
+    for _ in range(3):                # name, message, hardware_id
+        pos += -(pos - 4) % 4
+        (n,) = unpack(data, pos)
+        if n < 1 or pos + 4 + n > size:
+            raise ValueError("bad string")
+        strings.append(data[pos + 4:pos + 3 + n].decode())
+        pos += 4 + n
+    pos += -(pos - 4) % 4
+    (n_values,) = unpack(data, pos)
+    pos += 4
+    values = {}
+    for _ in range(n_values):
+        pos += -(pos - 4) % 4
+        (n,) = unpack(data, pos)
+        if n < 1 or pos + 4 + n > size:
+            raise ValueError("bad string")
+        key = data[pos + 4:pos + 3 + n].decode()
+        pos += 4 + n
+        pos += -(pos - 4) % 4
+        (n,) = unpack(data, pos)
+        if n < 1 or pos + 4 + n > size:
+            raise ValueError("bad string")
+        values[key] = data[pos + 4:pos + 3 + n].decode()
+        pos += 4 + n
+    return stamp, int(level), strings[0], strings[1], values
+
+
+def diagnostic_value(buf, key: str):
+    """``(stamp_ns, value)`` of one key of a raw DiagnosticArray's status (value None if the
+    key is absent): the motor's gate reads ``commands_sent`` of 50 statuses a second so.  A
+    key is found by its CDR string (length, text, NUL), which no text value can contain;
+    ValueError if the message is malformed."""
+    data = bytes(buf)
+    if len(data) < 12:
+        raise ValueError("malformed DiagnosticArray: too short")
+    sec, nsec = _STAMP.unpack_from(data, 4)
+    pattern = _cdr_string(key, _KEYS)
+    at = data.find(pattern, 12)
+    if at < 0 or (at - 4) % 4:
+        return sec * 1_000_000_000 + nsec, None
+    p = at + len(pattern)
+    p += (-(p - 4)) % 4
+    try:
+        (n,) = _U32.unpack_from(data, p)
+        return sec * 1_000_000_000 + nsec, data[p + 4:p + 3 + n].decode()
+    except (struct.error, UnicodeDecodeError) as exc:
+        raise ValueError(f"malformed DiagnosticArray: {exc}") from None
+
+
+# -- std_msgs/Float64MultiArray (rotor/samples) ---------------------------------------------------
+def encode_float64_array(data, dims) -> bytes:
+    """A Float64MultiArray of ``data`` (floats) with layout ``dims`` ((label, size, stride), ...)
+    and data_offset 0."""
+    parts = [_ENCAPSULATION, _U32.pack(len(dims))]
+    pos = 4
+    for label, size, stride in dims:
+        chunk = _cdr_string(label, _KEYS)
+        pad = -pos % 4
+        parts.append(b"\x00" * pad)
+        parts.append(chunk)
+        pos += pad + len(chunk)
+        pad = -pos % 4
+        parts.append(b"\x00" * pad)
+        parts.append(struct.pack("<II", size, stride))
+        pos += pad + 8
+    pad = -pos % 4
+    parts.append(b"\x00" * pad + _U32.pack(0) + _U32.pack(len(data)))  # data_offset, data length
+    pos += pad + 8
+    pad = -pos % 8
+    parts.append(b"\x00" * pad)
+    parts.append(struct.pack(f"<{len(data)}d", *data))
+    return b"".join(parts)
+
+
+def decode_float64_array(buf):
+    """``(dims, data)`` of a raw little-endian Float64MultiArray: ``dims`` the layout's
+    (label, size, stride), ``data`` a read-only float64 numpy array on the payload (no
+    copy); ValueError if it is malformed."""
+    try:
+        return _decode_float64_array(bytes(buf))
+    except (struct.error, IndexError, UnicodeDecodeError) as exc:
+        raise ValueError(f"malformed Float64MultiArray: {exc}") from None
+
+
+def _decode_float64_array(data: bytes):
+    if len(data) < 12 or data[0] != 0 or data[1] != 1:
+        raise ValueError("not a little-endian CDR payload")
+    unpack = _U32.unpack_from
+    pos = 4
+    (n_dims,) = unpack(data, pos)
+    pos += 4
+    dims = []
+    for _ in range(n_dims):
+        pos += -(pos - 4) % 4
+        (n,) = unpack(data, pos)
+        label = data[pos + 4:pos + 3 + n].decode()
+        pos += 4 + n
+        pos += -(pos - 4) % 4
+        size, stride = struct.unpack_from("<II", data, pos)
+        pos += 8
+        dims.append((label, size, stride))
+    pos += -(pos - 4) % 4
+    _, count = struct.unpack_from("<II", data, pos)  # data_offset, length
+    pos += 8
+    pos += -(pos - 4) % 8
+    if pos + 8 * count > len(data):
+        raise ValueError("truncated data")
+    return dims, np.frombuffer(data, dtype="<f8", count=count, offset=pos)
 
 
 # -- batches ------------------------------------------------------------------------------------

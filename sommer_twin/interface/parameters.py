@@ -141,6 +141,7 @@ NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
     ),
     "rotor_node": LOCKSTEP + (
         _p("model", None, "", "structure model (default: the scenario's structure.model)", kind="string"),
+        CONTROL_PERIOD,
     ),
     "clock_node": (EXCHANGE_RATE,),
     "capture_detector": (
@@ -195,8 +196,8 @@ SUBSCRIBES = {
                    "motor/last_state", "supervisor/status (supervised)"),
     "rotor_node": ("motor/state", "rotor/last_state"),
     "clock_node": ("rotor/state",),
-    "capture_detector": ("motor/state", "rotor/state", "rotor/whirl"),
-    "supervisor": ("supervisor/speed_target", "capture/status", "motor/state (while the detector is missing)"),
+    "capture_detector": ("rotor/samples",),
+    "supervisor": ("supervisor/speed_target", "capture/status", "rotor/samples (while the detector is missing)"),
     "recorder": ("every interface topic (parameter topics)",),
     "rerun_bridge": ("motor/state", "rotor/state", "rotor/whirl", "/diagnostics", "capture/status",
                      "supervisor/status"),

@@ -16,7 +16,7 @@ from ..cosim.steppers import MotorSample, ShaftSample
 from .cdr import JointStateEncoder, unpack_joint_state
 from .topics import MOTOR_JOINTS
 
-__all__ = ["exchange_index_ns", "stamp_and_identity", "MotorStateCodec", "RotorStateCodec", "decode_motor_state", "decode_shaft_speed",
+__all__ = ["SamplesCodec", "PeriodRows", "exchange_index_ns", "stamp_and_identity", "MotorStateCodec", "RotorStateCodec", "decode_motor_state", "decode_shaft_speed",
            "RotorMirror", "decode_rotor_mirror", "RecentMessages"]
 
 
@@ -50,6 +50,10 @@ class RotorStateCodec:
         """(``rotor/state`` payload, ``rotor/whirl`` payload)."""
         pos, vel, eff = sample.joint_state()
         wpos, wvel = sample.whirl_state()
+        return self.encode_arrays(stamp_ns, pos, vel, eff, wpos, wvel)
+
+    def encode_arrays(self, stamp_ns: int, pos, vel, eff, wpos, wvel) -> tuple[bytes, bytes]:
+        """The same from the sample's topic arrays (derived once by the caller)."""
         return self._state.encode(stamp_ns, pos, vel, eff), self._whirl.encode(stamp_ns, wpos, wvel)
 
 
@@ -154,3 +158,101 @@ class RecentMessages:
             if stamp_and_identity(raw) == (stamp_ns, identity):
                 return raw
         return None
+
+
+class SamplesCodec:
+    """``rotor/samples``: a control period's instants as rows [k, voltage, current, spin
+    speeds..., whirl coordinates...] of a std_msgs/Float64MultiArray (row-major, the layout's
+    two dimensions ``instants`` and ``columns`` naming them).  Plain lists here; the node
+    wraps them in the message."""
+
+    def __init__(self, n_joints: int, n_whirl: int, joints=(), whirl=()):
+        self.n_joints, self.n_whirl = int(n_joints), int(n_whirl)
+        self.width = 3 + self.n_joints + self.n_whirl
+        names = ["k", "voltage", "current", *(f"speed:{j}" for j in joints), *(f"whirl:{w}" for w in whirl)]
+        self.columns = ",".join(names) if len(names) == self.width else ""
+
+    def encode(self, ks, voltage, current, joint_speed, whirl) -> list:
+        """Flat row-major data of one block (sequences of equal length, SI)."""
+        out = []
+        for k, v, i, w, x in zip(ks, voltage, current, joint_speed, whirl):
+            out.append(float(k))
+            out.append(float(v))
+            out.append(float(i))
+            out.extend(float(a) for a in w)
+            out.extend(float(a) for a in x)
+        return out
+
+    def decode(self, data):
+        """``(ks, voltage, current, joint_speed (n, n_joints), whirl (n, n_whirl))`` as numpy
+        arrays, or None when the data does not have this codec's width or its instants are
+        not consecutive whole numbers."""
+        import numpy as np
+
+        a = np.asarray(data, dtype=np.float64)
+        if a.size == 0 or a.size % self.width:
+            return None
+        a = a.reshape(-1, self.width)
+        k0, k1 = float(a[0, 0]), float(a[-1, 0])
+        if not (k0 == int(k0) and k1 - k0 == a.shape[0] - 1):  # the rows are an encoder's: consecutive
+            return None
+        j = 3 + self.n_joints
+        return np.arange(int(k0), int(k1) + 1), a[:, 1], a[:, 2], a[:, 3:j], a[:, j:]
+
+    def dims(self, n: int) -> list:
+        """The layout of a block of ``n`` instants: (label, size, stride) per dimension."""
+        return [("instants", n, n * self.width), (self.columns, self.width, self.width)]
+
+
+class PeriodRows:
+    """The rows of ``rotor/samples`` as the rotor steps (flat, :class:`SamplesCodec`'s layout).
+
+    Instant k's row joins the motor's sample k (terminal voltage, armature current) and the
+    rotor's own sample k (spin speeds, whirl coordinates), whichever comes second (the pair
+    steps concurrently).  :meth:`motor` and :meth:`own` return the data of a block when a
+    row ends a control period (k a multiple of ``n``; instant 0 alone first), else None.
+    After a gap in the own samples (a rejoin) the rows start again where they do: the
+    first block is then the rest of a period.
+    """
+
+    def __init__(self, n: int):
+        self.n = int(n)
+        self._motor: dict = {}
+        self._own: dict = {}
+        self._rows: list = []
+        self._next = 0  #: the instant whose row comes next
+
+    def motor(self, k: int, voltage: float, current: float) -> list | None:
+        """The motor's sample of exchange ``k`` (from the publisher the rotor follows)."""
+        if k >= self._next:
+            self._motor[k] = (voltage, current)
+        return self._rows_done()
+
+    def own(self, k: int, speeds, whirl) -> list | None:
+        """The rotor published its sample ``k``."""
+        if k > self._next:
+            # the rotor steps to k only with the motor's sample k - 1, so the rows before k
+            # were complete unless samples were missed (a rejoin, a restarted motor followed
+            # only from now on): start the rows again from here
+            self._rows, self._next = [], k
+            self._motor = {j: m for j, m in self._motor.items() if j >= k}
+            self._own = {}
+        if k >= self._next:
+            self._own[k] = (speeds, whirl)
+        return self._rows_done()
+
+    def _rows_done(self):
+        block = None
+        while self._next in self._motor and self._next in self._own:
+            k = self._next
+            (v, i), (sp, wh) = self._motor.pop(k), self._own.pop(k)
+            rows = self._rows
+            rows.append(k)
+            rows.append(v)
+            rows.append(i)
+            rows.extend(sp)
+            rows.extend(wh)
+            self._next = k + 1
+            if k % self.n == 0:
+                block, self._rows = rows, []
+        return block

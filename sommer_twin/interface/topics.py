@@ -19,7 +19,7 @@ __all__ = [
     "QosSpec", "TopicSpec", "NodeSpec", "STATE_QOS", "COMMAND_QOS", "CLOCK_QOS", "EVENT_QOS",
     "VOLTAGE_CMD", "VOLTAGE_PROFILE", "MOTOR_STATE", "ROTOR_STATE", "ROTOR_WHIRL", "CLOCK", "DIAGNOSTICS",
     "SPEED_TARGET", "CAPTURE_STATUS", "SUPERVISOR_STATUS", "STATUS_QOS", "STATUS_TOPICS", "LATCHED_QOS",
-    "MOTOR_LAST", "ROTOR_LAST",
+    "MOTOR_LAST", "ROTOR_LAST", "ROTOR_SAMPLES", "SAMPLES_QOS",
     "TOPICS", "STATE_TOPICS", "RECORDED_TOPICS", "BRIDGED_TOPICS", "MOTOR_JOINTS", "STAMPED_TYPES",
     "NODES", "GRAPH_NODES", "SUPERVISION_NODES", "topic_spec", "qualified", "console_scripts",
 ]
@@ -56,6 +56,10 @@ CLOCK_QOS = QosSpec(depth=1, reliable=True, transient_local=True)
 EVENT_QOS = QosSpec(depth=10, reliable=True, transient_local=False)
 #: the lockstep pair's mirrors of each other: the latest only, kept for a late joiner
 LATCHED_QOS = QosSpec(depth=1, reliable=True, transient_local=True)
+#: the rotor's control-period blocks for the detector: reliable, transient-local with 1 s of
+#: history at 50 Hz (a detector that matches a moment after the first block still gets it;
+#: one that joins a running twin starts from the present)
+SAMPLES_QOS = QosSpec(depth=50, reliable=True, transient_local=True)
 #: the detector's and supervisor's per-control-period statuses: reliable, and transient-local
 #: with 20 s of history at 50 Hz, so that a consumer that joins late (a supervisor still
 #: computing its plan tables when the detector's first status went out) gets every status
@@ -128,6 +132,12 @@ ROTOR_LAST = TopicSpec(
     "the last rotor sample the motor stepped with (spin joints, then whirl coordinates: positions, "
     "velocities; efforts of the spin joints), offered while the motor waits for the rotor: a "
     "restarted rotor_node resumes from it")
+ROTOR_SAMPLES = TopicSpec(
+    "rotor/samples", "std_msgs/msg/Float64MultiArray", SAMPLES_QOS, "rotor_node",
+    "one message per control period: the period's exchange instants (k - N, k] (instant 0 alone first) as "
+    "rows [k, terminal voltage V (N·m for a torque drive), armature current A, spin speeds rad/s, whirl "
+    "coordinates m or rad] -- what the capture detector measures, off the 1 kHz path (layout.dim: "
+    "instants, columns; not recorded: the state topics hold the same values)")
 SPEED_TARGET = TopicSpec("supervisor/speed_target", "std_msgs/msg/Float64", COMMAND_QOS, "tools",
                          "speed target for the supervisor, rad/s (of the reported speed)")
 CAPTURE_STATUS = TopicSpec(
@@ -143,11 +153,11 @@ SUPERVISOR_STATUS = TopicSpec(
 
 #: every topic, in the order docs/interface.md lists them
 TOPICS = (VOLTAGE_CMD, VOLTAGE_PROFILE, MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL, CLOCK, DIAGNOSTICS, SPEED_TARGET,
-          CAPTURE_STATUS, SUPERVISOR_STATUS, MOTOR_LAST, ROTOR_LAST)
+          CAPTURE_STATUS, SUPERVISOR_STATUS, MOTOR_LAST, ROTOR_LAST, ROTOR_SAMPLES)
 #: the lockstep state streams (JointState, one per exchange)
 STATE_TOPICS = (MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL)
 #: what the recorder takes by default (fully qualified names)
-RECORDED_TOPICS = tuple(t.qualified for t in TOPICS)
+RECORDED_TOPICS = tuple(t.qualified for t in TOPICS if t is not ROTOR_SAMPLES)
 #: the detector's and supervisor's statuses (DiagnosticArray, one per control period)
 STATUS_TOPICS = (CAPTURE_STATUS, SUPERVISOR_STATUS)
 #: what the live Rerun bridge draws

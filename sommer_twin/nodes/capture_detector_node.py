@@ -1,15 +1,17 @@
 """``capture_detector``: online resonance-capture detection of the running twin.
 
-Subscribes ``motor/state``, ``rotor/state`` and ``rotor/whirl``; every control period
-(``control_period`` s of simulated time, on the exchange grid) it hands the period's
-samples to :class:`~sommer_twin.supervision.detector.CaptureDetector` and publishes the
+Subscribes ``rotor/samples`` (the rotor's block of each control period: the instants'
+terminal voltage, armature current, spin speeds and whirl -- what it measures, 50 blocks
+a second instead of 3,000 state messages); every control period (``control_period`` s
+of simulated time, on the exchange grid) it hands the period's samples to
+:class:`~sommer_twin.supervision.detector.CaptureDetector` and publishes the
 status stamped with the control instant on ``capture/status`` (a DiagnosticArray: level
 OK/WARN/ERROR, message ``state: kind, zone bounds``, the evidence as key values), and
 on ``/diagnostics`` once a second of simulated time and on every change of state.  At
 start it logs the zones it predicts from the scenario's own parameters.
 
 The scenario it is given is its *model* of the machine (the motor and rotor nodes may run
-another, the plant).  It sees the state topics through
+another, the plant).  It sees the machine through
 :class:`~sommer_twin.supervision.sensors.Sensors`, as a rig's detector sees its machine.
 
 Parameters (besides the scenario's): ``exchange_rate_hz`` (1000), ``control_period``
@@ -29,16 +31,13 @@ from rclpy.node import Node
 
 from ..cosim.steppers import ExchangeClock
 from ..interface import topics as itf
-from ..interface.cdr import decode_joint_state
-from ..interface.samples import exchange_index_ns
-from ..physics.parameter_set import ParameterError
-from ..ros.diagnostics import diagnostic
+from ..interface.cdr import decode_float64_array, encode_diagnostic
+from ..interface.samples import SamplesCodec
 from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters
 from ..ros.session import node_main
 from ..ros.topics import count_published, create_publisher, create_subscription
-from ..supervision.detector import CaptureDetector
+from ..supervision.detector import CaptureDetector, SampleBlock
 from ..supervision.sensors import Sensors, SensorSettings
-from ..supervision.stream import BlockAssembler
 
 __all__ = ["CaptureDetectorNode", "main"]
 
@@ -59,52 +58,46 @@ class CaptureDetectorNode(Node):
         self.sensors = Sensors(sensors, self.grid.step)
         self.detector = CaptureDetector(self.scenario, self.sensors.step)
         model = self.scenario.model
-        self.assembler = BlockAssembler(self.period_n, self.grid.step, len(model.spin_joints), len(model.whirl_names))
+        self.codec = SamplesCodec(len(model.spin_joints), len(model.whirl_names))
         self.status_pub = create_publisher(self, itf.CAPTURE_STATUS)
         self.diag_pub = create_publisher(self, itf.DIAGNOSTICS)
         #: messages published so far, by fully qualified topic
         self.published: dict[str, int] = {}
         self._last_diag = -math.inf
         self._last_state = None
-        period = self.grid.period_ns
-        create_subscription(self, itf.MOTOR_STATE, lambda raw: self._on(raw, period, self._motor), raw=True)
-        create_subscription(self, itf.ROTOR_STATE, lambda raw: self._on(raw, period, self._rotor), raw=True)
-        create_subscription(self, itf.ROTOR_WHIRL, lambda raw: self._on(raw, period, self._whirl), raw=True)
+        self._next_k = None  # the control instant of the next block expected
+        self.blocks_received = 0
+        create_subscription(self, itf.ROTOR_SAMPLES, self._on_samples, raw=True)
         self.get_logger().info(self.detector.zones.summary().replace("\n", "; "))
 
-    def _on(self, raw, period_ns, store):
+    def _on_samples(self, raw):
+        """One control period's samples (``rotor/samples``): measure, detect, publish."""
         try:
-            stamp, _, pos, vel, eff = decode_joint_state(raw)
-        except Exception:
-            self.get_logger().warning("ignoring a malformed state message")
+            got = self.codec.decode(decode_float64_array(raw)[1])
+        except ValueError:
+            got = None
+        if got is None:
+            self.get_logger().warning(f"ignoring a malformed {itf.ROTOR_SAMPLES.name} message")
             return
-        k = exchange_index_ns(stamp, period_ns)
-        if k is None:
-            return
-        store(k, pos, vel, eff)
-        for block in self.assembler.blocks():  # stamped with the control instant, whatever the delay
-            status = self.detector.update(self.sensors.measure(block))
-            # the command the motor applies at the instant: the supervisor's own output, not a reading
-            status.command = float(block.command[-1])
-            self._publish(status, float(block.time[-1]))
-
-    def _motor(self, k, pos, vel, eff):
-        if len(vel) >= 2 and len(eff) >= 1:
-            self.assembler.add_motor(k, eff[0], vel[0])
-
-    def _rotor(self, k, pos, vel, eff):
-        self.assembler.add_rotor(k, vel)
-
-    def _whirl(self, k, pos, vel, eff):
-        self.assembler.add_whirl(k, pos)
+        ks, voltage, current, joint_speed, whirl = got
+        k = int(ks[-1])
+        if k % self.period_n or (self._next_k is not None and k < self._next_k):
+            return  # off the control grid, or an instant already taken (a repeated history)
+        self._next_k = k + self.period_n
+        self.blocks_received += 1
+        block = SampleBlock(ks * self.grid.step, voltage, current, joint_speed, whirl)
+        status = self.detector.update(self.sensors.measure(block))
+        # the command the motor applies at the instant: the supervisor's own output, not a reading
+        status.command = float(voltage[-1])
+        self._publish(status, k * self.grid.step)  # stamped with the control instant, whatever the delay
 
     def _publish(self, status, instant: float):
         stamp = int(round(instant / self.grid.step)) * self.grid.period_ns
-        msg = diagnostic(self.get_name(), status.level, status.message, status.values(), stamp_ns=stamp)
-        self.status_pub.publish(msg)
+        raw = encode_diagnostic(stamp, status.level, self.get_name(), status.message, status.values())
+        self.status_pub.publish(raw)
         count_published(self.published, itf.CAPTURE_STATUS)
         if status.state != self._last_state or status.time - self._last_diag >= 1.0 - 1e-9:
-            self.diag_pub.publish(msg)
+            self.diag_pub.publish(raw)
             count_published(self.published, itf.DIAGNOSTICS)
             self._last_diag = status.time
             if status.state != self._last_state:

@@ -32,12 +32,11 @@ from ..cosim.participant import CommandGate
 from ..cosim.steppers import MotorStepper
 from ..cosim.voltage import SupplyLimits, WarningLimiter
 from ..interface import topics as itf
-from ..interface.cdr import decode_joint_state
+from ..interface.cdr import decode_joint_state, diagnostic_value
 from ..interface.status import SupervisorKey
 from ..interface.samples import (MotorStateCodec, RecentMessages, RotorMirror, decode_motor_state,
                                  decode_shaft_speed)
 from ..physics.parameter_set import ParameterError
-from ..ros.diagnostics import read_status
 from ..ros.params import declare
 from ..ros.session import node_main
 from ..ros.topics import create_publisher, create_subscription
@@ -72,7 +71,7 @@ class MotorNode(LockstepNode):
         gate = None
         if declare(self, "supervised"):
             gate = CommandGate(self.clock_grid.exchanges(float(declare(self, "control_period"))))
-            create_subscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor)
+            create_subscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor, raw=True)
         self._begin(self.motor, gate)
         self._flush_warnings()
         self.get_logger().info(
@@ -104,15 +103,16 @@ class MotorNode(LockstepNode):
         self.participant.command_arrived(lambda t: supply.profile(data, itf.VOLTAGE_PROFILE.name, t))
         self._flush_warnings()
 
-    def _on_supervisor(self, msg):
-        stamp, _, _, _, values = read_status(msg)
+    def _on_supervisor(self, raw):
+        try:  # the gate needs the instant and one key: read them off the raw message
+            stamp, value = diagnostic_value(raw, SupervisorKey.COMMANDS_SENT)
+            sent = int(value or "0")
+        except ValueError:
+            self.get_logger().warning(f"ignoring a malformed {itf.SUPERVISOR_STATUS.name} message")
+            return
         k, rem = divmod(stamp, self.clock_grid.period_ns)
         if rem:
             return
-        try:
-            sent = int(values.get(SupervisorKey.COMMANDS_SENT, "0"))
-        except ValueError:
-            sent = 0
         self.participant.status_arrived(k, sent)
         self._flush_warnings()
 

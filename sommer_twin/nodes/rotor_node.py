@@ -1,23 +1,31 @@
 """``rotor_node``: the rotor structure of the twin (one of the chapter's models).
 
 Takes the drive torque from ``motor/state``; publishes ``rotor/state`` (spin joints)
-and ``rotor/whirl`` (generalised whirl coordinates) every exchange, in lockstep.
+and ``rotor/whirl`` (generalised whirl coordinates) every exchange, in lockstep, and
+once per control period ``rotor/samples``: the period's terminal voltage, armature
+current (from the motor's samples it stepped with), spin speeds and whirl coordinates,
+which is all the capture detector measures -- so nothing outside motor and rotor sits
+on the 1 kHz path.
 
 Parameters (besides the scenario's): ``model`` (``lateral_rotor`` |
 ``cardan_driveline`` | ``jeffcott_shaft``; default the scenario's ``structure.model``;
 the Jeffcott shaft covers both the second kind and, with
 ``structure.material_damping`` > 0, the third kind), ``exchange_rate_hz`` (1000),
 ``real_time_factor`` (0), ``extrapolation_order`` (2), ``stop_time`` (s, 0 = forever),
-``peer_timeout`` (s), ``shutdown_ack_timeout`` (s).  A diverging state (non-finite, or whirl beyond
+``peer_timeout`` (s), ``shutdown_ack_timeout`` (s), ``control_period`` (s, 0.02: the
+blocks of ``rotor/samples``).  A diverging state (non-finite, or whirl beyond
 ``simulation.whirl_limit``) stops the simulation with an ERROR on ``diagnostics``.
 """
 from __future__ import annotations
 
 import sys
 
+
 from ..cosim.steppers import StructureStepper
 from ..interface import topics as itf
-from ..interface.samples import RecentMessages, RotorStateCodec, decode_motor_state, decode_rotor_mirror
+from ..interface.cdr import encode_float64_array
+from ..interface.samples import (PeriodRows, RecentMessages, RotorStateCodec, SamplesCodec, decode_motor_state,
+                                 decode_rotor_mirror)
 from ..ros.params import declare
 from ..ros.session import node_main
 from ..ros.topics import create_publisher, create_subscription
@@ -38,6 +46,11 @@ class RotorNode(LockstepNode):
         self.state_pub = create_publisher(self, itf.ROTOR_STATE)
         self.whirl_pub = create_publisher(self, itf.ROTOR_WHIRL)
         self.mirror_pub = create_publisher(self, itf.MOTOR_LAST)
+        self.samples_pub = create_publisher(self, itf.ROTOR_SAMPLES)
+        model = self.scenario.model
+        self._rows = PeriodRows(self.clock_grid.exchanges(float(declare(self, "control_period"))))
+        self._samples = SamplesCodec(len(model.spin_joints), len(model.whirl_names), model.spin_joints,
+                                     model.whirl_names)
         self._motor_raw = RecentMessages()  # for the motor's mirror
         create_subscription(self, itf.MOTOR_STATE, self._on_motor, raw=True)
         create_subscription(self, itf.ROTOR_LAST, self._on_mirror, raw=True)
@@ -50,6 +63,9 @@ class RotorNode(LockstepNode):
             self.get_logger().warning(f"ignoring a malformed or off-grid {itf.MOTOR_STATE.name} message")
             return
         self._motor_raw.add(raw)
+        k, motor, identity = got
+        if identity == self.participant.peer_identity or self.participant.peer_identity is None:
+            self._send_block(self._rows.motor(k, motor.voltage, motor.current))
         self.participant.peer_sample(*got)
 
     def _on_mirror(self, raw):
@@ -60,11 +76,19 @@ class RotorNode(LockstepNode):
             self.participant.own_mirror(k, model.state_from_topics(jp, jv, wp, wv))
 
     def _send_sample(self, sample) -> None:
-        state, whirl = self._codec.encode(sample, self.clock_grid.ns(sample.k))
+        pos, vel, eff = sample.joint_state()
+        wpos, wvel = sample.whirl_state()
+        state, whirl = self._codec.encode_arrays(self.clock_grid.ns(sample.k), pos, vel, eff, wpos, wvel)
         # whirl first: whoever holds an instant's rotor/state (the motor steps on it) has
         # been sent its whirl too, so the motor can always mirror the full state
         self._send(self.whirl_pub, whirl)
         self._send(self.state_pub, state)
+        self._send_block(self._rows.own(sample.k, vel, wpos))
+
+    def _send_block(self, block) -> None:
+        """``rotor/samples`` of a control period complete: what the detector measures of it."""
+        if block is not None:
+            self._send(self.samples_pub, encode_float64_array(block, self._samples.dims(len(block) // self._samples.width)))
 
     def publish_mirror(self, k: int) -> bool:
         """The motor's sample of exchange ``k`` on ``motor/last_state`` (its raw message)."""

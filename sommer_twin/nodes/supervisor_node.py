@@ -5,7 +5,7 @@ the first from what the detector measures (the machine -- motor and rotor nodes 
 run other parameters, ``sommer-twin up --plant-set``).
 
 Subscribes ``supervisor/speed_target`` (std_msgs/Float64, rad/s) and ``capture/status``
-(which carries the motor's applied command at each instant), and ``motor/state`` while
+(which carries the motor's applied command at each instant), and ``rotor/samples`` while
 the detector is missing.  Each detector status (one per control period, stamped t_c) is a tick
 of :class:`~sommer_twin.supervision.supervisor.Supervisor`; a command it decides goes out
 on ``motor/voltage_profile`` (times relative to the instant it takes effect), then its
@@ -17,7 +17,7 @@ applies the command there: the supervised graph is deterministic in simulated ti
 With no detector status for ``detector_timeout`` s (wall clock; ``detector_timeout_clock``
 ``simulated`` for a graph in one process, where no gap can open) the supervisor stops any
 ramp, holds the present voltage with an ERROR, and keeps the motor going by ticking on
-``motor/state`` itself until the detector is back.
+``rotor/samples`` itself until the detector is back.
 
 Parameters (besides the scenario's): ``exchange_rate_hz`` (1000), ``control_period``
 (s, 0.02), ``max_voltage`` (V, 5000) and ``max_slew_v_per_s`` (V/s, 1e5) -- the motor's,
@@ -42,10 +42,9 @@ from std_msgs.msg import Float64MultiArray
 
 from ..cosim.steppers import ExchangeClock
 from ..interface import topics as itf
-from ..interface.cdr import decode_joint_state
-from ..interface.samples import exchange_index_ns
+from ..interface.cdr import decode_diagnostic, decode_float64_array, encode_diagnostic
+from ..interface.samples import SamplesCodec, exchange_index_ns
 from ..physics.parameter_set import ParameterError
-from ..ros.diagnostics import diagnostic, read_status
 from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters, watch_parameters
 from ..ros.session import node_main
 from ..ros.throttle import ThrottledLog
@@ -89,8 +88,10 @@ class SupervisorNode(Node):
         #: messages published so far, by fully qualified topic
         self.published: dict[str, int] = {}
         create_subscription(self, itf.SPEED_TARGET, self._on_target)
-        create_subscription(self, itf.CAPTURE_STATUS, self._on_capture)
-        self._motor_sub = None  # motor/state, only while the detector is stale
+        create_subscription(self, itf.CAPTURE_STATUS, self._on_capture, raw=True)
+        self._samples_sub = None  # rotor/samples, only while the detector is stale
+        model = self.scenario.model
+        self._samples = SamplesCodec(len(model.spin_joints), len(model.whirl_names))
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.1, self._check_detector, clock=steady)
         self.log = ThrottledLog(self.get_logger())
@@ -143,20 +144,28 @@ class SupervisorNode(Node):
                                         f"{itf.SPEED_TARGET.name} as {info.topic_type}: ignored, the supervisor "
                                         f"takes {expected}")
 
-    def _on_motor(self, raw):
+    def _on_samples(self, msg):
+        """While the detector is missing: the rotor's block of each control period keeps the
+        supervisor ticking (and the motor's gate open) -- 50 messages a second, not the
+        motor's 1 kHz state and its 10 s history."""
         try:
-            stamp, _, _, _, eff = decode_joint_state(raw)
-        except Exception:
+            got = self._samples.decode(decode_float64_array(msg)[1])
+        except ValueError:
+            got = None
+        if got is None:
             return
-        k = exchange_index_ns(stamp, self.grid.period_ns)
-        if k is None or not eff:
-            return
-        self._applied, self._latest_k = eff[0], max(self._latest_k, k)
+        ks, voltage = got[0], got[1]
+        k = int(ks[-1])
+        self._applied, self._latest_k = float(voltage[-1]), max(self._latest_k, k)
         if self.supervisor.status.mode == "stale" and k % self.period_n == 0 and k > self._ticked_k:
             self._tick(k, None)  # keep the motor going while the detector is missing
 
     def _on_capture(self, msg):
-        stamp, _, _, _, values = read_status(msg)
+        try:
+            stamp, _, _, _, values = decode_diagnostic(msg)
+        except ValueError:
+            self.get_logger().warning(f"ignoring a malformed {itf.CAPTURE_STATUS.name} message")
+            return
         k = exchange_index_ns(stamp, self.grid.period_ns)
         if k is None:
             return
@@ -165,9 +174,9 @@ class SupervisorNode(Node):
         if math.isfinite(status.command):
             self._applied = status.command
         self._latest_k = max(self._latest_k, k)
-        if self._motor_sub is not None:  # the detector is back
-            self.destroy_subscription(self._motor_sub)
-            self._motor_sub = None
+        if self._samples_sub is not None:  # the detector is back
+            self.destroy_subscription(self._samples_sub)
+            self._samples_sub = None
         self._tick(k, status)
 
     def _check_detector(self):
@@ -177,7 +186,7 @@ class SupervisorNode(Node):
                 and time.monotonic() - self._last_detector_wall > self.supervisor.settings.detector_timeout
                 and self._latest_k >= 0):
             # follow the motor ourselves, and release it from the control instant it waits at
-            self._motor_sub = create_subscription(self, itf.MOTOR_STATE, self._on_motor, raw=True)
+            self._samples_sub = create_subscription(self, itf.ROTOR_SAMPLES, self._on_samples, raw=True)
             self._tick(max((self._latest_k // self.period_n) * self.period_n, self._ticked_k), None)
 
     # -- the control step ---------------------------------------------------------------------
@@ -192,7 +201,7 @@ class SupervisorNode(Node):
         st = self.supervisor.status
         stamp = k * self.grid.period_ns
         text = f"{st.mode}: {st.plan}" if st.plan else st.mode
-        msg = diagnostic(self.get_name(), st.level, text, st.values(), stamp_ns=stamp)
+        msg = encode_diagnostic(stamp, st.level, self.get_name(), text, st.values())
         self.status_pub.publish(msg)
         count_published(self.published, itf.SUPERVISOR_STATUS)
         self._ticked_k = max(self._ticked_k, k)

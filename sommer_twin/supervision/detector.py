@@ -58,6 +58,7 @@ from ..analyses.zones import ZonePrediction, predict_zones
 from ..interface.status import CAPTURE_KEYS
 from ..physics.parameter_set import ParameterError
 from ..physics.structure import whirl_magnitude
+from ..physics.compile import kernel
 from .reference import FreeRunningModel
 
 __all__ = ["DetectorSettings", "SampleBlock", "CaptureStatus", "CaptureDetector", "STATES", "LEVELS"]
@@ -182,6 +183,8 @@ class CaptureStatus:
         return d
 
 
+_NO_ANGLE = np.empty(0)
+
 #: columns of the detector's history: one row per control period
 _T, _SPEED, _FREE, _LOGWHIRL, _ANGLE, _DRIVE, _PIN, _PEM, _TORQUE = range(9)
 
@@ -194,6 +197,117 @@ class _Now:
     def __init__(self, row):
         self.t, self.speed, self.free = float(row[_T]), float(row[_SPEED]), float(row[_FREE])
         self.whirl, self.p_in = math.exp(row[_LOGWHIRL]), float(row[_PIN])
+
+
+@kernel
+def _pairwise_block(a, lo, n):
+    """numpy's pairwise summation of ``a[lo:lo + n]`` for n <= 128 (one 8-way unrolled block)."""
+    if n < 8:
+        res = -0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@kernel
+def _pairwise_sum(a, lo, n):
+    """numpy's pairwise summation of ``a[lo:lo + n]``, bit for bit: 8-way unrolled blocks of
+    up to 128 values, halves (down to a multiple of 8) above -- the recursion unrolled on an
+    explicit stack, each node's two halves added once both are known."""
+    if n <= 128:
+        return _pairwise_block(a, lo, n)
+    # post-order walk: (lo, n, state) with state 0 = expand, 1 = combine
+    stack_lo = np.empty(128, np.int64)
+    stack_n = np.empty(128, np.int64)
+    stack_s = np.empty(128, np.int64)
+    values = np.empty(128)
+    top, nv = 0, 0
+    stack_lo[0], stack_n[0], stack_s[0] = lo, n, 0
+    top = 1
+    while top:
+        top -= 1
+        l, m, state = stack_lo[top], stack_n[top], stack_s[top]
+        if state == 1:  # both halves done: add them (left + right)
+            right = values[nv - 1]
+            left = values[nv - 2]
+            nv -= 2
+            values[nv] = left + right
+            nv += 1
+        elif m <= 128:
+            values[nv] = _pairwise_block(a, l, m)
+            nv += 1
+        else:
+            m2 = m // 2
+            m2 -= m2 % 8
+            stack_lo[top], stack_n[top], stack_s[top] = l, m, 1
+            top += 1
+            stack_lo[top], stack_n[top], stack_s[top] = l + m2, m - m2, 0  # right, done second
+            top += 1
+            stack_lo[top], stack_n[top], stack_s[top] = l, m2, 0           # left, done first
+            top += 1
+    return values[0]
+
+
+@kernel
+def _block_row(speed, free, drive, power_a, power_b, torque, mags, ang, has_last, last_xy, out):
+    """One row of the detector's history from a block's samples (SI): mean speed, mean free
+    speed, log of the largest whirl, mean drive speed, mean input power (power_a x power_b),
+    mean electromagnetic power and torque into ``out[1:9]`` (``out[4]``, the accumulated
+    precession angle, advanced by the steps of ``ang``, the whirl's polar angle: none when
+    ``ang`` is empty).  The arithmetic of the numpy expressions it replaces, bit for bit."""
+    n = speed.size
+    tmp = np.empty(max(n, ang.size + 1))
+    out[1] = (0.0 + _pairwise_sum(speed, 0, n)) / n
+    out[2] = (0.0 + _pairwise_sum(free, 0, free.size)) / free.size
+    big = mags[0]
+    for i in range(1, mags.size):  # np.max: a NaN wins
+        if big != big:
+            break
+        if mags[i] > big or mags[i] != mags[i]:
+            big = mags[i]
+    out[3] = math.log(1e-300 if 1e-300 > big else big)  # Python's max(big, 1e-300)
+    if ang.size:
+        m = 0
+        if has_last:
+            tmp[0] = ang[0] - last_xy
+            m = 1
+        for i in range(1, ang.size):
+            tmp[m] = ang[i] - ang[i - 1]
+            m += 1
+        for i in range(m):
+            tmp[i] = (tmp[i] + np.pi) % (2 * np.pi) - np.pi
+        out[4] += 0.0 + _pairwise_sum(tmp, 0, m)
+    out[5] = (0.0 + _pairwise_sum(drive, 0, n)) / n
+    for i in range(n):
+        tmp[i] = power_a[i] * power_b[i]
+    out[6] = (0.0 + _pairwise_sum(tmp, 0, n)) / n
+    for i in range(n):
+        tmp[i] = torque[i] * drive[i]
+    out[7] = (0.0 + _pairwise_sum(tmp, 0, n)) / n
+    out[8] = (0.0 + _pairwise_sum(torque, 0, n)) / n
+
+
+def _slope_centred(tt: np.ndarray, den: float, y: np.ndarray) -> float:
+    """:func:`_slope` with ``tt = t - mean(t)`` and ``den = tt @ tt`` given."""
+    return float(tt @ (y - float(y.sum()) / y.size)) / den if den > 0 else math.nan
 
 
 def _slope(t: np.ndarray, y: np.ndarray) -> float:
@@ -233,6 +347,7 @@ class CaptureDetector:
         #: eighth of its time constant) so noise does not look like acceleration
         self.window = max(self.settings.window, 0.125 * self.reference.time_constant)
         self.status = CaptureStatus(time=0.0)
+        self._row = np.zeros(9)   # the newest history row, filled by _block_row
         self._hist = None  # block summaries of the window, oldest first (grows as needed)
         self._rows = 0
         self._started = False
@@ -249,13 +364,15 @@ class CaptureDetector:
     def _angle_advance(self, whirl: np.ndarray) -> None:
         """Accumulate the precession angle of (x, y) (or half-cycles of the twist)."""
         if self.planar:
-            x, y = whirl[:, 0], whirl[:, 1]
-            ang = np.arctan2(y, x)
-            if self._last_xy is not None:
-                ang = np.concatenate(([self._last_xy], ang))
-            steps = np.diff(ang)
+            ang = np.arctan2(whirl[:, 1], whirl[:, 0])
+            if self._last_xy is not None:  # (np.diff of [last, *ang], without the concatenation)
+                steps = np.empty(ang.size)
+                steps[0] = ang[0] - self._last_xy
+                np.subtract(ang[1:], ang[:-1], out=steps[1:])
+            else:
+                steps = ang[1:] - ang[:-1]
             steps = (steps + np.pi) % (2 * np.pi) - np.pi
-            self._angle += float(np.sum(steps))
+            self._angle += float(steps.sum())
             self._last_xy = float(ang[-1])
         else:
             twist = whirl[:, 0]
@@ -292,16 +409,24 @@ class CaptureDetector:
             free = np.concatenate(([speed_all[0]], free))
         else:
             free = self.reference.advance(block.command)
-        self._angle_advance(block.whirl)
         mags = whirl_magnitude(block.whirl)
         torque = self.drive_torque(block.command, block.current, drive_all)
-        if self.scenario.drive is None:
-            p_in = float(np.mean(block.command * drive_all))
+        row = self._row
+        row[0], row[4] = float(block.time[-1]), self._angle
+        if self.planar:  # the precession angle's steps inside the kernel
+            ang = np.arctan2(block.whirl[:, 1], block.whirl[:, 0])
+            has_last = self._last_xy is not None
+            _block_row(speed_all, free, drive_all, block.command,
+                       drive_all if self.scenario.drive is None else block.current, torque, mags, ang,
+                       has_last, self._last_xy if has_last else 0.0, row)
+            self._last_xy = float(ang[-1])
         else:
-            p_in = float(np.mean(block.command * block.current))
-        row = (float(block.time[-1]), float(np.mean(speed_all)), float(np.mean(free)),
-               math.log(max(float(np.max(mags)), 1e-300)), self._angle, float(np.mean(drive_all)), p_in,
-               float(np.mean(torque * drive_all)), float(np.mean(torque)))
+            self._angle_advance(block.whirl)
+            row[4] = self._angle
+            _block_row(speed_all, free, drive_all, block.command,
+                       drive_all if self.scenario.drive is None else block.current, torque, mags, _NO_ANGLE,
+                       False, 0.0, row)
+        self._angle = float(row[4])
         if self._hist is None:
             self._hist = np.empty((256, 9))
         h = self._hist
@@ -332,16 +457,19 @@ class CaptureDetector:
         if h.shape[0] < 3:
             return math.nan, math.nan, math.nan, math.nan, math.nan
         t, w = h[:, _T], h[:, _SPEED]
+        m = t.size  # (x.sum() / m is x.mean(), bit for bit)
         span = t[-1] - t[0]
-        acc = _slope(t, w)
-        growth = _slope(t, h[:, _LOGWHIRL])
+        tt = t - float(t.sum()) / m  # one centring for both slopes (as _slope does it)
+        den = float(tt @ tt)
+        acc = _slope_centred(tt, den, w)
+        growth = _slope_centred(tt, den, h[:, _LOGWHIRL])
         rate = (h[-1, _ANGLE] - h[0, _ANGLE]) / span if span > 0 else math.nan
-        drive = float(h[:, _DRIVE].mean())
+        drive = float(h[:, _DRIVE].sum()) / m
         freq_ratio = abs(rate) / drive if drive > 1e-6 else math.nan
-        w_mean = float(w.mean())
-        p_em = float(h[:, _PEM].mean())
-        p_vib = p_em - self.damping * float((w * w).mean()) - self.inertia * w_mean * acc
-        torque = p_em / drive if drive > 1e-6 else float(h[:, _TORQUE].mean())
+        w_mean = float(w.sum()) / m
+        p_em = float(h[:, _PEM].sum()) / m
+        p_vib = p_em - self.damping * (float((w * w).sum()) / m) - self.inertia * w_mean * acc
+        torque = p_em / drive if drive > 1e-6 else float(h[:, _TORQUE].sum()) / m
         free_acc = (torque - self.damping * w_mean) / self.inertia
         return acc, free_acc, growth, freq_ratio, p_vib
 
