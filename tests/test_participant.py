@@ -55,6 +55,7 @@ class Port:
     def __init__(self, bus: "Bus", role: str, identity: str):
         self.bus, self.role, self.identity = bus, role, identity
         self.published, self.mirrors, self.lines, self.errors, self.stops = [], [], [], [], []
+        self.warnings = []
         self.mirror_complete = True
 
     def publish(self, sample):
@@ -70,6 +71,9 @@ class Port:
 
     def error(self, text, stamp_ns):
         self.errors.append(text)
+
+    def warn(self, text, stamp_ns):
+        self.warnings.append(text)
 
     def stopped(self, k, text):
         self.stops.append((k, text))
@@ -504,3 +508,27 @@ def test_an_unsupervised_motor_applies_a_command_at_once():
     assert seen == [CLOCK.time(motor.stepper.k)]
     assert math.isclose(seen[0], motor.k * 1e-3)
     assert np.isfinite(seen[0])
+
+
+def test_a_pace_the_machine_cannot_keep_up_with_is_said_once_with_the_achieved_figure():
+    """Asked for 10x real time, a machine that delivers 5x: after 5 s of wall time one WARN
+    naming 5x; none while it keeps up; again once it falls behind anew."""
+    bus = fresh_pair(real_time_factor=10.0, stop_time=1000.0)
+
+    def run(seconds, messages_per_tick):
+        for _ in range(int(round(seconds / 0.1))):
+            bus.wall.t += 0.1
+            for node in bus.nodes.values():
+                node.advance()
+            bus.pump(limit=messages_per_tick)
+            for role, node in bus.nodes.items():
+                node.tick({f"/{role}/state": 1}, 1)
+
+    run(12.0, 1000)   # 1,000 messages a tick: 500 exchanges, 0.5 s of simulated time per 0.1 s: 5x
+    warned = [w for p in bus.ports.values() for w in p.warnings]
+    assert len(warned) == 2 and all("running at 5.00x real time" in w and "real_time_factor 10" in w
+                                    for w in warned), warned
+    run(10.0, 100_000)  # keeps up (10x, the pacing's own limit): nothing more, and re-armed
+    assert sum(len(p.warnings) for p in bus.ports.values()) == 2
+    run(12.0, 1000)
+    assert sum(len(p.warnings) for p in bus.ports.values()) == 4

@@ -94,6 +94,10 @@ JOIN_QUIET = 1.0
 FRESH_AFTER_T0 = 0.3
 #: s a stall must last before the peer's last state is offered on its mirror
 STALL_MIRROR_AFTER = 0.3
+#: s of wall time over which the achieved real-time factor is judged
+PACE_WINDOW = 5.0
+#: below this fraction of the requested real-time factor the participant says so (once)
+PACE_SHORTFALL = 0.9
 #: peer samples kept while joining, and per ignored publisher (newest)
 PEER_BUFFER = 64
 #: s between two reports of the same ERROR text
@@ -184,6 +188,9 @@ class ParticipantIO(Protocol):
     def log(self, level: str, text: str) -> None:
         """A log line; ``level`` is ``"info"`` or ``"warning"``."""
 
+    def warn(self, text: str, stamp_ns: int) -> None:
+        """A WARN on ``/diagnostics`` and in the log."""
+
     def error(self, text: str, stamp_ns: int) -> None:
         """An ERROR (log and ``/diagnostics``), stamped with the present exchange instant."""
 
@@ -260,6 +267,7 @@ class LockstepParticipant:
         self._mirrored_at = None               # own exchange index at which the peer's state was mirrored
         self._own_duplicated = False           # the last tick saw another publisher on an own state topic
         self._next_peer_check = now + self._peer_check_period
+        self._pace_ref, self._pace_warned = None, False
 
     # -- state ----------------------------------------------------------------------------------
     @property
@@ -304,6 +312,7 @@ class LockstepParticipant:
     def set_real_time_factor(self, value: float) -> None:
         """A new real-time factor, counted from the present step; stepping on at once if 0."""
         self.lockstep.set_pace(float(value))
+        self._pace_ref, self._pace_warned = None, False
         if not self.pacing:
             self.advance()
 
@@ -484,6 +493,31 @@ class LockstepParticipant:
         if now >= self._next_peer_check:
             self._next_peer_check = now + self._peer_check_period
             self._check_peer()
+        self._check_pace(now)
+
+    def _check_pace(self, now: float) -> None:
+        """Paced to the wall clock and stepping, but slower than asked for PACE_WINDOW s:
+        say so once (a WARN with the achieved figure), again only after it has kept up."""
+        lockstep = self.lockstep
+        if lockstep.rtf <= 0 or lockstep.finished or lockstep.seconds_since_peer() > 1.0:
+            self._pace_ref = None  # not paced, done, or held by a missing peer (said elsewhere)
+            return
+        if self._pace_ref is None:
+            self._pace_ref = (now, lockstep.k)
+            return
+        wall0, k0 = self._pace_ref
+        if now - wall0 < PACE_WINDOW:
+            return
+        achieved = (lockstep.k - k0) * self.clock.step / (now - wall0)
+        self._pace_ref = (now, lockstep.k)
+        if achieved < PACE_SHORTFALL * lockstep.rtf:
+            if not self._pace_warned:
+                self._pace_warned = True
+                self.io.warn(f"running at {achieved:.2f}x real time over the last {now - wall0:.0f} s, below the "
+                             f"requested real_time_factor {lockstep.rtf:g}: this machine cannot keep up (ask for "
+                             f"less, or 0 for as fast as it goes)", self.clock.ns(lockstep.k))
+        else:
+            self._pace_warned = False
 
     def _tick_joining(self, now: float, own_publishers: dict[str, int], peer_publishers: int) -> None:
         self._own_duplicated = any(count > 1 for count in own_publishers.values())

@@ -26,7 +26,7 @@ from rclpy.node import Node
 from ..cosim.participant import LockstepParticipant, ParticipantNames
 from ..cosim.steppers import ExchangeClock
 from ..interface import topics as itf
-from ..ros.diagnostics import ERROR, diagnostic
+from ..ros.diagnostics import ERROR, WARN, diagnostic
 from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters, watch_parameters
 from ..ros.topics import create_publisher
 
@@ -115,6 +115,11 @@ class LockstepNode(Node):
             self.get_logger().warning(text)
         else:
             self.get_logger().info(text)
+
+    def warn(self, text: str, stamp_ns: int) -> None:
+        self.get_logger().warning(text)
+        self._send(self.diag_pub, diagnostic(self.get_name(), WARN, text, {"scenario": self.scenario.name},
+                                             stamp_ns=stamp_ns))
 
     def error(self, text: str, stamp_ns: int) -> None:
         self.get_logger().error(text)
