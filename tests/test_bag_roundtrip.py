@@ -69,8 +69,8 @@ def test_lockstep_run_round_trips(ros_env):
                        extra_nodes=[recorder, probe], domain_id=60) as twin:
         twin.run_until(t_end, timeout=60)
         assert twin.wait_until_recorded(made["rec"].recorder, timeout=60)
-        assert twin.spin_until(lambda: all(len(made["probe"].got[t]) >= n for t, n in twin.published().items()),
-                               timeout=60)
+        assert twin.spin_until(lambda: all(len(made["probe"].got[t]) >= n for t, n in twin.published().items()
+                                           if t in Probe.TOPICS), timeout=60)
         twin.spin_for(0.2)  # /clock (not counted by the lockstep nodes)
         offered = {t: [qos_from_rclpy(i.qos_profile) for i in made["rec"].get_publishers_info_by_topic(t)]
                    for t in Probe.TOPICS}

@@ -134,8 +134,10 @@ class _Claims(Supervisor):
     """A supervisor that reports what it wishes: "reached" at once, holding the model's command."""
 
     def tick(self, now, detector, applied):
+        sent = self.status.commands_sent
         super().tick(now, detector, applied)
         self.status.outcome = "reached"
+        self.status.commands_sent = sent  # and sends nothing: the motor's gate is not kept waiting
         return None
 
 
