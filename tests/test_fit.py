@@ -317,8 +317,10 @@ def test_sample_rig_bag_is_the_recipes():
 def test_the_loop_closes_record_fit_supervise(tmp_path):
     """Issue 16's loop: a rig-like run-up of a Section 5 plant whose k_m is 10 % above the
     model's, fitted, then 130 rad/s supervised on that plant with the nominal and with the
-    fitted model: the fitted one reaches it on the plant's record, in fewer boosts (its
-    first boost is the one this plant needs)."""
+    fitted model. The supervisor learns the plant's gain, so the nominal model reaches it
+    too (in one boost); the fitted one reaches it on the plant's record in no more boosts
+    and predicted the command the plant holds it with (71.5 V) where the nominal model
+    said 65 V."""
     from sommer_twin.calibration.evaluation import LOOP_CASES, loop_row, loop_verdict
 
     row = loop_row(next(c for c in LOOP_CASES if c.id == "loop_s5_km055"), workdir=tmp_path)
@@ -326,10 +328,17 @@ def test_the_loop_closes_record_fit_supervise(tmp_path):
     assert row["pass"] and loop_verdict(f)
     assert f["fit"]["drive.torque_constant"]["value"] == pytest.approx(0.55, rel=0.01)
     assert f["fitted"]["reached"] and abs(f["fitted"]["mean_speed_rad_s"] - 130.0) <= 1.3
-    assert f["fitted"]["attempts"] < f["nominal"]["attempts"]
-    # the verdict is the figures': a fitted model that needed as many boosts, or missed, fails
+    assert f["fitted"]["attempts"] <= f["nominal"]["attempts"]
+    assert f["fitted"]["hold_error"] <= 0.01 < f["nominal"]["hold_error"]
+    # the verdict is the figures': a fitted model that needed more boosts, mispredicted the
+    # hold command as badly, or missed, fails
     worse = json.loads(json.dumps(f))
+    worse["fitted"]["attempts"] = worse["nominal"]["attempts"] + 1
+    assert not loop_verdict(worse)
+    worse = json.loads(json.dumps(f))
+    worse["nominal"]["reached"] = True
     worse["fitted"]["attempts"] = worse["nominal"]["attempts"]
+    worse["fitted"]["hold_error"] = worse["nominal"]["hold_error"]
     assert not loop_verdict(worse)
     worse["fitted"]["reached"] = False
     worse["nominal"]["reached"] = False

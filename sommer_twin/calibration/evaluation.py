@@ -17,6 +17,9 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
+from ..analyses.zones import predict_zones
 from ..simulation.scenario import load_scenario
 from ..supervision.harness import run_supervised
 from ..supervision.sensors import SensorSettings
@@ -239,22 +242,36 @@ LOOP_CASES = (
 
 def loop_verdict(figures: dict) -> bool:
     """Pass/fail from the figures: the plant holds the target; with the fitted model the
-    plant's final mean is within 1 % of it and free; and the fitted model did better than
-    the nominal one -- it reached a target the nominal one missed or refused, or reached
-    it in fewer boosts."""
+    plant's final mean is within 1 % of it and free, in no more boosts than with the nominal
+    one; and the fitted model did better than the nominal one -- it reached a target the
+    nominal one missed or refused, or reached it in fewer boosts, or (the supervisor learns
+    the plant's gain, so the nominal model may reach it too) it predicted the command the
+    plant holds the target with to within 1 %, closer than the nominal model did."""
     fitted, nominal = figures["fitted"], figures["nominal"]
     if not (figures["holdable"] and fitted["reached"]):
         return False
-    return (not nominal["reached"]) or fitted["attempts"] < nominal["attempts"]
+    if not nominal["reached"]:
+        return True
+    if fitted["attempts"] > nominal["attempts"]:
+        return False
+    if fitted["attempts"] < nominal["attempts"]:
+        return True
+    return (fitted["hold_error"] <= 0.01 and fitted["hold_error"] < nominal["hold_error"])
 
 
 def _supervised(model, plant, case, sensors) -> dict:
     run = run_supervised(model, case.target, case.duration, plant=plant, sensors=sensors)
     state = plant_state(plant, run.time, run.speed, run.whirl, run.command)
     reached = abs(state.mean_speed - case.target) <= 0.01 * case.target and state.free
+    # what the plant's own record says holds the target, against what the model predicted
+    last = run.time >= run.time[-1] - 2.0
+    held_with = float(np.mean(run.command[last]))
+    predicted = float(predict_zones(model).hold_command(case.target))
     return {"outcome": run.outcome, "attempts": run.attempts, "mean_speed_rad_s": state.mean_speed,
             "free": state.free, "reached": bool(reached and run.outcome not in ("refused", "failed")),
-            "time_to_target_s": run.time_to_target, "energy_j": run.energy_j, "reason": run.reason}
+            "time_to_target_s": run.time_to_target, "energy_j": run.energy_j, "reason": run.reason,
+            "plant_hold_command": held_with, "model_hold_command": predicted,
+            "hold_error": abs(predicted - held_with) / abs(held_with) if held_with else math.inf}
 
 
 def loop_row(case: LoopCase, rate_hz: float = 500.0, noise: float = NOISE, seed: int = 11, workdir=None) -> dict:
@@ -277,11 +294,13 @@ def loop_row(case: LoopCase, rate_hz: float = 500.0, noise: float = NOISE, seed:
 
     def said(f):
         return (f"{f['outcome']} after {f['attempts']} boost{'s' if f['attempts'] != 1 else ''}, plant "
-                f"{f['mean_speed_rad_s']:.2f} rad/s")
+                f"{f['mean_speed_rad_s']:.2f} rad/s held with {f['plant_hold_command']:.2f} "
+                f"(model predicted {f['model_hold_command']:.2f}, {100 * f['hold_error']:.1f} % off)")
 
     return {"id": case.id, "scenario": case.scenario, "what": case.what,
             "expected": f"the fitted model reaches {case.target:g} rad/s on the plant, where the nominal one "
-                        f"misses it or needs more boosts",
+                        f"misses it or needs more boosts, or in as many boosts with the plant's hold "
+                        f"command predicted to 1 %",
             "measured": f"nominal model: {said(figures['nominal'])}; fitted model ("
                         + ", ".join(f"{k.split('.')[-1]} {v['value']:.5g}" for k, v in figures["fit"].items())
                         + f"): {said(figures['fitted'])}",
