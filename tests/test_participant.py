@@ -55,7 +55,8 @@ class Port:
     def __init__(self, bus: "Bus", role: str, identity: str):
         self.bus, self.role, self.identity = bus, role, identity
         self.published, self.mirrors, self.lines, self.errors, self.stops = [], [], [], [], []
-        self.warnings = []
+        self.warnings, self.fallbacks = [], []
+        self.gate_mirrors = 0
         self.mirror_complete = True
 
     def publish(self, sample):
@@ -77,6 +78,14 @@ class Port:
 
     def stopped(self, k, text):
         self.stops.append((k, text))
+
+    def fallback(self, command, at):  # as the motor node does: the supply takes the safe command
+        self.fallbacks.append((command, at))
+        self.bus.nodes[self.role].stepper.supply.command(command, "the supervisor's safe command", at)
+
+    def publish_gate_mirror(self) -> bool:
+        self.gate_mirrors += 1
+        return True
 
 
 class Bus:
@@ -463,6 +472,58 @@ def test_the_gate_after_a_rejoin_takes_the_next_status_count_as_received():
     assert CLOCK.exchanges(0.02) == 20
     with pytest.raises(ParameterError, match="control_period must be a whole number"):
         CLOCK.exchanges(0.0105)
+
+
+def test_the_gate_follows_one_supervisor_and_a_restarted_one_once_the_first_is_silent():
+    gate = CommandGate(10, follow_after=2.0)
+    assert gate.status_arrived(0, 0, "sup/a", safe=40.0, now=0.0) and gate.identity == "sup/a"
+    assert not gate.status_arrived(10, 1, "sup/b", safe=0.0, now=0.5), "another's status while a is live"
+    assert gate.foreign == {"sup/b": 1} and gate.status_k == 0 and gate.safe == 40.0
+    assert gate.status_arrived(10, 0, "sup/a", now=1.0) and gate.may_step(20) and not gate.may_step(30)
+    assert not gate.follow_newest(2.9), "a silent only 1.9 s"
+    assert not gate.status_arrived(20, 3, "sup/b", safe=10.0, now=2.5)
+    assert gate.follow_newest(3.1) and gate.identity == "sup/b" and gate.status_k == 20
+    assert gate.safe == 10.0 and gate.commands_received >= 3 and gate.may_step(30), "b's commands went elsewhere"
+    assert not gate.status_arrived(30, 0, "sup/a", now=3.2), "the old one is foreign now"
+
+
+def test_the_gate_gives_up_under_the_safe_command_and_waits_again_once_caught_up():
+    gate = CommandGate(10)
+    assert gate.give_up() is None and gate.bypassing, "nothing declared: the present command stands"
+    gate = CommandGate(10)
+    gate.status_arrived(0, 0, "sup/a", safe=35.0, now=0.0)
+    assert not gate.may_step(20) and gate.give_up() == 35.0
+    assert all(gate.may_step(k) for k in range(20, 200)), "stepping on without the supervisor"
+    gate.status_arrived(100, 2, "sup/a", now=9.0)
+    assert gate.bypassing, "a status 10 periods behind has not caught up"
+    gate.status_arrived(190, 2, "sup/a", now=9.1)
+    assert not gate.bypassing and gate.commands_received == 2, "caught up: the count lost while away is taken"
+    assert gate.may_step(200) and not gate.may_step(210)
+
+
+def test_a_held_motor_offers_the_last_status_then_steps_on_under_the_safe_command():
+    """The supervisor dies: after 0.3 s the motor offers its last status on the mirror
+    (a restarted supervisor resumes from it), after gate_wait it falls back to the safe
+    command with an ERROR, and steps on without the supervisor."""
+    bus = Bus(WallClock())
+    gate = CommandGate(20)
+    motor = bus.add("motor", gate=gate, gate_wait=5.0)
+    bus.add("rotor")
+    for node in bus.nodes.values():
+        node.start()
+    motor.status_arrived(0, 0, "supervisor_node/1", 30.0)
+    bus.pump()
+    assert motor.k == 40 and motor.held_by() is not None
+    port = bus.ports["motor"]
+    bus.tick(0.5)
+    assert port.gate_mirrors == 1 and port.fallbacks == [] and motor.k == 40
+    bus.tick(1.0)
+    assert port.gate_mirrors == 1, "once per hold"
+    bus.tick(4.0)
+    assert port.fallbacks == [(30.0, CLOCK.time(40))] and motor.k > 40
+    assert any("no supervisor/status" in e and "safe command 30" in e for e in port.errors), port.errors
+    run_to(bus, 300)
+    assert bus.states("motor")[300][0].voltage == 30.0
 
 
 def test_a_supervised_motor_applies_each_command_at_its_control_instant(reference):

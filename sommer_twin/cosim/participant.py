@@ -108,47 +108,109 @@ class CommandGate:
     """Supervised lockstep: when the motor may pass a control instant, and which commands
     take effect there (module docstring).
 
+    A gate follows one supervisor (the ``identity`` its statuses carry): another's statuses
+    are ignored (and counted in :attr:`foreign`) until the one followed has been silent for
+    ``follow_after`` s of wall time.  Each status may declare a ``safe`` command (V or
+    N·m): what the motor falls back to when the gate gives up waiting (:meth:`give_up`)
+    -- a dead or silent supervisor never leaves a boost on.
+
     Parameters
     ----------
     control_exchanges : int
         N, exchanges per control period (>= 1).
+    follow_after : float
+        s of wall-clock silence of the followed supervisor before another is followed.
     """
 
-    def __init__(self, control_exchanges: int):
+    def __init__(self, control_exchanges: int, follow_after: float = 2.0):
         if int(control_exchanges) != control_exchanges or control_exchanges < 1:
             raise ParameterError(f"a control period must be a whole number >= 1 of exchanges, "
                                  f"got {control_exchanges!r}")
         self.n = int(control_exchanges)
+        self.follow_after = float(follow_after)
         #: exchange index of the newest supervisor status (-1: none yet)
         self.status_k = -1
         #: commands the newest status counts
         self.commands_sent = 0
         #: commands received so far (from the supervisor or anyone else)
         self.commands_received = 0
+        #: the supervisor followed (its statuses' identity; None until the first)
+        self.identity = None
+        #: ignored statuses by supervisor identity
+        self.foreign: dict[str, int] = {}
+        #: the safe command the newest status declared (None: nothing declared)
+        self.safe = None
+        #: stepping on without the supervisor (it gave up waiting) until a status catches up
+        self.bypassing = False
+        self._foreign_last: dict[str, tuple] = {}
         self._queued: list = []
         self._resync = False
+        self._last_wall = -math.inf
+        self._last_k = 0
 
     def command_arrived(self, command) -> None:
         """A command arrived; it takes effect at the next control instant the motor passes."""
         self._queued.append(command)
         self.commands_received += 1
 
-    def status_arrived(self, k: int, commands_sent: int) -> bool:
-        """The supervisor's status of exchange ``k``, counting ``commands_sent`` commands.
-        Returns False (and ignores it) unless it is newer than the newest so far."""
+    def status_arrived(self, k: int, commands_sent: int, identity: str = "", safe: float | None = None,
+                       now: float = 0.0) -> bool:
+        """The supervisor's status of exchange ``k``, counting ``commands_sent`` commands
+        (``identity``: its sender; ``safe``: the command it declares safe; ``now``: wall s).
+        Returns False (and ignores it) unless it is newer than the newest so far, from the
+        supervisor followed (another's newest status is kept: see :meth:`follow_newest`)."""
+        if self.identity is None:
+            self.identity = identity
+        if identity != self.identity:
+            self.foreign[identity] = self.foreign.get(identity, 0) + 1
+            newest = self._foreign_last.get(identity)
+            if newest is None or k > newest[0]:
+                self._foreign_last[identity] = (int(k), int(commands_sent), safe)
+            if self.silent_for(now) < self.follow_after:
+                return False
+            return self.follow_newest(now)
+        return self._take(k, commands_sent, safe, now)
+
+    def silent_for(self, now: float) -> float:
+        """s of wall time since the followed supervisor's last status."""
+        return now - self._last_wall
+
+    def follow_newest(self, now: float) -> bool:
+        """The supervisor followed has been silent ``follow_after`` s: follow the one whose
+        status is newest (a restarted supervisor), taking that status now.  False if there
+        is none, or the followed one has not been silent that long."""
+        if not self._foreign_last or self.silent_for(now) < self.follow_after:
+            return False
+        identity, (k, sent, safe) = max(self._foreign_last.items(), key=lambda item: item[1][0])
+        self._foreign_last.clear()
+        self.foreign.pop(identity, None)
+        self.identity = identity
+        self.status_k = min(self.status_k, k - 1)
+        self._resync = True
+        return self._take(k, sent, safe, now)
+
+    def _take(self, k, commands_sent, safe, now) -> bool:
         if k <= self.status_k:
             return False
+        self._last_wall = now
         self.status_k = int(k)
         self.commands_sent = int(commands_sent)
+        if safe is not None and math.isfinite(safe):
+            self.safe = float(safe)
         if self._resync:  # rejoined: the commands before now went to the lost process
             self.commands_received = max(self.commands_received, self.commands_sent)
             self._resync = False
+        if self.bypassing and self.status_k >= self._last_k - self.n:
+            self.bypassing = False  # the supervisor has caught up: wait for it again
+            self.commands_received = max(self.commands_received, self.commands_sent)
         return True
 
     def may_step(self, k: int) -> bool:
         """May the motor step from exchange ``k``?  Always, except at a control instant
-        k >= N without the status of k - N (or later) and every command it counts."""
-        if k % self.n or k < self.n:
+        k >= N without the status of k - N (or later) and every command it counts --
+        unless the gate gave up waiting."""
+        self._last_k = k
+        if k % self.n or k < self.n or self.bypassing:
             return True
         return self.status_k >= k - self.n and self.commands_received >= self.commands_sent
 
@@ -163,6 +225,13 @@ class CommandGate:
     def held_at(self, k: int) -> int | None:
         """The exchange index of the status the gate waits for at ``k``, or None if it does not."""
         return None if self.may_step(k) else k - self.n
+
+    def give_up(self) -> float | None:
+        """Stop waiting for the supervisor (it is dead or silent): the motor steps on until a
+        status catches up with it; returns the safe command to fall back to (None if none
+        was declared: the present command stands)."""
+        self.bypassing = True
+        return self.safe
 
     def resync(self) -> None:
         """After a rejoin: the commands counted by the next status went to the lost
@@ -190,6 +259,13 @@ class ParticipantIO(Protocol):
 
     def warn(self, text: str, stamp_ns: int) -> None:
         """A WARN on ``/diagnostics`` and in the log."""
+
+    def fallback(self, command: float, at: float) -> None:
+        """Apply the safe ``command`` (V or N·m) from ``at`` (s): the supervisor is gone."""
+
+    def publish_gate_mirror(self) -> bool:
+        """Offer the followed supervisor's last status on ``supervisor/last_status`` (the motor
+        is held waiting for it); False if there is none yet."""
 
     def error(self, text: str, stamp_ns: int) -> None:
         """An ERROR (log and ``/diagnostics``), stamped with the present exchange instant."""
@@ -239,13 +315,19 @@ class LockstepParticipant:
 
     def __init__(self, stepper: Stepper, clock: ExchangeClock, io: ParticipantIO, names: ParticipantNames, *,
                  real_time_factor: float = 0.0, stop_time: float = math.inf, peer_timeout: float = 2.0,
-                 join_wait: float = 5.0, gate: CommandGate | None = None,
+                 join_wait: float = 5.0, gate: CommandGate | None = None, gate_wait: float = 5.0,
                  wall_clock: Callable[[], float] = time.monotonic):
         self.stepper = stepper
         self.clock = clock
         self.io = io
         self.names = names
         self.gate = gate
+        #: s of wall time the motor waits at a control instant for the supervisor before it
+        #: steps on without it, under the safe command the supervisor declared
+        self.gate_wait = float(gate_wait)
+        self._held_since = None
+        self._gate_mirrored = False
+        self._announced: set = set()
         self._wall = wall_clock
         self.lockstep = Lockstep(clock.step, real_time_factor, stop_time, wall_clock=wall_clock)
         self.peer_timeout = float(peer_timeout)
@@ -429,10 +511,28 @@ class LockstepParticipant:
         self.gate.command_arrived(command)
         self.advance()  # the participant may be waiting for this command
 
-    def status_arrived(self, k: int, commands_sent: int) -> None:
-        """The supervisor's status of exchange ``k`` (supervised lockstep)."""
-        if self.gate is not None and self.gate.status_arrived(k, commands_sent):
+    def status_arrived(self, k: int, commands_sent: int, identity: str = "", safe: float | None = None) -> None:
+        """The supervisor's status of exchange ``k`` (supervised lockstep): ``identity`` its
+        sender, ``safe`` the command it declares safe (V or N·m)."""
+        if self.gate is None:
+            return
+        gate = self.gate
+        was_bypassing = gate.bypassing
+        if gate.status_arrived(k, commands_sent, identity, safe, self._wall()):
+            if was_bypassing and not gate.bypassing:
+                self.io.log("info", f"{self.names.gate_node} is back at t = {self.clock.time(k):.3f} s: "
+                                    f"waiting for its statuses again")
             self.advance()
+        elif identity != gate.identity:
+            silent = gate.silent_for(self._wall())
+            if silent < STALL_MIRROR_AFTER:  # the one followed is alive: two supervisors command this twin
+                self._error(f"ignoring {self.names.gate_topic} from another supervisor ({identity}; following "
+                            f"{gate.identity}): a second supervisor on this twin")
+            elif identity not in self._announced:
+                self._announced.add(identity)
+                self.io.log("info", f"{self.names.gate_topic} from {identity}, {gate.identity} silent for "
+                                    f"{silent:.1f} s: following the new one once the old has been silent "
+                                    f"{gate.follow_after:g} s")
 
     # -- stepping -------------------------------------------------------------------------------
     def advance(self) -> None:
@@ -494,6 +594,40 @@ class LockstepParticipant:
             self._next_peer_check = now + self._peer_check_period
             self._check_peer()
         self._check_pace(now)
+        self._check_gate(now)
+
+    def _check_gate(self, now: float) -> None:
+        """Held at a control instant: after STALL_MIRROR_AFTER s, offer the supervisor's last
+        status on its mirror (once per hold: what a restarted supervisor resumes from);
+        after ``follow_after`` s, follow a restarted supervisor; after ``gate_wait`` s the
+        supervisor is dead or silent: step on without it, under the safe command it last
+        declared, with an ERROR."""
+        if self.gate is None or self.held_by() is None:
+            self._held_since = None
+            self._gate_mirrored = False
+            return
+        if self._held_since is None:
+            self._held_since = now
+            return
+        if not self._gate_mirrored and now - self._held_since >= STALL_MIRROR_AFTER:
+            self._gate_mirrored = self.io.publish_gate_mirror()
+        if self.gate.follow_newest(now):
+            self.io.log("info", f"following {self.gate.identity} on {self.names.gate_topic} from "
+                                f"t = {self.clock.time(self.gate.status_k):.3f} s")
+            self.advance()
+            return
+        if now - self._held_since < self.gate_wait:
+            return
+        self._held_since = None
+        safe = self.gate.give_up()
+        k = self.lockstep.k
+        self._error(f"no {self.names.gate_topic} from {self.names.gate_node} for {self.gate_wait:g} s at "
+                    f"t = {self.clock.time(k):.3f} s: stepping on without it"
+                    + (f" under its safe command {safe:g}" if safe is not None else " (no safe command declared: "
+                       "the present command stands)"))
+        if safe is not None:
+            self.io.fallback(safe, self.clock.time(k))
+        self.advance()
 
     def _check_pace(self, now: float) -> None:
         """Paced to the wall clock and stepping, but slower than asked for PACE_WINDOW s:

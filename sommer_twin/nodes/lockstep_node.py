@@ -109,6 +109,13 @@ class LockstepNode(Node):
     def publish_mirror(self, k: int) -> bool:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def fallback(self, command: float, at: float) -> None:
+        """Only a gated (supervised motor) participant falls back to a safe command."""
+
+    def publish_gate_mirror(self) -> bool:
+        """Only a gated (supervised motor) participant mirrors the supervisor's status."""
+        return False
+
     def log(self, level: str, text: str) -> None:
         # one call site per severity: rclpy refuses another severity from the same line
         if level == "warning":
