@@ -137,6 +137,10 @@ NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
            "time (default: the scenario's input.command from t = 0); at run time publish motor/voltage_cmd "
            "or motor/voltage_profile", kind="list"),
         _p("supervised", False, "", "step in lockstep with the supervisor's control instants"),
+        _p("supervisor_wait", 5.0, "s", "supervised: wall-clock wait at a control instant for the supervisor's "
+           "status before stepping on without it, under the safe command it last declared (ERROR on "
+           "/diagnostics); it is waited for again once its statuses catch up", runtime=True, low=0.0,
+           low_open=True),
         CONTROL_PERIOD,
     ),
     "rotor_node": LOCKSTEP + (

@@ -27,6 +27,7 @@ CAPTURE_KEYS = {
 SUPERVISOR_KEYS = {
     "mode": "mode", "target": "target_rad_s", "goal": "goal_rad_s", "outcome": "outcome", "plan": "plan",
     "reason": "reason", "command": "command", "attempt": "attempt", "commands_sent": "commands_sent",
+    "safe_command": "safe_command", "identity": "identity", "started": "started",
 }
 
 
@@ -50,4 +51,9 @@ class SupervisorKey:
     OUTCOME = SUPERVISOR_KEYS["outcome"]
     PLAN = SUPERVISOR_KEYS["plan"]
     REASON = SUPERVISOR_KEYS["reason"]
+    COMMAND = SUPERVISOR_KEYS["command"]
+    ATTEMPT = SUPERVISOR_KEYS["attempt"]
     COMMANDS_SENT = SUPERVISOR_KEYS["commands_sent"]
+    SAFE_COMMAND = SUPERVISOR_KEYS["safe_command"]
+    IDENTITY = SUPERVISOR_KEYS["identity"]
+    STARTED = SUPERVISOR_KEYS["started"]

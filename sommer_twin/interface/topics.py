@@ -19,7 +19,7 @@ __all__ = [
     "QosSpec", "TopicSpec", "NodeSpec", "STATE_QOS", "COMMAND_QOS", "CLOCK_QOS", "EVENT_QOS",
     "VOLTAGE_CMD", "VOLTAGE_PROFILE", "MOTOR_STATE", "ROTOR_STATE", "ROTOR_WHIRL", "CLOCK", "DIAGNOSTICS",
     "SPEED_TARGET", "CAPTURE_STATUS", "SUPERVISOR_STATUS", "STATUS_QOS", "STATUS_TOPICS", "LATCHED_QOS",
-    "MOTOR_LAST", "ROTOR_LAST", "ROTOR_SAMPLES", "SAMPLES_QOS",
+    "MOTOR_LAST", "ROTOR_LAST", "SUPERVISOR_LAST", "ROTOR_SAMPLES", "SAMPLES_QOS",
     "TOPICS", "STATE_TOPICS", "RECORDED_TOPICS", "BRIDGED_TOPICS", "MOTOR_JOINTS", "STAMPED_TYPES",
     "NODES", "GRAPH_NODES", "SUPERVISION_NODES", "topic_spec", "qualified", "console_scripts",
 ]
@@ -132,6 +132,10 @@ ROTOR_LAST = TopicSpec(
     "the last rotor sample the motor stepped with (spin joints, then whirl coordinates: positions, "
     "velocities; efforts of the spin joints), offered while the motor waits for the rotor: a "
     "restarted rotor_node resumes from it")
+SUPERVISOR_LAST = TopicSpec(
+    "supervisor/last_status", "diagnostic_msgs/msg/DiagnosticArray", LATCHED_QOS, "motor_node",
+    "the last supervisor/status the motor's gate took, offered while the motor waits for the supervisor: "
+    "a restarted supervisor resumes its target, outcome and command count from it")
 ROTOR_SAMPLES = TopicSpec(
     "rotor/samples", "std_msgs/msg/Float64MultiArray", SAMPLES_QOS, "rotor_node",
     "one message per control period: the period's exchange instants (k - N, k] (instant 0 alone first) as "
@@ -149,11 +153,12 @@ CAPTURE_STATUS = TopicSpec(
 SUPERVISOR_STATUS = TopicSpec(
     "supervisor/status", "diagnostic_msgs/msg/DiagnosticArray", STATUS_QOS, "supervisor",
     "one DiagnosticStatus per control period, stamped with its instant: values mode, target_rad_s, "
-    "goal_rad_s, outcome, plan, reason, command, attempt, commands_sent")
+    "goal_rad_s, outcome, plan, reason, command, attempt, commands_sent, safe_command (what the motor falls "
+    "back to should the supervisor fall silent), identity (node/token: one supervisor per twin), started")
 
 #: every topic, in the order docs/interface.md lists them
 TOPICS = (VOLTAGE_CMD, VOLTAGE_PROFILE, MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL, CLOCK, DIAGNOSTICS, SPEED_TARGET,
-          CAPTURE_STATUS, SUPERVISOR_STATUS, MOTOR_LAST, ROTOR_LAST, ROTOR_SAMPLES)
+          CAPTURE_STATUS, SUPERVISOR_STATUS, MOTOR_LAST, ROTOR_LAST, SUPERVISOR_LAST, ROTOR_SAMPLES)
 #: the lockstep state streams (JointState, one per exchange)
 STATE_TOPICS = (MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL)
 #: what the recorder takes by default (fully qualified names)

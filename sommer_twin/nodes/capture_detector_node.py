@@ -10,6 +10,13 @@ OK/WARN/ERROR, message ``state: kind, zone bounds``, the evidence as key values)
 on ``/diagnostics`` once a second of simulated time and on every change of state.  At
 start it logs the zones it predicts from the scenario's own parameters.
 
+A detector that joins a running twin (restarted, or started late with ``ros2 run``)
+starts from the present: its first block past instant 0 means a running twin, so it
+warms its evidence up on the rotor's block history (1 s) without publishing, and after
+:data:`JOIN_SETTLE` s publishes from the newest block on -- never a status of an instant
+the supervisor has already decided (it reads ``supervisor/status`` stamps), so no
+instant gets two ``capture/status`` messages.
+
 The scenario it is given is its *model* of the machine (the motor and rotor nodes may run
 another, the plant).  It sees the machine through
 :class:`~sommer_twin.supervision.sensors.Sensors`, as a rig's detector sees its machine.
@@ -26,20 +33,25 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from ..cosim.steppers import ExchangeClock
 from ..interface import topics as itf
-from ..interface.cdr import decode_float64_array, encode_diagnostic
-from ..interface.samples import SamplesCodec
+from ..interface.cdr import decode_float64_array, decode_stamp_ns, encode_diagnostic
+from ..interface.samples import SamplesCodec, exchange_index_ns
 from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters
 from ..ros.session import node_main
 from ..ros.topics import count_published, create_publisher, create_subscription
 from ..supervision.detector import CaptureDetector, SampleBlock
 from ..supervision.sensors import Sensors, SensorSettings
 
-__all__ = ["CaptureDetectorNode", "main"]
+__all__ = ["CaptureDetectorNode", "main", "JOIN_SETTLE"]
+
+#: s a detector joining a running twin takes the rotor's block history in before publishing
+JOIN_SETTLE = 0.5
 
 
 class CaptureDetectorNode(Node):
@@ -67,7 +79,12 @@ class CaptureDetectorNode(Node):
         self._last_state = None
         self._next_k = None  # the control instant of the next block expected
         self.blocks_received = 0
+        self._decided_k = -1      # the newest instant the supervisor has published a status for
+        self._joining_since = None  # wall s: joining a running twin (first block past instant 0)
+        self._held = None         # (status, instant) computed while joining, not yet published
         create_subscription(self, itf.ROTOR_SAMPLES, self._on_samples, raw=True)
+        create_subscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor, raw=True)
+        self.create_timer(0.1, self._check_join, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(self.detector.zones.summary().replace("\n", "; "))
 
     def _on_samples(self, raw):
@@ -83,13 +100,37 @@ class CaptureDetectorNode(Node):
         k = int(ks[-1])
         if k % self.period_n or (self._next_k is not None and k < self._next_k):
             return  # off the control grid, or an instant already taken (a repeated history)
+        if self._next_k is None and k > 0:
+            self._joining_since = time.monotonic()  # a running twin: warm up on its history first
         self._next_k = k + self.period_n
         self.blocks_received += 1
         block = SampleBlock(ks * self.grid.step, voltage, current, joint_speed, whirl)
         status = self.detector.update(self.sensors.measure(block))
         # the command the motor applies at the instant: the supervisor's own output, not a reading
         status.command = float(voltage[-1])
-        self._publish(status, k * self.grid.step)  # stamped with the control instant, whatever the delay
+        if self._joining_since is not None:
+            self._held = (status, k)
+        elif k > self._decided_k:  # stamped with the control instant, whatever the delay
+            self._publish(status, k * self.grid.step)
+
+    def _on_supervisor(self, raw):
+        """The supervisor's statuses: the instants already decided (not to be published again)."""
+        try:
+            k = exchange_index_ns(decode_stamp_ns(raw), self.grid.period_ns)
+        except Exception:
+            return
+        if k is not None and k > self._decided_k:
+            self._decided_k = k
+
+    def _check_join(self):
+        if self._joining_since is None or time.monotonic() - self._joining_since < JOIN_SETTLE:
+            return
+        self._joining_since = None
+        held, self._held = self._held, None
+        if held is not None and held[1] > self._decided_k:
+            self._publish(held[0], held[1] * self.grid.step)
+        newest = (self._next_k - self.period_n) * self.grid.step
+        self.get_logger().info(f"joined the running twin: publishing from t = {newest:.3f} s (the present)")
 
     def _publish(self, status, instant: float):
         stamp = int(round(instant / self.grid.step)) * self.grid.period_ns

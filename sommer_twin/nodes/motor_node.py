@@ -11,7 +11,7 @@ Parameters (besides the scenario's, e.g. ``--params-file config/second_kind.yaml
 forever), ``peer_timeout`` (s between warnings while waiting for ``rotor/state``),
 ``shutdown_ack_timeout`` (s, 2: at shutdown, wait this long for reliable subscribers
 such as a recorder to acknowledge every message), ``supervised`` (false) and
-``control_period`` (s, 0.02).
+``control_period`` (s, 0.02), ``supervisor_wait`` (s, 5).
 
 Supervised lockstep (``supervised: true``): the motor steps past a control instant
 t_k = t_c + control_period only once it holds the supervisor's ``supervisor/status``
@@ -19,10 +19,17 @@ stamped t_c (or later) and has received every voltage command that status counts
 (``commands_sent``); voltage commands received meanwhile, from the supervisor or any
 tool, take effect at the next control instant (profile times relative to it).  The
 supervisor's decisions therefore land at the same simulated instant in every run
-(:class:`~sommer_twin.cosim.participant.CommandGate`).
+(:class:`~sommer_twin.cosim.participant.CommandGate`).  The motor waits for the
+supervisor at most ``supervisor_wait`` s of wall time: then it steps on without it
+(ERROR on ``/diagnostics`` naming it) under the ``safe_command`` the supervisor's last
+status declared, and waits for it again once its statuses catch up.  It follows one
+supervisor (the ``identity`` on its statuses); another's statuses are ignored with an
+ERROR.
 
 The node keeps the rotor's last raw ``rotor/state`` and ``rotor/whirl`` messages, from
-which it offers a restarted rotor its last state on ``rotor/last_state``.
+which it offers a restarted rotor its last state on ``rotor/last_state``, and the
+supervisor's newest status, which it offers on ``supervisor/last_status`` while it waits
+for the supervisor (a restarted supervisor resumes from it).
 """
 from __future__ import annotations
 
@@ -69,9 +76,13 @@ class MotorNode(LockstepNode):
         create_subscription(self, itf.VOLTAGE_CMD, self._on_voltage)
         create_subscription(self, itf.VOLTAGE_PROFILE, self._on_profile)
         gate = None
+        self._supervisor_raw: dict = {}  # supervisor identity -> (k, raw) of its newest status
         if declare(self, "supervised"):
             gate = CommandGate(self.clock_grid.exchanges(float(declare(self, "control_period"))))
             create_subscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor, raw=True)
+            self.supervisor_mirror_pub = create_publisher(self, itf.SUPERVISOR_LAST)
+        self._timing["gate_wait"] = float(declare(self, "supervisor_wait"))
+        self.runtime_parameters["supervisor_wait"] = lambda v: setattr(self.participant, "gate_wait", float(v))
         self._begin(self.motor, gate)
         self._flush_warnings()
         self.get_logger().info(
@@ -104,16 +115,33 @@ class MotorNode(LockstepNode):
         self._flush_warnings()
 
     def _on_supervisor(self, raw):
-        try:  # the gate needs the instant and one key: read them off the raw message
+        try:  # the gate needs the instant and three keys: read them off the raw message
             stamp, value = diagnostic_value(raw, SupervisorKey.COMMANDS_SENT)
             sent = int(value or "0")
+            identity = diagnostic_value(raw, SupervisorKey.IDENTITY)[1] or ""
+            safe = float(diagnostic_value(raw, SupervisorKey.SAFE_COMMAND)[1] or "nan")
         except ValueError:
             self.get_logger().warning(f"ignoring a malformed {itf.SUPERVISOR_STATUS.name} message")
             return
         k, rem = divmod(stamp, self.clock_grid.period_ns)
         if rem:
             return
-        self.participant.status_arrived(k, sent)
+        if k > self._supervisor_raw.get(identity, (-1,))[0]:
+            self._supervisor_raw[identity] = (k, bytes(raw))
+        self.participant.status_arrived(k, sent, identity, safe)
+        self._flush_warnings()
+
+    def publish_gate_mirror(self) -> bool:
+        """The followed supervisor's newest status on ``supervisor/last_status``."""
+        got = self._supervisor_raw.get(self.participant.gate.identity)
+        if got is None:
+            return False
+        self._send(self.supervisor_mirror_pub, got[1])
+        return True
+
+    def fallback(self, command: float, at: float) -> None:
+        """The supervisor is gone: its declared safe command, from ``at`` (s)."""
+        self.motor.supply.command(command, "the supervisor's safe command", at)
         self._flush_warnings()
 
     def _set_max_voltage(self, value) -> None:

@@ -14,10 +14,17 @@ commands_sent) and on ``/diagnostics`` (once a second and on every change).  The
 node, with ``supervised: true``, waits at t_c + control_period for this status and
 applies the command there: the supervised graph is deterministic in simulated time.
 
-With no detector status for ``detector_timeout`` s (wall clock; ``detector_timeout_clock``
-``simulated`` for a graph in one process, where no gap can open) the supervisor stops any
-ramp, holds the present voltage with an ERROR, and keeps the motor going by ticking on
-``rotor/samples`` itself until the detector is back.
+Its place in the twin is a :class:`~sommer_twin.supervision.seat.SupervisorSeat` (no
+ROS; the rules are in that module): it decides on the present, never on the detector's
+history; restarted, it resumes its target, outcome and command count from the motor's
+``supervisor/last_status``; a second supervisor on the twin stands by with an ERROR
+naming both (and takes over should the first fall silent); with no detector status for
+``detector_timeout`` s of its own awake time while the rotor has a block the detector
+has not answered (``detector_timeout_clock`` ``simulated``: never, for a graph in one
+process), it stops any ramp, holds the present voltage with an ERROR, and keeps the
+motor going by ticking on ``rotor/samples`` itself until the detector is back.  Each
+status declares ``safe_command``, what the motor falls back to should this supervisor
+fall silent.
 
 Parameters (besides the scenario's): ``exchange_rate_hz`` (1000), ``control_period``
 (s, 0.02), ``max_voltage`` (V, 5000) and ``max_slew_v_per_s`` (V/s, 1e5) -- the motor's,
@@ -33,6 +40,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import secrets
 import sys
 import time
 
@@ -42,14 +50,17 @@ from std_msgs.msg import Float64MultiArray
 
 from ..cosim.steppers import ExchangeClock
 from ..interface import topics as itf
-from ..interface.cdr import decode_diagnostic, decode_float64_array, encode_diagnostic
+from ..interface.cdr import decode_diagnostic, decode_float64_array, diagnostic_value, encode_diagnostic
 from ..interface.samples import SamplesCodec, exchange_index_ns
+from ..interface.status import SupervisorKey
 from ..physics.parameter_set import ParameterError
+from ..ros.diagnostics import ERROR, diagnostic
 from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters, watch_parameters
 from ..ros.session import node_main
 from ..ros.throttle import ThrottledLog
 from ..ros.topics import count_published, create_publisher, create_subscription
 from ..supervision.detector import CaptureStatus
+from ..supervision.seat import Resume, SupervisorSeat
 from ..supervision.supervisor import Supervisor, SupervisorSettings
 
 __all__ = ["SupervisorNode", "main"]
@@ -74,26 +85,31 @@ class SupervisorNode(Node):
                                       max_slew_v_per_s=float(declare(self, "max_slew_v_per_s")),
                                       detector_timeout=timeout)
         self.supervisor = Supervisor(self.scenario, settings).prepare()  # plan tables before the first tick
+        #: this supervisor on supervisor/status: name/random token, and when it started (system clock)
+        self.identity = f"{self.get_name()}/{secrets.token_hex(4)}"
+        self.supervisor.status.identity = self.identity
+        self.supervisor.status.started = round(time.time(), 3)
+        self.seat = SupervisorSeat(self.identity, self.supervisor.status.started, self.period_n,
+                                   timeout if self.timeout_clock == "wall" else math.inf)
         self.profile_pub = create_publisher(self, itf.VOLTAGE_PROFILE)
         self.status_pub = create_publisher(self, itf.SUPERVISOR_STATUS)
         self.diag_pub = create_publisher(self, itf.DIAGNOSTICS)
         self._applied = 0.0                    # the motor's applied command, as last reported
-        self._latest_k = -1
-        self._ticked_k = -1                    # the last control instant a status went out for
-        self._last_detector_wall = time.monotonic()
         self._last_diag = -math.inf
-        self._last_mode = None
+        self._last_event = None
         self.ticks = 0
         self.targets_received = 0
         #: messages published so far, by fully qualified topic
         self.published: dict[str, int] = {}
         create_subscription(self, itf.SPEED_TARGET, self._on_target)
         create_subscription(self, itf.CAPTURE_STATUS, self._on_capture, raw=True)
-        self._samples_sub = None  # rotor/samples, only while the detector is stale
+        create_subscription(self, itf.ROTOR_SAMPLES, self._on_samples, raw=True)
+        create_subscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor_status, raw=True)
+        create_subscription(self, itf.SUPERVISOR_LAST, self._on_last_status, raw=True)
         model = self.scenario.model
         self._samples = SamplesCodec(len(model.spin_joints), len(model.whirl_names))
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(0.1, self._check_detector, clock=steady)
+        self.create_timer(0.1, self._check, clock=steady)
         self.log = ThrottledLog(self.get_logger())
         self._wrong_types: set = set()
         self.create_timer(1.0, self._check_target_publishers, clock=steady)
@@ -105,11 +121,13 @@ class SupervisorNode(Node):
         watch_parameters(self, {"detector_timeout": self._set_detector_timeout, "speed_target": self._set_target})
         freeze_other_parameters(self)
         zones = self.supervisor.zones.summary().replace("\n", "; ")
-        self.get_logger().info(f"control period {self.period_n * self.grid.step:g} s; {zones}")
+        self.get_logger().info(f"{self.identity}: control period {self.period_n * self.grid.step:g} s; {zones}")
 
     # -- run-time parameters -------------------------------------------------------------------
     def _set_detector_timeout(self, value) -> None:
         self.supervisor.settings = dataclasses.replace(self.supervisor.settings, detector_timeout=float(value))
+        if self.timeout_clock == "wall":
+            self.seat.detector_timeout = float(value)
 
     def _set_target(self, value) -> None:
         """``ros2 param set /supervisor speed_target 130.0``: a new target now (refused with
@@ -145,20 +163,16 @@ class SupervisorNode(Node):
                                         f"takes {expected}")
 
     def _on_samples(self, msg):
-        """While the detector is missing: the rotor's block of each control period keeps the
-        supervisor ticking (and the motor's gate open) -- 50 messages a second, not the
-        motor's 1 kHz state and its 10 s history."""
+        """The rotor's block of each control period: where the twin is (and, while the
+        detector is missing, what keeps the supervisor ticking and the motor's gate open)."""
         try:
             got = self._samples.decode(decode_float64_array(msg)[1])
         except ValueError:
             got = None
         if got is None:
             return
-        ks, voltage = got[0], got[1]
-        k = int(ks[-1])
-        self._applied, self._latest_k = float(voltage[-1]), max(self._latest_k, k)
-        if self.supervisor.status.mode == "stale" and k % self.period_n == 0 and k > self._ticked_k:
-            self._tick(k, None)  # keep the motor going while the detector is missing
+        self._applied = float(got[1][-1])
+        self._act(self.seat.on_samples(int(got[0][-1])))
 
     def _on_capture(self, msg):
         try:
@@ -169,27 +183,64 @@ class SupervisorNode(Node):
         k = exchange_index_ns(stamp, self.grid.period_ns)
         if k is None:
             return
-        self._last_detector_wall = time.monotonic()
         status = CaptureStatus.from_values(k * self.grid.step, values)
-        if math.isfinite(status.command):
-            self._applied = status.command
-        self._latest_k = max(self._latest_k, k)
-        if self._samples_sub is not None:  # the detector is back
-            self.destroy_subscription(self._samples_sub)
-            self._samples_sub = None
-        self._tick(k, status)
+        self._act(self.seat.on_capture(k, status))
 
-    def _check_detector(self):
-        if self.timeout_clock == "simulated":
-            return  # the motor waits for our statuses, and we for the detector's: no gap can open
-        if (self.supervisor.status.mode != "stale"
-                and time.monotonic() - self._last_detector_wall > self.supervisor.settings.detector_timeout
-                and self._latest_k >= 0):
-            # follow the motor ourselves, and release it from the control instant it waits at
-            self._samples_sub = create_subscription(self, itf.ROTOR_SAMPLES, self._on_samples, raw=True)
-            self._tick(max((self._latest_k // self.period_n) * self.period_n, self._ticked_k), None)
+    def _other_status(self, msg):
+        """(identity, k, values) of a status on supervisor/status or supervisor/last_status
+        that is not this supervisor's own; None otherwise."""
+        try:
+            if diagnostic_value(msg, SupervisorKey.IDENTITY)[1] == self.identity:
+                return None  # our own, back from the topic
+            stamp, _, _, _, values = decode_diagnostic(msg)
+        except ValueError:
+            return None
+        k = exchange_index_ns(stamp, self.grid.period_ns)
+        identity = values.get(SupervisorKey.IDENTITY, "")
+        return None if k is None or not identity else (identity, k, values)
+
+    def _on_supervisor_status(self, msg):
+        other = self._other_status(msg)
+        if other is not None:
+            identity, k, values = other
+            try:
+                started = float(values.get(SupervisorKey.STARTED) or "nan")
+            except ValueError:
+                started = math.nan
+            self.seat.on_other(identity, started, k, values)
+            self._notes()
+
+    def _on_last_status(self, msg):
+        other = self._other_status(msg)
+        if other is not None:
+            self._act(self.seat.on_mirror(*other))
+
+    def _check(self):
+        self._act(self.seat.check())
 
     # -- the control step ---------------------------------------------------------------------
+    def _act(self, actions) -> None:
+        for action in actions:
+            if isinstance(action, Resume):
+                line = self.supervisor.resume(action.values, action.k * self.grid.step)
+                self._scheduled = None
+                self.get_logger().info(line)
+            else:
+                if action.status is not None and math.isfinite(action.status.command):
+                    self._applied = action.status.command
+                self._tick(action.k, action.status)
+        self._notes()
+
+    def _notes(self) -> None:
+        for level, text in self.seat.take_notes():
+            if level == "error":
+                self.get_logger().error(text)
+                self.diag_pub.publish(diagnostic(self.get_name(), ERROR, text, {"identity": self.identity},
+                                                 stamp_ns=max(self.seat.ticked_k, 0) * self.grid.period_ns))
+                count_published(self.published, itf.DIAGNOSTICS)
+            else:
+                self.get_logger().info(text)
+
     def _tick(self, k, detector_status):
         if self._scheduled is not None and k * self.grid.step >= self._scheduled[0] - 1e-9:
             self._on_target_value(self._scheduled[1], "parameter speed_target")
@@ -204,20 +255,21 @@ class SupervisorNode(Node):
         msg = encode_diagnostic(stamp, st.level, self.get_name(), text, st.values())
         self.status_pub.publish(msg)
         count_published(self.published, itf.SUPERVISOR_STATUS)
-        self._ticked_k = max(self._ticked_k, k)
         self.ticks += 1
         t = k * self.grid.step
-        if st.mode != self._last_mode or t - self._last_diag >= 1.0 - 1e-9:
+        # an event: a new mode, target or outcome (a target change while holding is one too)
+        event = (st.mode, st.target, st.outcome)
+        if event != self._last_event or t - self._last_diag >= 1.0 - 1e-9:
             self.diag_pub.publish(msg)
             count_published(self.published, itf.DIAGNOSTICS)
             self._last_diag = t
-            if st.mode != self._last_mode:
+            if event != self._last_event:
                 line = f"t = {t:.3f} s: {text} ({st.reason})"
                 if st.level >= 2:
                     self.get_logger().error(line)
                 else:
                     self.get_logger().info(line)
-            self._last_mode = st.mode
+            self._last_event = event
 
 
 def main(args=None):

@@ -142,6 +142,12 @@ class SupervisorStatus:
     command: float = math.nan     #: V (N·m), the command it last set (final value)
     attempt: int = 0              #: boosts sent for the present target
     commands_sent: int = 0
+    #: V (N·m): what the motor may fall back to should the supervisor fall silent -- the
+    #: hold command of a safe speed below the zone it works past (the present command once
+    #: it holds a goal outside every zone); NaN: nothing declared (idle)
+    safe_command: float = math.nan
+    identity: str = ""            #: which supervisor (node name/token): one per twin
+    started: float = math.nan     #: s (system clock) at which it started: the older of two commands
 
     def values(self) -> dict:
         """Key values for diagnostic_msgs/KeyValue (:data:`~sommer_twin.interface.status.SUPERVISOR_KEYS`)."""
@@ -205,6 +211,7 @@ class Supervisor:
         self._free_speed = math.nan   # the last speed at which the rotor ran free, whirl not growing
         self._in_band_since = None
         self._ctl = None              # the tracking controller's state
+        self._resumed = None          # (outcome, goal) of a previous supervisor's status (resume)
         self.max_speed = float(self.scenario.vibration_free_speed(self.settings.max_voltage))
 
     def prepare(self) -> "Supervisor":
@@ -406,6 +413,33 @@ class Supervisor:
         self._in_band_since = None
         return None
 
+    def resume(self, values: dict, now: float) -> str:
+        """Carry on from a previous supervisor's last status (``values``: its key values, as
+        :meth:`SupervisorStatus.values` writes them; ``now``: its instant, s) -- a restarted
+        supervisor.  Keeps its target, outcome, attempt count and command count; the plan is
+        made afresh from the next measurement (a goal it held counts as still reached if
+        the rotor is still there).  Returns a one-line account."""
+        def number(key, default=math.nan):
+            try:
+                return float(values.get(key) or default)
+            except ValueError:
+                return default
+
+        st = self.status
+        st.commands_sent = max(st.commands_sent, int(number(SUPERVISOR_KEYS["commands_sent"], 0)))
+        st.time = now
+        target = number(SUPERVISOR_KEYS["target"])
+        if math.isfinite(target) and self.set_target(target, "the previous supervisor's status") is None:
+            st.attempt = int(number(SUPERVISOR_KEYS["attempt"], 0))
+            outcome = values.get(SUPERVISOR_KEYS["outcome"], "pending")
+            st.outcome = outcome if outcome in ("pending", "reached", "refused", "failed") else "pending"
+            self._resumed = (st.outcome, number(SUPERVISOR_KEYS["goal"]))
+        command = number(SUPERVISOR_KEYS["command"])
+        if math.isfinite(command):
+            st.command = command
+        return (f"resumed from {values.get(SUPERVISOR_KEYS['identity']) or 'a previous supervisor'}'s status of "
+                f"t = {now:.3f} s: {self._target_text()}, outcome {st.outcome}, {st.commands_sent} commands sent")
+
     def _target_text(self) -> str:
         return "no target" if self.target is None else f"{self.target:g} rad/s"
 
@@ -413,6 +447,24 @@ class Supervisor:
     def tick(self, now: float, detector: CaptureStatus | None, applied: float) -> Command | None:
         """One control period at simulated time ``now`` (s); ``applied`` is the motor's
         applied command.  ``detector`` None means no fresh detector status (stale)."""
+        cmd = self._tick(now, detector, applied)
+        self.status.safe_command = self._safe_command()
+        return cmd
+
+    def _safe_command(self) -> float:
+        """The command to fall back to if this supervisor falls silent (see SupervisorStatus)."""
+        if self.target is None or self.route is None:
+            return math.nan
+        st, route = self.status, self.route
+        if st.mode == "hold" and self.reached_at is not None and self._zone_of(route.goal) is None:
+            return float(st.command)  # it holds a safe goal: keep holding it
+        zones = self.effective_zones()
+        blocking = route.zone or next((z for z in zones if z.low <= route.goal <= z.high), None)
+        if blocking is None:  # on the way to a goal no zone separates from here
+            return float(self._feedforward(route.goal))
+        return float(self._feedforward(self._safe_below(blocking)))
+
+    def _tick(self, now: float, detector: CaptureStatus | None, applied: float) -> Command | None:
         st = self.status
         st.time = now
         if self._last_tick is not None and now > self._last_tick:
@@ -466,6 +518,13 @@ class Supervisor:
     def _plan(self, now, det: CaptureStatus, applied) -> Command | None:
         st = self.status
         st.target = self.target
+        resumed, self._resumed = self._resumed, None
+        if resumed is not None and resumed[0] == "failed" and math.isfinite(resumed[1]):
+            # the previous supervisor gave up and held a safe speed: a restart does not retry
+            self.route = _Route(resumed[1], refused="failed before the restart")
+            st.goal, st.outcome, st.level = resumed[1], "failed", 2
+            return self._track(now, det, applied, reason=f"failed before the restart; holding {resumed[1]:.1f} "
+                                                         "rad/s below the zone")
         route, refused = self._choose_goal(self.target, det.speed)
         self.route = route
         st.goal = route.goal
@@ -475,7 +534,12 @@ class Supervisor:
         if route.boost is not None and det.state == "captured" and self._needs_dip(route.zone, det):
             return self._dip(now, det)
         if route.boost is None:
-            return self._track(now, det, applied, reason=refused or "no zone in the way")
+            cmd = self._track(now, det, applied, reason=refused or "no zone in the way")
+            tol = max(self.settings.speed_tolerance * route.goal, 0.5)
+            if (resumed is not None and resumed[0] == "reached" and abs(resumed[1] - route.goal) <= tol
+                    and st.mode == "hold" and abs(det.speed - route.goal) <= tol):
+                st.outcome, self.reached_at = "reached", now  # still holding the goal it had reached
+            return cmd
         return self._boost(now, route, refused)
 
     def _needs_dip(self, zone, det) -> bool:

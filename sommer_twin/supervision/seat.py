@@ -1,0 +1,259 @@
+"""Where a supervisor stands in a running twin: join, rejoin, one per twin, staleness (no ROS).
+
+The :class:`~.supervisor.Supervisor` decides what to command; a :class:`SupervisorSeat`
+decides *when it may decide*: which detector statuses it ticks on, when it ticks without
+the detector, whom it resumes from, and whether it may command at all.  The supervisor
+node turns messages into calls on a seat and the seat's :class:`Tick` and
+:class:`Resume` actions into calls on its supervisor; ``tests/test_seat.py`` drives a
+seat with a hand-made wall clock.
+
+Rules
+-----
+* **From the present.**  The rotor's ``rotor/samples`` blocks say where the twin is
+  (``present_k``, its newest control instant).  A detector status is ticked on once, in
+  order, and only if it is at most :data:`LAG_PERIODS` control periods behind the present:
+  a supervisor joining a running twin (or one that was paused) does not replay the
+  detector's 20 s history, it decides on the present.  Until the first block has
+  arrived nothing is ticked (the newest status waits); a first block past instant 0
+  means a running twin: the seat waits :data:`JOIN_SETTLE` s for the histories, then
+  ticks on the newest status.
+* **Rejoin.**  The motor offers the last status its gate took on ``supervisor/last_status``
+  while it waits for the supervisor.  A seat that has not ticked yet takes it as its own
+  past (:meth:`on_mirror`): the supervisor resumes its target, outcome and command count
+  from it, and no instant up to it is ticked (never two statuses of one instant).
+* **One per twin.**  Statuses of another identity on ``supervisor/status`` mean another
+  supervisor.  The one started earlier commands; the later one stands by (it ticks on
+  nothing, publishes nothing, and says so with an ERROR naming both) and takes over,
+  resuming from the other's newest status, once that one has been silent
+  :data:`OTHER_LIVE` s.
+* **Staleness that a pause does not fake.**  The detector is stale when it has been silent
+  for ``detector_timeout`` s of the seat's own awake time (a wall-clock gap between two
+  checks counts at most :data:`MAX_CHECK_GAP` s: a SIGSTOP, or a starved process, is not
+  the detector's silence) *and* the rotor has a block the detector has not answered
+  (``present_k >= detector_k + N``).  Then the seat ticks without it, on each new block,
+  while the detector stays silent; once a detector status arrives again it waits for the
+  detector's status of each instant as before.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+__all__ = ["SupervisorSeat", "Tick", "Resume", "JOIN_SETTLE", "OTHER_LIVE", "LAG_PERIODS", "MAX_CHECK_GAP"]
+
+#: s a supervisor joining a running twin waits for the topics' histories before its first tick
+JOIN_SETTLE = 0.5
+#: s of silence after which another supervisor's statuses no longer count as live
+OTHER_LIVE = 2.0
+#: control periods a detector status may lag the rotor's newest block and still be ticked on
+LAG_PERIODS = 5
+#: s: the most one gap between two checks adds to the detector's silence
+MAX_CHECK_GAP = 0.5
+
+
+@dataclass(frozen=True)
+class Tick:
+    """Decide at exchange ``k`` on ``status`` (a detector status; None: without the detector)."""
+
+    k: int
+    status: object | None
+
+
+@dataclass(frozen=True)
+class Resume:
+    """Carry on from a previous supervisor's status ``values`` of exchange ``k``."""
+
+    k: int
+    values: dict
+    source: str
+
+
+@dataclass
+class _Other:
+    started: float
+    wall: float
+    k: int
+    values: dict = field(default_factory=dict)
+
+
+class SupervisorSeat:
+    """The rules of the module docstring for one supervisor.
+
+    Parameters
+    ----------
+    identity : str
+        This supervisor's identity (node name/token) as its statuses carry it.
+    started : float
+        s (system clock) at which it started: the earlier of two supervisors commands.
+    period_exchanges : int
+        N, exchanges per control period.
+    detector_timeout : float
+        s of awake time without a detector status before the detector counts as stale
+        (``math.inf``: never -- a supervised graph in one process, where no gap can open).
+    wall_clock : callable
+        Monotonic wall-clock seconds.
+    """
+
+    def __init__(self, identity: str, started: float, period_exchanges: int, detector_timeout: float = 2.0,
+                 wall_clock: Callable[[], float] = time.monotonic):
+        self.identity = identity
+        self.started = float(started)
+        self.n = int(period_exchanges)
+        self.detector_timeout = float(detector_timeout)
+        self._wall = wall_clock
+        self.present_k = -1      #: the rotor's newest control instant (rotor/samples)
+        self.detector_k = -1     #: the detector's newest status instant
+        self.ticked_k = -1       #: the last instant ticked (or resumed from)
+        self.joined = False      #: the histories have settled: ticking
+        self.stale = False       #: ticking without the detector
+        self.silence = 0.0       #: s of awake time since the last detector status
+        self.others: dict[str, _Other] = {}
+        self.standby_of: str | None = None   #: the supervisor this one stands by for
+        self.resumed_from: str | None = None
+        #: (level, text) lines for the node's log (and /diagnostics for "error")
+        self.notes: list[tuple[str, str]] = []
+        self._join_since = None
+        self._pending = None     # (k, status): the newest status not yet ticked on while joining
+        self._last_check = wall_clock()
+        self._told: dict[str, float] = {}
+
+    # -- inputs ---------------------------------------------------------------------------------
+    def on_samples(self, k: int) -> list:
+        """The rotor's block of control instant ``k`` arrived."""
+        if k <= self.present_k:
+            return []
+        self.present_k = k
+        if not self.joined:
+            if k == 0:
+                self.joined = True  # a twin starting with this supervisor: nothing to settle
+            elif self._join_since is None:
+                self._join_since = self._wall()
+                return []
+            else:
+                return []
+            return self._drain()
+        if (self.stale and self.silence >= self.detector_timeout and k % self.n == 0 and k > self.ticked_k
+                and self._commanding()):  # a detector status since resets the silence: wait for it
+            self.ticked_k = k
+            return [Tick(k, None)]
+        return []
+
+    def on_capture(self, k: int, status) -> list:
+        """The detector's status of exchange ``k`` arrived."""
+        if k > self.detector_k:
+            self.detector_k = k
+            self.silence = 0.0
+        if k <= self.ticked_k:
+            return []  # decided already (a repeated history, or the instant a rejoin resumed from)
+        if not self.joined:
+            if self._pending is None or k > self._pending[0]:
+                self._pending = (k, status)
+            return []
+        if k < self.present_k - LAG_PERIODS * self.n:
+            return []  # history behind the present
+        if not self._commanding():
+            self.ticked_k = k
+            return []
+        self.stale = False
+        self.ticked_k = k
+        return [Tick(k, status)]
+
+    def on_other(self, identity: str, started: float, k: int, values: dict) -> None:
+        """A status of another supervisor on ``supervisor/status``."""
+        if identity == self.identity or not identity:
+            return
+        other = self.others.get(identity)
+        if other is None:
+            other = self.others[identity] = _Other(started, self._wall(), k, values)
+        other.wall = self._wall()
+        if k >= other.k:
+            other.k, other.values = k, values
+        if self._older(identity, started):
+            if self.standby_of != identity:
+                self.standby_of = identity
+                self._note(f"standby {identity}", "error",
+                           f"another supervisor, {identity}, commands this twin: {self.identity} refuses to "
+                           f"command and stands by (it takes over should {identity} fall silent "
+                           f"{OTHER_LIVE:g} s)", force=True)
+        else:
+            self._note(f"younger {identity}", "error",
+                       f"another supervisor, {identity}, publishes supervisor/status on this twin: it started "
+                       f"later and should stand by; {self.identity} keeps commanding")
+
+    def on_mirror(self, identity: str, k: int, values: dict) -> list:
+        """The motor's ``supervisor/last_status``: the last status its gate took."""
+        if identity == self.identity or self.ticked_k >= 0 or self.resumed_from is not None or k < 0:
+            return []
+        self.resumed_from = identity
+        self.ticked_k = k
+        if self._pending is not None and self._pending[0] <= k:
+            self._pending = None
+        return [Resume(k, values, identity)]
+
+    def check(self) -> list:
+        """Every 0.1 s or so: settle a join, take over from a silent supervisor, judge the detector."""
+        now = self._wall()
+        gap, self._last_check = now - self._last_check, now
+        self.silence += min(max(gap, 0.0), MAX_CHECK_GAP)
+        out = []
+        if not self.joined and self._join_since is not None and now - self._join_since >= JOIN_SETTLE:
+            self.joined = True
+            out += self._drain()
+        if self.standby_of is not None:
+            other = self.others.get(self.standby_of)
+            if other is None or now - other.wall >= OTHER_LIVE:
+                out += self._take_over(other)
+        if (not self.stale and self.joined and self.detector_k >= 0 and self.silence >= self.detector_timeout
+                and self.present_k >= self.detector_k + self.n and self._commanding()):
+            self.stale = True
+            k = (self.present_k // self.n) * self.n
+            if k > self.ticked_k:
+                self.ticked_k = k
+                out.append(Tick(k, None))
+        return out
+
+    # -- helpers --------------------------------------------------------------------------------
+    @property
+    def commanding(self) -> bool:
+        """May this supervisor command (no earlier supervisor is live on the twin)?"""
+        return self._commanding()
+
+    def _commanding(self) -> bool:
+        if self.standby_of is None:
+            return True
+        other = self.others.get(self.standby_of)
+        return other is None or self._wall() - other.wall >= OTHER_LIVE
+
+    def _older(self, identity: str, started: float) -> bool:
+        """Did ``identity`` start before this supervisor (ties broken by identity)?"""
+        if not math.isfinite(started):
+            return False
+        return (started, identity) < (self.started, self.identity)
+
+    def _take_over(self, other) -> list:
+        name, self.standby_of = self.standby_of, None
+        self._note(f"takeover {name}", "error", f"{name} has been silent {OTHER_LIVE:g} s: {self.identity} takes "
+                                                 f"over the twin", force=True)
+        if other is None:
+            return []
+        self.resumed_from = name
+        self.ticked_k = max(self.ticked_k, other.k)
+        return [Resume(other.k, other.values, name)]
+
+    def _drain(self) -> list:
+        pending, self._pending = self._pending, None
+        if pending is None or pending[0] <= self.ticked_k:
+            return []
+        return self.on_capture(*pending)
+
+    def _note(self, kind: str, level: str, text: str, force: bool = False) -> None:
+        now = self._wall()
+        if force or now - self._told.get(kind, -math.inf) >= 5.0:
+            self._told[kind] = now
+            self.notes.append((level, text))
+
+    def take_notes(self) -> list:
+        notes, self.notes = self.notes, []
+        return notes

@@ -1,0 +1,146 @@
+"""The supervisor's seat in a running twin (no ROS): from the present, rejoin, one per
+twin, and staleness a pause does not fake."""
+from sommer_twin.supervision.seat import (JOIN_SETTLE, LAG_PERIODS, MAX_CHECK_GAP, OTHER_LIVE, Resume,
+                                          SupervisorSeat, Tick)
+
+N = 20  # exchanges per control period (1 kHz, 0.02 s)
+
+
+class Wall:
+    def __init__(self):
+        self.t = 1000.0
+
+    def __call__(self):
+        return self.t
+
+
+def seat(identity="supervisor_node/b", started=50.0, timeout=2.0):
+    wall = Wall()
+    return SupervisorSeat(identity, started, N, detector_timeout=timeout, wall_clock=wall), wall
+
+
+def run(s, wall, seconds, step=0.1):
+    out = []
+    end = wall.t + seconds
+    while wall.t < end - 1e-9:
+        wall.t += step
+        out += s.check()
+    return out
+
+
+def test_a_seat_starting_with_the_twin_ticks_each_status_once_in_order():
+    s, wall = seat()
+    assert s.on_capture(0, "st0") == [], "nothing before the rotor's first block"
+    assert s.on_samples(0) == [Tick(0, "st0")]
+    ticks = []
+    for k in range(N, 10 * N, N):
+        s.on_samples(k)
+        ticks += s.on_capture(k, f"st{k}")
+    assert ticks == [Tick(k, f"st{k}") for k in range(N, 10 * N, N)]
+    assert s.on_capture(5 * N, "again") == [], "an instant decided already"
+    assert run(s, wall, 1.0) == [] and not s.stale
+
+
+def test_a_seat_joining_a_running_twin_decides_on_the_present_not_the_history():
+    s, wall = seat()
+    assert s.on_samples(5000) == [], "a first block past 0: a running twin"
+    history = [s.on_capture(k, f"st{k}") for k in range(0, 5001, N)]  # the detector's kept history
+    assert all(h == [] for h in history)
+    assert run(s, wall, JOIN_SETTLE - 0.2) == []
+    assert run(s, wall, 0.3) == [Tick(5000, "st5000")], "only the newest status"
+    assert s.on_capture(5000 - (LAG_PERIODS + 1) * N, "late") == []
+    s.on_samples(5040)
+    assert s.on_capture(5020, "st5020") == [Tick(5020, "st5020")]
+
+
+def test_a_restarted_supervisor_resumes_from_the_motors_mirror_and_never_repeats_an_instant():
+    s, wall = seat()
+    s.on_samples(4000)
+    for k in range(3000, 4001, N):
+        s.on_capture(k, f"st{k}")
+    values = {"target_speed": "130", "outcome": "pending", "commands_sent": "4"}
+    assert s.on_mirror("supervisor_node/a", 3980, values) == [Resume(3980, values, "supervisor_node/a")]
+    assert s.on_mirror("supervisor_node/a", 3990, values) == [], "resumed once"
+    assert s.resumed_from == "supervisor_node/a"
+    assert run(s, wall, 1.0) == [Tick(4000, "st4000")], "the pending status after the mirrored instant"
+    assert s.on_capture(3980, "st3980") == []
+    fresh, _ = seat()
+    fresh.on_samples(0)
+    fresh.on_capture(0, "st0")
+    assert fresh.on_mirror("supervisor_node/a", 20, values) == [], "a seat that has ticked keeps its own past"
+
+
+def test_a_later_supervisor_stands_by_with_an_error_and_takes_over_when_the_first_falls_silent():
+    s, wall = seat(started=50.0)
+    s.on_samples(0)
+    assert s.on_capture(0, "st0") == [Tick(0, "st0")]
+    s.on_other("supervisor_node/a", 10.0, 20, {"target_speed": "130"})  # started earlier
+    notes = s.take_notes()
+    assert len(notes) == 1 and notes[0][0] == "error" and "supervisor_node/a" in notes[0][1]
+    assert "stands by" in notes[0][1] and not s.commanding
+    ticks = []
+    for k in range(N, 20 * N, N):
+        s.on_samples(k)
+        ticks += s.on_capture(k, f"st{k}")
+        s.on_other("supervisor_node/a", 10.0, k, {"target_speed": "130", "k": str(k)})
+        ticks += run(s, wall, 0.1)
+    assert ticks == [], "a standing-by supervisor decides nothing"
+    assert run(s, wall, OTHER_LIVE - 0.3) == []
+    out = run(s, wall, 0.5)
+    assert out == [Resume(19 * N, {"target_speed": "130", "k": str(19 * N)}, "supervisor_node/a")]
+    assert s.commanding and any("takes over" in text for _, text in s.take_notes())
+    s.on_samples(20 * N)
+    assert s.on_capture(20 * N, "st400") == [Tick(20 * N, "st400")]
+
+
+def test_an_earlier_supervisor_keeps_commanding_and_says_a_second_one_is_there():
+    s, wall = seat(started=10.0)
+    s.on_samples(0)
+    s.on_other("supervisor_node/z", 50.0, 0, {})
+    notes = s.take_notes()
+    assert s.commanding and notes and notes[0][0] == "error" and "keeps commanding" in notes[0][1]
+    s.on_other("supervisor_node/z", 50.0, 20, {})
+    assert s.take_notes() == [], "said once per 5 s, not per status"
+    assert s.on_capture(0, "st0") == [Tick(0, "st0")]
+
+
+def test_a_silent_detector_is_stale_after_its_timeout_of_awake_time_and_ticks_on_blocks():
+    s, wall = seat(timeout=2.0)
+    s.on_samples(0)
+    s.on_capture(0, "st0")
+    s.on_samples(N)
+    s.on_capture(N, "st20")
+    for k in range(2 * N, 6 * N, N):  # the rotor goes on, the detector is dead
+        s.on_samples(k)
+    assert run(s, wall, 1.9) == [] and not s.stale
+    out = run(s, wall, 0.3)
+    assert s.stale and out == [Tick(5 * N, None)]
+    assert s.on_samples(6 * N) == [Tick(6 * N, None)], "stale: a tick on each new block"
+    assert s.on_capture(6 * N, "st120") == [], "decided already (without it)"
+    assert not s.stale or s.silence == 0.0
+    s.on_samples(7 * N)
+    assert s.on_samples(7 * N) == []
+    assert s.on_capture(7 * N, "st140") == [Tick(7 * N, "st140")] and not s.stale, "back: waits for it again"
+
+
+def test_a_paused_process_does_not_make_the_detector_stale():
+    """SIGSTOP for 10 s (or a starved process): one wall-clock gap adds at most MAX_CHECK_GAP."""
+    s, wall = seat(timeout=2.0)
+    s.on_samples(0)
+    s.on_capture(0, "st0")
+    wall.t += 10.0
+    assert s.check() == [] and s.silence <= MAX_CHECK_GAP + 1e-9
+    for k in range(N, 4 * N, N):  # on waking, the backlog arrives
+        s.on_samples(k)
+        assert s.on_capture(k, f"st{k}") == [Tick(k, f"st{k}")]
+    assert not s.stale
+
+
+def test_a_detector_silent_while_the_rotor_waits_too_is_not_stale():
+    """A twin stopped at stop_time: no block the detector has not answered."""
+    s, wall = seat(timeout=2.0)
+    s.on_samples(0)
+    s.on_capture(0, "st0")
+    s.on_samples(N)
+    s.on_capture(N, "st20")
+    assert run(s, wall, 10.0) == [] and not s.stale
