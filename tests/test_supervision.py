@@ -150,6 +150,25 @@ def test_a_stale_detector_stops_the_plan_and_holds_the_present_voltage():
     assert sup.status.mode != "stale" and sup.status.level == 0
 
 
+def test_a_detector_back_from_stale_keeps_a_reached_goal_and_the_safe_command_holds_it():
+    """A stale spell at the target (a restarted detector) is no new attempt: ``reached``
+    stays, and what the motor falls back to meanwhile is the hold, not a drop below the zone."""
+    sup = Supervisor(load_scenario("second_kind"))
+    sup.set_target(130.0)
+    t, applied = 0.0, 65.0
+    while t < 8.0 and sup.status.outcome != "reached":
+        cmd = sup.tick(t, _status(t, speed=130.0, command=applied), applied)
+        applied = cmd.final if cmd is not None else applied
+        t += 0.02
+    assert sup.status.outcome == "reached", sup.status
+    sup.tick(t, None, applied)
+    assert sup.status.mode == "stale" and sup.status.safe_command == pytest.approx(applied)
+    for _ in range(3):
+        t += 0.02
+        sup.tick(t, _status(t, speed=130.0, command=applied), applied)
+        assert sup.status.outcome == "reached" and sup.status.mode == "hold", sup.status
+
+
 def test_a_stale_detector_without_a_target_commands_nothing():
     """An idle supervisor controls nothing: a slow detector must not overwrite the
     motor's own schedule (a ramp recorded in a sample bag)."""

@@ -456,8 +456,8 @@ class Supervisor:
         if self.target is None or self.route is None:
             return math.nan
         st, route = self.status, self.route
-        if st.mode == "hold" and self.reached_at is not None and self._zone_of(route.goal) is None:
-            return float(st.command)  # it holds a safe goal: keep holding it
+        if st.mode in ("hold", "stale") and self.reached_at is not None and self._zone_of(route.goal) is None:
+            return float(st.command)  # it holds a safe goal it reached (or holds still): keep holding it
         zones = self.effective_zones()
         blocking = route.zone or next((z for z in zones if z.low <= route.goal <= z.high), None)
         if blocking is None:  # on the way to a goal no zone separates from here
@@ -483,6 +483,8 @@ class Supervisor:
         if st.mode == "stale":
             self._enter("hold" if self.route else "idle", now, reason="detector back")
             st.level = 0
+            if self.route is not None:  # a goal reached (or given up) before stays so if the rotor is still there
+                self._resumed = (st.outcome, st.goal)
             self.route = None  # replan from the present
         self._observe(detector)
         if self.target is None:
