@@ -1,6 +1,6 @@
 """The supervisor's seat in a running twin (no ROS): from the present, rejoin, one per
 twin, and staleness a pause does not fake."""
-from sommer_twin.supervision.seat import (JOIN_SETTLE, LAG_PERIODS, MAX_CHECK_GAP, OTHER_LIVE, Resume,
+from sommer_twin.supervision.seat import (JOIN_SETTLE, LAG_PERIODS, MAX_CHECK_GAP, OTHER_LIVE, WAKE_GRACE, Resume,
                                           SupervisorSeat, Tick)
 
 N = 20  # exchanges per control period (1 kHz, 0.02 s)
@@ -124,7 +124,7 @@ def test_a_silent_detector_is_stale_after_its_timeout_of_awake_time_and_ticks_on
 
 
 def test_a_paused_process_does_not_make_the_detector_stale():
-    """SIGSTOP for 10 s (or a starved process): one wall-clock gap adds at most MAX_CHECK_GAP."""
+    """SIGSTOP for 10 s (or a starved process): a gap between two checks is no silence, and gives WAKE_GRACE."""
     s, wall = seat(timeout=2.0)
     s.on_samples(0)
     s.on_capture(0, "st0")
@@ -134,6 +134,13 @@ def test_a_paused_process_does_not_make_the_detector_stale():
         s.on_samples(k)
         assert s.on_capture(k, f"st{k}") == [Tick(k, f"st{k}")]
     assert not s.stale
+    # the rotor's blocks come back first; the detector's statuses wait for the topic's repair
+    wall.t += 10.0
+    s.check()
+    for k in range(4 * N, 10 * N, N):
+        s.on_samples(k)
+    assert run(s, wall, WAKE_GRACE + 1.8) == [] and not s.stale
+    assert run(s, wall, 0.4) == [Tick(9 * N, None)] and s.stale, "then a silent detector is stale after all"
 
 
 def test_a_detector_silent_while_the_rotor_waits_too_is_not_stale():

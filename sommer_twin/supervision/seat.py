@@ -23,13 +23,15 @@ Rules
   from it, and no instant up to it is ticked (never two statuses of one instant).
 * **One per twin.**  Statuses of another identity on ``supervisor/status`` mean another
   supervisor.  The one started earlier commands; the later one stands by (it ticks on
-  nothing, publishes nothing, and says so with an ERROR naming both) and takes over,
+  nothing, publishes nothing, and says so with an ERROR naming both, again every 5 s)
+  and takes over,
   resuming from the other's newest status, once that one has been silent
   :data:`OTHER_LIVE` s.
 * **Staleness that a pause does not fake.**  The detector is stale when it has been silent
   for ``detector_timeout`` s of the seat's own awake time (a wall-clock gap between two
-  checks counts at most :data:`MAX_CHECK_GAP` s: a SIGSTOP, or a starved process, is not
-  the detector's silence) *and* the rotor has a block the detector has not answered
+  checks longer than :data:`MAX_CHECK_GAP` s -- this process was stopped or starved --
+  counts nothing and gives the detector :data:`WAKE_GRACE` s more: a SIGSTOP is not the
+  detector's silence, nor is the reliable topic's repair of what was lost meanwhile) *and* the rotor has a block the detector has not answered
   (``present_k >= detector_k + N``).  Then the seat ticks without it, on each new block,
   while the detector stays silent; once a detector status arrives again it waits for the
   detector's status of each instant as before.
@@ -41,7 +43,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-__all__ = ["SupervisorSeat", "Tick", "Resume", "JOIN_SETTLE", "OTHER_LIVE", "LAG_PERIODS", "MAX_CHECK_GAP"]
+__all__ = ["SupervisorSeat", "Tick", "Resume", "JOIN_SETTLE", "OTHER_LIVE", "LAG_PERIODS", "MAX_CHECK_GAP",
+           "WAKE_GRACE"]
 
 #: s a supervisor joining a running twin waits for the topics' histories before its first tick
 JOIN_SETTLE = 0.5
@@ -49,8 +52,12 @@ JOIN_SETTLE = 0.5
 OTHER_LIVE = 2.0
 #: control periods a detector status may lag the rotor's newest block and still be ticked on
 LAG_PERIODS = 5
-#: s: the most one gap between two checks adds to the detector's silence
+#: s: a longer gap between two checks is a pause of this process, not the detector's silence
 MAX_CHECK_GAP = 0.5
+#: s of awake time a paused process gives the detector on top of its timeout: the statuses
+#: published while it was stopped are lost at the socket, and a reliable reader delivers the
+#: newer ones only once the gap is repaired, on the writer's next heartbeat (Fast DDS: 3 s)
+WAKE_GRACE = 3.0
 
 
 @dataclass(frozen=True)
@@ -173,10 +180,7 @@ class SupervisorSeat:
         if self._older(identity, started):
             if self.standby_of != identity:
                 self.standby_of = identity
-                self._note(f"standby {identity}", "error",
-                           f"another supervisor, {identity}, commands this twin: {self.identity} refuses to "
-                           f"command and stands by (it takes over should {identity} fall silent "
-                           f"{OTHER_LIVE:g} s)", force=True)
+                self._note(f"standby {identity}", "error", self._standby_text(identity), force=True)
         else:
             self._note(f"younger {identity}", "error",
                        f"another supervisor, {identity}, publishes supervisor/status on this twin: it started "
@@ -196,7 +200,10 @@ class SupervisorSeat:
         """Every 0.1 s or so: settle a join, take over from a silent supervisor, judge the detector."""
         now = self._wall()
         gap, self._last_check = now - self._last_check, now
-        self.silence += min(max(gap, 0.0), MAX_CHECK_GAP)
+        if gap > MAX_CHECK_GAP:  # this process was paused: what it missed comes back at the pace of DDS's
+            self.silence = min(self.silence, 0.0) - WAKE_GRACE  # repairs, not at once
+        else:
+            self.silence += max(gap, 0.0)
         out = []
         if not self.joined and self._join_since is not None and now - self._join_since >= JOIN_SETTLE:
             self.joined = True
@@ -205,6 +212,8 @@ class SupervisorSeat:
             other = self.others.get(self.standby_of)
             if other is None or now - other.wall >= OTHER_LIVE:
                 out += self._take_over(other)
+            else:  # said again every 5 s: a line published right after discovery may be lost
+                self._note(f"standby {self.standby_of}", "error", self._standby_text(self.standby_of))
         if (not self.stale and self.joined and self.detector_k >= 0 and self.silence >= self.detector_timeout
                 and self.present_k >= self.detector_k + self.n and self._commanding()):
             self.stale = True
@@ -231,6 +240,10 @@ class SupervisorSeat:
         if not math.isfinite(started):
             return False
         return (started, identity) < (self.started, self.identity)
+
+    def _standby_text(self, identity: str) -> str:
+        return (f"another supervisor, {identity}, commands this twin: {self.identity} refuses to command and "
+                f"stands by (it takes over should {identity} fall silent {OTHER_LIVE:g} s)")
 
     def _take_over(self, other) -> list:
         name, self.standby_of = self.standby_of, None
