@@ -621,7 +621,8 @@ class LockstepParticipant:
         self._held_since = None
         safe = self.gate.give_up()
         k = self.lockstep.k
-        self._error(f"no {self.names.gate_topic} from {self.names.gate_node} for {self.gate_wait:g} s at "
+        who = f"{self.names.gate_node} ({self.gate.identity})" if self.gate.identity else self.names.gate_node
+        self._error(f"no {self.names.gate_topic} from {who} for {self.gate_wait:g} s at "
                     f"t = {self.clock.time(k):.3f} s: stepping on without it"
                     + (f" under its safe command {safe:g}" if safe is not None else " (no safe command declared: "
                        "the present command stands)"))
