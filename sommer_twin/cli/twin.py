@@ -21,7 +21,7 @@ def _cmd_up(args) -> int:
               localhost_only=not args.any_host, real_time_factor=args.real_time_factor,
               exchange_rate_hz=args.exchange_rate_hz, duration=args.duration or 0.0, voltage=args.voltage,
               status=not args.quiet, supervised=args.supervised, join=args.join,
-              plant_overrides=args.plant_overrides)
+              plant_overrides=args.plant_overrides, respawn=not args.no_respawn)
 
 
 def _cmd_voltage(args) -> int:
@@ -61,6 +61,9 @@ def register(sub) -> None:
     p.add_argument("--join", action="store_true",
                    help="a twin already runs on this domain and namespace: start only the nodes it lacks "
                         "(a restarted motor_node or rotor_node resumes from the present)")
+    p.add_argument("--no-respawn", action="store_true",
+                   help="a crashed node stops the twin (default: it is restarted, at most 5 times with "
+                        "back-off from 0.5 s, and rejoins)")
     p.add_argument("--supervised", action="store_true",
                    help="also start capture_detector and supervisor (then: ros2 topic pub supervisor/speed_target "
                         "std_msgs/msg/Float64 \"{data: 130.0}\")")

@@ -26,6 +26,7 @@ from pathlib import Path
 from ..interface import topics as itf
 from ..interface.status import SupervisorKey
 from ..ros.params import scenario_parameter_values, write_params_file
+from .respawn import RespawnPolicy, Respawner
 
 __all__ = ["TwinProcesses", "ParamsFile", "twin_node_parameters", "graph_environment", "twin_params_file",
            "running_twin", "check_domain_id", "up"]
@@ -142,6 +143,8 @@ def running_twin(ros, namespace: str = "", wait: float = 3.0) -> list[str]:
 
 #: the executables that are the machine (the plant): they read the plant's parameter file
 PLANT_EXECUTABLES = ("motor_node", "rotor_node")
+#: s a restarted motor or rotor node waits for its peer's history (the parameter's default)
+JOIN_WAIT_DEFAULT = 5.0
 
 
 class TwinProcesses:
@@ -173,10 +176,23 @@ class TwinProcesses:
 
     def start(self):
         for name in self.names:
-            self.procs[name] = subprocess.Popen(self.command(name), env=self.env, stdout=self.stdout,
-                                                stderr=self.stderr, start_new_session=True,
-                                                pass_fds=self.pass_fds, preexec_fn=_end_with_parent)
+            self._spawn(name, self.command(name))
         return self
+
+    def _spawn(self, name: str, cmd: list) -> subprocess.Popen:
+        self.procs[name] = subprocess.Popen(cmd, env=self.env, stdout=self.stdout, stderr=self.stderr,
+                                            start_new_session=True, pass_fds=self.pass_fds,
+                                            preexec_fn=_end_with_parent)
+        return self.procs[name]
+
+    def restart(self, name: str) -> subprocess.Popen:
+        """Start ``name`` again (it exited): into the running twin, so the motor and rotor
+        rejoin it from their peer (``join_wait`` back at its default) instead of starting a
+        new run from t = 0."""
+        cmd = self.command(name)
+        if name in PLANT_EXECUTABLES:
+            cmd += ["-p", f"join_wait:={JOIN_WAIT_DEFAULT}"]
+        return self._spawn(name, cmd)
 
     def exited(self) -> dict:
         """Children that have exited, with their return codes."""
@@ -216,13 +232,16 @@ class StatusMonitor:
         from rclpy.node import Node
 
         from ..interface.cdr import decode_joint_state
-        from ..ros.topics import create_subscription
+        from ..ros.topics import create_publisher, create_subscription
 
         self.decode = decode_joint_state
         self.node = Node("sommer_twin_status", context=context, namespace=namespace or None)
         self.values = {"t": math.nan, "V": math.nan, "i": math.nan, "w": math.nan, "whirl": math.nan,
                        "capture": "-", "mode": "-"}
         self.supervised = supervised
+        #: restarts by node, shown on the status line
+        self.restarts: dict = {}
+        self._diagnostics = create_publisher(self.node, itf.DIAGNOSTICS)
         create_subscription(self.node, itf.MOTOR_STATE, self._motor, raw=True)
         create_subscription(self.node, itf.ROTOR_STATE, self._rotor, raw=True)
         create_subscription(self.node, itf.ROTOR_WHIRL, self._whirl, raw=True)
@@ -258,6 +277,15 @@ class StatusMonitor:
     def started(self) -> bool:
         return not math.isnan(self.values["t"])
 
+    def report(self, level: int, text: str, node: str) -> None:
+        """``text`` about child ``node`` on ``/diagnostics`` (stamped with the twin's present)."""
+        from ..ros.diagnostics import diagnostic
+
+        t = self.values["t"]
+        stamp = int(round(t * 1e9)) if math.isfinite(t) else 0
+        self._diagnostics.publish(diagnostic("sommer_twin_up", level, text, {"node": node,
+                                             "restarts": self.restarts.get(node, 0)}, stamp))
+
     def line(self) -> str:
         v = self.values
         if not self.started:
@@ -266,14 +294,21 @@ class StatusMonitor:
                 f"omega {v['w']:8.3f} rad/s | whirl {v['whirl']:.4g}")
         if self.supervised:
             text += f" | {v['capture']} | supervisor {v['mode']}"
+        if self.restarts:
+            text += " | restarted " + ", ".join(f"{n} x{c}" for n, c in self.restarts.items())
         return text
 
 
 def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None = None, localhost_only: bool = True,
        real_time_factor: float = 1.0, exchange_rate_hz: float = 1000.0, duration: float = 0.0,
        voltage: float | None = None, status: bool = True, out=sys.stdout, supervised: bool = False,
-       join: bool = False, plant_overrides=None) -> int:
+       join: bool = False, plant_overrides=None, respawn: bool = True, respawn_policy=None) -> int:
     """Run the twin until Ctrl-C / SIGTERM / ``duration`` (simulated s, 0 = forever).
+
+    A node that crashes (non-zero exit, or a signal) is restarted and rejoins the twin
+    (``respawn``; bounds and back-off: :class:`~sommer_twin.tools.respawn.RespawnPolicy`),
+    each restart said on stdout, on the status line and on ``/diagnostics``; without
+    ``respawn``, or once a node's restarts are used up, its crash stops the twin (exit 1).
 
     ``plant_overrides`` (KEY=VALUE on top of ``overrides``) make the motor and rotor -- the
     machine -- differ from the model the detector and supervisor are given.
@@ -312,8 +347,12 @@ def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None
                   f"{', joining ' + ', '.join(present) if present else ''}; Ctrl-C to stop", file=out, flush=True)
             procs = TwinProcesses(params, env, namespace, nodes=names,
                                   plant_params_file=plant_params if plant_overrides else None)
+            respawner = Respawner(respawn_policy or RespawnPolicy()) if respawn else None
             try:
                 procs.start()
+                for name in procs.procs:
+                    if respawner is not None:
+                        respawner.started(name, time.monotonic())
                 print("sommer_twin up: " + (", ".join(f"{n} pid {p.pid}" for n, p in procs.procs.items())
                                             or "nothing to start"), file=out, flush=True)
                 mon = StatusMonitor(ros.context, namespace, supervised)
@@ -321,7 +360,16 @@ def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None
                 last = 0.0
                 while not ros.stopped:
                     ros.spin_once(0.05)
-                    dead = procs.exited()
+                    dead = {n: c for n, c in procs.exited().items() if respawner is None or
+                            respawner.nodes.get(n) is None or respawner.nodes[n].due is None}
+                    if dead and respawner is not None:
+                        now = time.monotonic()
+                        for n, c in sorted(dead.items()):
+                            again, said = respawner.exited(n, c, now)
+                            if again:
+                                print(f"\rsommer_twin up: {said}", file=out, flush=True)
+                                mon.report(1, said, n)
+                        dead = {n: c for n, c in dead.items() if respawner.nodes[n].due is None}
                     if dead:
                         bad = {n: c for n, c in dead.items() if c != 0}
                         if bad:
@@ -330,6 +378,13 @@ def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None
                         else:
                             why = "finished"
                         break
+                    for n in (respawner.due(time.monotonic()) if respawner is not None else ()):
+                        p = procs.restart(n)
+                        mon.restarts[n] = respawner.restarted(n, time.monotonic())
+                        said = f"restarted {n}, pid {p.pid} (restart {mon.restarts[n]} of at most " \
+                               f"{respawner.policy.max_restarts}): it rejoins the running twin"
+                        print(f"\rsommer_twin up: {said}", file=out, flush=True)
+                        mon.report(1, said, n)
                     if duration > 0 and mon.values["t"] >= duration - 1e-9:
                         why = "duration reached"
                         break
