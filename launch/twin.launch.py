@@ -9,8 +9,11 @@ clock_node, motor_node and rotor_node (plus capture_detector and supervisor with
 ``supervised:=true``, and the recorder with ``record:=true``) as processes, each with
 the scenario's parameters and the launch's (``sommer_twin.tools.launch_plan`` decides
 them and checks every argument: a bad one is a one-line error before anything starts).
-The exit of any node stops the launch (as it stops ``sommer-twin up``); Ctrl-C stops
-every node and the recorder finalises its bag.  Scenario names are looked up in the
+With ``respawn:=true`` (the default, as ``sommer-twin up``) a node that exits is started
+again after 1 s, at most 5 times, and rejoins the running twin; with ``respawn:=false``
+the exit of any node stops the launch (the recorder's always does).  Ctrl-C stops every
+node and the recorder finalises its bag.  ``use_sim_time:=true`` puts every node's ROS
+clock on the twin's ``/clock``.  Scenario names are looked up in the
 installed ``share/sommer_twin/config``, else beside this file (a source checkout).
 """
 import shutil
@@ -23,6 +26,10 @@ from launch.event_handlers import OnShutdown
 from launch_ros.actions import Node
 
 from sommer_twin.tools.launch_plan import LAUNCH_ARGUMENTS, PACKAGE, launch_arguments, plan_twin
+
+#: s before an exited node is started again (respawn:=true), and how many times at most
+RESPAWN_DELAY = 1.0
+RESPAWN_MAX_RETRIES = 5
 
 
 def config_dir() -> Path:
@@ -53,10 +60,12 @@ def _twin(context):
                    function=lambda _context: shutil.rmtree(files, ignore_errors=True))]))]
     for node in plan.nodes:
         params = write_params_file(files / f"{node.executable}.yaml", node.parameters)
+        again = plan.respawn and node.executable != "recorder"  # a recorder does not overwrite its bag
+        exit_action = ({"respawn": True, "respawn_delay": RESPAWN_DELAY, "respawn_max_retries": RESPAWN_MAX_RETRIES}
+                       if again else {"on_exit": Shutdown(reason=f"{node.executable} exited")})
         actions.append(Node(
             package=PACKAGE, executable=node.executable, namespace=node.namespace or None,
-            parameters=[str(params)], remappings=list(node.remappings), output="screen",
-            on_exit=Shutdown(reason=f"{node.executable} exited")))
+            parameters=[str(params)], remappings=list(node.remappings), output="screen", **exit_action))
     return actions
 
 

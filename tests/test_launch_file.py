@@ -134,14 +134,18 @@ def test_supervised_recorded_twin(launch_file, tmp_path, monkeypatch):
         assert node.kwargs["package"] == "sommer_twin" and node.kwargs["executable"] in known
         assert node.kwargs["namespace"] is None and node.kwargs["remappings"] == []
         assert node.kwargs["output"] == "screen"
-        assert type(node.kwargs["on_exit"]).__name__ == "Shutdown"  # one node's end ends the launch, as in up
+    for node in nodes[:5]:  # respawn:=true (the default): an exited node starts again and rejoins, as in up
+        assert node.kwargs["respawn"] is True and "on_exit" not in node.kwargs
+        assert node.kwargs["respawn_delay"] > 0 and node.kwargs["respawn_max_retries"] == 5
+    assert type(nodes[5].kwargs["on_exit"]).__name__ == "Shutdown" and "respawn" not in nodes[5].kwargs
     motor = _params(nodes[1])
-    assert motor["join_wait"] == 0.0 and motor["supervised"] is True and motor["voltage_profile"] == [0.0, 60.0]
+    assert "join_wait" not in motor, "a respawned motor must rejoin the twin, not start a new run"
+    assert motor["supervised"] is True and motor["voltage_profile"] == [0.0, 60.0] and motor["use_sim_time"] is False
     assert motor["real_time_factor"] == 1.0 and motor["stop_time"] == 0.0
     assert Path(motor["scenario_file"]) == CONFIG / "second_kind.yaml"  # the checkout's config/ (no ament index)
     assert motor["structure"]["stiffness_eta"] == 80000.0 and motor["scenario"]["name"] == "second_kind"
     assert all(_params(n) == motor for n in nodes[:5])  # one parameter set for the twin, as up writes it
-    assert _params(nodes[5]) == {"out": str(tmp_path / "bag1"), "scenario": "second_kind"}
+    assert _params(nodes[5]) == {"out": str(tmp_path / "bag1"), "scenario": "second_kind", "use_sim_time": False}
     summary = [a for a in actions if type(a).__name__ == "LogInfo"][0].kwargs["msg"]
     assert "scenario second_kind" in summary and "supervised" in summary and str(tmp_path / "bag1") in summary
     # the parameter files go when the launch shuts down
@@ -234,10 +238,10 @@ def test_plan_is_what_up_starts(tmp_path):
     assert plan.domain_id == 7 and plan.supervised and plan.scenario_file == path.resolve()
     params = plan.nodes[0].parameters
     for key, value in twin_node_parameters(2.0, 1000.0, 0.0, 60.0, supervised=True).items():
-        assert params[key] == value
+        assert key == "join_wait" or params[key] == value  # respawn:=true: a restarted node rejoins
     assert params["speed_target"] == 130.0 and params["drive.resistance"] == 4.5 and params["input.command"] == 70.0
     rec = plan.nodes[-1].parameters
-    assert rec == {"out": str(tmp_path / "b"), "scenario": str(path.resolve()),
+    assert rec == {"out": str(tmp_path / "b"), "scenario": str(path.resolve()), "use_sim_time": False,
                    "overrides": ["drive.resistance=4.5", "input.command=70"]}
 
 
@@ -254,6 +258,16 @@ def test_plant_set_reaches_the_motor_and_rotor_only(tmp_path):
     assert "plant drive.torque_constant=0.55" in plan.summary()
     with pytest.raises(ParameterError, match=r"^unknown key 'drive.torque_konstant'"):
         plan_twin({"plant_set": "drive.torque_konstant=0.55"}, CONFIG, environ={}, cwd=tmp_path)
+
+
+def test_respawn_false_ends_the_launch_with_any_node_and_use_sim_time_reaches_every_node(launch_file, tmp_path,
+                                                                                         monkeypatch):
+    _, nodes = _launch(launch_file, tmp_path, monkeypatch, respawn="false", use_sim_time="true", record="true")
+    assert all(type(n.kwargs["on_exit"]).__name__ == "Shutdown" and "respawn" not in n.kwargs for n in nodes)
+    assert _params(nodes[1])["join_wait"] == 0.0  # a new graph: start at once, as up
+    assert all(_params(n)["use_sim_time"] is True for n in nodes)
+    with pytest.raises(ParameterError, match="respawn must be true or false"):
+        plan_twin({"respawn": "yes"}, CONFIG, environ={}, cwd=tmp_path)
 
 
 def test_every_argument_has_a_default_the_plan_accepts(tmp_path):

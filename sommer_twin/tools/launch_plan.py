@@ -70,6 +70,14 @@ LAUNCH_ARGUMENTS = (
     LaunchArgument("voltage", "",
                    "terminal voltage command from t = 0, V (N·m for a torque drive); '' = the scenario's "
                    "input.command, until a command on motor/voltage_cmd (e.g. sommer-twin voltage set 60)"),
+    LaunchArgument("respawn", "true",
+                   "true: a node that exits is started again after respawn_delay s (at most "
+                   "respawn_max_retries times) and rejoins the running twin, as `sommer-twin up` restarts a "
+                   "crashed node; false: the exit of any node stops the launch (the recorder's always does)",
+                   ("true", "false")),
+    LaunchArgument("use_sim_time", "false",
+                   "use_sim_time of every node: true puts their ROS clocks on the twin's /clock (the twin "
+                   "itself steps in simulated time either way; its timers are wall-clock)", ("true", "false")),
     LaunchArgument("stop_time", "0.0",
                    "simulated time at which the lockstep stops, s (0 = runs until Ctrl-C; the processes stay up "
                    "until Ctrl-C either way)"),
@@ -100,6 +108,7 @@ class TwinPlan:
     domain_id: int
     nodes: tuple = field(default=())
     plant_set: tuple = ()               # KEY=VALUE the motor and rotor get on top of the model's
+    respawn: bool = False               # restart an exited node (all but the recorder)
 
     def summary(self) -> str:
         """One line in the spirit of ``sommer-twin up``'s first line."""
@@ -113,7 +122,8 @@ class TwinPlan:
                 f"{'' if volt else ' (the scenario input.command)'}"
                 f"{', supervised (capture_detector, supervisor)' if self.supervised else ''}"
                 f"{', plant ' + ' '.join(self.plant_set) if self.plant_set else ''}"
-                f"{f', recording to {self.record_out}' if self.record_out else ''}; "
+                f"{f', recording to {self.record_out}' if self.record_out else ''}"
+                f"{', crashed nodes restarted' if self.respawn else ''}; "
                 f"nodes {', '.join(n.executable for n in self.nodes)}; Ctrl-C to stop")
 
 
@@ -203,6 +213,8 @@ def plan_twin(arguments: dict, config_dir: Path, environ=None, cwd: Path | None 
 
     supervised = _flag("supervised", args["supervised"])
     record = _flag("record", args["record"])
+    respawn = _flag("respawn", args["respawn"])
+    sim_time = _flag("use_sim_time", args["use_sim_time"])
     rtf = _number("real_time_factor", args["real_time_factor"], lambda v: v >= 0, "a number >= 0")
     rate = _number("exchange_rate_hz", args["exchange_rate_hz"], lambda v: v > 0, "a number > 0 (Hz)")
     stop = _number("stop_time", args["stop_time"], lambda v: v >= 0, "a number >= 0 (s; 0 = forever)")
@@ -220,6 +232,9 @@ def plan_twin(arguments: dict, config_dir: Path, environ=None, cwd: Path | None 
     path = scenario_path(args["scenario"], config_dir)
 
     extra = twin_node_parameters(rtf, rate, stop, voltage, supervised)
+    if respawn:  # a node started again runs the same command: the motor and rotor must rejoin, not
+        extra.pop("join_wait", None)  # start a new run (at a fresh start they find each other at once)
+    extra["use_sim_time"] = sim_time
     if target is not None:
         extra["speed_target"] = target
     params = scenario_parameter_values(str(path), overrides, extra)  # validates the scenario and every override
@@ -232,7 +247,8 @@ def plan_twin(arguments: dict, config_dir: Path, environ=None, cwd: Path | None 
     if record:
         out = _record_out(args["record_out"], Path.cwd() if cwd is None else Path(cwd))
         given = args["scenario"].strip()
-        rec = {"out": str(out), "scenario": given if path.parent == Path(config_dir) else str(path)}
+        rec = {"out": str(out), "scenario": given if path.parent == Path(config_dir) else str(path),
+               "use_sim_time": sim_time}
         if overrides:
             rec["overrides"] = list(overrides)
         # the recorder's topic names are absolute (/motor/state, as a bag stores them): in a
@@ -242,4 +258,4 @@ def plan_twin(arguments: dict, config_dir: Path, environ=None, cwd: Path | None 
                       if namespace and not t.name.startswith("/"))
         nodes.append(PlannedNode("recorder", namespace, rec, remap))
     return TwinPlan(args["scenario"].strip(), path, namespace, supervised, out, domain_id, tuple(nodes),
-                    tuple(plant_set))
+                    tuple(plant_set), respawn)
