@@ -39,12 +39,17 @@ class Collector(Node):
         super().__init__("test_collector", context=context, namespace=namespace)
         self.data = {t: [] for t in topics}
         self.diagnostics = []
+        self.diagnostics_at = []  # (monotonic wall s, message): when each arrived
         for t in topics:
             if t in typed:
                 create_subscription(self, t, lambda m, t=t: self._on(t, m))
             else:
                 create_subscription(self, t, lambda b, t=t: self._on_raw(t, b), raw=True)
-        create_subscription(self, itf.DIAGNOSTICS, self.diagnostics.append)
+        create_subscription(self, itf.DIAGNOSTICS, self._on_diagnostics)
+
+    def _on_diagnostics(self, msg):
+        self.diagnostics.append(msg)
+        self.diagnostics_at.append((time.monotonic(), msg))
 
     def _on_raw(self, topic, raw):
         ns, _, pos, vel, eff = decode_joint_state(raw)

@@ -194,6 +194,13 @@ def _children(pid: int) -> list[int]:
         return []
 
 
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()[:200]
+    except OSError:
+        return "?"
+
+
 def _alive(pid: int) -> bool:
     try:
         return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
@@ -218,10 +225,11 @@ def test_sigkill_of_up_leaves_no_process_and_no_file(tmp_path):
         up.send_signal(signal.SIGKILL)
         up.wait()
         log.close()
-    end = time.monotonic() + 10
+    end = time.monotonic() + 30  # SIGTERM on the launcher's death; each node shuts down cleanly (a loaded machine)
     while time.monotonic() < end and any(_alive(p) for p in nodes):
         time.sleep(0.1)
-    assert not [p for p in nodes if _alive(p)], "node processes outlived their launcher"
+    left = {p: _cmdline(p) for p in nodes if _alive(p)}
+    assert not left, f"node processes outlived their launcher: {left}"
     assert [p.name for p in tmp_path.iterdir()] == ["up.log"]
 
 

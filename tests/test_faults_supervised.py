@@ -1,0 +1,307 @@
+"""Faults of the supervised graph (issue 17), against the real processes.
+
+One supervised twin (clock, motor, rotor, capture_detector, supervisor as processes,
+Section 5 at wall-clock pace) is given 130 rad/s and takes, in order: a ``kill -9`` of
+its supervisor in its 87 V boost (the motor steps on under the declared safe command
+after ``supervisor_wait``; a restarted supervisor resumes the target), a ``kill -9`` of
+its detector (the supervisor goes stale; a restarted detector publishes from the
+present), a 10 s SIGSTOP of the supervisor (no false stale, ``reached`` kept), and a
+second supervisor (it stands by with an ERROR).  Every verdict is the plant's record
+(rotor speed, motor voltage), and no ``supervisor/status`` instant ever carries two
+contents.  The figures of ``docs/faults.md`` are printed (``pytest -s``).  Then ``up``
+restarts a crashed node, and with ``--no-respawn`` stops.
+"""
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.experimental import EventsExecutor
+from std_msgs.msg import Float64
+
+from rosgraph import ROOT, Collector, isolate, node_process, spin_until
+from sommer_twin.interface import topics as itf
+from sommer_twin.interface.status import SupervisorKey
+from sommer_twin.ros.diagnostics import read_status
+from sommer_twin.ros.topics import create_publisher, create_subscription
+from sommer_twin.tools.launch import twin_params_file
+
+DOMAIN = 131
+TARGET = 130.0
+MODULES = {"clock_node": "clock_node", "motor_node": "motor_node", "rotor_node": "rotor_node",
+           "capture_detector": "capture_detector_node", "supervisor": "supervisor_node"}
+
+
+class SupervisedGraph:
+    """The five node processes and a collector (state, statuses, /diagnostics, arrival times)."""
+
+    def __init__(self, tmp: Path):
+        self.env = isolate(DOMAIN)
+        self.params = twin_params_file(tmp / "params.yaml", "second_kind", None,
+                                       {"voltage_profile": [0.0, 0.0], "real_time_factor": 1.0, "join_wait": 0.0,
+                                        "supervised": True, "peer_timeout": 0.5})
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=DOMAIN)
+        self.collector = Collector(self.context)
+        self.statuses = []     # (wall, stamp ns, identity, values) of supervisor/status
+        self.captures = []     # (wall, stamp ns) of capture/status
+        self.arrivals = []     # (wall, stamp ns) of rotor/state
+        create_subscription(self.collector, itf.SUPERVISOR_STATUS, self._status)
+        create_subscription(self.collector, itf.CAPTURE_STATUS,
+                            lambda m: self.captures.append((time.monotonic(), read_status(m)[0])))
+        create_subscription(self.collector, itf.ROTOR_STATE,
+                            lambda raw: self.arrivals.append((time.monotonic(), _stamp_of(raw))), raw=True)
+        self.target_pub = create_publisher(self.collector, itf.SPEED_TARGET)
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.collector)
+        self.procs = {}
+        for name in MODULES:
+            self.start(name)
+
+    def start(self, name: str, key: str | None = None):
+        proc = node_process(f"sommer_twin.nodes.{MODULES[name]}", self.params, self.env)
+        self.procs[key or name] = proc
+        return proc
+
+    def kill(self, name: str, sig=signal.SIGKILL):
+        proc = self.procs.pop(name)
+        proc.send_signal(sig)
+        proc.wait()
+        return proc
+
+    def _status(self, msg):
+        stamp, _, _, _, values = read_status(msg)
+        self.statuses.append((time.monotonic(), stamp, values.get(SupervisorKey.IDENTITY, ""), values))
+
+    def rotor_time(self) -> float:
+        samples = self.collector.data[itf.ROTOR_STATE]
+        return samples[-1][0] * 1e-9 if samples else -1.0
+
+    def speed(self) -> float:
+        return self.collector.data[itf.ROTOR_STATE][-1][2][-1]
+
+    def voltage(self) -> float:
+        return self.collector.data[itf.MOTOR_STATE][-1][3][0]
+
+    def status(self) -> dict:
+        return self.statuses[-1][3] if self.statuses else {}
+
+    def spin_until(self, predicate, timeout: float) -> bool:
+        return spin_until(self.executor, predicate, timeout)
+
+    def mean_speed(self, seconds: float) -> float:
+        data = self.collector.data[itf.ROTOR_STATE]
+        end = data[-1][0]
+        return float(np.mean([s[2][-1] for s in data if s[0] >= end - seconds * 1e9]))
+
+    def errors(self, since: float = 0.0) -> list[str]:
+        return [f"{s.name}: {s.message}" for wall, arr in self.collector.diagnostics_at
+                for s in arr.status if s.level == b"\x02" and wall >= since]
+
+    def logs(self) -> str:
+        return "\n".join(f"{name}: {line}" for name, p in self.procs.items()
+                         for line in p.output()[1].splitlines() if "waiting for" not in line)[-6000:]
+
+    def close(self):
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in self.procs.values():
+            p.finish(20)
+        self.executor.shutdown()
+        self.collector.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def _stamp_of(raw) -> int:
+    from sommer_twin.interface.cdr import decode_joint_state
+
+    return decode_joint_state(raw)[0]
+
+
+@pytest.fixture(scope="module")
+def graph(tmp_path_factory):
+    g = SupervisedGraph(tmp_path_factory.mktemp("supervised_faults"))
+    try:
+        assert g.spin_until(lambda: g.rotor_time() > 0.05 and g.statuses, 90), g.logs()
+        g.figures = {}
+        yield g
+    finally:
+        print("\nsupervised faults, figures:", g.figures)
+        g.close()
+
+
+def _contradictions(statuses) -> list:
+    """Instants published with two different contents (any identity)."""
+    seen: dict = {}
+    for _, stamp, identity, values in statuses:
+        seen.setdefault(stamp, set()).add(tuple(sorted(values.items())))
+    return [s for s, contents in seen.items() if len(contents) > 1]
+
+
+def test_a_supervisor_killed_mid_boost_leaves_the_motor_safe_and_a_restarted_one_resumes(graph):
+    g = graph
+    # the target, confirmed from the supervisor's own status (a volatile message may be lost)
+    for _ in range(20):
+        g.target_pub.publish(Float64(data=TARGET))
+        if g.spin_until(lambda: g.status().get(SupervisorKey.TARGET) == "130", 1.0):
+            break
+    assert g.status().get(SupervisorKey.TARGET) == "130", g.logs()
+    # the boost past the zone (87.26 V, then its 1 s dwell), on the motor's record
+    assert g.spin_until(lambda: g.voltage() > 80.0 and g.speed() > 100.0
+                        and g.status().get(SupervisorKey.MODE) in ("boost", "dwell"), 60), g.logs()
+    killed = g.kill("supervisor")
+    old_identity = g.statuses[-1][2]
+    safe = float(g.status()[SupervisorKey.SAFE_COMMAND])
+    t_kill, w_kill = time.monotonic(), g.rotor_time()
+    assert g.spin_until(lambda: any("stepping on without it" in e for e in g.errors(t_kill)), 20), g.logs()
+    wall_to_safe = time.monotonic() - t_kill
+    assert g.spin_until(lambda: abs(g.voltage() - safe) < 1e-6, 5), (g.voltage(), safe)
+    sim_at_safe = g.rotor_time()
+    assert g.spin_until(lambda: g.rotor_time() > sim_at_safe + 2.0, 10), "the motor steps on without it"
+    after = [s[2][-1] for s in g.collector.data[itf.ROTOR_STATE] if s[0] >= w_kill * 1e9]
+    g.figures["supervisor kill -9 mid-boost"] = {
+        "wall s to safe state": round(wall_to_safe, 2), "simulated s boosting after the kill": round(sim_at_safe - w_kill, 3),
+        "safe command V": round(safe, 2), "rotor peak speed after the kill rad/s": round(max(after), 2)}
+    assert sim_at_safe - w_kill < 0.1, "the lockstep waited: the boost did not go on in simulated time"
+    assert wall_to_safe < 5.0 + 3.0
+    # a restarted supervisor resumes the target from the motor's mirror and reaches it
+    t_restart = time.monotonic()
+    new = g.start("supervisor")
+    assert g.spin_until(lambda: g.statuses[-1][2] not in ("", old_identity), 60), new.output()[1][-3000:]
+    g.figures["supervisor rejoin wall s"] = round(time.monotonic() - t_restart, 2)
+    assert g.spin_until(lambda: "resumed from" in new.output()[1], 10), new.output()[1][-3000:]
+    assert g.status()[SupervisorKey.TARGET] == "130"
+    assert g.spin_until(lambda: g.status().get(SupervisorKey.OUTCOME) == "reached"
+                        and abs(g.mean_speed(1.0) - TARGET) < 0.01 * TARGET, 120), g.logs()
+    assert not _contradictions(g.statuses)
+    assert killed.returncode == -signal.SIGKILL
+
+
+def test_a_detector_killed_makes_the_supervisor_stale_and_a_restarted_one_publishes_from_the_present(graph):
+    g = graph
+    t_kill = time.monotonic()
+    g.kill("capture_detector")
+    assert g.spin_until(lambda: any(e.startswith("supervisor: stale") for e in g.errors(t_kill)), 20), g.logs()
+    g.spin_until(lambda: False, 4.0)  # the graph goes on on the supervisor's own ticks
+    gaps = [b[0] - a[0] for a, b in zip(g.arrivals, g.arrivals[1:]) if b[0] >= t_kill]
+    g.figures["detector kill -9: longest stall wall s"] = round(max(gaps), 2)
+    assert max(gaps) < 2.0 + 2.0, "the lockstep waits for a stale detector only its timeout"
+    present = g.rotor_time()
+    t_restart = time.monotonic()
+    new = g.start("capture_detector")
+    assert g.spin_until(lambda: g.captures and g.captures[-1][0] > t_restart + 0.1, 60), new.output()[1][-3000:]
+    g.figures["detector rejoin wall s"] = round(time.monotonic() - t_restart, 2)
+    first_new = next(s for w, s in g.captures if w > t_restart)
+    assert first_new * 1e-9 >= present - 0.5, "it starts from the present, not from instant 0"
+    assert g.spin_until(lambda: "joined the running twin" in new.output()[1], 10), new.output()[1][-3000:]
+    assert g.spin_until(lambda: abs(g.mean_speed(1.0) - TARGET) < 0.01 * TARGET, 30)
+
+
+def test_a_paused_supervisor_raises_no_false_stale_and_keeps_reached(graph):
+    g = graph
+    assert g.spin_until(lambda: g.status().get(SupervisorKey.OUTCOME) == "reached", 60), g.logs()
+    sup = g.procs["supervisor"]
+    sup.send_signal(signal.SIGSTOP)
+    time.sleep(0.2)
+    g.spin_until(lambda: False, 10.0)  # 10 s stopped; the motor steps on under the safe (hold) command
+    t_cont = time.monotonic()
+    sup.send_signal(signal.SIGCONT)
+    assert g.spin_until(lambda: g.statuses[-1][0] > t_cont + 3.0, 30)
+    stale = [e for e in g.errors(t_cont) if e.startswith("supervisor") and "stale" in e]
+    assert not stale, stale
+    after = [v for w, _, _, v in g.statuses if w > t_cont]
+    assert after and all(v[SupervisorKey.OUTCOME] == "reached" for v in after), g.logs()
+    assert abs(g.mean_speed(1.0) - TARGET) < 0.01 * TARGET
+
+
+def test_a_second_supervisor_stands_by_with_an_error(graph):
+    g = graph
+    t0 = time.monotonic()
+    second = g.start("supervisor", key="second_supervisor")
+    try:
+        assert g.spin_until(lambda: any("stands by" in e for e in g.errors(t0)), 60), second.output()[1][-3000:]
+        line = next(e for e in g.errors(t0) if "stands by" in e)
+        assert len(set(re.findall(r"supervisor\w*/\w+", line))) >= 2, line  # names both
+        t1 = g.rotor_time()
+        assert g.spin_until(lambda: g.rotor_time() > t1 + 3.0, 20)
+        assert abs(g.mean_speed(3.0) - TARGET) < 0.01 * TARGET
+        identities = {i for w, _, i, _ in g.statuses if w > t0}
+        assert len(identities) == 1, identities
+    finally:
+        g.kill("second_supervisor", signal.SIGINT)
+    assert not _contradictions(g.statuses)
+
+
+def _up(tmp_path, *args, domain=133):
+    env = isolate(domain)
+    log = tmp_path / "up.log"
+    out = open(log, "w")
+    proc = subprocess.Popen([sys.executable, "-m", "sommer_twin.cli", "up", "--scenario", "second_kind", "--voltage",
+                             "30", "--real-time-factor", "2", "--domain-id", str(domain), *args], env=env,
+                            stdout=out, stderr=subprocess.STDOUT, text=True, cwd=str(ROOT))
+    return proc, log, out
+
+
+def _wait_text(log, pattern, timeout):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        text = log.read_text()
+        if re.search(pattern, text):
+            return text
+        time.sleep(0.1)
+    return None
+
+
+def _kill_child(text, name):
+    pid = int(re.findall(rf"{name} pid (\d+)", text)[-1])
+    subprocess.run(["kill", "-9", str(pid)], check=True)
+    return pid
+
+
+def test_up_restarts_a_crashed_node_and_says_so(tmp_path):
+    proc, log, out = _up(tmp_path, domain=133)
+    try:
+        text = _wait_text(log, r"omega +\d", 90)
+        assert text, log.read_text()
+        _kill_child(text, "rotor_node")
+        text = _wait_text(log, r"restarted rotor_node, pid \d+ \(restart 1 of at most 5\)", 30)
+        assert text and "rotor_node killed by SIGKILL: restarting it in 0.5 s" in text, log.read_text()[-3000:]
+        mark = len(text)
+        times = []
+        end = time.monotonic() + 60
+        while time.monotonic() < end and len(times) < 2:  # the twin goes on past the restart
+            times = [float(t) for t in re.findall(r"t +(\d+\.\d+) s \|[^\r\n]*restarted rotor_node x1",
+                                                  log.read_text()[mark:])]
+            times = sorted(set(times))
+            time.sleep(0.2)
+        assert len(times) >= 2 and times[-1] > times[0], log.read_text()[-3000:]
+        assert proc.poll() is None
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(30)
+        out.close()
+    assert proc.returncode == 0, log.read_text()[-3000:]
+
+
+def test_up_without_respawn_stops_on_a_crash(tmp_path):
+    proc, log, out = _up(tmp_path, "--no-respawn", domain=134)
+    try:
+        text = _wait_text(log, r"omega +\d", 90)
+        assert text, log.read_text()
+        _kill_child(text, "motor_node")
+        proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        out.close()
+    text = log.read_text()
+    assert proc.returncode == 1 and "stopped (child exit motor_node=-9)" in text, text[-3000:]
+    assert "restarting" not in text
