@@ -78,3 +78,31 @@ def _settled_cpu(pid: int, window: float = 1.0, timeout: float = 20.0) -> float:
 def _cpu_seconds(pid: int) -> float:
     fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def test_a_recorder_started_first_gets_every_clock_instant_of_an_up_run(tmp_path):
+    """A recorder waiting on the domain is no twin (``up`` starts beside it), and it keeps
+    every /clock message of a run as fast as the machine goes: as many as motor/state."""
+    from rosbags.rosbag2 import Reader
+
+    env = isolate(39)
+    bag = tmp_path / "bag"
+    rec = subprocess.Popen([sys.executable, *ENTRY_POINTS["recorder"](bag)], env=env,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=str(ROOT))
+    try:
+        up = subprocess.run([sys.executable, "-m", "sommer_twin.cli", "up", "--scenario", "second_kind", "--voltage",
+                             "60", "--real-time-factor", "0", "--duration", "8", "--domain-id", "39", "--quiet"],
+                            env=env, capture_output=True, text=True, timeout=180, cwd=str(ROOT))
+        assert up.returncode == 0, up.stdout + up.stderr
+        time.sleep(1.0)
+        rec.send_signal(signal.SIGINT)
+        _, err = rec.communicate(timeout=30)
+    finally:
+        if rec.poll() is None:
+            rec.kill()
+    assert rec.returncode == 0, err
+    with Reader(bag) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        clock = [t for _, t, _ in reader.messages([c for c in reader.connections if c.topic == "/clock"])]
+    assert counts["/motor/state"] >= 8001 and counts["/clock"] == counts["/motor/state"], counts
+    assert np.all(np.diff(clock) == 1_000_000)

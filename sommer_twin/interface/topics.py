@@ -49,9 +49,11 @@ STATE_QOS = QosSpec(depth=10000, reliable=True, transient_local=True)
 #: commands: reliable, volatile (a command is for now, not for late joiners); the
 #: default QoS of ``ros2 topic pub`` matches
 COMMAND_QOS = QosSpec(depth=100, reliable=True, transient_local=False)
-#: /clock: reliable and transient-local with depth 1, so a late joiner learns the present
-#: simulated time at once (compatible with rclpy's best-effort, volatile TimeSource)
-CLOCK_QOS = QosSpec(depth=1, reliable=True, transient_local=True)
+#: /clock: reliable and transient-local, so a late joiner learns the present simulated time at
+#: once (compatible with rclpy's best-effort, volatile TimeSource); as deep as the state
+#: topics (10 s at 1 kHz), so a recorder gets every instant they have -- with depth 1 the
+#: writer overwrote what a lagging reader had not yet acknowledged (a 20 s bag lacked 12 %)
+CLOCK_QOS = QosSpec(depth=10000, reliable=True, transient_local=True)
 #: events (diagnostics): reliable, volatile, a short queue
 EVENT_QOS = QosSpec(depth=10, reliable=True, transient_local=False)
 #: the lockstep pair's mirrors of each other: the latest only, kept for a late joiner

@@ -12,6 +12,7 @@ import sys
 import time
 
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 from ..cosim.steppers import ExchangeClock
@@ -59,6 +60,16 @@ class ClockNode(Node):
             except RCLError as exc:  # a last message may race the context at shutdown
                 if self.context.ok() and "context is invalid" not in str(exc):
                     raise
+
+
+    def destroy_node(self):
+        """Wait (at most 2 s) until every reliable subscriber -- a recorder -- has
+        acknowledged every /clock message: the tail of a fast run is not dropped."""
+        try:
+            self.pub.wait_for_all_acked(Duration(seconds=2))
+        except Exception:  # the context is gone already: nothing more can be delivered
+            pass
+        return super().destroy_node()
 
 
 def main(args=None):

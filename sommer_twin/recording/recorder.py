@@ -15,19 +15,20 @@ from __future__ import annotations
 
 from typing import Iterable
 
-from ..interface.topics import RECORDED_TOPICS, STATE_TOPICS, qualified, topic_spec
+from ..interface.topics import CLOCK, RECORDED_TOPICS, STATE_TOPICS, qualified, topic_spec
 from .bag_writer import BagWriter
 from .topics import STAMPED_TYPES, default_qos, qos_from_rclpy, stamp_ns
 
 __all__ = ["Recorder", "subscription_qos"]
 
-_DURABLE = frozenset(t.qualified for t in STATE_TOPICS)
+_DURABLE = frozenset(t.qualified for t in (*STATE_TOPICS, CLOCK))
 
 
 def subscription_qos(topic: str):
     """The recorder's (and the live bridge's) QoS: reliable, 10 s deep, transient-local on
-    the state topics only (a late recorder gets their history; a transient-local /clock
-    would hand it the present time ahead of that history)."""
+    the state topics and /clock (a recorder started before the run still matches the writers
+    a moment after their first messages: their history brings those; a late recorder gets
+    the last 10 s of each, /clock as deep as the state)."""
     from ..ros.topics import subscriber_qos
 
     return subscriber_qos(qualified(topic) in _DURABLE)

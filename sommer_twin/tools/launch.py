@@ -125,7 +125,7 @@ def running_twin(ros, namespace: str = "", wait: float = 3.0) -> list[str]:
 
     probe = ros.add(Node("sommer_twin_probe", context=ros.context))
     ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
-    ours = {n.executable for n in itf.NODES}
+    ours = {n.executable for n in itf.GRAPH_NODES + itf.SUPERVISION_NODES}  # a recorder or bridge waiting is no twin
     topics = [f"{ns}/{t.name}" for t in itf.STATE_TOPICS]
 
     def found():
@@ -145,6 +145,8 @@ def running_twin(ros, namespace: str = "", wait: float = 3.0) -> list[str]:
 PLANT_EXECUTABLES = ("motor_node", "rotor_node")
 #: s a restarted motor or rotor node waits for its peer's history (the parameter's default)
 JOIN_WAIT_DEFAULT = 5.0
+#: s ``up --duration`` waits, once the rotor has reached the duration, for /clock to follow
+CLOCK_CATCH_UP = 10.0
 
 
 class TwinProcesses:
@@ -242,12 +244,20 @@ class StatusMonitor:
         #: restarts by node, shown on the status line
         self.restarts: dict = {}
         self._diagnostics = create_publisher(self.node, itf.DIAGNOSTICS)
+        #: s: the twin's /clock (it follows the rotor; at real-time factor 0 it may lag)
+        self.clock = math.nan
+        create_subscription(self.node, itf.CLOCK, self._clock, raw=True)
         create_subscription(self.node, itf.MOTOR_STATE, self._motor, raw=True)
         create_subscription(self.node, itf.ROTOR_STATE, self._rotor, raw=True)
         create_subscription(self.node, itf.ROTOR_WHIRL, self._whirl, raw=True)
         if supervised:
             create_subscription(self.node, itf.CAPTURE_STATUS, self._capture)
             create_subscription(self.node, itf.SUPERVISOR_STATUS, self._supervisor)
+
+    def _clock(self, raw):
+        from ..interface.cdr import decode_stamp_ns
+
+        self.clock = decode_stamp_ns(raw) * 1e-9
 
     def _motor(self, raw):
         _, _, _, vel, eff = self.decode(raw)
@@ -358,6 +368,7 @@ def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None
                 mon = StatusMonitor(ros.context, namespace, supervised)
                 ros.add(mon.node)
                 last = 0.0
+                reached_at = None
                 while not ros.stopped:
                     ros.spin_once(0.05)
                     dead = {n: c for n, c in procs.exited().items() if respawner is None or
@@ -386,8 +397,12 @@ def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None
                         print(f"\rsommer_twin up: {said}", file=out, flush=True)
                         mon.report(1, said, n)
                     if duration > 0 and mon.values["t"] >= duration - 1e-9:
-                        why = "duration reached"
-                        break
+                        # the end of the run, once /clock has caught up with it (it follows the
+                        # rotor, one message per instant: a recorder takes every one)
+                        reached_at = reached_at or time.monotonic()
+                        if mon.clock >= duration - 1e-9 or time.monotonic() - reached_at > CLOCK_CATCH_UP:
+                            why = "duration reached"
+                            break
                     now = time.monotonic()
                     if status and now - last > 0.2:
                         last = now
