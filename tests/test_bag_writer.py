@@ -66,6 +66,23 @@ def test_mcap_layout_is_what_ros2_bag_expects(tmp_path):
     assert scan.metadata["sommer_twin"]["sommer_twin.scenario"] == "second_kind"
 
 
+def test_the_twins_metadata_record_is_in_the_summary_index(tmp_path):
+    """What a reader going by the summary sees (the reference ``mcap`` library): rosbag2's
+    record and the project's, and statistics that count both."""
+    from mcap.reader import make_reader
+
+    synthetic_bag(tmp_path / "b", 300)
+    with open(tmp_path / "b" / "b.mcap", "rb") as f:
+        reader = make_reader(f)
+        records = {m.name: m.metadata for m in reader.iter_metadata()}
+        summary = reader.get_summary()
+    assert set(records) == {"rosbag2", "sommer_twin"}
+    assert records["sommer_twin"]["sommer_twin.scenario"] == "second_kind"
+    assert summary.statistics.metadata_count == 2 and len(summary.metadata_indexes) == 2
+    assert sum(1 for _ in make_reader(open(tmp_path / "b" / "b.mcap", "rb")).iter_messages()) == \
+        summary.statistics.message_count
+
+
 def test_schema_hashes_match_the_installed_ros_types():
     import json
     import sys

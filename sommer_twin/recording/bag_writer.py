@@ -71,6 +71,7 @@ class _FlushingMcapWriter(McapWriter):
     def __init__(self, path: Path, compression: CompressionMode) -> None:
         super().__init__(path, compression)
         self._chunk_t0: int | None = None
+        self._own_metadata: list[tuple[int, int, str]] = []  # (offset, length, name) of write_metadata's
         self.bio.flush()
 
     def write(self, connection, timestamp: int, data) -> None:
@@ -109,11 +110,44 @@ class _FlushingMcapWriter(McapWriter):
         self.bio.flush()
 
     def close(self, version: int, metadata: str) -> None:
-        """rosbags writes ``ros_distro: rosbags`` into the bag's rosbag2 record: the distro."""
-        super().close(version, metadata.replace(_ROSBAGS_DISTRO, f"ros_distro: {ros_distro()}"))
+        """rosbags writes ``ros_distro: rosbags`` into the bag's rosbag2 record: the distro.
+
+        rosbags' summary indexes only its own ``rosbag2`` metadata record; the records of
+        :meth:`write_metadata` get a MetadataIndex beside it (and the Statistics record
+        counts them), so a reader going by the summary (``mcap``'s ``iter_metadata``) sees
+        them too.  rosbags writes its summary through ``storage_mcap.write_record``: that
+        one call is wrapped for the duration of the close.
+        """
+        import rosbags.rosbag2.storage_mcap as storage
+
+        ours, original = list(self._own_metadata), storage.write_record
+        extra = len(ours)
+
+        def write_record(bio, op, rec):
+            if op == 0x0B and extra:  # Statistics: the metadata count (after u64, u16, u32, u32)
+                raw = bytearray(rec.getbuffer())
+                raw[18:22] = (int.from_bytes(raw[18:22], "little") + extra).to_bytes(4, "little")
+                rec = BytesIO(bytes(raw))
+                rec.seek(0, 2)
+            original(bio, op, rec)
+            if op == 0x0D:  # after rosbags' MetadataIndex, in the same summary group
+                for offset, length, name in ours:
+                    index = BytesIO()
+                    index.write(offset.to_bytes(8, "little") + length.to_bytes(8, "little"))
+                    write_string(index, name)
+                    original(bio, 0x0D, index)
+                ours.clear()
+
+        storage.write_record = write_record
+        try:
+            super().close(version, metadata.replace(_ROSBAGS_DISTRO, f"ros_distro: {ros_distro()}"))
+        finally:
+            storage.write_record = original
 
     def write_metadata(self, name: str, values: dict[str, str]) -> None:
-        """A Metadata record (op 0x0C) in the data section, outside any chunk."""
+        """A Metadata record (op 0x0C) in the data section, outside any chunk (indexed in
+        the summary at :meth:`close`)."""
+        start = self.bio.tell()
         rec = BytesIO()
         write_string(rec, name)
         sub = BytesIO()
@@ -123,6 +157,7 @@ class _FlushingMcapWriter(McapWriter):
         write_uint32(rec, sub.tell())
         rec.write(sub.getbuffer())
         write_record(self.bio, 0x0C, rec)
+        self._own_metadata.append((start, self.bio.tell() - start, name))
         self.bio.flush()
 
 
