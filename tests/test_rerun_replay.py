@@ -331,11 +331,38 @@ def test_supervised_bag_shows_the_capture_and_the_supervisors_plan(replays):
     plan = _texts(rrd, "/events/supervisor")
     assert len(plan) >= 6
     for mode in ("dip", "boost", "dwell", "descend", "hold"):
-        assert any(t.startswith(f"supervisor {mode}: ") for t in plan), mode
+        assert any(t.startswith(f"supervisor {mode}, ") and "target 130 rad/s" in t for t in plan), mode
+    assert plan[1].startswith("supervisor dip, new target 130 rad/s pending: ")  # the target arrives
     # one-series plots hide their legend (their title says it); the speed plot keeps it
     speed = [v for v in views if v.get("origin") == "/rotor/speed"]
     assert speed and speed[0].get("legend_visible") in (None, True)
     assert all(v.get("legend_visible") is False for v in views if v["class"] == "TimeSeries" and v not in speed)
+
+
+def test_a_target_change_while_holding_is_an_event_in_the_log(tmp_path):
+    """Mode, target or outcome: each change is a line (a new target while holding changes
+    neither the mode nor, at once, the plan)."""
+    import rerun as rr
+
+    from sommer_twin.viz.replay import TwinLogger
+
+    def status(t, mode, target, outcome, plan="hold 130.0 rad/s"):
+        return (int(t * 1e9), 0, mode, {"mode": mode, "target_rad_s": target, "outcome": outcome, "plan": plan,
+                                        "goal_rad_s": target, "reason": ""})
+
+    rec = rr.RecordingStream("sommer_twin_test")
+    path = tmp_path / "events.rrd"
+    rec.save(str(path))
+    logger = TwinLogger(rec)
+    logger.supervisor_statuses([status(0.0, "hold", "130", "reached"), status(0.02, "hold", "130", "reached"),
+                                status(0.04, "hold", "140", "pending"), status(0.06, "hold", "140", "pending")])
+    logger.supervisor_statuses([status(0.08, "hold", "140", "reached")])  # a next batch (the live bridge)
+    rec.flush()
+    rec.disconnect()
+    assert _texts(path, "/events/supervisor") == [
+        "supervisor hold, target 130 rad/s reached: hold 130.0 rad/s",
+        "supervisor hold, new target 140 rad/s pending: hold 130.0 rad/s",
+        "supervisor hold, target 140 rad/s reached: hold 130.0 rad/s"]
 
 
 @pytest.mark.parametrize("name", ["second_kind", "first_kind_lateral"])

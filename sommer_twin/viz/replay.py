@@ -301,11 +301,14 @@ class TwinLogger:
         if goals:
             self._style(ENTITIES["goal"], "supervisor goal speed [rad/s]", (0, 0, 0))
             self._scalars(ENTITIES["goal"], _seconds([g[0] for g in goals]), np.array([g[1] for g in goals]))
-        modes = [r[3].get(SupervisorKey.MODE) for r in records]
-        prev = [self._last_mode] + modes[:-1]
-        changes = [i for i in range(len(records)) if modes[i] != prev[i]]
-        self._last_mode = modes[-1]
-        texts = [_supervisor_text(records[i][3]) for i in changes]
+        # an event is a change of mode, target or outcome, as the supervisor node logs them
+        # (a new target while holding changes neither mode nor plan wording at once)
+        keys = [tuple(r[3].get(k) for k in (SupervisorKey.MODE, SupervisorKey.TARGET, SupervisorKey.OUTCOME))
+                for r in records]
+        prev = [self._last_mode] + keys[:-1]
+        changes = [i for i in range(len(records)) if keys[i] != prev[i]]
+        self._last_mode = keys[-1]
+        texts = [_supervisor_text(records[i][3], prev[i]) for i in changes]
         self.text(ENTITIES["supervisor_events"], [records[i][0] for i in changes], texts,
                   [_LEVELS.get(records[i][1], "INFO") for i in changes])
 
@@ -318,11 +321,18 @@ class TwinLogger:
         self.samples[entity] = self.samples.get(entity, 0) + len(texts)
 
 
-def _supervisor_text(values: dict) -> str:
-    """``supervisor <mode>: <plan> (<reason>)``, leaving out what is empty."""
+def _supervisor_text(values: dict, before=None) -> str:
+    """``supervisor <mode>, target <v> rad/s <outcome>: <plan> (<reason>)``, leaving out what
+    is empty; a target or outcome that changed from ``before`` (mode, target, outcome) says so."""
     plan, reason = values.get(SupervisorKey.PLAN, ""), values.get(SupervisorKey.REASON, "")
-    return (f"supervisor {values.get(SupervisorKey.MODE, '?')}" + (f": {plan}" if plan else "")
-            + (f" ({reason})" if reason else ""))
+    target, outcome = values.get(SupervisorKey.TARGET, ""), values.get(SupervisorKey.OUTCOME, "")
+    head = f"supervisor {values.get(SupervisorKey.MODE, '?')}"
+    if target not in ("", "nan"):
+        new = before is not None and before[1] not in (None, target)
+        head += f", {'new ' if new else ''}target {target} rad/s"
+        if outcome:
+            head += f" {outcome}"
+    return head + (f": {plan}" if plan else "") + (f" ({reason})" if reason else "")
 
 
 def diagnostics_text(payloads, skip=()):
