@@ -340,7 +340,7 @@ def test_supervised_bag_shows_the_capture_and_the_supervisors_plan(replays):
 
 
 def test_a_target_change_while_holding_is_an_event_in_the_log(tmp_path):
-    """Mode, target or outcome: each change is a line (a new target while holding changes
+    """Mode, target or outcome: each change is an event (a new target while holding changes
     neither the mode nor, at once, the plan)."""
     import rerun as rr
 
@@ -359,9 +359,10 @@ def test_a_target_change_while_holding_is_an_event_in_the_log(tmp_path):
     logger.supervisor_statuses([status(0.08, "hold", "140", "reached")])  # a next batch (the live bridge)
     rec.flush()
     rec.disconnect()
+    # a line longer than the log panel goes on, indented, at word boundaries (never cut)
     assert _texts(path, "/events/supervisor") == [
         "supervisor hold, target 130 rad/s reached: hold 130.0 rad/s",
-        "supervisor hold, new target 140 rad/s pending: hold 130.0 rad/s",
+        "supervisor hold, new target 140 rad/s pending: hold 130.0", "    rad/s",
         "supervisor hold, target 140 rad/s reached: hold 130.0 rad/s"]
 
 

@@ -16,6 +16,7 @@ every sample.  The plots open on the bag's whole time range.
 from __future__ import annotations
 
 import json
+import textwrap
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,6 +47,8 @@ MAX_POINTS = 4000
 #: how the viewer aggregates a line when several points fall on one pixel: min/max, so
 #: that a zoomed-out plot never averages a peak away
 _AGGREGATION = "MinMax"
+#: characters per line of an event in the log panel (its body column at the default layout)
+EVENT_WIDTH = 60
 
 
 def envelope_indices(values, max_points: int | None) -> np.ndarray:
@@ -313,8 +316,20 @@ class TwinLogger:
                   [_LEVELS.get(records[i][1], "INFO") for i in changes])
 
     def text(self, entity: str, t_ns, texts, levels):
+        """Text log lines at simulated times ``t_ns``.  An event longer than
+        :data:`EVENT_WIDTH` characters goes on as indented rows of the same instant and
+        level, broken at word boundaries: the log panel cuts a long row at its edge, and
+        shows only the first line of a multi-line one."""
         if not len(texts):
             return
+        rows_t, rows, row_levels = [], [], []
+        for t, text, level in zip(t_ns, texts, levels):
+            lines = textwrap.wrap(text, EVENT_WIDTH, subsequent_indent="    ", break_long_words=False,
+                                  break_on_hyphens=False) or [text]
+            rows_t += [t] * len(lines)
+            rows += lines
+            row_levels += [level] * len(lines)
+        t_ns, texts, levels = rows_t, rows, row_levels
         rr = self.rr
         rr.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=_seconds(t_ns))],
                         columns=rr.TextLog.columns(text=list(texts), level=list(levels)), recording=self.rec)
