@@ -153,10 +153,12 @@ def test_a_rotor_then_a_motor_killed_after_10_s_rejoin_and_the_run_stays_exact(g
         old.send_signal(signal.SIGKILL)
         old.wait()
         killed_at = graph.rotor_time()
+        started = time.monotonic()
         new = graph.procs[name] = node_process(f"sommer_twin.nodes.{name}", graph.params, graph.env)
         # the collector may still hold a backlog from before the kill (a loaded machine): wait
         # for the new node's own word that it rejoined, then for the run to go on past that
         assert graph.spin_until(lambda: "rejoined the running twin" in new.output()[1], 60), graph.logs()
+        print(f"\n{name} restarted after kill -9: rejoined {time.monotonic() - started:.2f} s (wall) after its start")
         rejoined_seen = graph.rotor_time()
         assert graph.spin_until(lambda: graph.rotor_time() > max(killed_at, rejoined_seen) + 1.0, 40), graph.logs()
     data = graph.collector.data
