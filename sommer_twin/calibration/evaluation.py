@@ -324,8 +324,10 @@ def loop_table(rows) -> str:
         f = row["figures"]
 
         def cell(x):
+            hold = (f"; hold predicted {x['model_hold_command']:.2f} V, the plant's {x['plant_hold_command']:.2f} V"
+                    if "model_hold_command" in x else "")
             return (f"{x['outcome']} after {x['attempts']} boost{'s' if x['attempts'] != 1 else ''}, "
-                    f"{x['mean_speed_rad_s']:.2f} rad/s")
+                    f"{x['mean_speed_rad_s']:.2f} rad/s{hold}")
 
         lines.append(f"| `{row['id']}` | {row['what']} | {cell(f['nominal'])} | {cell(f['fitted'])} | "
                      f"{'yes' if row['pass'] else 'NO'} |")
