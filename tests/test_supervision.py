@@ -169,6 +169,14 @@ def test_a_detector_back_from_stale_keeps_a_reached_goal_and_the_safe_command_ho
         assert sup.status.outcome == "reached" and sup.status.mode == "hold", sup.status
 
 
+def test_the_start_instant_a_status_declares_orders_two_supervisors_to_the_microsecond():
+    from sommer_twin.supervision.supervisor import SupervisorStatus
+
+    earlier, later = SupervisorStatus(0.0, started=1797527099.9), SupervisorStatus(0.0, started=1797527103.87)
+    a, b = (float(st.values()["started"]) for st in (earlier, later))
+    assert a < b and abs(b - 1797527103.87) < 1e-6 and SupervisorStatus(0.0).values()["started"] == ""
+
+
 def test_a_stale_detector_without_a_target_commands_nothing():
     """An idle supervisor controls nothing: a slow detector must not overwrite the
     motor's own schedule (a ramp recorded in a sample bag)."""

@@ -154,7 +154,10 @@ class SupervisorStatus:
         def f(x):  # not known: an empty value, never "nan"
             return "" if isinstance(x, float) and math.isnan(x) else f"{x:.6g}" if isinstance(x, float) else str(x)
 
-        return {key: f(getattr(self, name)) for name, key in SUPERVISOR_KEYS.items()}
+        values = {key: f(getattr(self, name)) for name, key in SUPERVISOR_KEYS.items()}
+        if math.isfinite(self.started):  # s since the epoch to the microsecond: with 6 digits two supervisors
+            values[SUPERVISOR_KEYS["started"]] = f"{self.started:.6f}"  # minutes apart could swap order
+        return values
 
 
 @dataclass
