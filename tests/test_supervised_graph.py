@@ -99,10 +99,10 @@ def test_statuses_are_stamped_readable_diagnostics():
     stamps = [s for s, *_ in got["capture"]]
     assert stamps[:3] == [0, 20_000_000, 40_000_000] and all(s % 20_000_000 == 0 for s in stamps)
     stamp, level, name, message, values = got["capture"][-1]
-    assert name == "capture_detector" and level == 2 and message.startswith("captured: second kind, parametric")
+    assert name == "capture_detector_node" and level == 2 and message.startswith("captured: second kind, parametric")
     assert float(values["speed_rad_s"]) == pytest.approx(89.65, abs=0.5) and float(values["speed_ratio"]) < 0.9
     assert all(v != "nan" for *_, vals in got["capture"] for v in vals.values())
-    assert {n for _, _, n, _, _ in got["diagnostics"]} >= {"capture_detector", "supervisor"}
+    assert {n for _, _, n, _, _ in got["diagnostics"]} >= {"capture_detector_node", "supervisor_node"}
     assert got["supervisor"][-1][4]["mode"] == "idle"
 
 
@@ -198,7 +198,7 @@ def test_up_supervised_follows_a_target_from_a_tool(tmp_path):
     log = tmp_path / "up.log"
     with open(log, "w") as out_file:
         up = subprocess.Popen([sys.executable, "-m", "sommer_twin.cli", "up", "--scenario", "second_kind",
-                               "--supervised", "--voltage", "60", "--real-time-factor", "4", "--duration", "16",
+                               "--supervised", "--voltage", "60", "--real-time-factor", "4", "--duration", "30",
                                "--domain-id", "74"], env=env, stdout=out_file, stderr=subprocess.STDOUT, text=True,
                               cwd=str(ROOT))
     try:
@@ -219,4 +219,4 @@ def test_up_supervised_follows_a_target_from_a_tool(tmp_path):
     assert any("captured: second kind" in l for l in lines)
     assert any("supervisor " in l and "-> 130 rad/s" in l for l in lines)
     names = re.findall(r"(\w+) pid \d+", next(l for l in out.splitlines() if " pid " in l))
-    assert set(names) == {"clock_node", "motor_node", "rotor_node", "capture_detector", "supervisor"}
+    assert set(names) == {"clock_node", "motor_node", "rotor_node", "capture_detector_node", "supervisor_node"}

@@ -27,7 +27,7 @@ DASK = str(Path(sys.executable).parent / "dask")
 QUICK = ["--grid", "input.command=70:90:3", "--grid", "structure.external_damping=60:100:2",
          "--set", "simulation.duration=20", "--set", "simulation.summary_window=5", "--quantity", "outcome"]
 #: 16 points of ~0.1 s each (40 s at dt = 5e-5 s): long enough to interrupt or kill a worker mid-sweep
-SLOW = ["input.command=60:90:16"], ["simulation.duration=40", "simulation.time_step=5e-5",
+SLOW = ["input.command=60:90:16"], ["simulation.duration=120", "simulation.time_step=5e-5",
                                     "simulation.summary_window=5"]
 
 
