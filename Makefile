@@ -10,7 +10,7 @@ STAMP  := $(VENV)/.installed
 $(PY):
 	$(PYTHON) -m venv $(VENV)
 
-$(STAMP): requirements.txt setup.py setup.cfg | $(PY)
+$(STAMP): requirements.txt setup.py setup.cfg sommer_twin/interface/topics.py | $(PY)  # topics.py: the executables
 	$(PY) -m pip install --quiet --upgrade pip 'setuptools>=70' wheel
 	$(PY) -m pip install --quiet -r requirements.txt
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .

@@ -5,7 +5,7 @@
     ros2 launch sommer_twin twin.launch.py scenario:=second_kind voltage:=60.0 supervised:=true \\
         speed_target:=130.0 record:=true record_out:=/tmp/run1 namespace:=twin1
 
-clock_node, motor_node and rotor_node (plus capture_detector and supervisor with
+clock_node, motor_node and rotor_node (plus capture_detector_node and supervisor_node with
 ``supervised:=true``, and the recorder with ``record:=true``) as processes, each with
 the scenario's parameters and the launch's (``sommer_twin.tools.launch_plan`` decides
 them and checks every argument: a bad one is a one-line error before anything starts).
@@ -60,7 +60,7 @@ def _twin(context):
                    function=lambda _context: shutil.rmtree(files, ignore_errors=True))]))]
     for node in plan.nodes:
         params = write_params_file(files / f"{node.executable}.yaml", node.parameters)
-        again = plan.respawn and node.executable != "recorder"  # a recorder does not overwrite its bag
+        again = plan.respawn and node.executable != "recorder_node"  # a recorder does not overwrite its bag
         exit_action = ({"respawn": True, "respawn_delay": RESPAWN_DELAY, "respawn_max_retries": RESPAWN_MAX_RETRIES}
                        if again else {"on_exit": Shutdown(reason=f"{node.executable} exited")})
         actions.append(Node(

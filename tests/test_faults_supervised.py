@@ -189,7 +189,7 @@ def test_a_detector_killed_makes_the_supervisor_stale_and_a_restarted_one_publis
     g = graph
     t_kill = time.monotonic()
     g.kill("capture_detector")
-    assert g.spin_until(lambda: any(e.startswith("supervisor: stale") for e in g.errors(t_kill)), 20), g.logs()
+    assert g.spin_until(lambda: any(e.startswith("supervisor_node: stale") for e in g.errors(t_kill)), 20), g.logs()
     g.spin_until(lambda: False, 4.0)  # the graph goes on on the supervisor's own ticks
     gaps = [b[0] - a[0] for a, b in zip(g.arrivals, g.arrivals[1:]) if b[0] >= t_kill]
     g.figures["detector kill -9: longest stall wall s"] = round(max(gaps), 2)

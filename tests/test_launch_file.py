@@ -127,7 +127,7 @@ def test_arguments_read_well(launch_file):
 def test_supervised_recorded_twin(launch_file, tmp_path, monkeypatch):
     actions, nodes = _launch(launch_file, tmp_path, monkeypatch, scenario="second_kind", voltage="60.0",
                              supervised="true", record="true", record_out="bag1")
-    wanted = [n.executable for n in itf.GRAPH_NODES + itf.SUPERVISION_NODES] + ["recorder"]
+    wanted = [n.executable for n in itf.GRAPH_NODES + itf.SUPERVISION_NODES] + ["recorder_node"]
     assert [n.kwargs["executable"] for n in nodes] == wanted
     known = {n.executable for n in itf.NODES}
     for node in nodes:
@@ -253,7 +253,7 @@ def test_plant_set_reaches_the_motor_and_rotor_only(tmp_path):
     by = {n.executable: n.parameters for n in plan.nodes}
     for name in ("motor_node", "rotor_node"):
         assert by[name]["drive.torque_constant"] == 0.55 and by[name]["drive.resistance"] == 4.5
-    for name in ("capture_detector", "supervisor", "clock_node"):
+    for name in ("capture_detector_node", "supervisor_node", "clock_node"):
         assert by[name]["drive.torque_constant"] == 0.5 and by[name]["drive.resistance"] == 4.5
     assert "plant drive.torque_constant=0.55" in plan.summary()
     with pytest.raises(ParameterError, match=r"^unknown key 'drive.torque_konstant'"):

@@ -120,7 +120,7 @@ def test_what_fixes_the_run_is_read_only_and_says_why(twin):
 def test_every_parameter_either_runs_or_is_read_only(twin):
     """No parameter of any node accepts a value and ignores it."""
     nodes = {"motor_node": twin.motor, "rotor_node": twin.rotor, "clock_node": twin.clock,
-             "capture_detector": twin.detector, "supervisor": twin.supervisor}
+             "capture_detector_node": twin.detector, "supervisor_node": twin.supervisor}
     for name, node in nodes.items():
         client = Client(twin, name)
         runtime = {s.name for s in NODE_PARAMETERS[name] if s.runtime}
@@ -134,7 +134,7 @@ def test_every_parameter_either_runs_or_is_read_only(twin):
 
 
 def test_a_speed_target_set_as_a_parameter_is_taken(twin):
-    sup = Client(twin, "supervisor")
+    sup = Client(twin, "supervisor_node")
     result = sup.set("speed_target", 130.0)
     assert result.successful, result.reason
     assert twin.supervisor.supervisor.target == 130.0
@@ -158,6 +158,29 @@ def test_help_answers_without_starting_a_node():
         for spec in NODE_PARAMETERS[executable]:
             assert spec.name in out, (executable, spec.name)
         assert "[INFO]" not in err, (executable, err)  # no node was created
+
+
+def test_one_naming_convention_with_the_old_names_kept():
+    """Executable = the node's default name = the module under sommer_twin.nodes, ending in
+    _node; the names before the convention stay installed as aliases of the same node."""
+    from sommer_twin.interface.topics import console_scripts
+
+    scripts = dict(line.split(" = ") for line in console_scripts())
+    for node in NODES:
+        assert node.executable.endswith("_node") and node.module == f"sommer_twin.nodes.{node.executable}"
+        for name in (node.executable, *node.aliases):
+            assert scripts[name] == f"{node.module}:main"
+    assert {a for n in NODES for a in n.aliases} == {"capture_detector", "supervisor", "recorder", "rerun_bridge"}
+    import importlib
+
+    for node in NODES:
+        module = importlib.import_module(node.module)
+        cls = next(v for v in vars(module).values() if getattr(v, "EXECUTABLE", None) == node.executable)
+        assert cls.EXECUTABLE == node.executable
+    alias = ROOT / ".venv" / "bin" / "supervisor"
+    if alias.exists():  # an installed alias answers as the node it names
+        out = subprocess.run([str(alias), "--help"], capture_output=True, text=True, timeout=120).stdout
+        assert out.startswith("supervisor_node: ")
 
 
 def test_specs_are_consistent():

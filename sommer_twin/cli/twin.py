@@ -65,7 +65,7 @@ def register(sub) -> None:
                    help="a crashed node stops the twin (default: it is restarted, at most 5 times with "
                         "back-off from 0.5 s, and rejoins)")
     p.add_argument("--supervised", action="store_true",
-                   help="also start capture_detector and supervisor (then: ros2 topic pub supervisor/speed_target "
+                   help="also start capture_detector_node and supervisor_node (then: ros2 topic pub supervisor/speed_target "
                         "std_msgs/msg/Float64 \"{data: 130.0}\")")
     p.set_defaults(func=_cmd_up)
 

@@ -148,7 +148,7 @@ NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
         CONTROL_PERIOD,
     ),
     "clock_node": (EXCHANGE_RATE,),
-    "capture_detector": (
+    "capture_detector_node": (
         EXCHANGE_RATE, CONTROL_PERIOD, SCENARIO_FILE,
         _p("measurement_noise", 0.0, "", "sensor noise: multiplicative Gaussian noise on every measured "
            "channel (voltage, current, speeds, whirl), 1-sigma as a fraction of the reading", low=0.0, high=0.49),
@@ -158,7 +158,7 @@ NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
            low=0.0),
         _p("noise_seed", 0, "", "seed of the sensor noise", low=0, integer=True),
     ),
-    "supervisor": (
+    "supervisor_node": (
         EXCHANGE_RATE, CONTROL_PERIOD, SCENARIO_FILE,
         _p("detector_timeout", 2.0, "s", "wall-clock silence of the detector before the supervisor holds the "
            "present voltage", runtime=True, low=0.0, low_open=True),
@@ -174,7 +174,7 @@ NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
         _p("speed_target_time", 0.0, "s", "simulated time at which the start-up speed_target takes effect",
            low=0.0),
     ),
-    "recorder": (
+    "recorder_node": (
         _p("out", "", "", "bag directory (must not exist; default sommer_twin_<date>_<time>)"),
         _p("topics", [""], "", "topics to record (default: every interface topic)"),
         _p("scenario", "", "", "scenario name stored in the bag (the replay draws its reference lines)"),
@@ -184,7 +184,7 @@ NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
         _p("compression_level", 3, "", "zstd level", low=1, high=22, integer=True),
         _p("message_index", True, "", "write MCAP message indexes"),
     ),
-    "rerun_bridge": (
+    "rerun_bridge_node": (
         _p("save", "", "", ".rrd file to write (empty: none)"),
         _p("connect", "", "", "Rerun viewer to stream to (e.g. rerun+http://127.0.0.1:9876/proxy)"),
         _p("spawn", False, "", "spawn a local Rerun viewer"),
@@ -200,10 +200,10 @@ SUBSCRIBES = {
                    "motor/last_state", "supervisor/status (supervised)"),
     "rotor_node": ("motor/state", "rotor/last_state"),
     "clock_node": ("rotor/state",),
-    "capture_detector": ("rotor/samples",),
-    "supervisor": ("supervisor/speed_target", "capture/status", "rotor/samples (while the detector is missing)"),
-    "recorder": ("every interface topic (parameter topics)",),
-    "rerun_bridge": ("motor/state", "rotor/state", "rotor/whirl", "/diagnostics", "capture/status",
+    "capture_detector_node": ("rotor/samples",),
+    "supervisor_node": ("supervisor/speed_target", "capture/status", "rotor/samples (while the detector is missing)"),
+    "recorder_node": ("every interface topic (parameter topics)",),
+    "rerun_bridge_node": ("motor/state", "rotor/state", "rotor/whirl", "/diagnostics", "capture/status",
                      "supervisor/status"),
 }
 
@@ -216,12 +216,12 @@ EXAMPLES = {
     "rotor_node": f"ros2 run sommer_twin rotor_node --ros-args --params-file {SHARE_CONFIG}/second_kind.yaml "
                   "-p real_time_factor:=1.0",
     "clock_node": f"ros2 run sommer_twin clock_node --ros-args --params-file {SHARE_CONFIG}/second_kind.yaml",
-    "capture_detector": f"ros2 run sommer_twin capture_detector --ros-args --params-file "
+    "capture_detector_node": f"ros2 run sommer_twin capture_detector_node --ros-args --params-file "
                         f"{SHARE_CONFIG}/second_kind.yaml",
-    "supervisor": f"ros2 run sommer_twin supervisor --ros-args --params-file {SHARE_CONFIG}/second_kind.yaml; "
+    "supervisor_node": f"ros2 run sommer_twin supervisor_node --ros-args --params-file {SHARE_CONFIG}/second_kind.yaml; "
                   "ros2 param set /supervisor speed_target 130.0",
-    "recorder": "ros2 run sommer_twin recorder --ros-args -p out:=runs/bag1 -p scenario:=second_kind",
-    "rerun_bridge": "ros2 run sommer_twin rerun_bridge --ros-args -p spawn:=true -p scenario:=second_kind",
+    "recorder_node": "ros2 run sommer_twin recorder_node --ros-args -p out:=runs/bag1 -p scenario:=second_kind",
+    "rerun_bridge_node": "ros2 run sommer_twin rerun_bridge_node --ros-args -p spawn:=true -p scenario:=second_kind",
 }
 
 
@@ -263,7 +263,7 @@ def help_text(executable: str) -> str:
         unit = f" {spec.unit}" if spec.unit and spec.default is not None else ""
         mark = "*" if spec.runtime else " "
         lines.append(f" {mark}{spec.name:<22} {_default_text(spec) + unit:<14} {spec.description}")
-    if executable in ("motor_node", "rotor_node", "clock_node", "capture_detector", "supervisor"):
+    if executable in ("motor_node", "rotor_node", "clock_node", "capture_detector_node", "supervisor_node"):
         lines.append("  and the scenario's keys (structure.*, drive.*, input.*, initial.*, simulation.*), "
                      "read-only, e.g. from --params-file config/<scenario>.yaml")
     lines += ["", "example:", f"  {EXAMPLES[executable]}"]

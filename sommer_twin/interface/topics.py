@@ -122,7 +122,7 @@ ROTOR_WHIRL = TopicSpec(
 CLOCK = TopicSpec("/clock", "rosgraph_msgs/msg/Clock", CLOCK_QOS, "clock_node",
                   "simulated time (tools use use_sim_time)")
 DIAGNOSTICS = TopicSpec("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", EVENT_QOS,
-                        "motor_node, rotor_node, capture_detector, supervisor",
+                        "motor_node, rotor_node, capture_detector_node, supervisor_node",
                         "the nodes' DiagnosticStatus (ERROR when a simulation stops; the detector's and "
                         "supervisor's status once a second of simulated time and on every change)")
 MOTOR_LAST = TopicSpec(
@@ -147,13 +147,13 @@ ROTOR_SAMPLES = TopicSpec(
 SPEED_TARGET = TopicSpec("supervisor/speed_target", "std_msgs/msg/Float64", COMMAND_QOS, "tools",
                          "speed target for the supervisor, rad/s (of the reported speed)")
 CAPTURE_STATUS = TopicSpec(
-    "capture/status", "diagnostic_msgs/msg/DiagnosticArray", STATUS_QOS, "capture_detector",
+    "capture/status", "diagnostic_msgs/msg/DiagnosticArray", STATUS_QOS, "capture_detector_node",
     "one DiagnosticStatus per control period, stamped with its instant: level OK/WARN/ERROR "
     "(none, escaped / approaching, escaping / captured), message = state, kind and zone, values = "
     "the evidence (speed_rad_s, free_speed_rad_s, speed_ratio, closing, whirl, whirl_growth_1_s, "
     "whirl_frequency_ratio, input_power_w, vibration_power_w, zone bounds, reason)")
 SUPERVISOR_STATUS = TopicSpec(
-    "supervisor/status", "diagnostic_msgs/msg/DiagnosticArray", STATUS_QOS, "supervisor",
+    "supervisor/status", "diagnostic_msgs/msg/DiagnosticArray", STATUS_QOS, "supervisor_node",
     "one DiagnosticStatus per control period, stamped with its instant: values mode, target_rad_s, "
     "goal_rad_s, outcome, plan, reason, command, attempt, commands_sent, safe_command (what the motor falls "
     "back to should the supervisor fall silent), identity (node/token: one supervisor per twin), started")
@@ -183,7 +183,12 @@ def topic_spec(topic: str) -> TopicSpec | None:
 
 @dataclass(frozen=True)
 class NodeSpec:
-    """One executable of the package (``ros2 run sommer_twin <executable>``)."""
+    """One executable of the package (``ros2 run sommer_twin <executable>``).
+
+    One convention: the executable, the node's default name and the module
+    (``sommer_twin.nodes.<executable>``) are one word ending in ``_node``; ``aliases`` are
+    the names it had before (still installed, the same node).
+    """
 
     executable: str
     module: str
@@ -192,22 +197,33 @@ class NodeSpec:
     in_graph: bool = False
     #: started by ``sommer-twin up --supervised`` in addition
     supervision: bool = False
+    #: former executable names, still installed (``ros2 run sommer_twin supervisor`` works)
+    aliases: tuple = ()
 
     @property
     def entry_point(self) -> str:
         return f"{self.executable} = {self.module}:main"
+
+    @property
+    def entry_points(self) -> list[str]:
+        """The executable's and its aliases' ``console_scripts`` lines."""
+        return [f"{name} = {self.module}:main" for name in (self.executable, *self.aliases)]
 
 
 NODES = (
     NodeSpec("clock_node", "sommer_twin.nodes.clock_node", "/clock from the rotor's exchange instants", True),
     NodeSpec("motor_node", "sommer_twin.nodes.motor_node", "PMDC motor (or torque source) and its supply", True),
     NodeSpec("rotor_node", "sommer_twin.nodes.rotor_node", "the rotor structure of the scenario", True),
-    NodeSpec("capture_detector", "sommer_twin.nodes.capture_detector_node",
-             "online resonance-capture detection (state, kind, zone, evidence)", supervision=True),
-    NodeSpec("supervisor", "sommer_twin.nodes.supervisor_node",
-             "speed targets through escape plans; refuses speeds the machine cannot hold", supervision=True),
-    NodeSpec("recorder", "sommer_twin.nodes.recorder_node", "rosbag2/MCAP recorder of the interface topics"),
-    NodeSpec("rerun_bridge", "sommer_twin.nodes.rerun_bridge_node", "live Rerun views of the twin"),
+    NodeSpec("capture_detector_node", "sommer_twin.nodes.capture_detector_node",
+             "online resonance-capture detection (state, kind, zone, evidence)", supervision=True,
+             aliases=("capture_detector",)),
+    NodeSpec("supervisor_node", "sommer_twin.nodes.supervisor_node",
+             "speed targets through escape plans; refuses speeds the machine cannot hold", supervision=True,
+             aliases=("supervisor",)),
+    NodeSpec("recorder_node", "sommer_twin.nodes.recorder_node", "rosbag2/MCAP recorder of the interface topics",
+             aliases=("recorder",)),
+    NodeSpec("rerun_bridge_node", "sommer_twin.nodes.rerun_bridge_node", "live Rerun views of the twin",
+             aliases=("rerun_bridge",)),
 )
 #: the node set ``sommer-twin up`` starts, in start order
 GRAPH_NODES = tuple(n for n in NODES if n.in_graph)
@@ -217,4 +233,4 @@ SUPERVISION_NODES = tuple(n for n in NODES if n.supervision)
 
 def console_scripts() -> list[str]:
     """``console_scripts`` entry points of ``setup.py``: the CLI and every node."""
-    return ["sommer-twin = sommer_twin.cli:main", *(n.entry_point for n in NODES)]
+    return ["sommer-twin = sommer_twin.cli:main", *(e for n in NODES for e in n.entry_points)]

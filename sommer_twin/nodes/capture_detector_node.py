@@ -55,9 +55,9 @@ JOIN_SETTLE = 0.5
 
 
 class CaptureDetectorNode(Node):
-    EXECUTABLE = "capture_detector"
+    EXECUTABLE = "capture_detector_node"
 
-    def __init__(self, name: str = "capture_detector", **kwargs):
+    def __init__(self, name: str = "capture_detector_node", **kwargs):
         kwargs.setdefault("automatically_declare_parameters_from_overrides", True)
         super().__init__(name, **kwargs)
         self.exit_code = 0

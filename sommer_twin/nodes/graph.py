@@ -46,7 +46,7 @@ class InProcessTwin:
     domain_id : int, optional
         ROS domain of the private context (default: ``ROS_DOMAIN_ID`` or 0).
     supervised : bool
-        Also run ``capture_detector`` and ``supervisor``, the motor in supervised
+        Also run ``capture_detector_node`` and ``supervisor_node``, the motor in supervised
         lockstep (``supervised: true``); ``node_parameters`` reach them too
         (``control_period``, ``speed_target``, ``measurement_noise``, ...).
     plant_overrides : list of str or dict, optional

@@ -29,7 +29,7 @@ __all__ = ["RecorderNode", "main"]
 
 
 class RecorderNode(Node):
-    EXECUTABLE = "recorder"
+    EXECUTABLE = "recorder_node"
 
     """Thin node around :class:`~sommer_twin.recording.recorder.Recorder`.
 
@@ -39,7 +39,7 @@ class RecorderNode(Node):
 
     def __init__(self, out: str = "", topics=None, scenario: str = "", overrides=None,
                  chunk_interval: float = 0.25, flush_period: float = 0.25, compression_level: int = 3,
-                 message_index: bool = True, node_name: str = "recorder",
+                 message_index: bool = True, node_name: str = "recorder_node",
                  **node_kwargs):
         super().__init__(node_name, **node_kwargs)
         out = declare(self, "out", out)

@@ -21,10 +21,10 @@ __all__ = ["RerunBridgeNode", "main"]
 
 
 class RerunBridgeNode(Node):
-    EXECUTABLE = "rerun_bridge"
+    EXECUTABLE = "rerun_bridge_node"
 
     def __init__(self, save: str = "", connect: str = "", spawn: bool = False, scenario: str = "",
-                 overrides=None, period: float = 0.1, node_name: str = "rerun_bridge", **node_kwargs):
+                 overrides=None, period: float = 0.1, node_name: str = "rerun_bridge_node", **node_kwargs):
         super().__init__(node_name, **node_kwargs)
         save = declare(self, "save", save)
         connect = declare(self, "connect", connect)

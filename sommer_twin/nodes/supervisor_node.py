@@ -67,9 +67,9 @@ __all__ = ["SupervisorNode", "main"]
 
 
 class SupervisorNode(Node):
-    EXECUTABLE = "supervisor"
+    EXECUTABLE = "supervisor_node"
 
-    def __init__(self, name: str = "supervisor", **kwargs):
+    def __init__(self, name: str = "supervisor_node", **kwargs):
         kwargs.setdefault("automatically_declare_parameters_from_overrides", True)
         super().__init__(name, **kwargs)
         self.exit_code = 0

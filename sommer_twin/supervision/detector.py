@@ -1,4 +1,4 @@
-"""Online detection of resonance capture: the logic of the ``capture_detector`` node.
+"""Online detection of resonance capture: the logic of the ``capture_detector_node``.
 
 The detector takes the samples of the twin's state topics (``motor/state``,
 ``rotor/state``, ``rotor/whirl``) one control period at a time (:class:`SampleBlock`)

@@ -352,7 +352,7 @@ def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None
                   f"{'LOCALHOST' if localhost_only else env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'default')}, "
                   f"namespace '/{namespace.strip('/')}', real-time factor {real_time_factor:g}, "
                   f"exchange {exchange_rate_hz:g} Hz"
-                  f"{', supervised (capture_detector, supervisor)' if supervised else ''}"
+                  f"{', supervised (capture_detector_node, supervisor_node)' if supervised else ''}"
                   f"{', plant ' + ' '.join(plant_overrides) if plant_overrides else ''}"
                   f"{', joining ' + ', '.join(present) if present else ''}; Ctrl-C to stop", file=out, flush=True)
             procs = TwinProcesses(params, env, namespace, nodes=names,

@@ -54,7 +54,7 @@ LAUNCH_ARGUMENTS = (
     LaunchArgument("namespace", "",
                    "namespace of the twin's nodes and topics ('' = root; /clock and /diagnostics stay absolute)"),
     LaunchArgument("supervised", "false",
-                   "true: also start capture_detector and supervisor, the motor in supervised lockstep",
+                   "true: also start capture_detector_node and supervisor_node, the motor in supervised lockstep",
                    ("true", "false")),
     LaunchArgument("speed_target", "",
                    "the supervisor's speed target from t = 0, rad/s (needs supervised:=true); '' = none until "
@@ -120,7 +120,7 @@ class TwinPlan:
                 f"exchange {p.get('exchange_rate_hz', 1000.0):g} Hz, "
                 f"{volt[1] if volt else p.get('input.command', 0.0):g} V from t = 0"
                 f"{'' if volt else ' (the scenario input.command)'}"
-                f"{', supervised (capture_detector, supervisor)' if self.supervised else ''}"
+                f"{', supervised (capture_detector_node, supervisor_node)' if self.supervised else ''}"
                 f"{', plant ' + ' '.join(self.plant_set) if self.plant_set else ''}"
                 f"{f', recording to {self.record_out}' if self.record_out else ''}"
                 f"{', crashed nodes restarted' if self.respawn else ''}; "
@@ -256,6 +256,6 @@ def plan_twin(arguments: dict, config_dir: Path, environ=None, cwd: Path | None 
         # a root-namespace twin's and the replay finds its topics
         remap = tuple((t.qualified, f"{namespace}/{t.name}") for t in itf.TOPICS
                       if namespace and not t.name.startswith("/"))
-        nodes.append(PlannedNode("recorder", namespace, rec, remap))
+        nodes.append(PlannedNode("recorder_node", namespace, rec, remap))
     return TwinPlan(args["scenario"].strip(), path, namespace, supervised, out, domain_id, tuple(nodes),
                     tuple(plant_set), respawn)

@@ -21,11 +21,13 @@ from ..recording.recorder import subscription_qos
 from ..recording.topics import stamp_ns
 from ..ros.topics import message_class
 from .blueprint import ENTITIES, LIVE_WINDOW, make_blueprint
-from .replay import APPLICATION_ID, TwinLogger, diagnostics_text, make_sinks, status_records
+from .replay import APPLICATION_ID, STATUS_NODE_NAMES, TwinLogger, diagnostics_text, make_sinks, status_records
 
 __all__ = ["RerunBridge", "BRIDGED_TOPICS"]
 
 _STATE_TOPICS = frozenset(t.qualified for t in STATE_TOPICS)
+#: the detector's and supervisor's node names (whose /diagnostics statuses repeat their status topics)
+_STATUS_NODES = tuple(name for names in STATUS_NODE_NAMES.values() for name in names)
 
 
 class RerunBridge:
@@ -86,7 +88,7 @@ class RerunBridge:
             elif topic == SUPERVISOR_STATUS.qualified:
                 self.logger.supervisor_statuses(status_records(payloads))
             else:  # diagnostics
-                texts, levels, index = diagnostics_text(payloads, skip=("capture_detector", "supervisor"))
+                texts, levels, index = diagnostics_text(payloads, skip=_STATUS_NODES)
                 self.logger.text(ENTITIES["diagnostics"], times[index] if index else [], texts, levels)
         kind = (self.logger.whirl_kind, self.logger.has_capture)
         if kind[0] is not None and kind != self._blueprint_sent:

@@ -41,6 +41,8 @@ APPLICATION_ID = "sommer_twin"
 JOINT_STATE = "sensor_msgs/msg/JointState"
 _STATE_TOPICS = frozenset(t.qualified for t in STATE_TOPICS)
 _LEVELS = {0: "INFO", 1: "WARN", 2: "ERROR", 3: "DEBUG"}
+#: a key only the detector's and supervisor's statuses carry
+_STATUS_KEYS = frozenset((CaptureKey.STATE, SupervisorKey.MODE))
 _COLORS = [(230, 97, 0), (93, 58, 155), (0, 158, 115), (204, 121, 167), (86, 180, 233), (213, 94, 0)]
 #: points per plotted series a replay sends at most (a plot is ~1000-2000 pixels wide)
 MAX_POINTS = 4000
@@ -352,7 +354,8 @@ def _supervisor_text(values: dict, before=None) -> str:
 
 def diagnostics_text(payloads, skip=()):
     """(text, level, index) per DiagnosticStatus of raw DiagnosticArray payloads, but for
-    the statuses of the nodes named in ``skip`` (drawn from their own status topics)."""
+    the statuses of the nodes named in ``skip`` that repeat their own status topic (drawn
+    from it; their other lines -- a supervisor standing by -- are kept)."""
     from ..recording.topics import typestore
 
     ts = typestore()
@@ -360,7 +363,7 @@ def diagnostics_text(payloads, skip=()):
     for i, p in enumerate(payloads):
         msg = ts.deserialize_cdr(p, "diagnostic_msgs/msg/DiagnosticArray")
         for st in msg.status:
-            if st.name in skip:
+            if st.name in skip and any(v.key in _STATUS_KEYS for v in st.values):
                 continue
             level = int(st.level[0] if isinstance(st.level, (bytes, bytearray)) else st.level)
             kv = " ".join(f"{v.key}={v.value}" for v in st.values)
@@ -387,10 +390,15 @@ def status_records(payloads):
     return out
 
 
+#: the node names that publish each status topic (as now, and as in bags recorded before
+#: the executables took the ``_node`` convention)
+STATUS_NODE_NAMES = {CAPTURE_STATUS.qualified: ("capture_detector_node", "capture_detector"),
+                     SUPERVISOR_STATUS.qualified: ("supervisor_node", "supervisor")}
+
+
 def _own_status_nodes(topics) -> tuple:
     """Nodes whose /diagnostics entries repeat a status topic that is drawn anyway."""
-    own = {CAPTURE_STATUS.qualified: "capture_detector", SUPERVISOR_STATUS.qualified: "supervisor"}
-    return tuple(name for topic, name in own.items() if topic in topics)
+    return tuple(name for topic, names in STATUS_NODE_NAMES.items() if topic in topics for name in names)
 
 
 def log_bag_data(logger: TwinLogger, data: BagData) -> int:
