@@ -26,8 +26,8 @@ DASK = str(Path(sys.executable).parent / "dask")
 
 QUICK = ["--grid", "input.command=70:90:3", "--grid", "structure.external_damping=60:100:2",
          "--set", "simulation.duration=20", "--set", "simulation.summary_window=5", "--quantity", "outcome"]
-#: 16 points of ~0.1 s each (40 s at dt = 5e-5 s): long enough to interrupt or kill a worker mid-sweep
-SLOW = ["input.command=60:90:16"], ["simulation.duration=120", "simulation.time_step=5e-5",
+#: 8 points of ~1.5 s each (360 s at dt = 5e-5 s): long enough to interrupt or kill a worker mid-sweep
+SLOW = ["input.command=60:90:8"], ["simulation.duration=360", "simulation.time_step=5e-5",
                                     "simulation.summary_window=5"]
 
 
@@ -152,11 +152,11 @@ def test_resume_after_an_interrupted_sweep_computes_only_the_missing_points(tmp_
     assert proc.returncode == 130, err
     assert "run the same command with --resume" in err
     first = _stored(out)
-    assert 2 <= len(first) < 16 and not (out / "results.parquet").exists()
+    assert 2 <= len(first) < 8 and not (out / "results.parquet").exists()
 
     assert main(argv + ["--resume", "--quiet"]) == 0
     final = read_results(out)
-    assert final.column("point").to_pylist() == list(range(16))
+    assert final.column("point").to_pylist() == list(range(8))
     assert _values(final) == _values(reference)
     # the points stored before the interruption were kept as they were, not recomputed
     by_point = {r["point"]: r for r in final.to_pylist()}
@@ -183,11 +183,11 @@ def test_a_worker_killed_mid_sweep_has_its_points_rerun_and_each_stored_once(tmp
     finally:
         runner.join(timeout=120)
     assert not runner.is_alive() and "run" in result
-    assert len(before) < 16  # the kill came mid-sweep
+    assert len(before) < 8  # the kill came mid-sweep
     run = result["run"]
-    assert run.computed == 16 and run.failed == 0  # 16 rows received and written: none twice
+    assert run.computed == 8 and run.failed == 0  # 8 rows received and written: none twice
     table = read_results(out)
-    assert table.column("point").to_pylist() == list(range(16))
+    assert table.column("point").to_pylist() == list(range(8))
     assert _values(table) == _values(reference)
     after = [r for r in table.to_pylist() if r["point"] not in before]
     # w0's tasks went to w1: at most one w0 row can arrive late (fetched just before the kill)
