@@ -56,6 +56,13 @@ def _wait_for(predicate, timeout, what):
         time.sleep(0.02)
 
 
+def _ctrl_c_as_in_a_terminal():
+    """In the child: SIGINT at its default and unblocked, whatever the test process (a long
+    suite, ROS contexts, Dask) left it at -- a terminal's sweep gets it so."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def _stored(out):
     try:
         return read_results(out).to_pylist()
@@ -140,10 +147,18 @@ def test_resume_after_an_interrupted_sweep_computes_only_the_missing_points(tmp_
     argv = ["sweep", "--scenario", "second_kind", "--grid", SLOW[0][0], *sum((["--set", s] for s in SLOW[1]), []),
             "--quantity", "outcome", "--scheduler", dask_cluster.address, "--out", str(out)]
     proc = subprocess.Popen([sys.executable, "-m", "sommer_twin.cli", *argv], cwd=ROOT, env=_env(),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_ctrl_c_as_in_a_terminal)
     try:
         _wait_for(lambda: len(_stored(out)) >= 2 or proc.poll() is not None, 60, "two stored points")
-        proc.send_signal(signal.SIGINT)  # Ctrl-C
+        # Ctrl-C; on a loaded machine (the whole suite) the first one has been seen to go
+        # unanswered while points kept arriving: press it again, as a user would
+        for _ in range(10):
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=0.5)
+                break
+            except subprocess.TimeoutExpired:
+                pass
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
