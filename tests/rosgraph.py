@@ -93,3 +93,19 @@ def node_process(module: str, params_file: Path, env: dict, *extra_args) -> Node
     proc = NodeProcess(cmd, env=env, stdout=out, stderr=err, text=True, cwd=str(ROOT))
     proc.out_file, proc.err_file = out, err
     return proc
+
+
+def stop_graph(procs, executor, collector, context) -> None:
+    """End a test graph: SIGINT to every node process still running, wait for each (SIGKILL
+    after 20 s), then the collector, its executor and its context."""
+    import signal
+
+    for p in procs.values():
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for p in procs.values():
+        p.finish(20)
+    executor.shutdown()
+    collector.destroy_node()
+    rclpy.shutdown(context=context)
+

@@ -24,7 +24,7 @@ import rclpy
 from rclpy.experimental import EventsExecutor
 from std_msgs.msg import Float64MultiArray
 
-from rosgraph import ROOT, Collector, isolate, node_process, spin_until
+from rosgraph import ROOT, Collector, isolate, node_process, spin_until, stop_graph
 from sommer_twin.interface import topics as itf
 from sommer_twin.ros.topics import create_publisher
 from sommer_twin.tools.launch import twin_params_file
@@ -71,14 +71,7 @@ class Graph:
         return [s.message for arr in self.collector.diagnostics for s in arr.status if s.level == b"\x02"]
 
     def close(self):
-        for p in self.procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in self.procs.values():
-            p.finish(20)
-        self.executor.shutdown()
-        self.collector.destroy_node()
-        rclpy.shutdown(context=self.context)
+        stop_graph(self.procs, self.executor, self.collector, self.context)
 
 
 @pytest.fixture(scope="module")

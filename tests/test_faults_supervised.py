@@ -26,7 +26,7 @@ import rclpy
 from rclpy.experimental import EventsExecutor
 from std_msgs.msg import Float64
 
-from rosgraph import ROOT, Collector, isolate, node_process, spin_until
+from rosgraph import ROOT, Collector, isolate, node_process, spin_until, stop_graph
 from sommer_twin.interface import topics as itf
 from sommer_twin.interface.status import SupervisorKey
 from sommer_twin.ros.diagnostics import read_status
@@ -110,14 +110,7 @@ class SupervisedGraph:
                          for line in p.output()[1].splitlines() if "waiting for" not in line)[-6000:]
 
     def close(self):
-        for p in self.procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in self.procs.values():
-            p.finish(20)
-        self.executor.shutdown()
-        self.collector.destroy_node()
-        rclpy.shutdown(context=self.context)
+        stop_graph(self.procs, self.executor, self.collector, self.context)
 
 
 def _stamp_of(raw) -> int:
