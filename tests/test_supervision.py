@@ -335,3 +335,66 @@ def test_the_detectors_kernel_sums_as_numpy_does():
         assert 0.0 + _pairwise_sum(x, 0, n) == x.sum(), n
         y = x[::3]
         assert 0.0 + _pairwise_sum(y, 0, y.size) == y.sum(), n
+
+
+@pytest.mark.parametrize("name", ["second_kind", "first_kind_lateral", "first_kind_torsional"])
+def test_the_detectors_evidence_kernel_computes_the_numpy_formulas(name):
+    """One compiled call per control period takes a block to the detector's history row and
+    window rates: checked against the same quantities written as numpy expressions, for an
+    inductive motor (Jeffcott shaft), a static one (lateral rotor) and a torque source
+    (torsional driveline, whose whirl is a twist: pi per crossing of its mean)."""
+    sc = load_scenario(name)
+    det, ref = CaptureDetector(sc, 1e-3), FreeRunningModel(sc, 1e-3)
+    n_joints, n_whirl = len(sc.model.spin_joints), len(sc.model.whirl_names)
+    drive, j, b = sc.drive, det.inertia, det.damping
+    rng = np.random.default_rng(7)
+    rows, angle, last_xy, twist_sign = [], 0.0, None, 0
+    for period in range(60):
+        n = 20 if period else 1  # instant 0 alone first, as the rotor sends it
+        k0 = 0 if period == 0 else 1 + 20 * (period - 1)
+        t = np.arange(k0, k0 + n) * 1e-3
+        command = 60.0 + rng.normal(0.0, 1.0, n)
+        current = 5.0 + rng.normal(0.0, 0.5, n)
+        speeds = 80.0 + 0.3 * period + rng.normal(0.0, 0.2, (n, n_joints))
+        whirl = rng.normal(0.0, 1e-3, (n, n_whirl)) + (1e-3 if n_whirl == 1 else 0.0)
+        status = det.update(SampleBlock(t, command, current, speeds, whirl))
+        # the numpy expressions of the same row
+        w, dr = speeds[:, det.reported_joint], speeds[:, 0]
+        if period == 0:
+            ref.reset(float(w[0]), float(current[0]), float(command[0]))
+            free = np.concatenate(([w[0]], ref.advance(command[1:])))
+        else:
+            free = ref.advance(command)
+        if drive is None:
+            torque, p_b = command, dr
+        elif drive.inductance == 0.0:
+            torque, p_b = drive.torque_constant * (command - drive.torque_constant * dr) / drive.resistance, current
+        else:
+            torque, p_b = drive.torque_constant * current, current
+        if n_whirl >= 2:
+            mags, ang = np.hypot(whirl[:, 0], whirl[:, 1]), np.arctan2(whirl[:, 1], whirl[:, 0])
+            steps = np.diff(ang if last_xy is None else np.concatenate(([last_xy], ang)))
+            angle += float(((steps + np.pi) % (2 * np.pi) - np.pi).sum())
+            last_xy = float(ang[-1])
+        else:
+            mags = np.abs(whirl[:, 0])
+            signs = np.sign(whirl[:, 0] - whirl[:, 0].mean())
+            signs = signs[signs != 0] if not twist_sign else np.concatenate(([twist_sign], signs[signs != 0]))
+            angle += math.pi * np.count_nonzero(np.diff(signs))
+            twist_sign = int(signs[-1]) if signs.size else twist_sign
+        row = [t[-1], w.mean(), free.mean(), math.log(max(mags.max(), 1e-300)), angle, dr.mean(),
+               (command * p_b).mean(), (torque * dr).mean(), torque.mean()]
+        rows.append(row)
+        assert det.history[-1] == pytest.approx(row, rel=1e-12, abs=1e-12)
+        h = np.array([r for r in rows if r[0] >= row[0] - det.window - 1e-9])
+        assert det.history.shape == h.shape
+        if len(h) >= 3:
+            tt = h[:, 0] - h[:, 0].mean()
+            acc = float(tt @ (h[:, 1] - h[:, 1].mean())) / float(tt @ tt)
+            growth = float(tt @ (h[:, 3] - h[:, 3].mean())) / float(tt @ tt)
+            p_em, wm = h[:, 7].mean(), h[:, 1].mean()
+            p_vib = p_em - b * (h[:, 1] ** 2).mean() - j * wm * acc
+            assert status.acceleration == pytest.approx(acc, rel=1e-9, abs=1e-9)
+            assert status.whirl_growth == pytest.approx(growth, rel=1e-9, abs=1e-9)
+            assert status.vibration_power == pytest.approx(p_vib, rel=1e-9, abs=1e-9)
+            assert status.mean_speed == wm

@@ -57,9 +57,9 @@ import numpy as np
 from ..analyses.zones import ZonePrediction, predict_zones
 from ..interface.status import CAPTURE_KEYS
 from ..physics.parameter_set import ParameterError
-from ..physics.structure import whirl_magnitude
 from ..physics.compile import kernel
-from .reference import FreeRunningModel
+from . import reference as _reference_module
+from .reference import FreeRunningModel, _foh_steps
 
 __all__ = ["DetectorSettings", "SampleBlock", "CaptureStatus", "CaptureDetector", "STATES", "LEVELS"]
 
@@ -101,7 +101,8 @@ class SampleBlock:
 
     ``joint_speed`` has one column per spin joint of ``rotor/state`` (drive shaft first);
     ``whirl`` one column per whirl coordinate of ``rotor/whirl``.  What a rig measures:
-    no torque (the detector estimates it from the current, :meth:`CaptureDetector.drive_torque`).
+    no torque (the detector estimates it from the current and the model's drive constants, Eq. 3,
+    17, 25: :func:`_period_evidence`).
     """
 
     time: np.ndarray        #: s
@@ -112,6 +113,11 @@ class SampleBlock:
 
     def __len__(self):
         return self.time.size
+
+
+_CAPTURE_ITEMS = tuple(CAPTURE_KEYS.items())
+_SIX_DIGITS = "{:.6g}".format
+_TEXT_DEFAULTS = {"state": "none", "kind": "", "zone": "", "reason": ""}  # the text fields, when absent
 
 
 @dataclass
@@ -146,12 +152,16 @@ class CaptureStatus:
     def values(self) -> dict:
         """Key values for diagnostic_msgs/KeyValue (strings, SI units in the keys:
         :data:`~sommer_twin.interface.status.CAPTURE_KEYS`)."""
-        def f(x, fmt="{:.6g}"):  # not known yet: an empty value, never "nan"
+        fields, out = self.__dict__, {}
+        for name, key in _CAPTURE_ITEMS:
+            x = fields[name]
             if isinstance(x, str):
-                return x
-            return "" if x is None or (isinstance(x, float) and math.isnan(x)) else fmt.format(x)
-
-        return {key: f(getattr(self, name)) for name, key in CAPTURE_KEYS.items()}
+                out[key] = x
+            elif x is None or x != x:  # not known yet: an empty value, never "nan"
+                out[key] = ""
+            else:
+                out[key] = _SIX_DIGITS(x)
+        return out
 
     @property
     def message(self) -> str:
@@ -164,15 +174,15 @@ class CaptureStatus:
     @classmethod
     def from_values(cls, time: float, values: dict) -> "CaptureStatus":
         """Rebuild a status from its :meth:`values` (as ``capture/status`` carries them)."""
-        def num(key):
+        fields = {}
+        for name, key in _CAPTURE_ITEMS:
+            if name in _TEXT_DEFAULTS:
+                fields[name] = values.get(key, _TEXT_DEFAULTS[name])
+                continue
             try:
-                return float(values.get(key) or "nan")
+                fields[name] = float(values.get(key) or "nan")
             except ValueError:
-                return math.nan
-
-        text = {"state": "none", "kind": "", "zone": "", "reason": ""}
-        fields = {name: (values.get(key, text[name]) if name in text else num(key))
-                  for name, key in CAPTURE_KEYS.items()}
+                fields[name] = math.nan
         return cls(time=time, **fields)
 
     def to_dict(self) -> dict:
@@ -182,8 +192,6 @@ class CaptureStatus:
                 d[k] = None if math.isnan(v) else ("inf" if v > 0 else "-inf")
         return d
 
-
-_NO_ANGLE = np.empty(0)
 
 #: columns of the detector's history: one row per control period
 _T, _SPEED, _FREE, _LOGWHIRL, _ANGLE, _DRIVE, _PIN, _PEM, _TORQUE = range(9)
@@ -305,16 +313,131 @@ def _block_row(speed, free, drive, power_a, power_b, torque, mags, ang, has_last
     out[8] = (0.0 + _pairwise_sum(torque, 0, n)) / n
 
 
-def _slope_centred(tt: np.ndarray, den: float, y: np.ndarray) -> float:
-    """:func:`_slope` with ``tt = t - mean(t)`` and ``den = tt @ tt`` given."""
-    return float(tt @ (y - float(y.sum()) / y.size)) / den if den > 0 else math.nan
+@kernel(depends=())
+def _window_evidence(h, rows, row, window, damping, inertia, out):
+    """Push ``row`` onto the history ``h[:rows]`` (dropping the rows older than ``window``
+    s before it) and compute the window's rates into ``out``: acceleration rad/s^2, free
+    acceleration rad/s^2, whirl growth 1/s, whirl frequency ratio, vibration power W, mean
+    speed rad/s (NaN for the rates below three rows).  Returns the new row count (``h``
+    must have room for one more row before the drop).  Sums are numpy's pairwise ones bit
+    for bit; the dot products are sequential (numpy's BLAS may differ in the last bit)."""
+    start = 0  # drop the rows that left the window (time-based: blocks may differ in length)
+    while start < rows and h[start, 0] < row[0] - window - 1e-9:
+        start += 1
+    if start:
+        for i in range(rows - start):
+            for c in range(h.shape[1]):
+                h[i, c] = h[i + start, c]
+        rows -= start
+    for c in range(h.shape[1]):
+        h[rows, c] = row[c]
+    rows += 1
+    m = rows
+    w_sum = _pairwise_sum(h[:rows, 1], 0, m)
+    out[5] = (0.0 + w_sum) / m
+    for i in range(5):
+        out[i] = np.nan
+    if m < 3:
+        return rows
+    t = h[:rows, 0]
+    span = t[m - 1] - t[0]
+    t_mean = (0.0 + _pairwise_sum(t, 0, m)) / m
+    den = 0.0
+    for i in range(m):
+        d = t[i] - t_mean
+        den += d * d
+    w_mean = (0.0 + w_sum) / m
+    g_mean = (0.0 + _pairwise_sum(h[:rows, 3], 0, m)) / m
+    acc_num = 0.0
+    growth_num = 0.0
+    ww = np.empty(m)
+    for i in range(m):
+        d = t[i] - t_mean
+        acc_num += d * (h[i, 1] - w_mean)
+        growth_num += d * (h[i, 3] - g_mean)
+        ww[i] = h[i, 1] * h[i, 1]
+    acc = acc_num / den if den > 0 else np.nan
+    growth = growth_num / den if den > 0 else np.nan
+    rate = (h[m - 1, 4] - h[0, 4]) / span if span > 0 else np.nan
+    drive = (0.0 + _pairwise_sum(h[:rows, 5], 0, m)) / m
+    freq_ratio = abs(rate) / drive if drive > 1e-6 else np.nan
+    p_em = (0.0 + _pairwise_sum(h[:rows, 7], 0, m)) / m
+    p_vib = p_em - damping * ((0.0 + _pairwise_sum(ww, 0, m)) / m) - inertia * w_mean * acc
+    torque = p_em / drive if drive > 1e-6 else (0.0 + _pairwise_sum(h[:rows, 8], 0, m)) / m
+    out[0] = acc
+    out[1] = (torque - damping * w_mean) / inertia
+    out[2] = growth
+    out[3] = freq_ratio
+    out[4] = p_vib
+    return rows
 
 
-def _slope(t: np.ndarray, y: np.ndarray) -> float:
-    """Least-squares slope of y(t)."""
-    tt = t - t.mean()
-    den = float(tt @ tt)
-    return float(tt @ (y - y.mean())) / den if den > 0 else math.nan
+#: drive kinds of :func:`_period_evidence` (how the torque is estimated)
+_TORQUE_SOURCE, _STATIC_MOTOR, _INDUCTIVE_MOTOR = 0, 1, 2
+
+
+@kernel(depends=(_reference_module,))
+def _period_evidence(time, command, current, joint_speed, whirl, reported, drive_kind, km, resistance,
+                     x, phi, g0, g1, u_prev, first, planar, has_last, last_xy, twist_sign, angle,
+                     hist, rows, window, damping, inertia, row, evidence):
+    """One control period's evidence in one call: the vibration-free reference speeds
+    (first-order hold from ``u_prev``; the first block starts at its own first sample),
+    the whirl magnitudes, the estimated drive torque (Eq. 3, 17, 25), the precession angle
+    (planar whirl: the polar angle's wrapped steps) or half-cycles of the twist, the
+    history row (:func:`_block_row`) and the window's rates (:func:`_window_evidence`).
+    The arithmetic of the numpy expressions it replaces.  Returns (rows, the last command,
+    the last polar angle, the last twist sign, all reference speeds finite)."""
+    n = time.size
+    speed = joint_speed[:, reported]
+    drive = joint_speed[:, 0]
+    free = np.empty(n)
+    if first:
+        free[0] = speed[0]
+        u_last = _foh_steps(x, phi, g0, g1, command[0], command[1:], free[1:])
+    else:
+        u_last = _foh_steps(x, phi, g0, g1, u_prev, command, free)
+    finite = True
+    for i in range(1 if first else 0, n):
+        if not np.isfinite(free[i]):
+            finite = False
+    mags = np.empty(n)
+    if whirl.shape[1] == 1:
+        for i in range(n):
+            mags[i] = abs(whirl[i, 0])
+    else:
+        for i in range(n):
+            mags[i] = np.hypot(whirl[i, 0], whirl[i, 1])
+    torque = np.empty(n)
+    for i in range(n):
+        if drive_kind == 0:
+            torque[i] = command[i]
+        elif drive_kind == 1:
+            torque[i] = km * (command[i] - km * drive[i]) / resistance
+        else:
+            torque[i] = km * current[i]
+    power_b = drive if drive_kind == 0 else current
+    row[0] = time[n - 1]
+    row[4] = angle
+    if planar:
+        ang = np.empty(n)
+        for i in range(n):
+            ang[i] = np.arctan2(whirl[i, 1], whirl[i, 0])
+        _block_row(speed, free, drive, command, power_b, torque, mags, ang, has_last, last_xy, row)
+        last_xy = ang[n - 1]
+    else:  # pi per zero crossing of the twist about its block mean
+        mean = (0.0 + _pairwise_sum(whirl[:, 0], 0, n)) / n
+        crossings = 0
+        for i in range(n):
+            d = whirl[i, 0] - mean
+            sign = 1 if d > 0 else (-1 if d < 0 else 0)
+            if sign != 0:
+                if twist_sign != 0 and sign != twist_sign:
+                    crossings += 1
+                twist_sign = sign
+        row[4] = angle + np.pi * crossings
+        _block_row(speed, free, drive, command, power_b, torque, mags, np.empty(0), False, 0.0, row)
+    rows = _window_evidence(hist, rows, row, window, damping, inertia, evidence)
+    return rows, u_last, last_xy, twist_sign, finite
 
 
 class CaptureDetector:
@@ -343,11 +466,17 @@ class CaptureDetector:
         self.planar = len(model.whirl_names) >= 2
         st = scenario.structure
         self.inertia, self.damping = float(st.spin_inertia), float(st.spin_damping_coefficient)
+        d = scenario.drive  # how the drive torque is estimated from what a rig measures (the kernel)
+        self._drive_kind = (_TORQUE_SOURCE if d is None else _STATIC_MOTOR if d.inductance == 0.0
+                            else _INDUCTIVE_MOTOR)
+        self._km = float(d.torque_constant) if d is not None else 0.0
+        self._resistance = float(d.resistance) if d is not None else 1.0
         #: s of history for the rates: the settings' window, longer for a slow drive (a
         #: eighth of its time constant) so noise does not look like acceleration
         self.window = max(self.settings.window, 0.125 * self.reference.time_constant)
         self.status = CaptureStatus(time=0.0)
         self._row = np.zeros(9)   # the newest history row, filled by _block_row
+        self._evidence = np.zeros(6)  # the window's rates, filled by _window_evidence
         self._hist = None  # block summaries of the window, oldest first (grows as needed)
         self._rows = 0
         self._started = False
@@ -361,86 +490,37 @@ class CaptureDetector:
         self.transitions: list[CaptureStatus] = []
 
     # -- evidence ----------------------------------------------------------------------------
-    def _angle_advance(self, whirl: np.ndarray) -> None:
-        """Accumulate the precession angle of (x, y) (or half-cycles of the twist)."""
-        if self.planar:
-            ang = np.arctan2(whirl[:, 1], whirl[:, 0])
-            if self._last_xy is not None:  # (np.diff of [last, *ang], without the concatenation)
-                steps = np.empty(ang.size)
-                steps[0] = ang[0] - self._last_xy
-                np.subtract(ang[1:], ang[:-1], out=steps[1:])
-            else:
-                steps = ang[1:] - ang[:-1]
-            steps = (steps + np.pi) % (2 * np.pi) - np.pi
-            self._angle += float(steps.sum())
-            self._last_xy = float(ang[-1])
-        else:
-            twist = whirl[:, 0]
-            mean = float(np.mean(twist))
-            signs = np.sign(twist - mean)
-            if self._twist_sign:
-                signs = np.concatenate(([self._twist_sign], signs))
-            signs = signs[signs != 0]
-            self._angle += math.pi * float(np.count_nonzero(np.diff(signs)))  # pi per zero crossing
-            if signs.size:
-                self._twist_sign = int(signs[-1])
-
-    def drive_torque(self, command, current, drive_speed):
-        """Electromagnetic torque in N·m estimated from measured command (V or N·m), armature
-        current (A) and drive-shaft speed (rad/s) with the model's drive constants (Eq. 3, 17,
-        25): a rig measures current, not torque."""
-        d = self.scenario.drive
-        if d is None:
-            return np.asarray(command, dtype=float)
-        if d.inductance == 0.0:
-            return d.torque_constant * (command - d.torque_constant * drive_speed) / d.resistance
-        return d.torque_constant * current
-
     def update(self, block: SampleBlock) -> CaptureStatus:
         """Take one control period of samples; return the status at its last instant."""
         if len(block) == 0:
             return self.status
-        speed_all = block.joint_speed[:, self.reported_joint]
-        drive_all = block.joint_speed[:, 0]
-        if not self._started:
-            self.reference.reset(float(speed_all[0]), float(block.current[0]), float(block.command[0]))
+        first = not self._started
+        ref = self.reference
+        if first:
+            ref.reset(float(block.joint_speed[0, self.reported_joint]), float(block.current[0]),
+                      float(block.command[0]))
             self._started = True
-            free = self.reference.advance(block.command[1:])
-            free = np.concatenate(([speed_all[0]], free))
-        else:
-            free = self.reference.advance(block.command)
-        mags = whirl_magnitude(block.whirl)
-        torque = self.drive_torque(block.command, block.current, drive_all)
-        row = self._row
-        row[0], row[4] = float(block.time[-1]), self._angle
-        if self.planar:  # the precession angle's steps inside the kernel
-            ang = np.arctan2(block.whirl[:, 1], block.whirl[:, 0])
-            has_last = self._last_xy is not None
-            _block_row(speed_all, free, drive_all, block.command,
-                       drive_all if self.scenario.drive is None else block.current, torque, mags, ang,
-                       has_last, self._last_xy if has_last else 0.0, row)
-            self._last_xy = float(ang[-1])
-        else:
-            self._angle_advance(block.whirl)
-            row[4] = self._angle
-            _block_row(speed_all, free, drive_all, block.command,
-                       drive_all if self.scenario.drive is None else block.current, torque, mags, _NO_ANGLE,
-                       False, 0.0, row)
-        self._angle = float(row[4])
         if self._hist is None:
             self._hist = np.empty((256, 9))
-        h = self._hist
-        start = 0  # drop the rows that left the window (time-based: blocks may differ in length)
-        while start < self._rows and h[start, _T] < row[_T] - self.window - 1e-9:
-            start += 1
-        if start:
-            h[:self._rows - start] = h[start:self._rows]
-            self._rows -= start
-        if self._rows == h.shape[0]:
-            self._hist = h = np.concatenate([h, np.empty_like(h)])
-        h[self._rows] = row
-        self._rows += 1
-        self.status = self._decide(h[self._rows - 1])
+        elif self._rows == self._hist.shape[0]:  # full: twice the room (a long window of short blocks)
+            self._hist = np.concatenate([self._hist, np.empty_like(self._hist)])
+        has_last = self._last_xy is not None
+        rows, u_last, last_xy, twist_sign, finite = _period_evidence(
+            block.time, block.command, block.current, block.joint_speed, block.whirl, self.reported_joint,
+            self._drive_kind, self._km, self._resistance, ref.x, ref.phi, ref.gamma0, ref.gamma1,
+            ref._u if ref._u is not None else float(block.command[0]), first, self.planar, has_last,
+            self._last_xy if has_last else 0.0, self._twist_sign, self._angle, self._hist, self._rows,
+            self.window, self.damping, self.inertia, self._row, self._evidence)
+        if not finite:
+            raise FloatingPointError("reference model became non-finite")
+        ref._u = u_last
+        self._rows = rows
+        self._angle = float(self._row[4])
+        if self.planar:
+            self._last_xy = last_xy
+        else:
+            self._twist_sign = twist_sign
+        self.status = self._decide(self._hist[rows - 1])
         self.status.command = float(block.command[-1])
         return self.status
 
@@ -450,32 +530,9 @@ class CaptureDetector:
         drive speed, input power, electromagnetic power, torque)."""
         return self._hist[:self._rows] if self._hist is not None else np.empty((0, 9))
 
-    def _rates(self):
-        """(acceleration rad/s^2, free acceleration rad/s^2, whirl growth 1/s, whirl frequency
-        ratio, vibration power W) over the window."""
-        h = self.history
-        if h.shape[0] < 3:
-            return math.nan, math.nan, math.nan, math.nan, math.nan
-        t, w = h[:, _T], h[:, _SPEED]
-        m = t.size  # (x.sum() / m is x.mean(), bit for bit)
-        span = t[-1] - t[0]
-        tt = t - float(t.sum()) / m  # one centring for both slopes (as _slope does it)
-        den = float(tt @ tt)
-        acc = _slope_centred(tt, den, w)
-        growth = _slope_centred(tt, den, h[:, _LOGWHIRL])
-        rate = (h[-1, _ANGLE] - h[0, _ANGLE]) / span if span > 0 else math.nan
-        drive = float(h[:, _DRIVE].sum()) / m
-        freq_ratio = abs(rate) / drive if drive > 1e-6 else math.nan
-        w_mean = float(w.sum()) / m
-        p_em = float(h[:, _PEM].sum()) / m
-        p_vib = p_em - self.damping * (float((w * w).sum()) / m) - self.inertia * w_mean * acc
-        torque = p_em / drive if drive > 1e-6 else float(h[:, _TORQUE].sum()) / m
-        free_acc = (torque - self.damping * w_mean) / self.inertia
-        return acc, free_acc, growth, freq_ratio, p_vib
-
     def _decide(self, row: np.ndarray) -> CaptureStatus:
         s, z = self.settings, self.zones
-        acc, free_acc, growth, freq_ratio, p_vib = self._rates()
+        acc, free_acc, growth, freq_ratio, p_vib, mean_speed = self._evidence.tolist()
         p = _Now(row)
         ratio = p.speed / p.free if p.free > 1e-9 else math.nan
         closing = acc / free_acc if math.isfinite(acc) and math.isfinite(free_acc) and free_acc > 1e-9 else math.nan
@@ -497,8 +554,8 @@ class CaptureDetector:
         held = (deficit or at is not None) and math.isfinite(closing) and closing < bound
         # ... and a smaller share of the power (Zone B's torque drive loses 8 % to the twist)
         swallowing = math.isfinite(vib_share) and vib_share > s.vibration_power * (0.6 if at is not None else 1.0)
-        h = self.history
-        full = h.shape[0] >= 3 and h[-1, _T] - h[0, _T] >= self.window * 0.95
+        h, rows = self._hist, self._rows
+        full = rows >= 3 and h[rows - 1, _T] - h[0, _T] >= self.window * 0.95
         capture_now = full and held and swallowing
 
         if capture_now:
@@ -570,7 +627,7 @@ class CaptureDetector:
             zone=zone.name if zone is not None and state != "none" else "",
             zone_low=zone.low if zone is not None and state != "none" else math.nan,
             zone_high=zone.high if zone is not None and state != "none" else math.nan,
-            speed=p.speed, mean_speed=float(h[:, _SPEED].mean()), free_speed=p.free, speed_ratio=ratio, closing=closing, acceleration=acc,
+            speed=p.speed, mean_speed=mean_speed, free_speed=p.free, speed_ratio=ratio, closing=closing, acceleration=acc,
             whirl=p.whirl, whirl_growth=growth, whirl_frequency_ratio=freq_ratio, input_power=p.p_in,
             vibration_power=p_vib, reason=reason, since=since)
         if state != prev.state:
