@@ -68,7 +68,7 @@ def test_diagnostic_codec_against_rclpy(name, message, values, level):
     both ways with rclpy's DiagnosticArray, and the gate's one-key read agrees."""
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from sommer_twin.interface.cdr import decode_diagnostic, diagnostic_value, encode_diagnostic
+    from sommer_twin.interface.cdr import decode_diagnostic, diagnostic_value, diagnostic_values, encode_diagnostic
     from sommer_twin.ros.diagnostics import diagnostic, read_status
 
     msg = diagnostic(name, level, message, values, stamp_ns=1_234_567_890_123)
@@ -78,6 +78,9 @@ def test_diagnostic_codec_against_rclpy(name, message, values, level):
     assert len(ours) == len(serialize_message(msg))
     stamp, sent = diagnostic_value(ours, "commands_sent")
     assert stamp == 1_234_567_890_123 and sent == values.get("commands_sent")
+    keys = ("identity", "commands_sent", "absent key", *values)
+    stamp, found = diagnostic_values(ours, keys)
+    assert stamp == 1_234_567_890_123 and found == [values.get(k) for k in keys]
     with pytest.raises(ValueError):
         decode_diagnostic(ours[:30])
 
@@ -106,9 +109,13 @@ def test_samples_blocks_round_trip_through_rclpy(rows):
     k, v, i, w, x = codec.decode(decode_float64_array(raw)[1])
     assert k.tolist() == ks.tolist() and v.tolist() == data[1::6] and x[:, 1].tolist() == data[5::6]
     assert codec.decode(data[:-1]) is None                        # not a whole number of rows
+    assert codec.last(decode_float64_array(raw)[1]) == (ks[-1], data[-5])  # what the supervisor reads
+    assert codec.last(data[:-1]) is None
     bad = list(data)
     bad[0] = 39.5                                                 # not an instant
     assert codec.decode(bad) is None
+    bad[-6] = 41.5
+    assert codec.last(bad) is None
 
 
 def test_period_rows_join_motor_and_rotor_samples_in_either_order():

@@ -28,7 +28,7 @@ __all__ = [
     "JointStateEncoder", "JointLayout", "JointFormat", "JointColumns", "joint_state_layout", "decode_joint_state",
     "unpack_joint_state", "read_frame_id",
     "decode_joint_states", "decode_stamp_ns", "encode_clock", "joint_state_payloads", "clock_payloads",
-    "encode_diagnostic", "decode_diagnostic", "diagnostic_value", "encode_float64_array", "decode_float64_array",
+    "encode_diagnostic", "decode_diagnostic", "diagnostic_value", "diagnostic_values", "encode_float64_array", "decode_float64_array",
 ]
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR_LE, no options
@@ -248,34 +248,49 @@ def _cdr_string(text: str, cache: dict | None = None) -> bytes:
     return _U32.pack(len(data)) + data
 
 
+_PADS = (b"", b"\x00", b"\x00\x00", b"\x00\x00\x00")
+#: the CDR head of a DiagnosticArray after the stamp: frame_id "" (length 1, NUL, 3 bytes
+#: padding), then a status count of 1
+_DIAG_HEAD = b"\x01\x00\x00\x00\x00\x00\x00\x00\x01\x00\x00\x00"
+
+
+def _padded_string(text: str, cache: dict | None = None) -> bytes:
+    """A CDR string (length, text, NUL) padded to 4 bytes, as the next string or sequence
+    length in a message needs it (cached for the keys, which repeat in every status)."""
+    got = cache.get(text) if cache is not None else None
+    if got is None:
+        data = text.encode() + b"\x00"
+        got = _U32.pack(len(data)) + data + _PADS[-len(data) % 4]
+        if cache is not None:
+            cache[text] = got
+    return got
+
+
+_PADDED: dict = {}  # key, node name or hardware id -> its padded CDR string
+
+
 def encode_diagnostic(stamp_ns: int, level: int, name: str, message: str, values: dict,
                       hardware_id: str = "sommer_twin") -> bytes:
     """A DiagnosticArray with one status (header stamp ``stamp_ns``, empty frame id):
     ``level`` (0 OK, 1 WARN, 2 ERROR), ``name``, ``message``, ``hardware_id`` and the key
     values -- what :func:`sommer_twin.ros.diagnostics.diagnostic` builds as an rclpy
     message, in a fraction of the time.  (Alignment: relative to the byte after the
-    4-byte encapsulation header; strings and sequence lengths 4-aligned.)"""
+    4-byte encapsulation header; strings and sequence lengths 4-aligned: after the level
+    byte at offset 21 come 3 bytes of padding, and every string is padded to 4 bytes
+    except the message's last.)"""
     sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-    parts = [_ENCAPSULATION, _STAMP.pack(sec, nsec), b"\x01\x00\x00\x00\x00\x00\x00\x00",  # frame_id ""
-             _U32.pack(1), bytes((int(level) & 0xFF,))]
-    pos = 8 + 5 + 3 + 4 + 1  # stamp, frame_id (5 + 3 padding), status count, level
-    for text in (name, message, hardware_id):
-        chunk = _cdr_string(text)
-        pad = -pos % 4
-        parts.append(b"\x00" * pad)
-        parts.append(chunk)
-        pos += pad + len(chunk)
-    pad = -pos % 4
-    parts.append(b"\x00" * pad)
-    parts.append(_U32.pack(len(values)))
-    pos += pad + 4
+    parts = [_ENCAPSULATION, _STAMP.pack(sec, nsec), _DIAG_HEAD, bytes((int(level) & 0xFF, 0, 0, 0)),
+             _padded_string(name, _PADDED), _padded_string(message), _padded_string(hardware_id, _PADDED),
+             _U32.pack(len(values))]
+    pack, append = _U32.pack, parts.append
     for key, value in values.items():
-        for chunk in (_cdr_string(key, _KEYS), _cdr_string(value)):
-            pad = -pos % 4
-            if pad:
-                parts.append(b"\x00" * pad)
-            parts.append(chunk)
-            pos += pad + len(chunk)
+        append(_padded_string(key, _PADDED))
+        data = value.encode() + b"\x00"
+        append(pack(len(data)))
+        append(data)
+        append(_PADS[-len(data) % 4])
+    if values:
+        parts[-1] = b""  # nothing follows the last value: no padding after it
     return b"".join(parts)
 
 
@@ -339,21 +354,33 @@ def diagnostic_value(buf, key: str):
     key is absent): the motor's gate reads ``commands_sent`` of 50 statuses a second so.  A
     key is found by its CDR string (length, text, NUL), which no text value can contain;
     ValueError if the message is malformed."""
+    stamp, (value,) = diagnostic_values(buf, (key,))
+    return stamp, value
+
+
+def diagnostic_values(buf, keys) -> tuple:
+    """``(stamp_ns, [value, ...])`` of several keys of a raw DiagnosticArray's status, in
+    the order of ``keys`` (None for an absent key): :func:`diagnostic_value` for each, on
+    one copy of the message."""
     data = bytes(buf)
     if len(data) < 12:
         raise ValueError("malformed DiagnosticArray: too short")
     sec, nsec = _STAMP.unpack_from(data, 4)
-    pattern = _cdr_string(key, _KEYS)
-    at = data.find(pattern, 12)
-    if at < 0 or (at - 4) % 4:
-        return sec * 1_000_000_000 + nsec, None
-    p = at + len(pattern)
-    p += (-(p - 4)) % 4
-    try:
-        (n,) = _U32.unpack_from(data, p)
-        return sec * 1_000_000_000 + nsec, data[p + 4:p + 3 + n].decode()
-    except (struct.error, UnicodeDecodeError) as exc:
-        raise ValueError(f"malformed DiagnosticArray: {exc}") from None
+    found = []
+    for key in keys:
+        pattern = _cdr_string(key, _KEYS)
+        at = data.find(pattern, 12)
+        if at < 0 or (at - 4) % 4:
+            found.append(None)
+            continue
+        p = at + len(pattern)
+        p += (-(p - 4)) % 4
+        try:
+            (n,) = _U32.unpack_from(data, p)
+            found.append(data[p + 4:p + 3 + n].decode())
+        except (struct.error, UnicodeDecodeError) as exc:
+            raise ValueError(f"malformed DiagnosticArray: {exc}") from None
+    return sec * 1_000_000_000 + nsec, found
 
 
 # -- std_msgs/Float64MultiArray (rotor/samples) ---------------------------------------------------

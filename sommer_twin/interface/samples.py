@@ -185,7 +185,7 @@ class SamplesCodec:
 
     def decode(self, data):
         """``(ks, voltage, current, joint_speed (n, n_joints), whirl (n, n_whirl))`` as numpy
-        arrays, or None when the data does not have this codec's width or its instants are
+        arrays (views of ``data``; the instants ``ks`` whole numbers as floats), or None when the data does not have this codec's width or its instants are
         not consecutive whole numbers."""
         import numpy as np
 
@@ -197,7 +197,19 @@ class SamplesCodec:
         if not (k0 == int(k0) and k1 - k0 == a.shape[0] - 1):  # the rows are an encoder's: consecutive
             return None
         j = 3 + self.n_joints
-        return np.arange(int(k0), int(k1) + 1), a[:, 1], a[:, 2], a[:, 3:j], a[:, j:]
+        return a[:, 0], a[:, 1], a[:, 2], a[:, 3:j], a[:, j:]  # the instants: whole numbers, as floats
+
+    def last(self, data):
+        """``(k, voltage)`` of a block's last row (its control instant and the terminal
+        voltage there), or None when the data does not have this codec's width -- what the
+        supervisor reads of each block, without decoding the rest."""
+        n = len(data)
+        if n == 0 or n % self.width:
+            return None
+        k = float(data[n - self.width])
+        if k != int(k):
+            return None
+        return int(k), float(data[n - self.width + 1])
 
     def dims(self, n: int) -> list:
         """The layout of a block of ``n`` instants: (label, size, stride) per dimension."""

@@ -39,7 +39,7 @@ from ..cosim.participant import CommandGate
 from ..cosim.steppers import MotorStepper
 from ..cosim.voltage import SupplyLimits, WarningLimiter
 from ..interface import topics as itf
-from ..interface.cdr import decode_joint_state, diagnostic_value
+from ..interface.cdr import decode_joint_state, diagnostic_values
 from ..interface.status import SupervisorKey
 from ..interface.samples import (MotorStateCodec, RecentMessages, RotorMirror, decode_motor_state,
                                  decode_shaft_speed)
@@ -50,6 +50,9 @@ from ..ros.topics import create_publisher, create_subscription
 from .lockstep_node import LockstepNode
 
 __all__ = ["MotorNode", "main"]
+
+#: what the supervised gate reads of each supervisor/status
+_GATE_KEYS = (SupervisorKey.COMMANDS_SENT, SupervisorKey.IDENTITY, SupervisorKey.SAFE_COMMAND)
 
 class MotorNode(LockstepNode):
     EXECUTABLE = "motor_node"
@@ -116,10 +119,8 @@ class MotorNode(LockstepNode):
 
     def _on_supervisor(self, raw):
         try:  # the gate needs the instant and three keys: read them off the raw message
-            stamp, value = diagnostic_value(raw, SupervisorKey.COMMANDS_SENT)
-            sent = int(value or "0")
-            identity = diagnostic_value(raw, SupervisorKey.IDENTITY)[1] or ""
-            safe = float(diagnostic_value(raw, SupervisorKey.SAFE_COMMAND)[1] or "nan")
+            stamp, (sent, identity, safe) = diagnostic_values(raw, _GATE_KEYS)
+            sent, identity, safe = int(sent or "0"), identity or "", float(safe or "nan")
         except ValueError:
             self.get_logger().warning(f"ignoring a malformed {itf.SUPERVISOR_STATUS.name} message")
             return
