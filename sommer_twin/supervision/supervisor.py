@@ -127,6 +127,10 @@ class Command:
         return self.points[-1]
 
 
+_SUPERVISOR_ITEMS = tuple(SUPERVISOR_KEYS.items())
+_SIX_DIGITS = "{:.6g}".format
+
+
 @dataclass
 class SupervisorStatus:
     """What the supervisor says at one instant (SI)."""
@@ -151,10 +155,13 @@ class SupervisorStatus:
 
     def values(self) -> dict:
         """Key values for diagnostic_msgs/KeyValue (:data:`~sommer_twin.interface.status.SUPERVISOR_KEYS`)."""
-        def f(x):  # not known: an empty value, never "nan"
-            return "" if isinstance(x, float) and math.isnan(x) else f"{x:.6g}" if isinstance(x, float) else str(x)
-
-        values = {key: f(getattr(self, name)) for name, key in SUPERVISOR_KEYS.items()}
+        fields, values = self.__dict__, {}
+        for name, key in _SUPERVISOR_ITEMS:
+            x = fields[name]
+            if isinstance(x, float):
+                values[key] = "" if x != x else _SIX_DIGITS(x)  # not known: an empty value, never "nan"
+            else:
+                values[key] = str(x)
         if math.isfinite(self.started):  # s since the epoch to the microsecond: with 6 digits two supervisors
             values[SUPERVISOR_KEYS["started"]] = f"{self.started:.6f}"  # minutes apart could swap order
         return values
@@ -199,6 +206,7 @@ class Supervisor:
         self._windows = {}            # zone name -> (escape windows, passage only?)
         # what the run measured about the machine (kept across targets)
         self.bands = {z.name: [z.low, z.high] for z in self.zones.zones}  #: effective zone bands, rad/s
+        self._effective = None  # (the bands, the effective zones built from them)
         self.observations: list[str] = []
         self.gain = 1.0               #: measured speed / the model's speed for the applied command
         self._measured_gain = None
@@ -258,9 +266,12 @@ class Supervisor:
 
     def effective_zones(self) -> list:
         """The model's zones with the bands this run has observed (sorted by low edge)."""
-        out = [dataclasses.replace(z, low=min(z.low, self.bands[z.name][0]), high=max(z.high, self.bands[z.name][1]))
-               for z in self.zones.zones]
-        return sorted(out, key=lambda z: z.low)
+        key = (id(self.zones), *(v for z in self.zones.zones for v in self.bands[z.name]))
+        if self._effective is None or self._effective[0] != key:  # rebuilt only when a band has moved
+            out = [dataclasses.replace(z, low=min(z.low, self.bands[z.name][0]),
+                                       high=max(z.high, self.bands[z.name][1])) for z in self.zones.zones]
+            self._effective = (key, sorted(out, key=lambda z: z.low))
+        return list(self._effective[1])
 
     def _zone_of(self, speed: float, zones=None):
         """The (effective) zone whose band contains ``speed``, or None."""
