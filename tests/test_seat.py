@@ -151,3 +151,33 @@ def test_a_detector_silent_while_the_rotor_waits_too_is_not_stale():
     s.on_samples(N)
     s.on_capture(N, "st20")
     assert run(s, wall, 10.0) == [] and not s.stale
+
+
+def test_the_seat_needs_the_rotors_blocks_only_while_the_detector_does_not_answer():
+    """While the detector answers, its statuses say where the twin is (the node stops reading
+    rotor/samples); silent for SAMPLES_AFTER s, stale, or just after a pause, the seat wants
+    the blocks again -- and their kept history alone then makes the detector stale."""
+    from sommer_twin.supervision.seat import PRESENT_AFTER_PAUSE, SAMPLES_AFTER
+
+    s, wall = seat()
+    assert s.needs_samples, "joining: the first block says whether the twin is new"
+    s.on_samples(0)
+    assert s.on_capture(0, "st0") == [Tick(0, "st0")]
+    for k in range(N, 20 * N, N):  # no blocks read: the statuses alone
+        assert s.on_capture(k, f"st{k}") == [Tick(k, f"st{k}")]
+        run(s, wall, 0.02, step=0.02)
+    assert s.present_k == 19 * N and not s.needs_samples
+    run(s, wall, SAMPLES_AFTER + 0.05)
+    assert s.needs_samples and not s.stale, "silent: the blocks again, not yet stale"
+    assert run(s, wall, 2.0) == [] and not s.stale, "past the timeout, but no block past the detector's"
+    for k in range(20 * N, 80 * N, N):  # the kept history of a twin that went on
+        s.on_samples(k)
+    assert run(s, wall, 0.1) == [Tick(79 * N, None)] and s.stale and s.needs_samples
+    assert s.on_capture(80 * N, "back") == [Tick(80 * N, "back")] and not s.stale
+    assert not s.needs_samples
+    wall.t += 3.0  # this process paused
+    s.check()
+    assert s.needs_samples, "after a pause: the present, to judge the backlog by"
+    run(s, wall, PRESENT_AFTER_PAUSE)
+    s.on_capture(81 * N, "st")
+    assert not s.needs_samples

@@ -40,8 +40,9 @@ from rclpy.node import Node
 
 from ..cosim.steppers import ExchangeClock
 from ..interface import topics as itf
-from ..interface.cdr import decode_float64_array, decode_stamp_ns, encode_diagnostic
+from ..interface.cdr import decode_float64_array, diagnostic_values, encode_diagnostic
 from ..interface.samples import SamplesCodec, exchange_index_ns
+from ..interface.status import SupervisorKey
 from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters
 from ..ros.session import node_main
 from ..ros.topics import count_published, create_publisher, create_subscription
@@ -83,7 +84,9 @@ class CaptureDetectorNode(Node):
         self._joining_since = None  # wall s: joining a running twin (first block past instant 0)
         self._held = None         # (status, instant) computed while joining, not yet published
         create_subscription(self, itf.ROTOR_SAMPLES, self._on_samples, raw=True)
-        create_subscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor, raw=True)
+        self._first_published = None  # the instant of its first status
+        self._in_step = False  # the supervisor has decided on one of its statuses
+        self._decided_sub = create_subscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor, raw=True)
         self.create_timer(0.1, self._check_join, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(self.detector.zones.summary().replace("\n", "; "))
 
@@ -114,15 +117,30 @@ class CaptureDetectorNode(Node):
             self._publish(status, k * self.grid.step)
 
     def _on_supervisor(self, raw):
-        """The supervisor's statuses: the instants already decided (not to be published again)."""
+        """The supervisor's statuses: the instants already decided (not to be published again).
+
+        Once the supervisor has decided on one of this detector's own statuses (not ticking
+        without it), each later instant is decided after the detector has published it, so
+        the subscription is dropped (the supervisor's 50 statuses a second are not read for
+        nothing).  Only a detector paused for longer than the supervisor's
+        ``detector_timeout`` may then publish an instant the supervisor has meanwhile decided
+        without it; the supervisor ignores such a status."""
         try:
-            k = exchange_index_ns(decode_stamp_ns(raw), self.grid.period_ns)
+            stamp, (mode,) = diagnostic_values(raw, (SupervisorKey.MODE,))
+            k = exchange_index_ns(stamp, self.grid.period_ns)
         except Exception:
             return
-        if k is not None and k > self._decided_k:
+        if k is None:
+            return
+        if k > self._decided_k:
             self._decided_k = k
+        if self._first_published is not None and k >= self._first_published and mode != "stale":
+            self._in_step = True  # dropped by the next check (never from inside its own callback)
 
     def _check_join(self):
+        if self._in_step and self._decided_sub is not None:
+            self.destroy_subscription(self._decided_sub)
+            self._decided_sub = None
         if self._joining_since is None or time.monotonic() - self._joining_since < JOIN_SETTLE:
             return
         self._joining_since = None
@@ -134,6 +152,8 @@ class CaptureDetectorNode(Node):
 
     def _publish(self, status, instant: float):
         stamp = int(round(instant / self.grid.step)) * self.grid.period_ns
+        if self._first_published is None:
+            self._first_published = stamp // self.grid.period_ns
         raw = encode_diagnostic(stamp, status.level, self.get_name(), status.message, status.values())
         self.status_pub.publish(raw)
         count_published(self.published, itf.CAPTURE_STATUS)

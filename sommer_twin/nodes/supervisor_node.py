@@ -63,7 +63,12 @@ from ..supervision.detector import CaptureStatus
 from ..supervision.seat import Resume, SupervisorSeat
 from ..supervision.supervisor import Supervisor, SupervisorSettings
 
-__all__ = ["SupervisorNode", "main"]
+__all__ = ["SupervisorNode", "main", "ALONE_FOR", "SAMPLES_DROP_AFTER"]
+
+#: s a supervisor commands as the only publisher on supervisor/status before it stops reading it
+ALONE_FOR = 1.0
+#: s the seat has not needed the rotor's blocks before the supervisor stops reading them
+SAMPLES_DROP_AFTER = 1.0
 
 
 class SupervisorNode(Node):
@@ -103,8 +108,13 @@ class SupervisorNode(Node):
         self.published: dict[str, int] = {}
         create_subscription(self, itf.SPEED_TARGET, self._on_target)
         create_subscription(self, itf.CAPTURE_STATUS, self._on_capture, raw=True)
-        create_subscription(self, itf.ROTOR_SAMPLES, self._on_samples, raw=True)
-        create_subscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor_status, raw=True)
+        # the rotor's blocks: read while the seat needs them (see _watch_samples)
+        self._samples_sub = create_subscription(self, itf.ROTOR_SAMPLES, self._on_samples, raw=True)
+        self._samples_unneeded_since = None
+        # another supervisor's statuses: read while one may be there (see _watch_others)
+        self._others_sub = create_subscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor_status, raw=True)
+        self._alone_since = None
+        self._status_topic = None
         create_subscription(self, itf.SUPERVISOR_LAST, self._on_last_status, raw=True)
         model = self.scenario.model
         self._samples = SamplesCodec(len(model.spin_joints), len(model.whirl_names))
@@ -166,13 +176,13 @@ class SupervisorNode(Node):
         """The rotor's block of each control period: where the twin is (and, while the
         detector is missing, what keeps the supervisor ticking and the motor's gate open)."""
         try:
-            got = self._samples.decode(decode_float64_array(msg)[1])
+            got = self._samples.last(decode_float64_array(msg)[1])
         except ValueError:
             got = None
         if got is None:
             return
-        self._applied = float(got[1][-1])
-        self._act(self.seat.on_samples(int(got[0][-1])))
+        self._applied = got[1]
+        self._act(self.seat.on_samples(got[0]))
 
     def _on_capture(self, msg):
         try:
@@ -217,6 +227,49 @@ class SupervisorNode(Node):
 
     def _check(self):
         self._act(self.seat.check())
+        self._watch_samples()
+        self._watch_others()
+
+    def _watch_samples(self) -> None:
+        """Read ``rotor/samples`` only while the seat needs them (joining, the detector silent
+        or stale, just after a pause): a new subscription gets the topic's kept second of
+        blocks at once.  Dropped once unneeded for :data:`SAMPLES_DROP_AFTER` s, so a
+        supervisor whose detector answers takes one message per control period, not two."""
+        if self.seat.needs_samples:
+            self._samples_unneeded_since = None
+            if self._samples_sub is None:
+                self._samples_sub = create_subscription(self, itf.ROTOR_SAMPLES, self._on_samples, raw=True)
+            return
+        now = time.monotonic()
+        if self._samples_unneeded_since is None:
+            self._samples_unneeded_since = now
+        elif self._samples_sub is not None and now - self._samples_unneeded_since >= SAMPLES_DROP_AFTER:
+            self.destroy_subscription(self._samples_sub)
+            self._samples_sub = None
+
+    def _watch_others(self) -> None:
+        """Read ``supervisor/status`` only while another supervisor may be on it: from the
+        start (a supervisor joining a twin must see the one already there before it ticks)
+        until it has commanded alone for :data:`ALONE_FOR` s with this one the topic's only
+        publisher, and again as soon as a second publisher appears (its transient-local
+        history comes with the new subscription).  Otherwise every status of its own would
+        come back to it, 50 a second, to be dropped."""
+        if self._status_topic is None:
+            self._status_topic = self.status_pub.topic_name
+        alone = self.count_publishers(self._status_topic) <= 1
+        now = time.monotonic()
+        if not alone:
+            self._alone_since = None
+            if self._others_sub is None:
+                self._others_sub = create_subscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor_status,
+                                                       raw=True)
+            return
+        if self._alone_since is None:
+            self._alone_since = now
+        if (self._others_sub is not None and now - self._alone_since >= ALONE_FOR and self.seat.joined
+                and self.seat.commanding and not self.seat.others):
+            self.destroy_subscription(self._others_sub)
+            self._others_sub = None
 
     # -- the control step ---------------------------------------------------------------------
     def _act(self, actions) -> None:

@@ -10,7 +10,10 @@ seat with a hand-made wall clock.
 Rules
 -----
 * **From the present.**  The rotor's ``rotor/samples`` blocks say where the twin is
-  (``present_k``, its newest control instant).  A detector status is ticked on once, in
+  (``present_k``, its newest control instant), and so does each detector status once
+  joined.  The seat needs the blocks only while the detector does not answer
+  (:attr:`SupervisorSeat.needs_samples`): the node reads the topic then, its kept history
+  (1 s) bringing the present at once, and not while the detector's statuses arrive.  A detector status is ticked on once, in
   order, and only if it is at most :data:`LAG_PERIODS` control periods behind the present:
   a supervisor joining a running twin (or one that was paused) does not replay the
   detector's 20 s history, it decides on the present.  Until the first block has
@@ -44,7 +47,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 __all__ = ["SupervisorSeat", "Tick", "Resume", "JOIN_SETTLE", "OTHER_LIVE", "LAG_PERIODS", "MAX_CHECK_GAP",
-           "WAKE_GRACE"]
+           "WAKE_GRACE", "SAMPLES_AFTER", "PRESENT_AFTER_PAUSE"]
 
 #: s a supervisor joining a running twin waits for the topics' histories before its first tick
 JOIN_SETTLE = 0.5
@@ -54,6 +57,11 @@ OTHER_LIVE = 2.0
 LAG_PERIODS = 5
 #: s: a longer gap between two checks is a pause of this process, not the detector's silence
 MAX_CHECK_GAP = 0.5
+#: s of awake time without a detector status after which the seat wants the rotor's blocks
+#: again (well inside ``detector_timeout``: their kept history says at once where the twin is)
+SAMPLES_AFTER = 0.3
+#: s after a pause of this process during which the seat wants the rotor's blocks
+PRESENT_AFTER_PAUSE = 2.0
 #: s of awake time a paused process gives the detector on top of its timeout: the statuses
 #: published while it was stopped are lost at the socket, and a reliable reader delivers the
 #: newer ones only once the gap is repaired, on the writer's next heartbeat (Fast DDS: 3 s)
@@ -124,6 +132,7 @@ class SupervisorSeat:
         self._join_since = None
         self._pending = None     # (k, status): the newest status not yet ticked on while joining
         self._last_check = wall_clock()
+        self._paused_at = -math.inf
         self._told: dict[str, float] = {}
 
     # -- inputs ---------------------------------------------------------------------------------
@@ -152,6 +161,8 @@ class SupervisorSeat:
         if k > self.detector_k:
             self.detector_k = k
             self.silence = 0.0
+        if self.joined and k > self.present_k:
+            self.present_k = k  # the detector's instant is a block the rotor has sent
         if k <= self.ticked_k:
             return []  # decided already (a repeated history, or the instant a rejoin resumed from)
         if not self.joined:
@@ -196,12 +207,22 @@ class SupervisorSeat:
             self._pending = None
         return [Resume(k, values, identity)]
 
+    @property
+    def needs_samples(self) -> bool:
+        """Does the seat need the rotor's blocks now?  Until it has joined, while the
+        detector is stale or has been silent :data:`SAMPLES_AFTER` s, and for
+        :data:`PRESENT_AFTER_PAUSE` s after a pause of this process (the present to judge a
+        backlog by).  While the detector answers, its statuses say where the twin is."""
+        return (not self.joined or self.stale or self.silence >= SAMPLES_AFTER or self.detector_k < 0
+                or self._wall() - self._paused_at < PRESENT_AFTER_PAUSE)
+
     def check(self) -> list:
         """Every 0.1 s or so: settle a join, take over from a silent supervisor, judge the detector."""
         now = self._wall()
         gap, self._last_check = now - self._last_check, now
         if gap > MAX_CHECK_GAP:  # this process was paused: what it missed comes back at the pace of DDS's
             self.silence = min(self.silence, 0.0) - WAKE_GRACE  # repairs, not at once
+            self._paused_at = now
         else:
             self.silence += max(gap, 0.0)
         out = []
