@@ -10,9 +10,13 @@ Prints, for this tree and (``--reference DIR``) a worktree of another commit:
   * the five-node supervised set (+ capture_detector, supervisor; the motor in
     supervised lockstep) in one process and as five processes, where the tree has it,
   * CPU per node process in real-time mode (real_time_factor 1), with ``--cpu``.
-Each figure is the best of ``--repeat`` (3) measurements, each in a fresh process, the
-trees alternating (current, reference, reference, current, ...), so a regression shows
-as a ratio measured side by side on the same loaded machine.  Every rate is given per
+Each figure is the best of ``--repeat`` (3) measurements, each in a fresh process, every
+repetition measuring each figure once, the trees alternating (current, reference,
+reference, current, ...), so a regression shows as a ratio measured side by side on the
+same loaded machine.  With ``--paired``, also the supervised graph against the bare one
+in one process from alternating 0.5 s segments of the two twins side by side
+(:func:`measure_paired`): this machine's speed drifts by a third within a minute, and
+pairs a second apart see the same machine.  Every rate is given per
 wall second and per CPU second of the measured process(es) (for node processes, all of
 them together): on a machine shared with other jobs the wall figures follow the load,
 the CPU figures mostly the code.  Graph rates are taken
@@ -112,6 +116,37 @@ def measure_one(sim: float, supervised: bool) -> tuple[float | None, float | Non
         return sim / (time.perf_counter() - t0), sim / (time.process_time() - c0)
 
 
+def measure_paired(sim: float, segment: float = 0.5) -> dict:
+    """The supervised graph against the bare one in one process, in alternating segments:
+    both twins built side by side (two domains), run to t = 1 s, then ``segment`` s of
+    simulated time each in turn (the order swapped every pair) until each has run ``sim``
+    s.  On a shared machine whose speed drifts by a third within a minute, the pairs see
+    the same machine; best-of-three runs minutes apart do not.  Returns the ratio of the
+    supervised graph's real-time factor to the bare one's over all segments, and the
+    median of the pairs' ratios."""
+    import statistics
+
+    InProcessTwin = _in_process_twin()
+    if not _supports_supervised():
+        return {}
+    params = {"voltage_profile": [0.0, 60.0]}
+    with InProcessTwin("second_kind", node_parameters=params, domain_id=DOMAIN) as bare, \
+            InProcessTwin("second_kind", node_parameters=params, domain_id=DOMAIN + 1, supervised=True) as sup:
+        bare.run_until(1.0, timeout=120)
+        sup.run_until(1.0, timeout=120)
+        walls = {"bare": [], "sup": []}
+        t = 1.0
+        for i in range(int(round(sim / segment))):
+            t += segment
+            for label, twin in ((("bare", bare), ("sup", sup)) if i % 2 == 0 else (("sup", sup), ("bare", bare))):
+                t0 = time.perf_counter()
+                twin.run_until(t, timeout=600)
+                walls[label].append(time.perf_counter() - t0)
+    pairs = [b / s for b, s in zip(walls["bare"], walls["sup"])]
+    return {"ratio": sum(walls["bare"]) / sum(walls["sup"]), "median": statistics.median(pairs),
+            "rtf": len(pairs) * segment / sum(walls["bare"]), "rtf_sup": len(pairs) * segment / sum(walls["sup"])}
+
+
 def _params_file(path: Path, node_parameters: dict) -> Path:
     from sommer_twin.tools import launch
 
@@ -197,6 +232,9 @@ def worker(kind: str, sim: float, domain: int) -> dict:
         out["rtf"], cpu = measure_processes(sim, 0.0, kind == "proc5")
         # simulated s per CPU s of all node processes together (cpu: each one's share of the wall time)
         out["cpu_rtf"] = out["rtf"] / sum(cpu.values()) if out["rtf"] and cpu else None
+    elif kind == "pair":
+        out.update(measure_paired(sim))
+        out["rtf"] = out.get("rtf")
     elif kind in ("rt3", "rt5"):
         _, out["cpu"] = measure_processes(min(sim, 10.0), 1.0, kind == "rt5")
     else:
@@ -235,6 +273,8 @@ def main(argv=None):
     ap.add_argument("--only", default="", help="comma-separated subset of " + ",".join(k for k, _ in FIGURES))
     ap.add_argument("--domain", type=int, default=DOMAIN, help=f"ROS_DOMAIN_ID of the graphs ({DOMAIN})")
     ap.add_argument("--cpu", action="store_true", help="also CPU per node process in real-time mode")
+    ap.add_argument("--paired", action="store_true",
+                    help="also the one-process supervised/bare ratio in alternating segments (see measure_paired)")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("--tree", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -250,8 +290,10 @@ def main(argv=None):
         trees.append(("reference", ref))
     kinds = [k for k, _ in FIGURES if not args.only or k in args.only.split(",")]
     best: dict = {}
-    for kind in kinds:
-        for rep in range(args.repeat):
+    # every repetition measures each figure once, so the figures a ratio compares (bare and
+    # supervised, this tree and the reference) are minutes, not a quarter of an hour, apart
+    for rep in range(args.repeat):
+        for kind in kinds:
             order = trees if rep % 2 == 0 else trees[::-1]
             for label, tree in order:
                 got = run_worker(tree, kind, args.sim, args.domain)
@@ -281,6 +323,26 @@ def main(argv=None):
                 ratio = f"{cur / ref:.2f}" if cur and ref else "n/a"
                 line += f" {_fmt(ref):>10s} {ratio:>7s}"
             print(line)
+    # issue 18's measure: the supervised graph against the bare one, each tree in the same run
+    pairs = [("one", "one3", "one5", "one process"), ("proc", "proc3", "proc5", "as processes")]
+    for measure, title in (("rtf", "per wall s"), ("cpu_rtf", "per CPU s")):
+        for _, bare, sup, where in pairs:
+            if bare not in kinds or sup not in kinds:
+                continue
+            line = f"  supervised / bare, {where}, {title}:"
+            for label, _ in trees:
+                b, v = best.get((label, bare, measure)), best.get((label, sup, measure))
+                line += f"  {label} {v / b:.2f}" if b and v else f"  {label} n/a"
+            print(line)
+    if args.paired:
+        print(f"  supervised / bare, one process, in alternating 0.5 s segments ({args.sim:g} s each, "
+              f"{args.repeat} runs):")
+        for label, tree in trees:
+            got = [run_worker(tree, "pair", args.sim, args.domain) for _ in range(args.repeat)]
+            got = [g for g in got if g.get("ratio")]
+            if got:
+                print(f"    {label:9s}: " + ", ".join(f"{g['ratio']:.3f} (pairs' median {g['median']:.3f}; "
+                                                      f"{g['rtf']:.1f} x bare)" for g in got))
     if args.cpu:
         for label, tree in trees:
             for kind, name in (("rt3", "three nodes"), ("rt5", "five nodes")):
