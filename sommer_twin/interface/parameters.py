@@ -111,6 +111,14 @@ CONTROL_PERIOD = _p("control_period", 0.02, "s", "period of the detector's statu
                     "decisions (a whole number of exchanges)", low=0.0, low_open=True)
 SCENARIO_FILE = _p("scenario_file", "", "", "the scenario: a name in the package's config/ or a YAML path "
                    "(default second_kind); the scenario's keys override it")
+#: the supervision nodes' work has a control period of slack (the motor waits for the status of
+#: t_c only at t_c + control_period), the motor/rotor pair's none: on a busy machine the
+#: scheduler should prefer the pair
+PROCESS_NICENESS = _p("process_niceness", 10, "", "Unix niceness this node's process lowers itself to when "
+                      "the node runs alone in it (ros2 run, ros2 launch, sommer-twin up; never in a process "
+                      "shared with other nodes): its work has a control period of slack, the 1 kHz motor/rotor "
+                      "pair's none, so on a busy machine the pair keeps the CPU; 0 leaves the process as started",
+                      low=0, high=19, integer=True)
 
 LOCKSTEP = (
     EXCHANGE_RATE,
@@ -149,7 +157,7 @@ NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
     ),
     "clock_node": (EXCHANGE_RATE,),
     "capture_detector_node": (
-        EXCHANGE_RATE, CONTROL_PERIOD, SCENARIO_FILE,
+        EXCHANGE_RATE, CONTROL_PERIOD, SCENARIO_FILE, PROCESS_NICENESS,
         _p("measurement_noise", 0.0, "", "sensor noise: multiplicative Gaussian noise on every measured "
            "channel (voltage, current, speeds, whirl), 1-sigma as a fraction of the reading", low=0.0, high=0.49),
         _p("sensor_rate_hz", 0.0, "Hz", "sensor sample rate (0: every exchange instant; must divide the "
@@ -159,7 +167,7 @@ NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
         _p("noise_seed", 0, "", "seed of the sensor noise", low=0, integer=True),
     ),
     "supervisor_node": (
-        EXCHANGE_RATE, CONTROL_PERIOD, SCENARIO_FILE,
+        EXCHANGE_RATE, CONTROL_PERIOD, SCENARIO_FILE, PROCESS_NICENESS,
         _p("detector_timeout", 2.0, "s", "wall-clock silence of the detector before the supervisor holds the "
            "present voltage", runtime=True, low=0.0, low_open=True),
         _p("detector_timeout_clock", "wall", "", "'wall': the detector is stale after detector_timeout s of "
@@ -200,8 +208,10 @@ SUBSCRIBES = {
                    "motor/last_state", "supervisor/status (supervised)"),
     "rotor_node": ("motor/state", "rotor/last_state"),
     "clock_node": ("rotor/state",),
-    "capture_detector_node": ("rotor/samples",),
-    "supervisor_node": ("supervisor/speed_target", "capture/status", "rotor/samples (while the detector is missing)"),
+    "capture_detector_node": ("rotor/samples", "supervisor/status (until the supervisor decides on its statuses)"),
+    "supervisor_node": ("supervisor/speed_target", "capture/status", "supervisor/last_status",
+                        "rotor/samples (joining, or the detector silent 0.3 s)",
+                        "supervisor/status (while another supervisor may publish it)"),
     "recorder_node": ("every interface topic (parameter topics)",),
     "rerun_bridge_node": ("motor/state", "rotor/state", "rotor/whirl", "/diagnostics", "capture/status",
                      "supervisor/status"),

@@ -14,8 +14,9 @@ A detector that joins a running twin (restarted, or started late with ``ros2 run
 starts from the present: its first block past instant 0 means a running twin, so it
 warms its evidence up on the rotor's block history (1 s) without publishing, and after
 :data:`JOIN_SETTLE` s publishes from the newest block on -- never a status of an instant
-the supervisor has already decided (it reads ``supervisor/status`` stamps), so no
-instant gets two ``capture/status`` messages.
+the supervisor has already decided (it reads ``supervisor/status`` stamps until the
+supervisor has decided on one of its own statuses), so no instant gets two
+``capture/status`` messages.
 
 The scenario it is given is its *model* of the machine (the motor and rotor nodes may run
 another, the plant).  It sees the machine through
@@ -24,7 +25,8 @@ another, the plant).  It sees the machine through
 Parameters (besides the scenario's): ``exchange_rate_hz`` (1000), ``control_period``
 (s, 0.02), and the sensors: ``measurement_noise`` (fraction, 0: multiplicative noise on
 voltage, current, speeds and whirl), ``sensor_rate_hz`` (Hz, 0 = every exchange),
-``measurement_delay`` (s, 0) and ``noise_seed`` (0).
+``measurement_delay`` (s, 0) and ``noise_seed`` (0); ``process_niceness`` (10: run alone
+in a process, the node lowers its priority -- its work has a control period of slack).
 
     ros2 run sommer_twin capture_detector --ros-args \
         --params-file $(ros2 pkg prefix sommer_twin)/share/sommer_twin/config/second_kind.yaml
@@ -67,6 +69,8 @@ class CaptureDetectorNode(Node):
         self.period_n = self.grid.exchanges(float(declare(self, "control_period")))
         sensors = SensorSettings(float(declare(self, "measurement_noise")), float(declare(self, "sensor_rate_hz")),
                                  float(declare(self, "measurement_delay")), int(declare(self, "noise_seed")))
+        #: niceness its process lowers itself to when the node runs alone in it (node_main)
+        self.process_niceness = int(declare(self, "process_niceness"))
         freeze_other_parameters(self)
         self.sensors = Sensors(sensors, self.grid.step)
         self.detector = CaptureDetector(self.scenario, self.sensors.step)

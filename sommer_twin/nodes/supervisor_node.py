@@ -29,8 +29,9 @@ fall silent.
 Parameters (besides the scenario's): ``exchange_rate_hz`` (1000), ``control_period``
 (s, 0.02), ``max_voltage`` (V, 5000) and ``max_slew_v_per_s`` (V/s, 1e5) -- the motor's,
 from the same parameter file --, ``detector_timeout`` (s, 2), ``speed_target`` (rad/s,
-NaN: none until one is published) and ``speed_target_time`` (s of simulated time at
-which that target takes effect, 0).
+NaN: none until one is published), ``speed_target_time`` (s of simulated time at
+which that target takes effect, 0) and ``process_niceness`` (10: run alone in a process,
+the node lowers its priority -- its work has a control period of slack).
 
     ros2 run sommer_twin supervisor --ros-args \
         --params-file $(ros2 pkg prefix sommer_twin)/share/sommer_twin/config/second_kind.yaml
@@ -81,6 +82,8 @@ class SupervisorNode(Node):
         self.scenario = scenario_from_parameters(self)
         self.grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz")))
         self.period_n = self.grid.exchanges(float(declare(self, "control_period")))
+        #: niceness its process lowers itself to when the node runs alone in it (node_main)
+        self.process_niceness = int(declare(self, "process_niceness"))
         timeout = float(declare(self, "detector_timeout"))
         self.timeout_clock = str(declare(self, "detector_timeout_clock"))
         if self.timeout_clock not in ("wall", "simulated"):

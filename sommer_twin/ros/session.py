@@ -20,7 +20,7 @@ import signal
 import sys
 import time
 
-__all__ = ["RosSession", "node_main"]
+__all__ = ["RosSession", "node_main", "lower_priority"]
 
 
 class RosSession:
@@ -232,6 +232,7 @@ def node_main(node_class, args=None, errors=None, after=None) -> int:
             print(f"error: {text}", file=sys.stderr)
             return 2
         ros.add(node)
+        lower_priority(getattr(node, "process_niceness", 0))
         if hasattr(node, "finished"):
             ros.spin_until(lambda: node.finished, poll=0.2)
         else:
@@ -246,6 +247,25 @@ def node_main(node_class, args=None, errors=None, after=None) -> int:
             if result is not None:
                 code = result
     return code
+
+
+def lower_priority(niceness: int) -> None:
+    """Raise this process's niceness to ``niceness`` (never lower it), on every thread: Linux
+    keeps a niceness per thread, and rclpy's DDS threads exist by the time a node does."""
+    import os
+
+    if niceness <= 0 or not hasattr(os, "setpriority"):
+        return
+    try:
+        threads = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        threads = [0]
+    for tid in threads:
+        try:
+            if os.getpriority(os.PRIO_PROCESS, tid) < niceness:
+                os.setpriority(os.PRIO_PROCESS, tid, niceness)
+        except OSError:  # a thread that has ended meanwhile
+            pass
 
 
 class _Closing:

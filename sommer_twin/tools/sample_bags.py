@@ -84,7 +84,7 @@ def make_sample_bag(name: str, out_dir, domain_id: int | None = None, duration: 
         # the detector and supervisor finish the last control period after the rotor does
         period = twin.detector.period_n
         last = int(round(dur / twin.motor.clock_grid.step)) // period * period
-        twin.spin_until(lambda: twin.supervisor._ticked_k >= last, 30)
+        twin.spin_until(lambda: twin.supervisor.seat.ticked_k >= last, 30)
         if not twin.wait_until_recorded(holder[0].recorder, timeout=60):
             raise RuntimeError(f"sample bag {name}: the recorder did not receive every message within 60 s")
         holder[0].close()
