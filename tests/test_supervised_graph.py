@@ -220,3 +220,20 @@ def test_up_supervised_follows_a_target_from_a_tool(tmp_path):
     assert any("supervisor " in l and "-> 130 rad/s" in l for l in lines)
     names = re.findall(r"(\w+) pid \d+", next(l for l in out.splitlines() if " pid " in l))
     assert set(names) == {"clock_node", "motor_node", "rotor_node", "capture_detector_node", "supervisor_node"}
+
+
+def test_a_sample_bag_recipe_records_the_supervised_graph(tmp_path):
+    """``sommer-twin bags make`` in short: the recipe of the supervised sample bag runs the
+    five-node graph with a recorder to its stop time and waits for the supervisor's last
+    control instant (1.5 s here instead of 20)."""
+    from collections import Counter
+
+    from sommer_twin.recording.mcap_scan import McapScan
+    from sommer_twin.tools.sample_bags import make_sample_bag
+
+    isolate(78)
+    out = make_sample_bag("supervised_second_kind", tmp_path, domain_id=78, duration=1.5)
+    scan = McapScan.read(next(out.glob("*.mcap")))
+    counts = Counter(scan.topic_of(channel) for channel, _, _ in scan.messages())
+    assert counts["/motor/state"] == counts["/rotor/state"] == 1501
+    assert counts["/capture/status"] == counts["/supervisor/status"] == 76  # instant 0, then every 0.02 s
