@@ -22,7 +22,7 @@ demo: $(STAMP)
 	$(VENV)/bin/sommer-twin demo
 
 test: $(STAMP)
-	@$(PY) -m pytest -q tests; rc=$$?; \
+	@$(PY) -m pytest -q --durations=15 tests; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "error: pytest collected no tests"; exit 1; fi; exit $$rc
 
 reproduce: $(STAMP)
