@@ -181,3 +181,34 @@ def test_the_seat_needs_the_rotors_blocks_only_while_the_detector_does_not_answe
     run(s, wall, PRESENT_AFTER_PAUSE)
     s.on_capture(81 * N, "st")
     assert not s.needs_samples
+
+
+def test_a_supervisor_joining_a_running_twin_waits_to_know_whom_it_shares_it_with():
+    """On a loaded machine discovery can outlast JOIN_SETTLE: a supervisor joining a running
+    twin ticks only once its status has a subscriber, and, with another publisher in the
+    graph, once that one's statuses have come (it then stands by) or OTHER_LIVE s passed."""
+    from sommer_twin.supervision.seat import MATCH_WAIT
+
+    s, wall = seat(started=50.0)
+    s.on_samples(4000)
+    s.on_capture(4000, "st4000")
+    s.on_graph(matched=False, other_publishers=0)
+    assert run(s, wall, JOIN_SETTLE + 0.5) == [], "not discovered yet"
+    s.on_graph(matched=True, other_publishers=1)
+    assert run(s, wall, 1.0) == [], "another publisher on supervisor/status, not heard from yet"
+    s.on_other("supervisor_node/a", 10.0, 4000, {})
+    assert run(s, wall, 0.1) == [] and not s.commanding, "it has been heard: the older commands"
+    # a leftover publisher that never speaks (a killed supervisor's, until its lease ends)
+    s2, wall2 = seat(started=50.0)
+    s2.on_samples(4000)
+    s2.on_capture(4000, "st4000")
+    s2.on_graph(matched=True, other_publishers=1)
+    assert run(s2, wall2, OTHER_LIVE - 0.2) == []
+    assert run(s2, wall2, 0.4) == [Tick(4000, "st4000")]
+    # a motor that is not supervised: no subscriber, joined after MATCH_WAIT
+    s3, wall3 = seat()
+    s3.on_samples(4000)
+    s3.on_capture(4000, "st4000")
+    s3.on_graph(matched=False, other_publishers=0)
+    assert run(s3, wall3, MATCH_WAIT - 0.2) == []
+    assert run(s3, wall3, 0.4) == [Tick(4000, "st4000")]

@@ -229,6 +229,11 @@ class SupervisorNode(Node):
             self._act(self.seat.on_mirror(*other))
 
     def _check(self):
+        if not self.seat.joined:  # whom it shares the twin with, before its first decision
+            if self._status_topic is None:
+                self._status_topic = self.status_pub.topic_name
+            self.seat.on_graph(self.status_pub.get_subscription_count() > 0,
+                               self.count_publishers(self._status_topic) - 1)
         self._act(self.seat.check())
         self._watch_samples()
         self._watch_others()

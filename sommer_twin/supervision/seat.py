@@ -18,8 +18,10 @@ Rules
   a supervisor joining a running twin (or one that was paused) does not replay the
   detector's 20 s history, it decides on the present.  Until the first block has
   arrived nothing is ticked (the newest status waits); a first block past instant 0
-  means a running twin: the seat waits :data:`JOIN_SETTLE` s for the histories, then
-  ticks on the newest status.
+  means a running twin: the seat waits :data:`JOIN_SETTLE` s for the histories -- and
+  until discovery has matched its status with a subscriber and any other publisher the
+  graph shows on ``supervisor/status`` has been heard from (or silent :data:`OTHER_LIVE`
+  s) -- then ticks on the newest status.
 * **Rejoin.**  The motor offers the last status its gate took on ``supervisor/last_status``
   while it waits for the supervisor.  A seat that has not ticked yet takes it as its own
   past (:meth:`on_mirror`): the supervisor resumes its target, outcome and command count
@@ -47,10 +49,12 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 __all__ = ["SupervisorSeat", "Tick", "Resume", "JOIN_SETTLE", "OTHER_LIVE", "LAG_PERIODS", "MAX_CHECK_GAP",
-           "WAKE_GRACE", "SAMPLES_AFTER", "PRESENT_AFTER_PAUSE"]
+           "WAKE_GRACE", "SAMPLES_AFTER", "PRESENT_AFTER_PAUSE", "MATCH_WAIT"]
 
 #: s a supervisor joining a running twin waits for the topics' histories before its first tick
 JOIN_SETTLE = 0.5
+#: s a supervisor joining a running twin waits at most for discovery to match its status
+MATCH_WAIT = 5.0
 #: s of silence after which another supervisor's statuses no longer count as live
 OTHER_LIVE = 2.0
 #: control periods a detector status may lag the rotor's newest block and still be ticked on
@@ -133,6 +137,8 @@ class SupervisorSeat:
         self._pending = None     # (k, status): the newest status not yet ticked on while joining
         self._last_check = wall_clock()
         self._paused_at = -math.inf
+        self._matched = True        # until the node says otherwise (on_graph): no graph, no wait
+        self._others_seen_at = None  # wall s since which the graph shows another status publisher
         self._told: dict[str, float] = {}
 
     # -- inputs ---------------------------------------------------------------------------------
@@ -226,7 +232,8 @@ class SupervisorSeat:
         else:
             self.silence += max(gap, 0.0)
         out = []
-        if not self.joined and self._join_since is not None and now - self._join_since >= JOIN_SETTLE:
+        if (not self.joined and self._join_since is not None and now - self._join_since >= JOIN_SETTLE
+                and self._graph_settled(now)):
             self.joined = True
             out += self._drain()
         if self.standby_of is not None:
@@ -243,6 +250,29 @@ class SupervisorSeat:
                 self.ticked_k = k
                 out.append(Tick(k, None))
         return out
+
+    def on_graph(self, matched: bool, other_publishers: int) -> None:
+        """What the ROS graph says (every check): ``matched`` -- this supervisor's status has
+        reached a subscriber (the motor's), so discovery has run; ``other_publishers`` --
+        how many other publishers ``supervisor/status`` has."""
+        self._matched = bool(matched)
+        if other_publishers > 0 and self._others_seen_at is None:
+            self._others_seen_at = self._wall()
+        elif other_publishers <= 0:
+            self._others_seen_at = None
+
+    def _graph_settled(self, now: float) -> bool:
+        """May a supervisor joining a running twin tick?  Only once discovery has matched its
+        status with a subscriber (at most :data:`MATCH_WAIT` s), and -- when the graph shows another publisher on
+        ``supervisor/status`` -- once that one's statuses have arrived (then the older
+        commands) or it has stayed silent :data:`OTHER_LIVE` s (a dead one's leftover).  On a
+        loaded machine discovery can take longer than :data:`JOIN_SETTLE`: a second
+        supervisor must not decide before it can know of the first."""
+        if not self._matched and now - self._join_since < MATCH_WAIT:
+            return False  # (a twin whose motor is not supervised has no subscriber: not forever)
+        if self._others_seen_at is None or self.others:
+            return True
+        return now - self._others_seen_at >= OTHER_LIVE
 
     # -- helpers --------------------------------------------------------------------------------
     @property
