@@ -234,7 +234,6 @@ def worker(kind: str, sim: float, domain: int) -> dict:
         out["cpu_rtf"] = out["rtf"] / sum(cpu.values()) if out["rtf"] and cpu else None
     elif kind == "pair":
         out.update(measure_paired(sim))
-        out["rtf"] = out.get("rtf")
     elif kind in ("rt3", "rt5"):
         _, out["cpu"] = measure_processes(min(sim, 10.0), 1.0, kind == "rt5")
     else:

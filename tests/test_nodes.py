@@ -175,3 +175,34 @@ def test_namespaced_twin_keeps_to_its_namespace():
         assert twin.rotor.get_namespace() == "/twin_a"
         assert len(holder["in"].data[itf.ROTOR_STATE]) == 501
         assert holder["out"].data[itf.ROTOR_STATE] == []
+
+
+def test_an_on_demand_subscription_lives_while_needed_and_lingers_before_it_goes():
+    from sommer_twin.interface import topics as itf
+    from sommer_twin.ros.topics import OnDemandSubscription
+
+    class Node:
+        def __init__(self):
+            self.created = self.destroyed = 0
+
+        def create_subscription(self, *args, raw=False):
+            self.created += 1
+            return object()
+
+        def destroy_subscription(self, sub):
+            self.destroyed += 1
+
+    node = Node()
+    sub = OnDemandSubscription(node, itf.ROTOR_SAMPLES, lambda raw: None, linger=1.0)
+    assert sub.active and node.created == 1
+    sub.update(False, 10.0)
+    sub.update(False, 10.9)
+    assert sub.active, "unneeded for less than its linger"
+    sub.update(True, 11.0)
+    sub.update(False, 11.5)
+    sub.update(False, 12.4)
+    assert sub.active, "the linger starts again after a need"
+    sub.update(False, 12.5)
+    assert not sub.active and node.destroyed == 1
+    sub.update(True, 13.0)
+    assert sub.active and node.created == 2

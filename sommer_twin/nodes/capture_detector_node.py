@@ -47,7 +47,7 @@ from ..interface.samples import SamplesCodec, exchange_index_ns
 from ..interface.status import SupervisorKey
 from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters
 from ..ros.session import node_main
-from ..ros.topics import count_published, create_publisher, create_subscription
+from ..ros.topics import OnDemandSubscription, count_published, create_publisher, create_subscription
 from ..supervision.detector import CaptureDetector, SampleBlock
 from ..supervision.sensors import Sensors, SensorSettings
 
@@ -90,7 +90,7 @@ class CaptureDetectorNode(Node):
         create_subscription(self, itf.ROTOR_SAMPLES, self._on_samples, raw=True)
         self._first_published = None  # the instant of its first status
         self._in_step = False  # the supervisor has decided on one of its statuses
-        self._decided_sub = create_subscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor, raw=True)
+        self._decided_sub = OnDemandSubscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor, 0.0)
         self.create_timer(0.1, self._check_join, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(self.detector.zones.summary().replace("\n", "; "))
 
@@ -142,9 +142,7 @@ class CaptureDetectorNode(Node):
             self._in_step = True  # dropped by the next check (never from inside its own callback)
 
     def _check_join(self):
-        if self._in_step and self._decided_sub is not None:
-            self.destroy_subscription(self._decided_sub)
-            self._decided_sub = None
+        self._decided_sub.update(not self._in_step, time.monotonic())
         if self._joining_since is None or time.monotonic() - self._joining_since < JOIN_SETTLE:
             return
         self._joining_since = None

@@ -59,7 +59,7 @@ from ..ros.diagnostics import ERROR, diagnostic
 from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters, watch_parameters
 from ..ros.session import node_main
 from ..ros.throttle import ThrottledLog
-from ..ros.topics import count_published, create_publisher, create_subscription
+from ..ros.topics import OnDemandSubscription, count_published, create_publisher, create_subscription
 from ..supervision.detector import CaptureStatus
 from ..supervision.seat import Resume, SupervisorSeat
 from ..supervision.supervisor import Supervisor, SupervisorSettings
@@ -111,13 +111,10 @@ class SupervisorNode(Node):
         self.published: dict[str, int] = {}
         create_subscription(self, itf.SPEED_TARGET, self._on_target)
         create_subscription(self, itf.CAPTURE_STATUS, self._on_capture, raw=True)
-        # the rotor's blocks: read while the seat needs them (see _watch_samples)
-        self._samples_sub = create_subscription(self, itf.ROTOR_SAMPLES, self._on_samples, raw=True)
-        self._samples_unneeded_since = None
-        # another supervisor's statuses: read while one may be there (see _watch_others)
-        self._others_sub = create_subscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor_status, raw=True)
-        self._alone_since = None
-        self._status_topic = None
+        # read only while needed (see _check): the rotor's blocks, another supervisor's statuses
+        self._samples_sub = OnDemandSubscription(self, itf.ROTOR_SAMPLES, self._on_samples, SAMPLES_DROP_AFTER)
+        self._others_sub = OnDemandSubscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor_status, ALONE_FOR)
+        self._status_topic = self.status_pub.topic_name
         create_subscription(self, itf.SUPERVISOR_LAST, self._on_last_status, raw=True)
         model = self.scenario.model
         self._samples = SamplesCodec(len(model.spin_joints), len(model.whirl_names))
@@ -229,55 +226,21 @@ class SupervisorNode(Node):
             self._act(self.seat.on_mirror(*other))
 
     def _check(self):
+        others = self.count_publishers(self._status_topic) - 1
         if not self.seat.joined:  # whom it shares the twin with, before its first decision
-            if self._status_topic is None:
-                self._status_topic = self.status_pub.topic_name
-            self.seat.on_graph(self.status_pub.get_subscription_count() > 0,
-                               self.count_publishers(self._status_topic) - 1)
+            self.seat.on_graph(self.status_pub.get_subscription_count() > 0, others)
         self._act(self.seat.check())
-        self._watch_samples()
-        self._watch_others()
-
-    def _watch_samples(self) -> None:
-        """Read ``rotor/samples`` only while the seat needs them (joining, the detector silent
-        or stale, just after a pause): a new subscription gets the topic's kept second of
-        blocks at once.  Dropped once unneeded for :data:`SAMPLES_DROP_AFTER` s, so a
-        supervisor whose detector answers takes one message per control period, not two."""
-        if self.seat.needs_samples:
-            self._samples_unneeded_since = None
-            if self._samples_sub is None:
-                self._samples_sub = create_subscription(self, itf.ROTOR_SAMPLES, self._on_samples, raw=True)
-            return
         now = time.monotonic()
-        if self._samples_unneeded_since is None:
-            self._samples_unneeded_since = now
-        elif self._samples_sub is not None and now - self._samples_unneeded_since >= SAMPLES_DROP_AFTER:
-            self.destroy_subscription(self._samples_sub)
-            self._samples_sub = None
-
-    def _watch_others(self) -> None:
-        """Read ``supervisor/status`` only while another supervisor may be on it: from the
-        start (a supervisor joining a twin must see the one already there before it ticks)
-        until it has commanded alone for :data:`ALONE_FOR` s with this one the topic's only
-        publisher, and again as soon as a second publisher appears (its transient-local
-        history comes with the new subscription).  Otherwise every status of its own would
-        come back to it, 50 a second, to be dropped."""
-        if self._status_topic is None:
-            self._status_topic = self.status_pub.topic_name
-        alone = self.count_publishers(self._status_topic) <= 1
-        now = time.monotonic()
-        if not alone:
-            self._alone_since = None
-            if self._others_sub is None:
-                self._others_sub = create_subscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor_status,
-                                                       raw=True)
-            return
-        if self._alone_since is None:
-            self._alone_since = now
-        if (self._others_sub is not None and now - self._alone_since >= ALONE_FOR and self.seat.joined
-                and self.seat.commanding and not self.seat.others):
-            self.destroy_subscription(self._others_sub)
-            self._others_sub = None
+        # rotor/samples only while the seat needs them (joining, the detector silent or stale,
+        # just after a pause), so a supervisor whose detector answers takes one message per
+        # control period, not two
+        self._samples_sub.update(self.seat.needs_samples, now)
+        # supervisor/status only while another supervisor may be on it: from the start (one
+        # joining a twin must see the one already there) until it has commanded alone
+        # ALONE_FOR s, and again as soon as a second publisher appears; otherwise each of its
+        # own statuses would come back to it, 50 a second, to be dropped
+        self._others_sub.update(others > 0 or not (self.seat.joined and self.seat.commanding)
+                                or bool(self.seat.others), now)
 
     # -- the control step ---------------------------------------------------------------------
     def _act(self, actions) -> None:

@@ -8,8 +8,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..interface.topics import QosSpec, TopicSpec
 
-__all__ = ["qos_profile", "message_class", "create_publisher", "create_subscription", "count_published", "subscriber_qos",
-           "SUBSCRIPTION_DEPTH"]
+__all__ = ["qos_profile", "message_class", "create_publisher", "create_subscription", "OnDemandSubscription",
+           "count_published", "subscriber_qos", "SUBSCRIPTION_DEPTH"]
 
 #: history a recording or viewing subscriber keeps (10 s at 1 kHz) so a busy executor loses nothing
 SUBSCRIPTION_DEPTH = 10000
@@ -52,3 +52,32 @@ def create_subscription(node, spec: TopicSpec, callback, raw: bool = False, qos:
 def count_published(counts: dict, spec) -> None:
     """Count one message published on ``spec``'s topic in ``counts`` (by qualified name)."""
     counts[spec.qualified] = counts.get(spec.qualified, 0) + 1
+
+
+class OnDemandSubscription:
+    """A raw subscription to ``spec`` held only while it is needed: created at once,
+    destroyed once :meth:`update` has been told for ``linger`` s (monotonic wall time) that
+    it is not needed, created again as soon as it is (a transient-local topic's kept
+    history then comes with it).  Call :meth:`update` from a timer, never from the
+    subscription's own callback."""
+
+    def __init__(self, node, spec: TopicSpec, callback, linger: float):
+        self.node, self.spec, self.callback, self.linger = node, spec, callback, float(linger)
+        self.subscription = create_subscription(node, spec, callback, raw=True)
+        self._unneeded_since = None
+
+    @property
+    def active(self) -> bool:
+        return self.subscription is not None
+
+    def update(self, needed: bool, now: float) -> None:
+        if needed:
+            self._unneeded_since = None
+            if self.subscription is None:
+                self.subscription = create_subscription(self.node, self.spec, self.callback, raw=True)
+            return
+        if self._unneeded_since is None:
+            self._unneeded_since = now
+        elif self.subscription is not None and now - self._unneeded_since >= self.linger:
+            self.node.destroy_subscription(self.subscription)
+            self.subscription = None
