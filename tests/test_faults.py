@@ -170,14 +170,19 @@ def test_a_rotor_then_a_motor_killed_after_10_s_rejoin_and_the_run_stays_exact(g
         assert len(missing) <= 1 and all(k >= kills[owner[topic]] * 1e9 - 1e6 for k in missing), (topic, missing)
         if missing:
             print(f"{topic.name}: the killed node's last instant {missing[0] * 1e-9:.3f} s never reached the collector")
-        repeats = len(stamps) - len(set(stamps))
-        # a rotor killed between an instant's rotor/whirl and rotor/state re-sends that whirl
-        if not (repeats == 0 or (topic is itf.ROTOR_WHIRL and repeats <= 1)):
-            seen, again = set(), []
-            for k in stamps:
-                (again.append(k) if k in seen else seen.add(k))
-            pytest.fail(f"{topic.name}: {repeats} instants published twice ({again[:3]} ... {again[-1:]})\n"
+        seen, again = set(), []
+        for k in stamps:
+            (again.append(k) if k in seen else seen.add(k))
+        # kill -9 can also cut a delivery the other way round: the collector got the killed
+        # node's last instant, the peer not (the peer's mirror then offers the one before); the
+        # restarted node resumes from that mirror and sends the instant again -- the same
+        # values, checked against the uninterrupted run below (with a rotor killed between an
+        # instant's rotor/whirl and rotor/state, only the whirl repeats)
+        if not (again == [] or (len(again) == 1 and again[0] >= kills[owner[topic]] * 1e9 - 1e6)):
+            pytest.fail(f"{topic.name}: {len(again)} instants published twice ({again[:3]} ... {again[-1:]})\n"
                         f"{graph.logs()}")
+        if again:
+            print(f"{topic.name}: the killed node's last instant {again[0] * 1e-9:.3f} s sent again")
     rotor = [(s[0], s[2][0]) for s in data[itf.ROTOR_STATE] if s[0] <= end]
     mismatched = [(k, w, ref.states[at[k], model.spin_index]) for k, w in rotor
                   if w != ref.states[at[k], model.spin_index]]
