@@ -85,6 +85,48 @@ def test_diagnostic_codec_against_rclpy(name, message, values, level):
         decode_diagnostic(ours[:30])
 
 
+def test_fixed_key_statuses_encode_as_the_dict_form_and_decode_back():
+    """The detector and supervisor encode their statuses from value lists
+    (DiagnosticEncoder): the same bytes as encode_diagnostic, rclpy reads them, and
+    decode_diagnostic (its key values in one compiled pass) gives them back -- for short,
+    empty, non-ASCII and >255-byte values; a torn or corrupted message is a ValueError."""
+    import random
+
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from sommer_twin.interface.cdr import DiagnosticEncoder, decode_diagnostic, encode_diagnostic
+    from sommer_twin.interface.status import CAPTURE_KEYS
+    from sommer_twin.ros.diagnostics import read_status
+
+    rng = random.Random(7)
+    alphabet = "abc 0123456789.-e:%·ä"
+    encoder = DiagnosticEncoder(CAPTURE_KEYS.values())
+    for trial in range(300):
+        strings = ["".join(rng.choice(alphabet) for _ in range(rng.choice((0, 1, 2, 3, 4, 5, 7, 12, 40, 300))))
+                   for _ in CAPTURE_KEYS]
+        values = dict(zip(CAPTURE_KEYS.values(), strings))
+        message = "".join(rng.choice(alphabet) for _ in range(rng.randrange(0, 60)))
+        stamp, level = rng.randrange(0, 10**12), rng.randrange(3)
+        raw = encoder.encode(stamp, level, "capture_detector_node", message, strings)
+        assert raw == encode_diagnostic(stamp, level, "capture_detector_node", message, values)
+        assert decode_diagnostic(raw) == (stamp, level, "capture_detector_node", message, values)
+        if trial % 30 == 0:
+            assert read_status(deserialize_message(raw, DiagnosticArray)) == (stamp, level, "capture_detector_node",
+                                                                               message, values)
+        for cut in (rng.randrange(16, len(raw)), len(raw) - 1):
+            with pytest.raises(ValueError):
+                decode_diagnostic(raw[:cut])
+        bad = bytearray(raw)
+        at = rng.randrange(16, len(raw))
+        bad[at] ^= 0xFF
+        try:  # a flipped byte: a ValueError, or (inside a text) other text -- never another error
+            decode_diagnostic(bytes(bad))
+        except ValueError:
+            pass
+    with pytest.raises(ValueError):
+        encoder.encode(0, 0, "capture_detector_node", "", ["only one"])
+
+
 @pytest.mark.parametrize("rows", [1, 3, 20])
 def test_samples_blocks_round_trip_through_rclpy(rows):
     """``rotor/samples``: the raw Float64MultiArray equals rclpy's, and the block decodes to

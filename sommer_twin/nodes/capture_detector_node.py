@@ -42,9 +42,9 @@ from rclpy.node import Node
 
 from ..cosim.steppers import ExchangeClock
 from ..interface import topics as itf
-from ..interface.cdr import decode_float64_array, diagnostic_values, encode_diagnostic
+from ..interface.cdr import DiagnosticEncoder, decode_float64_array, diagnostic_values
 from ..interface.samples import SamplesCodec, exchange_index_ns
-from ..interface.status import SupervisorKey
+from ..interface.status import CAPTURE_KEYS, SupervisorKey
 from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters
 from ..ros.session import node_main
 from ..ros.topics import OnDemandSubscription, count_published, create_publisher, create_subscription
@@ -76,6 +76,8 @@ class CaptureDetectorNode(Node):
         self.detector = CaptureDetector(self.scenario, self.sensors.step)
         model = self.scenario.model
         self.codec = SamplesCodec(len(model.spin_joints), len(model.whirl_names))
+        self._encoder = DiagnosticEncoder(CAPTURE_KEYS.values())
+        self._name = self.get_name()
         self.status_pub = create_publisher(self, itf.CAPTURE_STATUS)
         self.diag_pub = create_publisher(self, itf.DIAGNOSTICS)
         #: messages published so far, by fully qualified topic
@@ -156,7 +158,7 @@ class CaptureDetectorNode(Node):
         stamp = int(round(instant / self.grid.step)) * self.grid.period_ns
         if self._first_published is None:
             self._first_published = stamp // self.grid.period_ns
-        raw = encode_diagnostic(stamp, status.level, self.get_name(), status.message, status.values())
+        raw = self._encoder.encode(stamp, status.level, self._name, status.message, status.value_strings())
         self.status_pub.publish(raw)
         count_published(self.published, itf.CAPTURE_STATUS)
         if status.state != self._last_state or status.time - self._last_diag >= 1.0 - 1e-9:

@@ -51,9 +51,9 @@ from std_msgs.msg import Float64MultiArray
 
 from ..cosim.steppers import ExchangeClock
 from ..interface import topics as itf
-from ..interface.cdr import decode_diagnostic, decode_float64_array, diagnostic_value, encode_diagnostic
+from ..interface.cdr import DiagnosticEncoder, decode_diagnostic, decode_float64_array, diagnostic_value
 from ..interface.samples import SamplesCodec, exchange_index_ns
-from ..interface.status import SupervisorKey
+from ..interface.status import SUPERVISOR_KEYS, SupervisorKey
 from ..physics.parameter_set import ParameterError
 from ..ros.diagnostics import ERROR, diagnostic
 from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters, watch_parameters
@@ -100,6 +100,8 @@ class SupervisorNode(Node):
         self.seat = SupervisorSeat(self.identity, self.supervisor.status.started, self.period_n,
                                    timeout if self.timeout_clock == "wall" else math.inf)
         self.profile_pub = create_publisher(self, itf.VOLTAGE_PROFILE)
+        self._encoder = DiagnosticEncoder(SUPERVISOR_KEYS.values())
+        self._name = self.get_name()
         self.status_pub = create_publisher(self, itf.SUPERVISOR_STATUS)
         self.diag_pub = create_publisher(self, itf.DIAGNOSTICS)
         self._applied = 0.0                    # the motor's applied command, as last reported
@@ -276,7 +278,7 @@ class SupervisorNode(Node):
         st = self.supervisor.status
         stamp = k * self.grid.period_ns
         text = f"{st.mode}: {st.plan}" if st.plan else st.mode
-        msg = encode_diagnostic(stamp, st.level, self.get_name(), text, st.values())
+        msg = self._encoder.encode(stamp, st.level, self._name, text, st.value_strings())
         self.status_pub.publish(msg)
         count_published(self.published, itf.SUPERVISOR_STATUS)
         self.ticks += 1

@@ -118,6 +118,7 @@ class SampleBlock:
 _CAPTURE_ITEMS = tuple(CAPTURE_KEYS.items())
 _SIX_DIGITS = "{:.6g}".format
 _TEXT_DEFAULTS = {"state": "none", "kind": "", "zone": "", "reason": ""}  # the text fields, when absent
+_CAPTURE_FIELDS = tuple((name, name in _TEXT_DEFAULTS) for name, _ in _CAPTURE_ITEMS)  # (field, is text)
 
 
 @dataclass
@@ -152,15 +153,20 @@ class CaptureStatus:
     def values(self) -> dict:
         """Key values for diagnostic_msgs/KeyValue (strings, SI units in the keys:
         :data:`~sommer_twin.interface.status.CAPTURE_KEYS`)."""
-        fields, out = self.__dict__, {}
-        for name, key in _CAPTURE_ITEMS:
+        return dict(zip(CAPTURE_KEYS.values(), self.value_strings()))
+
+    def value_strings(self) -> list:
+        """The values of :meth:`values`, in the keys' order (what the node encodes)."""
+        fields, out = self.__dict__, []
+        append = out.append
+        for name, text in _CAPTURE_FIELDS:
             x = fields[name]
-            if isinstance(x, str):
-                out[key] = x
+            if text:
+                append(x or "")
             elif x is None or x != x:  # not known yet: an empty value, never "nan"
-                out[key] = ""
+                append("")
             else:
-                out[key] = _SIX_DIGITS(x)
+                append(_SIX_DIGITS(x))
         return out
 
     @property

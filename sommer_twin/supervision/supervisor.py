@@ -155,16 +155,21 @@ class SupervisorStatus:
 
     def values(self) -> dict:
         """Key values for diagnostic_msgs/KeyValue (:data:`~sommer_twin.interface.status.SUPERVISOR_KEYS`)."""
-        fields, values = self.__dict__, {}
-        for name, key in _SUPERVISOR_ITEMS:
+        return dict(zip(SUPERVISOR_KEYS.values(), self.value_strings()))
+
+    def value_strings(self) -> list:
+        """The values of :meth:`values`, in the keys' order (what the node encodes)."""
+        fields, out = self.__dict__, []
+        append = out.append
+        for name, _ in _SUPERVISOR_ITEMS:
             x = fields[name]
-            if isinstance(x, float):
-                values[key] = "" if x != x else _SIX_DIGITS(x)  # not known: an empty value, never "nan"
+            if name == "started" and x == x and math.isfinite(x):
+                append(f"{x:.6f}")  # s since the epoch to the microsecond: with 6 digits two
+            elif isinstance(x, float):  # supervisors minutes apart could swap order
+                append("" if x != x else _SIX_DIGITS(x))  # not known: an empty value, never "nan"
             else:
-                values[key] = str(x)
-        if math.isfinite(self.started):  # s since the epoch to the microsecond: with 6 digits two supervisors
-            values[SUPERVISOR_KEYS["started"]] = f"{self.started:.6f}"  # minutes apart could swap order
-        return values
+                append(str(x))
+        return out
 
 
 @dataclass
