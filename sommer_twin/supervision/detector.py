@@ -180,13 +180,17 @@ class CaptureStatus:
     @classmethod
     def from_values(cls, time: float, values: dict) -> "CaptureStatus":
         """Rebuild a status from its :meth:`values` (as ``capture/status`` carries them)."""
-        fields = {}
-        for name, key in _CAPTURE_ITEMS:
-            if name in _TEXT_DEFAULTS:
-                fields[name] = values.get(key, _TEXT_DEFAULTS[name])
+        fields, get = {}, values.get
+        for (name, key), (_, text) in zip(_CAPTURE_ITEMS, _CAPTURE_FIELDS):
+            if text:
+                fields[name] = get(key, _TEXT_DEFAULTS[name])
+                continue
+            x = get(key)
+            if not x:
+                fields[name] = math.nan
                 continue
             try:
-                fields[name] = float(values.get(key) or "nan")
+                fields[name] = float(x)
             except ValueError:
                 fields[name] = math.nan
         return cls(time=time, **fields)
