@@ -15,8 +15,11 @@ repetition measuring each figure once, the trees alternating (current, reference
 reference, current, ...), so a regression shows as a ratio measured side by side on the
 same loaded machine.  With ``--paired``, also the supervised graph against the bare one
 in one process from alternating 0.5 s segments of the two twins side by side
-(:func:`measure_paired`): this machine's speed drifts by a third within a minute, and
-pairs a second apart see the same machine.  Every rate is given per
+(:func:`measure_paired`), and the same as node processes, one graph stopped (SIGSTOP)
+while the other runs (:func:`measure_paired_processes`): this machine's speed drifts by a
+third within a minute, and pairs a second apart see the same machine.  Node processes are
+timed by a probe on ``rotor/samples`` (50 messages per simulated second; one on the 1 kHz
+``rotor/state`` took CPU from the graph and pulled the two graphs' figures together).  Every rate is given per
 wall second and per CPU second of the measured process(es) (for node processes, all of
 them together): on a machine shared with other jobs the wall figures follow the load,
 the CPU figures mostly the code.  Graph rates are taken
@@ -160,13 +163,20 @@ def measure_processes(sim: float, rtf: float, supervised: bool, wall_limit: floa
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
 
+    from sommer_twin.interface import topics as itf
+    from sommer_twin.interface.cdr import decode_float64_array
+    from sommer_twin.interface.samples import SamplesCodec
+    from sommer_twin.simulation.scenario import load_scenario
     from sommer_twin.tools.launch import TwinProcesses, graph_environment
 
     if supervised and not _supports_supervised():
         return None, {}
+    if not hasattr(itf, "ROTOR_SAMPLES"):
+        raise SystemExit("error: this tree has no rotor/samples (before issue 18), which the probe reads")
+    model = load_scenario("second_kind").model
+    codec = SamplesCodec(len(model.spin_joints), len(model.whirl_names))
     tmp = tempfile.mkdtemp(prefix="bench_graph_p_")
     node_parameters = {"voltage_profile": [0.0, 60.0], "real_time_factor": rtf, "stop_time": sim + 1.0}
     if supervised:
@@ -178,18 +188,21 @@ def measure_processes(sim: float, rtf: float, supervised: bool, wall_limit: floa
     node = Node("bench_probe", context=context)
     seen = {"first": None, "last": -1, "t_first": None, "t_last": None}
 
-    def on_rotor(raw):
-        sec, nsec = int.from_bytes(raw[4:8], "little", signed=True), int.from_bytes(raw[8:12], "little")
-        ns = sec * 1_000_000_000 + nsec
+    def on_samples(raw):
+        # the rotor's block of each control period (50 a simulated second): a probe that took
+        # every rotor/state (1 kHz) cost the rotor a third reader and this process CPU the
+        # graph's cores lack, and so pulled the supervised and bare graphs' figures together
+        got = codec.last(decode_float64_array(raw)[1])
+        if got is None:
+            return
+        ns = got[0] * 1_000_000
         now = time.perf_counter()
         if seen["first"] is None and ns >= 1_000_000_000:
             seen["first"], seen["t_first"] = ns, now
         if ns > seen["last"]:
             seen["last"], seen["t_last"] = ns, now
 
-    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.VOLATILE)
-    node.create_subscription(JointState, "rotor/state", on_rotor, qos, raw=True)
+    node.create_subscription(Float64MultiArray, itf.ROTOR_SAMPLES.name, on_samples, 100, raw=True)
     ex = EventsExecutor(context=context)
     ex.add_node(node)
     target = int(round((sim + 1.0) * 1e9))
@@ -215,6 +228,128 @@ def measure_processes(sim: float, rtf: float, supervised: bool, wall_limit: floa
     return simulated / wall, cpu
 
 
+def _alternate(graphs, sim, segment, walls, spin, wall_limit) -> dict:
+    """:func:`measure_paired_processes`' segments (fills ``walls``); CPU s per simulated s
+    of each node process over the measured segments."""
+    import signal
+
+    step = int(round(segment * 1000))
+    for label in ("bare", "sup"):  # each to t = 1 s in turn (start-up and plan tables excluded)
+        g = graphs[label]
+        g["target"] = 1000
+        other = graphs["sup" if label == "bare" else "bare"]
+        if other["target"] is None and other["seen"] < 1000:
+            for pid in other["pids"]:
+                os.kill(pid, signal.SIGSTOP)
+        for pid in g["pids"]:
+            os.kill(pid, signal.SIGCONT)
+        spin(g, lambda: g["target"] is None, wall_limit)
+    warm = 2  # pairs not measured: the first resume after a long stop is slow (DDS repairs)
+    cpu0 = None
+    for i in range(-warm, int(round(sim / segment))):
+        if i == 0:
+            cpu0 = {pid: _cpu_seconds(pid) for g in graphs.values() for pid in g["pids"]}
+        for label in (("bare", "sup") if i % 2 == 0 else ("sup", "bare")):
+            g = graphs[label]
+            g["executor"].spin_once(timeout_sec=0.0)  # blocks that came after the stop
+            start = g["seen"]
+            g["target"] = start + step
+            t0 = time.perf_counter()
+            for pid in g["pids"]:
+                os.kill(pid, signal.SIGCONT)
+            spin(g, lambda: g["target"] is None, wall_limit)
+            if i >= 0:
+                walls[label].append((g["t_seen"] - t0, (g["seen"] - start) * 1e-3))
+    return {label: {n: (_cpu_seconds(pid) - cpu0[pid]) / sum(x for _, x in walls[label])
+                    for n, pid in zip(g["names"], g["pids"])} for label, g in graphs.items()}
+
+
+def measure_paired_processes(sim: float, segment: float = 0.5, wall_limit: float = 120.0) -> dict:
+    """The supervised graph against the bare one as node processes, in alternating
+    segments: both graphs started side by side (two domains), then only one runs at a time
+    -- the other's processes stopped (SIGSTOP) -- for ``segment`` s of simulated time each
+    in turn, until each has run ``sim`` s past t = 1 s.  Both see the same machine, which a
+    second apart it is, minutes apart not.  A graph's progress is read from its
+    ``rotor/samples`` (50 blocks per simulated second, so the probe takes little CPU); it is
+    stopped from the probe's callback as soon as a block reaches its segment's end.  A
+    segment is well under the supervisor's pause threshold (0.5 s of wall time), so neither
+    graph notices that it is paused.  Returns the ratio of the supervised graph's real-time
+    factor to the bare one's over all segments and the median of the pairs' ratios."""
+    import signal
+    import statistics
+
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.node import Node
+    from std_msgs.msg import Float64MultiArray
+
+    from sommer_twin.interface import topics as itf
+    from sommer_twin.interface.cdr import decode_float64_array
+    from sommer_twin.interface.samples import SamplesCodec
+    from sommer_twin.simulation.scenario import load_scenario
+    from sommer_twin.tools.launch import TwinProcesses, graph_environment
+
+    if not _supports_supervised() or not hasattr(itf, "ROTOR_SAMPLES"):
+        return {}
+    model = load_scenario("second_kind").model
+    codec = SamplesCodec(len(model.spin_joints), len(model.whirl_names))
+    graphs = {}
+    for label, domain, supervised in (("bare", DOMAIN, False), ("sup", DOMAIN + 1, True)):
+        tmp = tempfile.mkdtemp(prefix="bench_graph_pp_")
+        node_parameters = {"voltage_profile": [0.0, 60.0], "real_time_factor": 0.0, "stop_time": 3.0 * sim + 10.0}
+        if supervised:
+            node_parameters["supervised"] = True
+        context = rclpy.Context()
+        rclpy.init(context=context, domain_id=domain)
+        g = graphs[label] = {"params": _params_file(Path(tmp) / "p.yaml", node_parameters),
+                             "env": graph_environment(domain, True, tmp), "context": context,
+                             "seen": -1, "target": None, "t_seen": None, "pids": []}
+        node = g["node"] = Node("bench_probe", context=context)
+
+        def on_samples(raw, g=g):
+            got = codec.last(decode_float64_array(raw)[1])
+            k = got[0] if got is not None else -1
+            if k > g["seen"]:
+                g["seen"], g["t_seen"] = k, time.perf_counter()
+                if g["target"] is not None and k >= g["target"]:
+                    for pid in g["pids"]:
+                        os.kill(pid, signal.SIGSTOP)
+                    g["target"] = None
+
+        node.create_subscription(Float64MultiArray, itf.ROTOR_SAMPLES.name, on_samples, 100, raw=True)
+        g["executor"] = EventsExecutor(context=context)
+        g["executor"].add_node(node)
+    walls = {"bare": [], "sup": []}
+
+    def spin(g, until, limit):
+        end = time.monotonic() + limit
+        while not until() and time.monotonic() < end:
+            g["executor"].spin_once(timeout_sec=0.002)
+        if not until():
+            raise RuntimeError("a graph stopped advancing (another graph on the domain? use --domain)")
+
+    try:
+        with TwinProcesses(graphs["bare"]["params"], graphs["bare"]["env"]) as bare, \
+                TwinProcesses(graphs["sup"]["params"], graphs["sup"]["env"], supervised=True) as sup:
+            for label, procs in (("bare", bare), ("sup", sup)):
+                graphs[label]["names"], graphs[label]["pids"] = list(procs.procs), [p.pid for p in procs.procs.values()]
+            try:
+                cpu = _alternate(graphs, sim, segment, walls, spin, wall_limit)
+            finally:  # a stopped process would not end on the SIGTERM of the clean-up
+                for g in graphs.values():
+                    for pid in g["pids"]:
+                        os.kill(pid, signal.SIGCONT)
+    finally:
+        for g in graphs.values():
+            g["executor"].shutdown()
+            g["node"].destroy_node()
+            rclpy.shutdown(context=g["context"])
+    rtf = {label: sum(s for _, s in w) / sum(t for t, _ in w) for label, w in walls.items()}
+    pairs = [(ss / ts) / (sb / tb) for (tb, sb), (ts, ss) in zip(walls["bare"], walls["sup"])]
+    return {"ratio": rtf["sup"] / rtf["bare"], "median": statistics.median(pairs), "rtf": rtf["bare"],
+            "rtf_sup": rtf["sup"], "cpu": cpu}
+
+
 def worker(kind: str, sim: float, domain: int) -> dict:
     global DOMAIN
     import sommer_twin
@@ -234,6 +369,8 @@ def worker(kind: str, sim: float, domain: int) -> dict:
         out["cpu_rtf"] = out["rtf"] / sum(cpu.values()) if out["rtf"] and cpu else None
     elif kind == "pair":
         out.update(measure_paired(sim))
+    elif kind == "pairproc":
+        out.update(measure_paired_processes(sim))
     elif kind in ("rt3", "rt5"):
         _, out["cpu"] = measure_processes(min(sim, 10.0), 1.0, kind == "rt5")
     else:
@@ -342,6 +479,18 @@ def main(argv=None):
             if got:
                 print(f"    {label:9s}: " + ", ".join(f"{g['ratio']:.3f} (pairs' median {g['median']:.3f}; "
                                                       f"{g['rtf']:.1f} x bare)" for g in got))
+    if args.paired:
+        print(f"  supervised / bare, as processes, in alternating 0.5 s segments, the other graph stopped "
+              f"({args.sim:g} s each, {args.repeat} runs):")
+        for label, tree in trees:
+            got = [run_worker(tree, "pairproc", args.sim, args.domain) for _ in range(args.repeat)]
+            got = [g for g in got if g.get("ratio")]
+            if got:
+                print(f"    {label:9s}: " + ", ".join(f"{g['ratio']:.3f} (pairs' median {g['median']:.3f}; "
+                                                      f"{g['rtf']:.1f} x bare)" for g in got))
+                cpu = got[-1]["cpu"]["sup"]
+                print(f"      CPU s per simulated s, supervised graph (last run): "
+                      + ", ".join(f"{n} {c:.3f}" for n, c in cpu.items()))
     if args.cpu:
         for label, tree in trees:
             for kind, name in (("rt3", "three nodes"), ("rt5", "five nodes")):
