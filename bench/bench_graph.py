@@ -471,26 +471,23 @@ def main(argv=None):
                 line += f"  {label} {v / b:.2f}" if b and v else f"  {label} n/a"
             print(line)
     if args.paired:
-        print(f"  supervised / bare, one process, in alternating 0.5 s segments ({args.sim:g} s each, "
-              f"{args.repeat} runs):")
-        for label, tree in trees:
-            got = [run_worker(tree, "pair", args.sim, args.domain) for _ in range(args.repeat)]
-            got = [g for g in got if g.get("ratio")]
-            if got:
-                print(f"    {label:9s}: " + ", ".join(f"{g['ratio']:.3f} (pairs' median {g['median']:.3f}; "
-                                                      f"{g['rtf']:.1f} x bare)" for g in got))
-    if args.paired:
-        print(f"  supervised / bare, as processes, in alternating 0.5 s segments, the other graph stopped "
-              f"({args.sim:g} s each, {args.repeat} runs):")
-        for label, tree in trees:
-            got = [run_worker(tree, "pairproc", args.sim, args.domain) for _ in range(args.repeat)]
-            got = [g for g in got if g.get("ratio")]
-            if got:
-                print(f"    {label:9s}: " + ", ".join(f"{g['ratio']:.3f} (pairs' median {g['median']:.3f}; "
-                                                      f"{g['rtf']:.1f} x bare)" for g in got))
-                cpu = got[-1]["cpu"]["sup"]
-                print(f"      CPU s per simulated s, supervised graph (last run): "
-                      + ", ".join(f"{n} {c:.3f}" for n, c in cpu.items()))
+        for kind, where in (("pair", "one process, in alternating 0.5 s segments"),
+                            ("pairproc", "as processes, in alternating 0.5 s segments, the other graph stopped")):
+            print(f"  supervised / bare, {where} ({args.sim:g} s each, {args.repeat} runs, the trees alternating):")
+            got = {label: [] for label, _ in trees}
+            for rep in range(args.repeat):
+                for label, tree in (trees if rep % 2 == 0 else trees[::-1]):
+                    run = run_worker(tree, kind, args.sim, args.domain)
+                    if run.get("ratio"):
+                        got[label].append(run)
+            for label, _ in trees:
+                if got[label]:
+                    print(f"    {label:9s}: " + ", ".join(f"{g['ratio']:.3f} (pairs' median {g['median']:.3f}; "
+                                                          f"{g['rtf']:.1f} x bare)" for g in got[label]))
+                    cpu = got[label][-1].get("cpu", {}).get("sup")
+                    if cpu:
+                        print("      CPU s per simulated s, supervised graph (last run): "
+                              + ", ".join(f"{n} {c:.3f}" for n, c in cpu.items()))
     if args.cpu:
         for label, tree in trees:
             for kind, name in (("rt3", "three nodes"), ("rt5", "five nodes")):

@@ -207,7 +207,7 @@ def test_a_paused_supervisor_raises_no_false_stale_and_keeps_reached(graph):
     g.spin_until(lambda: False, 10.0)  # 10 s stopped; the motor steps on under the safe (hold) command
     t_cont = time.monotonic()
     sup.send_signal(signal.SIGCONT)
-    assert g.spin_until(lambda: g.statuses[-1][0] > t_cont + 3.0, 30)
+    assert g.spin_until(lambda: g.statuses[-1][0] > t_cont + 3.0, 30), g.logs()
     stale = [e for e in g.errors(t_cont) if e.startswith("supervisor") and "stale" in e]
     assert not stale, stale
     after = [v for w, _, _, v in g.statuses if w > t_cont]
