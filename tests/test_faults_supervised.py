@@ -13,6 +13,7 @@ restarts a crashed node, and with ``--no-respawn`` stops.
 """
 from __future__ import annotations
 
+import math
 import re
 import signal
 import subprocess
@@ -85,10 +86,12 @@ class SupervisedGraph:
         return samples[-1][0] * 1e-9 if samples else -1.0
 
     def speed(self) -> float:
-        return self.collector.data[itf.ROTOR_STATE][-1][2][-1]
+        samples = self.collector.data[itf.ROTOR_STATE]
+        return samples[-1][2][-1] if samples else math.nan  # nothing yet (a loaded machine)
 
     def voltage(self) -> float:
-        return self.collector.data[itf.MOTOR_STATE][-1][3][0]
+        samples = self.collector.data[itf.MOTOR_STATE]
+        return samples[-1][3][0] if samples else math.nan
 
     def status(self) -> dict:
         return self.statuses[-1][3] if self.statuses else {}

@@ -112,12 +112,14 @@ CONTROL_PERIOD = _p("control_period", 0.02, "s", "period of the detector's statu
 SCENARIO_FILE = _p("scenario_file", "", "", "the scenario: a name in the package's config/ or a YAML path "
                    "(default second_kind); the scenario's keys override it")
 #: the supervision nodes' work has a control period of slack (the motor waits for the status of
-#: t_c only at t_c + control_period), the motor/rotor pair's none: on a busy machine the
-#: scheduler should prefer the pair
-PROCESS_NICENESS = _p("process_niceness", 10, "", "Unix niceness this node's process lowers itself to when "
+#: t_c only at t_c + control_period), the motor/rotor pair's none: a niceness lets the scheduler
+#: prefer the pair.  Off by default: measured side by side it did not speed the five-process
+#: graph (0.84 at 0 and at 10), and on a machine busy with other work a niced supervisor is the
+#: one starved (a second supervisor then published before standing by)
+PROCESS_NICENESS = _p("process_niceness", 0, "", "Unix niceness this node's process lowers itself to when "
                       "the node runs alone in it (ros2 run, ros2 launch, sommer-twin up; never in a process "
                       "shared with other nodes): its work has a control period of slack, the 1 kHz motor/rotor "
-                      "pair's none, so on a busy machine the pair keeps the CPU; 0 leaves the process as started",
+                      "pair's none, so on a busy machine the pair keeps the CPU; 0 (default) leaves the process as started",
                       low=0, high=19, integer=True)
 
 LOCKSTEP = (

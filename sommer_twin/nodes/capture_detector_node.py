@@ -25,8 +25,8 @@ another, the plant).  It sees the machine through
 Parameters (besides the scenario's): ``exchange_rate_hz`` (1000), ``control_period``
 (s, 0.02), and the sensors: ``measurement_noise`` (fraction, 0: multiplicative noise on
 voltage, current, speeds and whirl), ``sensor_rate_hz`` (Hz, 0 = every exchange),
-``measurement_delay`` (s, 0) and ``noise_seed`` (0); ``process_niceness`` (10: run alone
-in a process, the node lowers its priority -- its work has a control period of slack).
+``measurement_delay`` (s, 0) and ``noise_seed`` (0); ``process_niceness`` (0; above 0, run
+alone in a process, the node lowers its priority to it -- its work has a control period of slack).
 
     ros2 run sommer_twin capture_detector --ros-args \
         --params-file $(ros2 pkg prefix sommer_twin)/share/sommer_twin/config/second_kind.yaml

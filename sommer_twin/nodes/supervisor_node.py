@@ -30,8 +30,8 @@ Parameters (besides the scenario's): ``exchange_rate_hz`` (1000), ``control_peri
 (s, 0.02), ``max_voltage`` (V, 5000) and ``max_slew_v_per_s`` (V/s, 1e5) -- the motor's,
 from the same parameter file --, ``detector_timeout`` (s, 2), ``speed_target`` (rad/s,
 NaN: none until one is published), ``speed_target_time`` (s of simulated time at
-which that target takes effect, 0) and ``process_niceness`` (10: run alone in a process,
-the node lowers its priority -- its work has a control period of slack).
+which that target takes effect, 0) and ``process_niceness`` (0; above 0, run alone in a
+process, the node lowers its priority to it -- its work has a control period of slack).
 
     ros2 run sommer_twin supervisor --ros-args \
         --params-file $(ros2 pkg prefix sommer_twin)/share/sommer_twin/config/second_kind.yaml
