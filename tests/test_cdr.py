@@ -88,7 +88,7 @@ def test_diagnostic_codec_against_rclpy(name, message, values, level):
 def test_fixed_key_statuses_encode_as_the_dict_form_and_decode_back():
     """The detector and supervisor encode their statuses from value lists
     (DiagnosticEncoder): the same bytes as encode_diagnostic, rclpy reads them, and
-    decode_diagnostic (its key values in one compiled pass) gives them back -- for short,
+    decode_diagnostic gives them back -- for short,
     empty, non-ASCII and >255-byte values; a torn or corrupted message is a ValueError."""
     import random
 

@@ -212,3 +212,22 @@ def test_a_supervisor_joining_a_running_twin_waits_to_know_whom_it_shares_it_wit
     s3.on_graph(matched=False, other_publishers=0)
     assert run(s3, wall3, MATCH_WAIT - 0.2) == []
     assert run(s3, wall3, 0.4) == [Tick(4000, "st4000")]
+
+
+def test_the_seat_reads_other_supervisors_statuses_only_while_one_may_be_there():
+    """supervisor/status is read until the seat has joined and commands, while the graph
+    shows another publisher on it, and while another supervisor has been heard from."""
+    s, wall = seat()
+    assert s.needs_others, "joining: it must see a supervisor already there"
+    s.on_samples(0)
+    s.on_graph(matched=True, other_publishers=0)
+    run(s, wall, 0.1)
+    assert s.joined and s.commanding and not s.needs_others, "alone and commanding"
+    s.on_graph(matched=True, other_publishers=1)
+    assert s.needs_others, "a second publisher appeared"
+    s.on_graph(matched=True, other_publishers=0)
+    assert not s.needs_others
+    s.on_other("supervisor_node/b", 90.0, 40, {})
+    assert not s.needs_others, "its own statuses, back from the topic, are no other"
+    s.on_other("supervisor_node/c", 90.0, 40, {})
+    assert s.needs_others, "another supervisor has been heard from"

@@ -24,8 +24,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..physics.compile import kernel
-
 __all__ = [
     "JointStateEncoder", "JointLayout", "JointFormat", "JointColumns", "joint_state_layout", "decode_joint_state",
     "unpack_joint_state", "read_frame_id",
@@ -330,31 +328,6 @@ class DiagnosticEncoder:
         return _diagnostic_bytes(stamp_ns, level, name, message, self.hardware_id, self._padded, strings)
 
 
-@kernel
-def _string_spans(data, pos, count):
-    """(start, end) byte offsets of the texts of ``count`` consecutive CDR strings from
-    ``pos`` of ``data`` (uint8; each string 4-aligned relative to byte 4: length, text,
-    NUL), flat [start0, end0, start1, ...]; the first entry -1 if one is malformed.  The
-    key values of a status in one compiled pass: ~3x faster than the loop in Python that
-    the supervisor ran on each of the detector's 50 statuses a second."""
-    out = np.empty(2 * count, dtype=np.int64)
-    size = data.size
-    for i in range(count):
-        pos += -(pos - 4) % 4
-        if pos + 4 > size:
-            out[0] = -1
-            return out
-        n = np.int64(data[pos]) | (np.int64(data[pos + 1]) << 8) | (np.int64(data[pos + 2]) << 16) | \
-            (np.int64(data[pos + 3]) << 24)
-        if n < 1 or pos + 4 + n > size:
-            out[0] = -1
-            return out
-        out[2 * i] = pos + 4
-        out[2 * i + 1] = pos + 3 + n
-        pos += 4 + n
-    return out
-
-
 def decode_diagnostic(buf):
     """``(stamp_ns, level, name, message, values)`` of the first status of a raw
     little-endian DiagnosticArray (as :func:`sommer_twin.ros.diagnostics.read_status` gives
@@ -393,13 +366,20 @@ def _decode_diagnostic(data: bytes):
     pos += -(pos - 4) % 4
     (n_values,) = unpack(data, pos)
     pos += 4
-    if n_values > size // 8:  # each key value takes at least 8 bytes (two empty strings' lengths)
-        raise ValueError("bad string")
-    spans = _string_spans(np.frombuffer(data, dtype=np.uint8), pos, 2 * n_values).tolist()
-    if spans and spans[0] < 0:
-        raise ValueError("bad string")
-    texts = [data[a:b].decode() for a, b in zip(spans[::2], spans[1::2])]
-    values = dict(zip(texts[::2], texts[1::2]))
+    values = {}
+    for _ in range(n_values):
+        pos += -(pos - 4) % 4
+        (n,) = unpack(data, pos)
+        if n < 1 or pos + 4 + n > size:
+            raise ValueError("bad string")
+        key = data[pos + 4:pos + 3 + n].decode()
+        pos += 4 + n
+        pos += -(pos - 4) % 4
+        (n,) = unpack(data, pos)
+        if n < 1 or pos + 4 + n > size:
+            raise ValueError("bad string")
+        values[key] = data[pos + 4:pos + 3 + n].decode()
+        pos += 4 + n
     return stamp, int(level), strings[0], strings[1], values
 
 

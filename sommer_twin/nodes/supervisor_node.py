@@ -228,21 +228,17 @@ class SupervisorNode(Node):
             self._act(self.seat.on_mirror(*other))
 
     def _check(self):
-        others = self.count_publishers(self._status_topic) - 1
-        if not self.seat.joined:  # whom it shares the twin with, before its first decision
-            self.seat.on_graph(self.status_pub.get_subscription_count() > 0, others)
+        self.seat.on_graph(self.status_pub.get_subscription_count() > 0,
+                           self.count_publishers(self._status_topic) - 1)
         self._act(self.seat.check())
         now = time.monotonic()
         # rotor/samples only while the seat needs them (joining, the detector silent or stale,
         # just after a pause), so a supervisor whose detector answers takes one message per
         # control period, not two
         self._samples_sub.update(self.seat.needs_samples, now)
-        # supervisor/status only while another supervisor may be on it: from the start (one
-        # joining a twin must see the one already there) until it has commanded alone
-        # ALONE_FOR s, and again as soon as a second publisher appears; otherwise each of its
-        # own statuses would come back to it, 50 a second, to be dropped
-        self._others_sub.update(others > 0 or not (self.seat.joined and self.seat.commanding)
-                                or bool(self.seat.others), now)
+        # supervisor/status only while another supervisor may be on it (dropped ALONE_FOR s
+        # after it is not; a second publisher's kept history comes with a new subscription)
+        self._others_sub.update(self.seat.needs_others, now)
 
     # -- the control step ---------------------------------------------------------------------
     def _act(self, actions) -> None:

@@ -118,7 +118,7 @@ class SampleBlock:
 _CAPTURE_ITEMS = tuple(CAPTURE_KEYS.items())
 _SIX_DIGITS = "{:.6g}".format
 _TEXT_DEFAULTS = {"state": "none", "kind": "", "zone": "", "reason": ""}  # the text fields, when absent
-_CAPTURE_FIELDS = tuple((name, name in _TEXT_DEFAULTS) for name, _ in _CAPTURE_ITEMS)  # (field, is text)
+_CAPTURE_FIELDS = tuple((name, key, name in _TEXT_DEFAULTS) for name, key in _CAPTURE_ITEMS)  # (field, key, is text)
 
 
 @dataclass
@@ -159,7 +159,7 @@ class CaptureStatus:
         """The values of :meth:`values`, in the keys' order (what the node encodes)."""
         fields, out = self.__dict__, []
         append = out.append
-        for name, text in _CAPTURE_FIELDS:
+        for name, _, text in _CAPTURE_FIELDS:
             x = fields[name]
             if text:
                 append(x or "")
@@ -181,7 +181,7 @@ class CaptureStatus:
     def from_values(cls, time: float, values: dict) -> "CaptureStatus":
         """Rebuild a status from its :meth:`values` (as ``capture/status`` carries them)."""
         fields, get = {}, values.get
-        for (name, key), (_, text) in zip(_CAPTURE_ITEMS, _CAPTURE_FIELDS):
+        for name, key, text in _CAPTURE_FIELDS:
             if text:
                 fields[name] = get(key, _TEXT_DEFAULTS[name])
                 continue

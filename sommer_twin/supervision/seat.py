@@ -255,7 +255,8 @@ class SupervisorSeat:
         """What the ROS graph says (every check): ``matched`` -- this supervisor's status has
         reached a subscriber (the motor's), so discovery has run; ``other_publishers`` --
         how many other publishers ``supervisor/status`` has."""
-        self._matched = bool(matched)
+        if not self.joined:
+            self._matched = bool(matched)
         if other_publishers > 0 and self._others_seen_at is None:
             self._others_seen_at = self._wall()
         elif other_publishers <= 0:
@@ -273,6 +274,16 @@ class SupervisorSeat:
         if self._others_seen_at is None or self.others:
             return True
         return now - self._others_seen_at >= OTHER_LIVE
+
+    @property
+    def needs_others(self) -> bool:
+        """Does the seat need ``supervisor/status`` read now?  While another publisher is on
+        it (by the graph, :meth:`on_graph`) or another supervisor has been heard, and until
+        this one has joined and commands: a supervisor joining a twin must see the one
+        already there before it ticks.  Otherwise each of its own statuses would come back
+        to it, 50 a second, to be dropped."""
+        return (self._others_seen_at is not None or not (self.joined and self._commanding())
+                or bool(self.others))
 
     # -- helpers --------------------------------------------------------------------------------
     @property
