@@ -47,6 +47,9 @@ def test_a_seat_joining_a_running_twin_decides_on_the_present_not_the_history():
     history = [s.on_capture(k, f"st{k}") for k in range(0, 5001, N)]  # the detector's kept history
     assert all(h == [] for h in history)
     assert run(s, wall, JOIN_SETTLE - 0.2) == []
+    # no other supervisor heard, no mirror of the motor: OTHER_LIVE s before its first tick
+    # (discovery may not show the one already there yet)
+    assert run(s, wall, OTHER_LIVE - JOIN_SETTLE) == []
     assert run(s, wall, 0.3) == [Tick(5000, "st5000")], "only the newest status"
     assert s.on_capture(5000 - (LAG_PERIODS + 1) * N, "late") == []
     s.on_samples(5040)

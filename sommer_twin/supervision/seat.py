@@ -19,9 +19,10 @@ Rules
   detector's 20 s history, it decides on the present.  Until the first block has
   arrived nothing is ticked (the newest status waits); a first block past instant 0
   means a running twin: the seat waits :data:`JOIN_SETTLE` s for the histories -- and
-  until discovery has matched its status with a subscriber and any other publisher the
-  graph shows on ``supervisor/status`` has been heard from (or silent :data:`OTHER_LIVE`
-  s) -- then ticks on the newest status.
+  until discovery has matched its status with a subscriber and it has heard another
+  supervisor (then the older commands), resumed from the motor's mirror, or
+  :data:`OTHER_LIVE` s have passed without either (counted from the graph's showing
+  another publisher on ``supervisor/status``, if later) -- then ticks on the newest status.
 * **Rejoin.**  The motor offers the last status its gate took on ``supervisor/last_status``
   while it waits for the supervisor.  A seat that has not ticked yet takes it as its own
   past (:meth:`on_mirror`): the supervisor resumes its target, outcome and command count
@@ -264,16 +265,22 @@ class SupervisorSeat:
 
     def _graph_settled(self, now: float) -> bool:
         """May a supervisor joining a running twin tick?  Only once discovery has matched its
-        status with a subscriber (at most :data:`MATCH_WAIT` s), and -- when the graph shows another publisher on
-        ``supervisor/status`` -- once that one's statuses have arrived (then the older
-        commands) or it has stayed silent :data:`OTHER_LIVE` s (a dead one's leftover).  On a
-        loaded machine discovery can take longer than :data:`JOIN_SETTLE`: a second
-        supervisor must not decide before it can know of the first."""
+        status with a subscriber (at most :data:`MATCH_WAIT` s), and once it has heard another
+        supervisor (then the older commands), resumed from the motor's mirror (no supervisor
+        commands: the motor is held), or waited :data:`OTHER_LIVE` s without either -- from
+        the graph's showing another publisher on ``supervisor/status`` if that came later (a
+        dead one's leftover).  On a loaded machine discovery can take longer than
+        :data:`JOIN_SETTLE`: a second supervisor must not decide before it can know of the
+        first."""
         if not self._matched and now - self._join_since < MATCH_WAIT:
             return False  # (a twin whose motor is not supervised has no subscriber: not forever)
-        if self._others_seen_at is None or self.others:
-            return True
-        return now - self._others_seen_at >= OTHER_LIVE
+        if self.others or self.resumed_from is not None:
+            return True  # heard another supervisor (the older commands), or resumed the motor's mirror
+        # neither yet: discovery may not even show the other publisher (CI saw a second
+        # supervisor tick 0.5 s after its join began, before it knew of the first), so wait
+        # OTHER_LIVE s from the join's start, or from when the graph showed another publisher
+        since = self._join_since if self._others_seen_at is None else max(self._join_since, self._others_seen_at)
+        return now - since >= OTHER_LIVE
 
     @property
     def needs_others(self) -> bool:
