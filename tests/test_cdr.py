@@ -127,6 +127,125 @@ def test_fixed_key_statuses_encode_as_the_dict_form_and_decode_back():
         encoder.encode(0, 0, "capture_detector_node", "", ["only one"])
 
 
+def _status_sequence(rng, n):
+    """Capture statuses as a run makes them: most values repeat from one period to the
+    next, some change; zeros of both signs, NaN, inf, ints where floats are usual."""
+    import math
+
+    from sommer_twin.supervision.detector import CaptureStatus
+
+    specials = [0.0, -0.0, math.nan, math.inf, -math.inf, 1e-300, 123456.5, 999999.5, 1e16, 3, 0, None]
+    status = CaptureStatus(0.0)
+    out = []
+    for i in range(n):
+        status = CaptureStatus(**{k: v for k, v in status.__dict__.items()})
+        status.time = i * 0.02
+        for name in ("speed", "mean_speed", "acceleration", "whirl", "vibration_power"):
+            setattr(status, name, rng.uniform(-200, 200) if rng.random() < 0.7 else getattr(status, name))
+        for name in ("zone_low", "zone_high", "free_speed", "command", "closing", "since", "whirl_growth"):
+            if rng.random() < 0.15:
+                choices = specials[:-1] if name.startswith("zone") else specials  # the message formats the zone
+                setattr(status, name, rng.choice(choices + [rng.uniform(-1, 1) * 10 ** rng.randrange(-8, 9)]))
+        if rng.random() < 0.1:
+            status.state = rng.choice(["none", "approaching", "captured", "escaping", "escaped"])
+            status.kind, status.zone = rng.choice([("", ""), ("second", "parametric"), ("first", "1BW")])
+            status.reason = rng.choice(["", "speed ratio 0.799, vibration takes 93% of 151 W", "ä" * 300])
+        out.append(status)
+    return out
+
+
+def test_field_encoder_repeats_the_bytes_of_the_strings_it_formats():
+    """The detector's and supervisor's encoders take field values and reuse the CDR of a
+    value repeated from the previous status: over a run of repeating and changing
+    values (signed zeros, NaN, inf, ints, None), every message is the bytes of the
+    status's value_strings -- the key tables' formats, the same as before the reuse --
+    and rclpy reads them."""
+    import math
+
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from sommer_twin.interface.cdr import DiagnosticEncoder, encode_diagnostic
+    from sommer_twin.interface.status import CAPTURE_FORMATS, CAPTURE_KEYS, SUPERVISOR_FORMATS, SUPERVISOR_KEYS
+    from sommer_twin.ros.diagnostics import read_status
+    from sommer_twin.supervision.detector import capture_fields
+    from sommer_twin.supervision.supervisor import SupervisorStatus, supervisor_fields
+
+    rng = random.Random(11)
+    encoder = DiagnosticEncoder(CAPTURE_KEYS.values(), CAPTURE_FORMATS)
+    for i, status in enumerate(_status_sequence(rng, 600)):
+        level = status.level
+        raw = encoder.encode(i * 20_000_000, level, "capture_detector_node", status.message, capture_fields(status))
+        assert raw == encode_diagnostic(i * 20_000_000, level, "capture_detector_node", status.message, status.values())
+        if i % 100 == 0:
+            assert read_status(deserialize_message(raw, DiagnosticArray))[4] == status.values()
+    assert encoder.encode(0, 0, "n", "", capture_fields(status)) == encode_diagnostic(0, 0, "n", "", status.values())
+    sup = DiagnosticEncoder(SUPERVISOR_KEYS.values(), SUPERVISOR_FORMATS)
+    st = SupervisorStatus(0.0, identity="supervisor_node/0a1b2c3d", started=1797554432.123456)
+    for i in range(300):
+        if rng.random() < 0.1:
+            st.mode, st.plan = rng.choice([("idle", ""), ("boost", "boost to 72.4 past parametric"), ("hold", "")])
+            st.commands_sent += 1
+            st.command = rng.choice([60.0, 43.48, -0.0, 0.0, math.nan, 70])
+            st.safe_command = rng.choice([math.nan, 43.48])
+        raw = sup.encode(i * 20_000_000, st.level, "supervisor_node", st.mode, supervisor_fields(st))
+        assert raw == encode_diagnostic(i * 20_000_000, st.level, "supervisor_node", st.mode, st.values())
+    with pytest.raises(ValueError):
+        sup.encode(0, 0, "supervisor_node", "", ["only one"])
+    with pytest.raises(ValueError):
+        DiagnosticEncoder(SUPERVISOR_KEYS.values(), CAPTURE_FORMATS)
+
+
+def test_fixed_layout_decoder_reads_what_the_general_one_reads():
+    """The supervisor reads capture/status by its layout (DiagnosticDecoder): the fields
+    are the key table's parses of what decode_diagnostic reads, message after message
+    (a repeated value's parse reused); a status of another layout (keys reordered or
+    missing, a frame id, rclpy's own) is read by key; a torn, corrupted or mis-sized
+    message is a ValueError, and the next good one decodes right."""
+    from sommer_twin.interface.cdr import DiagnosticDecoder, DiagnosticEncoder, decode_diagnostic, encode_diagnostic
+    from sommer_twin.interface.status import CAPTURE_FORMATS, CAPTURE_KEYS, CAPTURE_PARSES
+    from sommer_twin.ros.diagnostics import diagnostic
+    from sommer_twin.supervision.detector import CaptureStatus, capture_fields
+
+    def same(a, b):
+        return len(a) == len(b) and all(x == y or (x != x and y != y) for x, y in zip(a, b))
+
+    rng = random.Random(5)
+    encoder = DiagnosticEncoder(CAPTURE_KEYS.values(), CAPTURE_FORMATS)
+    decoder = DiagnosticDecoder(CAPTURE_KEYS.values(), CAPTURE_PARSES)
+    for i, status in enumerate(_status_sequence(rng, 400)):
+        raw = encoder.encode(i, status.level, "capture_detector_node", status.message, capture_fields(status))
+        stamp, level, name, message, values = decode_diagnostic(raw)
+        expected = CaptureStatus.from_values(0.0, values)
+        got = decoder.decode(raw)
+        assert got[:4] == (stamp, level, name, message)
+        assert same(got[4], capture_fields(expected))
+        restamped = encoder.encode(i + 7, status.level, "capture_detector_node", status.message,
+                                   capture_fields(status))  # the same status a period later
+        again = decoder.decode(restamped)
+        assert again[0] == i + 7 and again[1:4] == got[1:4] and same(again[4], got[4])
+        if i % 40 == 0:  # other layouts: reordered, a key missing, a frame id (rclpy's message)
+            shuffled = dict(rng.sample(list(values.items()), len(values)))
+            missing = {k: v for k, v in values.items() if k != "speed_rad_s"}
+            framed = diagnostic(name, level, message, values, stamp_ns=i)
+            framed.header.frame_id = "f"
+            for other in (encode_diagnostic(i, level, name, message, shuffled),
+                          encode_diagnostic(i, level, name, message, missing), serialize_message(framed)):
+                back = decoder.decode(other)
+                want = CaptureStatus.from_values(0.0, decode_diagnostic(other)[4])
+                assert same(back[4], capture_fields(want)) and back[0] == i
+            assert same(decoder.decode(raw)[4], got[4])
+        if i % 25 == 0:
+            for cut in (rng.randrange(16, len(raw)), len(raw) - 1):
+                with pytest.raises(ValueError):
+                    decoder.decode(raw[:cut])
+            bad = bytearray(raw)
+            at = raw.index(b"speed_rad_s") + 12  # the value's length field
+            bad[at] = (bad[at] + 1) % 256
+            with pytest.raises(ValueError):
+                decoder.decode(bytes(bad))
+            assert same(decoder.decode(raw)[4], got[4])
+
+
 @pytest.mark.parametrize("rows", [1, 3, 20])
 def test_samples_blocks_round_trip_through_rclpy(rows):
     """``rotor/samples``: the raw Float64MultiArray equals rclpy's, and the block decodes to
@@ -158,6 +277,44 @@ def test_samples_blocks_round_trip_through_rclpy(rows):
     assert codec.decode(bad) is None
     bad[-6] = 41.5
     assert codec.last(bad) is None
+
+
+def test_samples_read_straight_from_a_repeated_layout():
+    """SamplesCodec.read (the detector's read of each block): once a full block's layout has
+    been seen, a message with the same CDR before its data is read from its data -- the
+    same arrays as the general parse, block after block; another layout (fewer rows,
+    rclpy's own bytes), a torn message or trailing bytes never take that path wrongly."""
+    import numpy as np
+    from std_msgs.msg import Float64MultiArray
+
+    from sommer_twin.interface.cdr import decode_float64_array, encode_float64_array
+    from sommer_twin.interface.samples import SamplesCodec
+
+    writer = SamplesCodec(1, 2, ("spin",), ("x", "y"))
+    reader = SamplesCodec(1, 2)
+    rng = np.random.default_rng(3)
+
+    def block(k0, rows):
+        data = writer.encode(np.arange(k0, k0 + rows), rng.random(rows), rng.random(rows), rng.random((rows, 1)),
+                             rng.random((rows, 2)))
+        return encode_float64_array(data, writer.dims(rows))
+
+    def same(raw):
+        want = reader.decode(decode_float64_array(raw)[1])
+        got = reader.read(raw)
+        return (got is None and want is None) or all(np.array_equal(a, b) for a, b in zip(got, want))
+
+    assert same(block(0, 1))                       # instant 0 alone: not a layout to keep
+    assert reader._head is None
+    for k0 in range(1, 200, 20):
+        assert same(block(k0, 20))
+    assert reader._head is not None
+    assert same(block(300, 7))                     # a rest of a period (a rejoin)
+    raw = block(400, 20)
+    assert same(serialize_message(deserialize_message(raw, Float64MultiArray)))
+    with pytest.raises(ValueError):
+        reader.read(raw[:-8])
+    assert reader.read(raw + b"\x00" * 8)[0].tolist() == list(range(400, 420))  # trailing bytes: parsed whole
 
 
 def test_period_rows_join_motor_and_rotor_samples_in_either_order():

@@ -68,6 +68,15 @@ def test_detector_sees_the_third_kind_by_its_threshold_not_the_ratio():
     assert det[-1].state == "captured" and det[-1].kind == "third" and "held at 151.9" in det[-1].reason
 
 
+def test_capture_status_fields_follow_its_keys():
+    """from_fields builds a status from its fields in the keys' order, positionally."""
+    import dataclasses
+
+    from sommer_twin.interface.status import CAPTURE_KEYS
+
+    assert [f.name for f in dataclasses.fields(CaptureStatus)] == ["time", *CAPTURE_KEYS]
+
+
 def test_capture_status_round_trips_through_its_key_values():
     s = CaptureStatus(1.5, "captured", "third", "permanent", 151.9, math.inf, speed=152.0, free_speed=160.0,
                       speed_ratio=0.95, command=80.0, reason="held")

@@ -547,7 +547,7 @@ class LockstepParticipant:
             if gate is not None:
                 if not gate.may_step(k):
                     return
-                due = gate.due(k)
+                due = gate.due(k) if k % gate.n == 0 else None  # commands land at control instants only
                 if due:
                     t = self.clock.time(k)
                     for command in due:  # they take effect at this control instant

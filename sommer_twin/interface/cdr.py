@@ -28,7 +28,7 @@ __all__ = [
     "JointStateEncoder", "JointLayout", "JointFormat", "JointColumns", "joint_state_layout", "decode_joint_state",
     "unpack_joint_state", "read_frame_id",
     "decode_joint_states", "decode_stamp_ns", "encode_clock", "joint_state_payloads", "clock_payloads",
-    "encode_diagnostic", "DiagnosticEncoder", "decode_diagnostic", "diagnostic_value", "diagnostic_values", "encode_float64_array", "decode_float64_array",
+    "encode_diagnostic", "DiagnosticEncoder", "DiagnosticDecoder", "decode_diagnostic", "diagnostic_value", "diagnostic_values", "encode_float64_array", "decode_float64_array",
 ]
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR_LE, no options
@@ -311,21 +311,73 @@ def encode_diagnostic(stamp_ns: int, level: int, name: str, message: str, values
                              [_padded_string(key, _PADDED) for key in values], list(values.values()))
 
 
+def _text(value) -> str:
+    """A value that is its own text (the default format of a status field)."""
+    return value
+
+
 class DiagnosticEncoder:
     """:func:`encode_diagnostic` for statuses that always carry the same keys in the same
-    order (a detector's, a supervisor's): the values come as a list of strings, no dict,
-    and the keys' CDR strings are built once.  The bytes are the same."""
+    order (a detector's, a supervisor's): the values come as a list, no dict, each turned
+    into its text by its key's format (default: the value is its text), and the keys' CDR
+    strings are built once.  The bytes are the same.
 
-    def __init__(self, keys, hardware_id: str = "sommer_twin"):
+    A status repeats most of its values from one control period to the next (a
+    supervisor's nearly all of them): a value equal to the one last encoded in its place
+    is neither formatted nor encoded again, and while none changes the values' CDR is
+    reused whole.
+    """
+
+    def __init__(self, keys, formats=None, hardware_id: str = "sommer_twin"):
         self.keys = tuple(keys)
         self.hardware_id = hardware_id
+        self.formats = tuple(formats) if formats is not None else (_text,) * len(self.keys)
+        if len(self.formats) != len(self.keys):
+            raise ValueError(f"{len(self.formats)} formats for {len(self.keys)} keys")
         self._padded = tuple(_padded_string(key) for key in self.keys)
+        n = len(self.keys)
+        self._last = [_UNSET] * n     # the values last encoded, by place
+        self._texts = [None] * n      # ... their texts
+        self._chunks = [b""] * n      # ... and CDR: key, value, padding (none after the last)
+        self._body = b""              # the chunks joined, while no value changes
+        self._head_of = None          # (level, name, message) of _head
+        self._head = b""              # the CDR from the level byte to the value count
 
-    def encode(self, stamp_ns: int, level: int, name: str, message: str, strings) -> bytes:
-        """``strings``: one value per key, in the keys' order."""
-        if len(strings) != len(self._padded):
-            raise ValueError(f"{len(strings)} values for {len(self._padded)} keys")
-        return _diagnostic_bytes(stamp_ns, level, name, message, self.hardware_id, self._padded, strings)
+    def encode(self, stamp_ns: int, level: int, name: str, message: str, values) -> bytes:
+        """``values``: one per key, in the keys' order."""
+        last, texts, chunks, formats = self._last, self._texts, self._chunks, self.formats
+        if len(values) != len(chunks):
+            raise ValueError(f"{len(values)} values for {len(chunks)} keys")
+        changed = False
+        for i, value in enumerate(values):
+            was = last[i]
+            # the same value formats the same (a zero's sign aside: -0.0 == 0.0, "-0" != "0")
+            if value is was or (type(value) is type(was) and value == was and value != 0):
+                continue
+            last[i] = value
+            text = formats[i](value)
+            if text == texts[i]:
+                continue
+            texts[i] = text
+            data = text.encode()
+            n = len(data)
+            tail = b"\x00" if i == len(chunks) - 1 else b"\x00" + _PADS[-(n + 1) % 4]
+            chunks[i] = b"".join((self._padded[i], _U32.pack(n + 1), data, tail))
+            changed = True
+        if changed:
+            self._body = b"".join(chunks)
+        head_of = (level, name, message)
+        if head_of != self._head_of:
+            self._head_of = head_of
+            head = b"".join((bytes((int(level) & 0xFF, 0, 0, 0)), _padded_string(name, _PADDED),
+                             _padded_string(message), _padded_string(self.hardware_id, _PADDED),
+                             _U32.pack(len(chunks))))
+            self._head = head
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        return b"".join((_ENCAPSULATION, _STAMP.pack(sec, nsec), _DIAG_HEAD, self._head, self._body))
+
+
+_UNSET = object()  # no value encoded or decoded in this place yet
 
 
 def decode_diagnostic(buf):
@@ -381,6 +433,71 @@ def _decode_diagnostic(data: bytes):
         values[key] = data[pos + 4:pos + 3 + n].decode()
         pos += 4 + n
     return stamp, int(level), strings[0], strings[1], values
+
+
+#: a CDR string (its length, text, NUL) padded to 4 bytes, as a pattern: (length, text)
+_STRING_PATTERN = rb"(.{4})([^\x00]*)\x00\x00{0,3}"
+
+
+class DiagnosticDecoder:
+    """:func:`decode_diagnostic` for statuses that carry ``keys`` in this order (what a
+    :class:`DiagnosticEncoder` of the same keys writes), each value turned into a field by
+    its key's parse (text in, default: the text itself).  Such a status is read by one
+    pattern (the keys' CDR strings where they must be, every string's length checked
+    against its text); a status of another layout (other keys, another order, a frame id)
+    by :func:`decode_diagnostic`, its values taken by key (an absent key's parse gets
+    None).  A value whose bytes repeat those last decoded in its place is not parsed
+    again, and a status whose bytes after its stamp repeat the last one's (a supervisor's,
+    period after period) is not read again.  ValueError if the message is malformed."""
+
+    def __init__(self, keys, parses=None):
+        import re
+
+        self.keys = tuple(keys)
+        self.parses = tuple(parses) if parses is not None else (_text,) * len(self.keys)
+        if len(self.parses) != len(self.keys):
+            raise ValueError(f"{len(self.parses)} parses for {len(self.keys)} keys")
+        n = len(self.keys)
+        values = b"".join(re.escape(_padded_string(key)) + _STRING_PATTERN for key in self.keys)
+        if n:  # nothing follows the last value: no padding after its NUL
+            values = values[:-len(rb"\x00{0,3}")]
+        # stamp, level, name, message, hardware id, the values' (length, text) pairs
+        self._pattern = re.compile(re.escape(_ENCAPSULATION) + rb"(.{8})" + re.escape(_DIAG_HEAD)
+                                   + rb"(.)\x00\x00\x00" + _STRING_PATTERN * 3 + re.escape(_U32.pack(n)) + values,
+                                   re.DOTALL)
+        self._lengths = struct.Struct(f"<{3 + n}I")
+        self._raw = [_UNSET] * n        # each place's value bytes last decoded
+        self._fields = [None] * n       # ... and what its parse made of them
+        self._tail = None               # the last status of this layout after its stamp
+        self._head = None               # ... and its (level, name, message)
+
+    def decode(self, buf):
+        """``(stamp_ns, level, name, message, fields)``: ``fields`` a new list, one per key."""
+        data = bytes(buf)
+        if self._tail is not None and len(data) > 12 and data[12:] == self._tail:  # a repeated status
+            sec, nsec = _STAMP.unpack_from(data, 4)
+            return (sec * 1_000_000_000 + nsec, *self._head, list(self._fields))
+        self._tail = None
+        m = self._pattern.match(data)
+        if m is None:  # another layout, or malformed
+            stamp, level, name, message, values = decode_diagnostic(data)
+            return stamp, level, name, message, [parse(values.get(key)) for key, parse in zip(self.keys, self.parses)]
+        got = m.groups()
+        texts = got[3::2]
+        if self._lengths.unpack(b"".join(got[2::2])) != tuple(len(t) + 1 for t in texts):
+            raise ValueError("malformed DiagnosticArray: a string's length is not its text's")
+        sec, nsec = _STAMP.unpack(got[0])
+        raws, fields, parses = self._raw, self._fields, self.parses
+        try:
+            for i, raw in enumerate(texts[3:]):
+                if raw != raws[i]:
+                    fields[i] = parses[i](raw.decode())
+                    raws[i] = raw
+            name, message = texts[0].decode(), texts[1].decode()
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"malformed DiagnosticArray: {exc}") from None
+        self._tail, self._head = data[12:], (got[1][0], name, message)
+        return sec * 1_000_000_000 + nsec, got[1][0], name, message, list(fields)
 
 
 def diagnostic_value(buf, key: str):

@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections import deque
 
 from ..cosim.steppers import MotorSample, ShaftSample
-from .cdr import JointStateEncoder, unpack_joint_state
+from .cdr import JointStateEncoder, decode_float64_array, unpack_joint_state
 from .topics import MOTOR_JOINTS
 
 __all__ = ["SamplesCodec", "PeriodRows", "exchange_index_ns", "stamp_and_identity", "MotorStateCodec", "RotorStateCodec", "decode_motor_state", "decode_shaft_speed",
@@ -171,6 +171,28 @@ class SamplesCodec:
         self.width = 3 + self.n_joints + self.n_whirl
         names = ["k", "voltage", "current", *(f"speed:{j}" for j in joints), *(f"whirl:{w}" for w in whirl)]
         self.columns = ",".join(names) if len(names) == self.width else ""
+        self._head = None  # a full block's CDR before its data, as last seen (its layout)
+        self._size = 0     # ... and that block's length in bytes
+
+    def read(self, raw):
+        """:meth:`decode` of a raw ``rotor/samples`` message (ValueError if it is malformed).
+
+        Every full block of a run has the same layout, so the CDR before its data
+        repeats: once seen, a message that starts with it and has its length is read
+        straight from its data; any other is parsed whole."""
+        import numpy as np
+
+        data = bytes(raw)
+        head = self._head
+        if head is not None and len(data) == self._size and data.startswith(head):
+            return self.decode(np.frombuffer(data, dtype="<f8", offset=len(head)))
+        _, values = decode_float64_array(data)
+        got = self.decode(values)
+        at = len(data) - values.nbytes
+        if got is not None and len(got[0]) > 1 and np.frombuffer(data, dtype="<f8", offset=at).tobytes() == \
+                values.tobytes():  # the data end the message (nothing after it): its head is the layout
+            self._head, self._size = data[:at], len(data)
+        return got
 
     def encode(self, ks, voltage, current, joint_speed, whirl) -> list:
         """Flat row-major data of one block (sequences of equal length, SI)."""

@@ -42,13 +42,13 @@ from rclpy.node import Node
 
 from ..cosim.steppers import ExchangeClock
 from ..interface import topics as itf
-from ..interface.cdr import DiagnosticEncoder, decode_float64_array, diagnostic_values
+from ..interface.cdr import DiagnosticEncoder, diagnostic_values
 from ..interface.samples import SamplesCodec, exchange_index_ns
-from ..interface.status import CAPTURE_KEYS, SupervisorKey
+from ..interface.status import CAPTURE_FORMATS, CAPTURE_KEYS, SupervisorKey
 from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters
 from ..ros.session import node_main
 from ..ros.topics import OnDemandSubscription, count_published, create_publisher, create_subscription
-from ..supervision.detector import CaptureDetector, SampleBlock
+from ..supervision.detector import CaptureDetector, SampleBlock, capture_fields
 from ..supervision.sensors import Sensors, SensorSettings
 
 __all__ = ["CaptureDetectorNode", "main", "JOIN_SETTLE"]
@@ -76,7 +76,7 @@ class CaptureDetectorNode(Node):
         self.detector = CaptureDetector(self.scenario, self.sensors.step)
         model = self.scenario.model
         self.codec = SamplesCodec(len(model.spin_joints), len(model.whirl_names))
-        self._encoder = DiagnosticEncoder(CAPTURE_KEYS.values())
+        self._encoder = DiagnosticEncoder(CAPTURE_KEYS.values(), CAPTURE_FORMATS)
         self._name = self.get_name()
         self.status_pub = create_publisher(self, itf.CAPTURE_STATUS)
         self.diag_pub = create_publisher(self, itf.DIAGNOSTICS)
@@ -99,7 +99,7 @@ class CaptureDetectorNode(Node):
     def _on_samples(self, raw):
         """One control period's samples (``rotor/samples``): measure, detect, publish."""
         try:
-            got = self.codec.decode(decode_float64_array(raw)[1])
+            got = self.codec.read(raw)
         except ValueError:
             got = None
         if got is None:
@@ -120,7 +120,7 @@ class CaptureDetectorNode(Node):
         if self._joining_since is not None:
             self._held = (status, k)
         elif k > self._decided_k:  # stamped with the control instant, whatever the delay
-            self._publish(status, k * self.grid.step)
+            self._publish(status, k)
 
     def _on_supervisor(self, raw):
         """The supervisor's statuses: the instants already decided (not to be published again).
@@ -150,15 +150,16 @@ class CaptureDetectorNode(Node):
         self._joining_since = None
         held, self._held = self._held, None
         if held is not None and held[1] > self._decided_k:
-            self._publish(held[0], held[1] * self.grid.step)
+            self._publish(held[0], held[1])
         newest = (self._next_k - self.period_n) * self.grid.step
         self.get_logger().info(f"joined the running twin: publishing from t = {newest:.3f} s (the present)")
 
-    def _publish(self, status, instant: float):
-        stamp = int(round(instant / self.grid.step)) * self.grid.period_ns
+    def _publish(self, status, k: int):
+        """The status of exchange ``k`` (a control instant) on capture/status."""
+        stamp = k * self.grid.period_ns
         if self._first_published is None:
-            self._first_published = stamp // self.grid.period_ns
-        raw = self._encoder.encode(stamp, status.level, self._name, status.message, status.value_strings())
+            self._first_published = k
+        raw = self._encoder.encode(stamp, status.level, self._name, status.message, capture_fields(status))
         self.status_pub.publish(raw)
         count_published(self.published, itf.CAPTURE_STATUS)
         if status.state != self._last_state or status.time - self._last_diag >= 1.0 - 1e-9:

@@ -39,8 +39,8 @@ from ..cosim.participant import CommandGate
 from ..cosim.steppers import MotorStepper
 from ..cosim.voltage import SupplyLimits, WarningLimiter
 from ..interface import topics as itf
-from ..interface.cdr import decode_joint_state, diagnostic_values
-from ..interface.status import SupervisorKey
+from ..interface.cdr import DiagnosticDecoder, decode_joint_state
+from ..interface.status import SUPERVISOR_KEYS, SupervisorKey
 from ..interface.samples import (MotorStateCodec, RecentMessages, RotorMirror, decode_motor_state,
                                  decode_shaft_speed)
 from ..physics.parameter_set import ParameterError
@@ -51,8 +51,9 @@ from .lockstep_node import LockstepNode
 
 __all__ = ["MotorNode", "main"]
 
-#: what the supervised gate reads of each supervisor/status
-_GATE_KEYS = (SupervisorKey.COMMANDS_SENT, SupervisorKey.IDENTITY, SupervisorKey.SAFE_COMMAND)
+#: where the supervised gate's three keys are among a supervisor/status's values
+_GATE_KEYS = tuple(list(SUPERVISOR_KEYS.values()).index(key) for key in
+                   (SupervisorKey.COMMANDS_SENT, SupervisorKey.IDENTITY, SupervisorKey.SAFE_COMMAND))
 
 class MotorNode(LockstepNode):
     EXECUTABLE = "motor_node"
@@ -82,6 +83,7 @@ class MotorNode(LockstepNode):
         self._supervisor_raw: dict = {}  # supervisor identity -> (k, raw) of its newest status
         if declare(self, "supervised"):
             gate = CommandGate(self.clock_grid.exchanges(float(declare(self, "control_period"))))
+            self._statuses = DiagnosticDecoder(SUPERVISOR_KEYS.values())
             create_subscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor, raw=True)
             self.supervisor_mirror_pub = create_publisher(self, itf.SUPERVISOR_LAST)
         self._timing["gate_wait"] = float(declare(self, "supervisor_wait"))
@@ -118,8 +120,9 @@ class MotorNode(LockstepNode):
         self._flush_warnings()
 
     def _on_supervisor(self, raw):
-        try:  # the gate needs the instant and three keys: read them off the raw message
-            stamp, (sent, identity, safe) = diagnostic_values(raw, _GATE_KEYS)
+        try:  # the gate needs the instant and three keys (a status repeats them: read once)
+            stamp, _, _, _, values = self._statuses.decode(raw)
+            sent, identity, safe = (values[i] for i in _GATE_KEYS)
             sent, identity, safe = int(sent or "0"), identity or "", float(safe or "nan")
         except ValueError:
             self.get_logger().warning(f"ignoring a malformed {itf.SUPERVISOR_STATUS.name} message")

@@ -51,9 +51,10 @@ from std_msgs.msg import Float64MultiArray
 
 from ..cosim.steppers import ExchangeClock
 from ..interface import topics as itf
-from ..interface.cdr import DiagnosticEncoder, decode_diagnostic, decode_float64_array, diagnostic_value
+from ..interface.cdr import (DiagnosticDecoder, DiagnosticEncoder, decode_diagnostic, decode_float64_array,
+                             diagnostic_value)
 from ..interface.samples import SamplesCodec, exchange_index_ns
-from ..interface.status import SUPERVISOR_KEYS, SupervisorKey
+from ..interface.status import CAPTURE_KEYS, CAPTURE_PARSES, SUPERVISOR_FORMATS, SUPERVISOR_KEYS, SupervisorKey
 from ..physics.parameter_set import ParameterError
 from ..ros.diagnostics import ERROR, diagnostic
 from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters, watch_parameters
@@ -62,7 +63,7 @@ from ..ros.throttle import ThrottledLog
 from ..ros.topics import OnDemandSubscription, count_published, create_publisher, create_subscription
 from ..supervision.detector import CaptureStatus
 from ..supervision.seat import Resume, SupervisorSeat
-from ..supervision.supervisor import Supervisor, SupervisorSettings
+from ..supervision.supervisor import Supervisor, SupervisorSettings, supervisor_fields
 
 __all__ = ["SupervisorNode", "main", "ALONE_FOR", "SAMPLES_DROP_AFTER"]
 
@@ -100,7 +101,8 @@ class SupervisorNode(Node):
         self.seat = SupervisorSeat(self.identity, self.supervisor.status.started, self.period_n,
                                    timeout if self.timeout_clock == "wall" else math.inf)
         self.profile_pub = create_publisher(self, itf.VOLTAGE_PROFILE)
-        self._encoder = DiagnosticEncoder(SUPERVISOR_KEYS.values())
+        self._encoder = DiagnosticEncoder(SUPERVISOR_KEYS.values(), SUPERVISOR_FORMATS)
+        self._capture = DiagnosticDecoder(CAPTURE_KEYS.values(), CAPTURE_PARSES)
         self._name = self.get_name()
         self.status_pub = create_publisher(self, itf.SUPERVISOR_STATUS)
         self.diag_pub = create_publisher(self, itf.DIAGNOSTICS)
@@ -188,14 +190,14 @@ class SupervisorNode(Node):
 
     def _on_capture(self, msg):
         try:
-            stamp, _, _, _, values = decode_diagnostic(msg)
+            stamp, _, _, _, fields = self._capture.decode(msg)
         except ValueError:
             self.get_logger().warning(f"ignoring a malformed {itf.CAPTURE_STATUS.name} message")
             return
         k = exchange_index_ns(stamp, self.grid.period_ns)
         if k is None:
             return
-        status = CaptureStatus.from_values(k * self.grid.step, values)
+        status = CaptureStatus.from_fields(k * self.grid.step, fields)
         self._act(self.seat.on_capture(k, status))
 
     def _other_status(self, msg):
@@ -274,7 +276,7 @@ class SupervisorNode(Node):
         st = self.supervisor.status
         stamp = k * self.grid.period_ns
         text = f"{st.mode}: {st.plan}" if st.plan else st.mode
-        msg = self._encoder.encode(stamp, st.level, self._name, text, st.value_strings())
+        msg = self._encoder.encode(stamp, st.level, self._name, text, supervisor_fields(st))
         self.status_pub.publish(msg)
         count_published(self.published, itf.SUPERVISOR_STATUS)
         self.ticks += 1

@@ -50,12 +50,13 @@ States and what decides them (docs/supervision.md has the reasoning)
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..analyses.zones import ZonePrediction, predict_zones
-from ..interface.status import CAPTURE_KEYS
+from ..interface.status import CAPTURE_FORMATS, CAPTURE_KEYS, CAPTURE_PARSES
 from ..physics.parameter_set import ParameterError
 from ..physics.compile import kernel
 from . import reference as _reference_module
@@ -115,15 +116,15 @@ class SampleBlock:
         return self.time.size
 
 
-_CAPTURE_ITEMS = tuple(CAPTURE_KEYS.items())
-_SIX_DIGITS = "{:.6g}".format
-_TEXT_DEFAULTS = {"state": "none", "kind": "", "zone": "", "reason": ""}  # the text fields, when absent
-_CAPTURE_FIELDS = tuple((name, key, name in _TEXT_DEFAULTS) for name, key in _CAPTURE_ITEMS)  # (field, key, is text)
+#: the status's fields in the order of their keys (capture/status's values)
+capture_fields = operator.attrgetter(*CAPTURE_KEYS)
 
 
 @dataclass
 class CaptureStatus:
-    """What the detector says at one instant (its evidence included; SI units)."""
+    """What the detector says at one instant (its evidence included; SI units).  The
+    fields after ``time`` are in the order of their keys on ``capture/status``
+    (:data:`~sommer_twin.interface.status.CAPTURE_KEYS`)."""
 
     time: float
     state: str = "none"
@@ -143,8 +144,8 @@ class CaptureStatus:
     command: float = math.nan   #: V (or N·m), the applied command at the instant
     input_power: float = math.nan  #: W
     vibration_power: float = math.nan  #: W
-    reason: str = ""
     since: float = 0.0          #: s, when the present state began
+    reason: str = ""
 
     @property
     def level(self) -> int:
@@ -156,18 +157,9 @@ class CaptureStatus:
         return dict(zip(CAPTURE_KEYS.values(), self.value_strings()))
 
     def value_strings(self) -> list:
-        """The values of :meth:`values`, in the keys' order (what the node encodes)."""
-        fields, out = self.__dict__, []
-        append = out.append
-        for name, _, text in _CAPTURE_FIELDS:
-            x = fields[name]
-            if text:
-                append(x or "")
-            elif x is None or x != x:  # not known yet: an empty value, never "nan"
-                append("")
-            else:
-                append(_SIX_DIGITS(x))
-        return out
+        """The values of :meth:`values`, in the keys' order (each by its key's format,
+        :data:`~sommer_twin.interface.status.CAPTURE_FORMATS`: what the node encodes)."""
+        return [fmt(x) for fmt, x in zip(CAPTURE_FORMATS, capture_fields(self))]
 
     @property
     def message(self) -> str:
@@ -180,20 +172,14 @@ class CaptureStatus:
     @classmethod
     def from_values(cls, time: float, values: dict) -> "CaptureStatus":
         """Rebuild a status from its :meth:`values` (as ``capture/status`` carries them)."""
-        fields, get = {}, values.get
-        for name, key, text in _CAPTURE_FIELDS:
-            if text:
-                fields[name] = get(key, _TEXT_DEFAULTS[name])
-                continue
-            x = get(key)
-            if not x:
-                fields[name] = math.nan
-                continue
-            try:
-                fields[name] = float(x)
-            except ValueError:
-                fields[name] = math.nan
-        return cls(time=time, **fields)
+        return cls.from_fields(time, [parse(values.get(key)) for key, parse in zip(CAPTURE_KEYS.values(),
+                                                                                    CAPTURE_PARSES)])
+
+    @classmethod
+    def from_fields(cls, time: float, fields) -> "CaptureStatus":
+        """A status from its fields in the keys' order (what
+        :data:`~sommer_twin.interface.status.CAPTURE_PARSES` make of the values)."""
+        return cls(time, *fields)
 
     def to_dict(self) -> dict:
         d = {k: v for k, v in self.__dict__.items()}

@@ -58,10 +58,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import operator
 from dataclasses import dataclass
 
 from ..analyses.zones import ZonePrediction, predict_zones
-from ..interface.status import SUPERVISOR_KEYS
+from ..interface.status import SUPERVISOR_FORMATS, SUPERVISOR_KEYS
 from ..physics.parameter_set import ParameterError
 from .detector import CaptureStatus
 from .planning import EscapeWindow, cached_escape_windows, cached_passage_windows, choose_boost
@@ -127,8 +128,8 @@ class Command:
         return self.points[-1]
 
 
-_SUPERVISOR_ITEMS = tuple(SUPERVISOR_KEYS.items())
-_SIX_DIGITS = "{:.6g}".format
+#: the status's fields in the order of their keys (supervisor/status's values)
+supervisor_fields = operator.attrgetter(*SUPERVISOR_KEYS)
 
 
 @dataclass
@@ -158,18 +159,9 @@ class SupervisorStatus:
         return dict(zip(SUPERVISOR_KEYS.values(), self.value_strings()))
 
     def value_strings(self) -> list:
-        """The values of :meth:`values`, in the keys' order (what the node encodes)."""
-        fields, out = self.__dict__, []
-        append = out.append
-        for name, _ in _SUPERVISOR_ITEMS:
-            x = fields[name]
-            if name == "started" and x == x and math.isfinite(x):
-                append(f"{x:.6f}")  # s since the epoch to the microsecond: with 6 digits two
-            elif isinstance(x, float):  # supervisors minutes apart could swap order
-                append("" if x != x else _SIX_DIGITS(x))  # not known: an empty value, never "nan"
-            else:
-                append(str(x))
-        return out
+        """The values of :meth:`values`, in the keys' order (each by its key's format,
+        :data:`~sommer_twin.interface.status.SUPERVISOR_FORMATS`: what the node encodes)."""
+        return [fmt(x) for fmt, x in zip(SUPERVISOR_FORMATS, supervisor_fields(self))]
 
 
 @dataclass
