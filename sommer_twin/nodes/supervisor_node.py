@@ -68,9 +68,13 @@ from ..supervision.supervisor import Supervisor, SupervisorSettings, supervisor_
 __all__ = ["SupervisorNode", "main", "ALONE_FOR", "SAMPLES_DROP_AFTER"]
 
 #: s a supervisor commands as the only publisher on supervisor/status before it stops reading it
-ALONE_FOR = 1.0
+#: (short: at 6x real time a wall second of reading for nothing is 300 control periods with a
+#: message more each; a second supervisor shows on the graph, and its kept statuses come
+#: with the new subscription)
+ALONE_FOR = 0.2
 #: s the seat has not needed the rotor's blocks before the supervisor stops reading them
-SAMPLES_DROP_AFTER = 1.0
+#: (the need itself has its hysteresis: the detector silent SAMPLES_AFTER s)
+SAMPLES_DROP_AFTER = 0.2
 
 
 class SupervisorNode(Node):
