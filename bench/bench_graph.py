@@ -234,16 +234,19 @@ def _alternate(graphs, sim, segment, walls, spin, wall_limit) -> dict:
     import signal
 
     step = int(round(segment * 1000))
-    for label in ("bare", "sup"):  # each to t = 1 s in turn (start-up and plan tables excluded)
-        g = graphs[label]
-        g["target"] = 1000
-        other = graphs["sup" if label == "bare" else "bare"]
-        if other["target"] is None and other["seen"] < 1000:
-            for pid in other["pids"]:
-                os.kill(pid, signal.SIGSTOP)
+    # both to t = 1 s side by side (start-up and plan tables excluded), then both stopped: a
+    # graph stopped for the seconds the other takes to start can lose messages for good
+    # (Fast DDS's shared-memory transport recreates the port of a process that does not
+    # answer its health check while stopped; a motor/rotor pair then waited on each other)
+    end = time.monotonic() + wall_limit
+    while min(g["seen"] for g in graphs.values()) < 1000:
+        if time.monotonic() > end:
+            raise RuntimeError("a graph did not reach t = 1 s (another graph on the domain? use --domain)")
+        for g in graphs.values():
+            g["executor"].spin_once(timeout_sec=0.002)
+    for g in graphs.values():
         for pid in g["pids"]:
-            os.kill(pid, signal.SIGCONT)
-        spin(g, lambda: g["target"] is None, wall_limit)
+            os.kill(pid, signal.SIGSTOP)
     warm = 2  # pairs not measured: the first resume after a long stop is slow (DDS repairs)
     cpu0 = None
     for i in range(-warm, int(round(sim / segment))):
