@@ -338,16 +338,18 @@ class DiagnosticEncoder:
         n = len(self.keys)
         self._last = [_UNSET] * n     # the values last encoded, by place
         self._texts = [None] * n      # ... their texts
-        self._chunks = [b""] * n      # ... and CDR: key, value, padding (none after the last)
-        self._body = b""              # the chunks joined, while no value changes
+        # ... and their CDR, four parts a value: key, length, text, NUL and padding (none after the last)
+        self._parts = [b""] * (4 * n)
+        self._parts[0::4] = self._padded
+        self._body = b""              # the parts joined, while no value changes
         self._head_of = None          # (level, name, message) of _head
         self._head = b""              # the CDR from the level byte to the value count
 
     def encode(self, stamp_ns: int, level: int, name: str, message: str, values) -> bytes:
         """``values``: one per key, in the keys' order."""
-        last, texts, chunks, formats = self._last, self._texts, self._chunks, self.formats
-        if len(values) != len(chunks):
-            raise ValueError(f"{len(values)} values for {len(chunks)} keys")
+        last, texts, parts, formats = self._last, self._texts, self._parts, self.formats
+        if len(values) != len(last):
+            raise ValueError(f"{len(values)} values for {len(last)} keys")
         changed = False
         for i, value in enumerate(values):
             was = last[i]
@@ -361,18 +363,22 @@ class DiagnosticEncoder:
             texts[i] = text
             data = text.encode()
             n = len(data)
-            tail = b"\x00" if i == len(chunks) - 1 else b"\x00" + _PADS[-(n + 1) % 4]
-            chunks[i] = b"".join((self._padded[i], _U32.pack(n + 1), data, tail))
+            j = 4 * i
+            if n < 256:
+                parts[j + 1], parts[j + 3] = _VALUE_HEAD[n], _VALUE_TAIL[n]
+            else:
+                parts[j + 1], parts[j + 3] = _U32.pack(n + 1), b"\x00" + _PADS[-(n + 1) % 4]
+            parts[j + 2] = data
             changed = True
         if changed:
-            self._body = b"".join(chunks)
+            parts[-1] = b"\x00"  # nothing follows the last value: no padding after its NUL
+            self._body = b"".join(parts)
         head_of = (level, name, message)
         if head_of != self._head_of:
             self._head_of = head_of
-            head = b"".join((bytes((int(level) & 0xFF, 0, 0, 0)), _padded_string(name, _PADDED),
-                             _padded_string(message), _padded_string(self.hardware_id, _PADDED),
-                             _U32.pack(len(chunks))))
-            self._head = head
+            self._head = b"".join((bytes((int(level) & 0xFF, 0, 0, 0)), _padded_string(name, _PADDED),
+                                   _padded_string(message), _padded_string(self.hardware_id, _PADDED),
+                                   _U32.pack(len(last))))
         sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
         return b"".join((_ENCAPSULATION, _STAMP.pack(sec, nsec), _DIAG_HEAD, self._head, self._body))
 
