@@ -324,8 +324,8 @@ class DiagnosticEncoder:
 
     A status repeats most of its values from one control period to the next (a
     supervisor's nearly all of them): a value equal to the one last encoded in its place
-    is neither formatted nor encoded again, and while none changes the values' CDR is
-    reused whole.
+    (of the same type; values are immutable: text, numbers) is neither formatted nor
+    encoded again, and while none changes the values' CDR is reused whole.
     """
 
     def __init__(self, keys, formats=None, hardware_id: str = "sommer_twin"):
