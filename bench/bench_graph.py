@@ -269,9 +269,9 @@ def _alternate(graphs, sim, segment, walls, spin, wall_limit) -> dict:
 
 def measure_paired_processes(sim: float, segment: float = 0.5, wall_limit: float = 120.0) -> dict:
     """The supervised graph against the bare one as node processes, in alternating
-    segments: both graphs started side by side (two domains), then only one runs at a time
-    -- the other's processes stopped (SIGSTOP) -- for ``segment`` s of simulated time each
-    in turn, until each has run ``sim`` s past t = 1 s.  Both see the same machine, which a
+    segments: both graphs started and run to t = 1 s side by side (two domains), then only
+    one runs at a time -- the other's processes stopped (SIGSTOP) -- for ``segment`` s of
+    simulated time each in turn, until each has run ``sim`` s more.  Both see the same machine, which a
     second apart it is, minutes apart not.  A graph's progress is read from its
     ``rotor/samples`` (50 blocks per simulated second, so the probe takes little CPU); it is
     stopped from the probe's callback as soon as a block reaches its segment's end.  A

@@ -241,9 +241,50 @@ def test_fixed_layout_decoder_reads_what_the_general_one_reads():
             bad = bytearray(raw)
             at = raw.index(b"speed_rad_s") + 12  # the value's length field
             bad[at] = (bad[at] + 1) % 256
-            with pytest.raises(ValueError):
-                decoder.decode(bytes(bad))
+            for wrong in (bytes(bad), raw[:40] + raw[41:], b"\x00\x00" + raw[2:]):  # a length, an alignment, CDR
+                try:  # as decode_diagnostic reads it: the same fields, or both a ValueError
+                    want = CaptureStatus.from_values(0.0, decode_diagnostic(wrong)[4])
+                except ValueError:
+                    with pytest.raises(ValueError):
+                        decoder.decode(wrong)
+                else:
+                    assert same(decoder.decode(wrong)[4], capture_fields(want))
             assert same(decoder.decode(raw)[4], got[4])
+
+
+def test_status_codecs_on_the_edges_a_review_found():
+    """A message 255 bytes long (its CDR length 256: a NUL first, which the pattern's
+    padding could take) decodes as decode_diagnostic reads it; a hardware id that is not
+    UTF-8 and a status whose CDR header is wrong (repeating the last one otherwise) are
+    ValueErrors; an encoder whose value fails to encode raises every time and keeps no
+    part of it."""
+    from sommer_twin.interface.cdr import DiagnosticDecoder, DiagnosticEncoder, decode_diagnostic, encode_diagnostic
+    from sommer_twin.interface.status import SUPERVISOR_FORMATS, SUPERVISOR_KEYS
+    from sommer_twin.supervision.supervisor import SupervisorStatus, supervisor_fields
+
+    st = SupervisorStatus(0.0, mode="boost", plan="p" * 248, identity="supervisor_node/0a1b2c3d")
+    for name in ("supervisor", "s", "supervisor_node"):
+        encoder = DiagnosticEncoder(SUPERVISOR_KEYS.values(), SUPERVISOR_FORMATS)
+        decoder = DiagnosticDecoder(SUPERVISOR_KEYS.values())
+        message = f"{st.mode}: {st.plan}"
+        assert len(message.encode()) + 1 == 256
+        raw = encoder.encode(5, 1, name, message, supervisor_fields(st))
+        assert raw == encode_diagnostic(5, 1, name, message, st.values())
+        stamp, level, got_name, got_message, values = decode_diagnostic(raw)
+        assert decoder.decode(raw) == (stamp, level, got_name, got_message, list(values.values()))
+    bad_id = raw.replace(b"sommer_twin", b"\xffommer_twin")
+    with pytest.raises(ValueError):
+        decoder.decode(bad_id)
+    decoder.decode(raw)
+    with pytest.raises(ValueError):
+        decoder.decode(b"\x00\x00\x00\x00" + raw[4:])  # the same status but for its CDR header
+    encoder = DiagnosticEncoder(["a", "b"])
+    first = encoder.encode(0, 0, "n", "", ["x", "y"])
+    for _ in range(2):
+        with pytest.raises(UnicodeEncodeError):
+            encoder.encode(0, 0, "n", "", ["x", "\ud800"])
+    assert encoder.encode(0, 0, "n", "", ["x", "y"]) == first
+    assert encoder.encode(0, 0, "n", "", ["x", "z"]) == encode_diagnostic(0, 0, "n", "", {"a": "x", "b": "z"})
 
 
 @pytest.mark.parametrize("rows", [1, 3, 20])

@@ -18,6 +18,7 @@ Layout (alignment relative to the byte after the 4-byte encapsulation header):
 """
 from __future__ import annotations
 
+import re
 import struct
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -28,7 +29,7 @@ __all__ = [
     "JointStateEncoder", "JointLayout", "JointFormat", "JointColumns", "joint_state_layout", "decode_joint_state",
     "unpack_joint_state", "read_frame_id",
     "decode_joint_states", "decode_stamp_ns", "encode_clock", "joint_state_payloads", "clock_payloads",
-    "encode_diagnostic", "DiagnosticEncoder", "DiagnosticDecoder", "decode_diagnostic", "diagnostic_value", "diagnostic_values", "encode_float64_array", "decode_float64_array",
+    "encode_diagnostic", "DiagnosticEncoder", "DiagnosticDecoder", "decode_diagnostic", "diagnostic_value", "diagnostic_values", "encode_float64_array", "decode_float64_array", "float64_array_at",
 ]
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR_LE, no options
@@ -337,48 +338,48 @@ class DiagnosticEncoder:
         self._padded = tuple(_padded_string(key) for key in self.keys)
         n = len(self.keys)
         self._last = [_UNSET] * n     # the values last encoded, by place
-        self._texts = [None] * n      # ... their texts
+        self._texts = [_UNSET] * n    # ... their texts
         # ... and their CDR, four parts a value: key, length, text, NUL and padding (none after the last)
         self._parts = [b""] * (4 * n)
         self._parts[0::4] = self._padded
-        self._body = b""              # the parts joined, while no value changes
+        self._body = None             # the parts joined (None: to be joined again)
         self._head_of = None          # (level, name, message) of _head
         self._head = b""              # the CDR from the level byte to the value count
 
     def encode(self, stamp_ns: int, level: int, name: str, message: str, values) -> bytes:
-        """``values``: one per key, in the keys' order."""
+        """``values``: one per key, in the keys' order.  A value that cannot be encoded
+        (its format fails, a text that is not UTF-8) raises and changes nothing cached."""
         last, texts, parts, formats = self._last, self._texts, self._parts, self.formats
         if len(values) != len(last):
             raise ValueError(f"{len(values)} values for {len(last)} keys")
-        changed = False
+        head_of = (level, name, message)
+        if head_of != self._head_of:
+            head = b"".join((bytes((int(level) & 0xFF, 0, 0, 0)), _padded_string(name, _PADDED),
+                             _padded_string(message), _padded_string(self.hardware_id, _PADDED),
+                             _U32.pack(len(last))))
+            self._head_of, self._head = head_of, head
         for i, value in enumerate(values):
             was = last[i]
             # the same value formats the same (a zero's sign aside: -0.0 == 0.0, "-0" != "0")
             if value is was or (type(value) is type(was) and value == was and value != 0):
                 continue
-            last[i] = value
             text = formats[i](value)
-            if text == texts[i]:
-                continue
-            texts[i] = text
-            data = text.encode()
-            n = len(data)
-            j = 4 * i
-            if n < 256:
-                parts[j + 1], parts[j + 3] = _VALUE_HEAD[n], _VALUE_TAIL[n]
-            else:
-                parts[j + 1], parts[j + 3] = _U32.pack(n + 1), b"\x00" + _PADS[-(n + 1) % 4]
-            parts[j + 2] = data
-            changed = True
-        if changed:
-            parts[-1] = b"\x00"  # nothing follows the last value: no padding after its NUL
+            if text != texts[i]:
+                data = text.encode()
+                n = len(data)
+                if n < 256:
+                    size, tail = _VALUE_HEAD[n], _VALUE_TAIL[n]
+                else:
+                    size, tail = _U32.pack(n + 1), b"\x00" + _PADS[-(n + 1) % 4]
+                j = 4 * i
+                self._body = None  # before the parts change: joined again even if a later value fails
+                parts[j + 1], parts[j + 2], parts[j + 3] = size, data, tail
+                texts[i] = text
+            last[i] = value
+        if self._body is None:
+            if parts:
+                parts[-1] = b"\x00"  # nothing follows the last value: no padding after its NUL
             self._body = b"".join(parts)
-        head_of = (level, name, message)
-        if head_of != self._head_of:
-            self._head_of = head_of
-            self._head = b"".join((bytes((int(level) & 0xFF, 0, 0, 0)), _padded_string(name, _PADDED),
-                                   _padded_string(message), _padded_string(self.hardware_id, _PADDED),
-                                   _U32.pack(len(last))))
         sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
         return b"".join((_ENCAPSULATION, _STAMP.pack(sec, nsec), _DIAG_HEAD, self._head, self._body))
 
@@ -457,8 +458,6 @@ class DiagnosticDecoder:
     period after period) is not read again.  ValueError if the message is malformed."""
 
     def __init__(self, keys, parses=None):
-        import re
-
         self.keys = tuple(keys)
         self.parses = tuple(parses) if parses is not None else (_text,) * len(self.keys)
         if len(self.parses) != len(self.keys):
@@ -480,26 +479,27 @@ class DiagnosticDecoder:
     def decode(self, buf):
         """``(stamp_ns, level, name, message, fields)``: ``fields`` a new list, one per key."""
         data = bytes(buf)
-        if self._tail is not None and len(data) > 12 and data[12:] == self._tail:  # a repeated status
+        if self._tail is not None and data[12:] == self._tail and data[:4] == _ENCAPSULATION:  # a repeated status
             sec, nsec = _STAMP.unpack_from(data, 4)
             return (sec * 1_000_000_000 + nsec, *self._head, list(self._fields))
         self._tail = None
         m = self._pattern.match(data)
-        if m is None:  # another layout, or malformed
-            stamp, level, name, message, values = decode_diagnostic(data)
+        got = m.groups() if m is not None else None
+        # every string where CDR puts it (4-aligned after the 4-byte header: a padding of NULs
+        # may look like the start of the next length) and as long as its length says
+        if (got is None or any(start & 3 for start, _ in m.regs[3::2])
+                or self._lengths.unpack(b"".join(got[2::2])) != tuple(len(t) + 1 for t in got[3::2])):
+            stamp, level, name, message, values = decode_diagnostic(data)  # another layout, or malformed
             return stamp, level, name, message, [parse(values.get(key)) for key, parse in zip(self.keys, self.parses)]
-        got = m.groups()
         texts = got[3::2]
-        if self._lengths.unpack(b"".join(got[2::2])) != tuple(len(t) + 1 for t in texts):
-            raise ValueError("malformed DiagnosticArray: a string's length is not its text's")
         sec, nsec = _STAMP.unpack(got[0])
         raws, fields, parses = self._raw, self._fields, self.parses
         try:
+            name, message, _ = (t.decode() for t in texts[:3])
             for i, raw in enumerate(texts[3:]):
                 if raw != raws[i]:
                     fields[i] = parses[i](raw.decode())
                     raws[i] = raw
-            name, message = texts[0].decode(), texts[1].decode()
         except UnicodeDecodeError as exc:
             raise ValueError(f"malformed DiagnosticArray: {exc}") from None
         self._tail, self._head = data[12:], (got[1][0], name, message)
@@ -569,6 +569,12 @@ def decode_float64_array(buf):
     """``(dims, data)`` of a raw little-endian Float64MultiArray: ``dims`` the layout's
     (label, size, stride), ``data`` a read-only float64 numpy array on the payload (no
     copy); ValueError if it is malformed."""
+    dims, data, _ = float64_array_at(buf)
+    return dims, data
+
+
+def float64_array_at(buf):
+    """:func:`decode_float64_array` and where in the message its data start (bytes)."""
     try:
         return _decode_float64_array(bytes(buf))
     except (struct.error, IndexError, UnicodeDecodeError) as exc:
@@ -598,7 +604,7 @@ def _decode_float64_array(data: bytes):
     pos += -(pos - 4) % 8
     if pos + 8 * count > len(data):
         raise ValueError("truncated data")
-    return dims, np.frombuffer(data, dtype="<f8", count=count, offset=pos)
+    return dims, np.frombuffer(data, dtype="<f8", count=count, offset=pos), pos
 
 
 # -- batches ------------------------------------------------------------------------------------

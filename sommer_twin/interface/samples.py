@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections import deque
 
 from ..cosim.steppers import MotorSample, ShaftSample
-from .cdr import JointStateEncoder, decode_float64_array, unpack_joint_state
+from .cdr import JointStateEncoder, float64_array_at, unpack_joint_state
 from .topics import MOTOR_JOINTS
 
 __all__ = ["SamplesCodec", "PeriodRows", "exchange_index_ns", "stamp_and_identity", "MotorStateCodec", "RotorStateCodec", "decode_motor_state", "decode_shaft_speed",
@@ -186,11 +186,9 @@ class SamplesCodec:
         head = self._head
         if head is not None and len(data) == self._size and data.startswith(head):
             return self.decode(np.frombuffer(data, dtype="<f8", offset=len(head)))
-        _, values = decode_float64_array(data)
+        _, values, at = float64_array_at(data)
         got = self.decode(values)
-        at = len(data) - values.nbytes
-        if got is not None and len(got[0]) > 1 and np.frombuffer(data, dtype="<f8", offset=at).tobytes() == \
-                values.tobytes():  # the data end the message (nothing after it): its head is the layout
+        if got is not None and len(got[0]) > 1 and at + values.nbytes == len(data):  # nothing after the data
             self._head, self._size = data[:at], len(data)
         return got
 

@@ -88,7 +88,7 @@ def _clock_text(x) -> str:
     return f"{x:.6f}" if x == x and math.isfinite(x) else value_text(x)
 
 
-def _text(x) -> str:
+def _text_value(x) -> str:
     return x or ""
 
 
@@ -111,7 +111,7 @@ def _text_or(default: str):
 
 
 #: capture/status: each field's text, in the keys' order
-CAPTURE_FORMATS = tuple(_text if name in CAPTURE_TEXT_DEFAULTS else number_text for name in CAPTURE_KEYS)
+CAPTURE_FORMATS = tuple(_text_value if name in CAPTURE_TEXT_DEFAULTS else number_text for name in CAPTURE_KEYS)
 #: capture/status: each key's text (None: absent) back to its field, in the keys' order
 CAPTURE_PARSES = tuple(_text_or(CAPTURE_TEXT_DEFAULTS[name]) if name in CAPTURE_TEXT_DEFAULTS else number
                        for name in CAPTURE_KEYS)
