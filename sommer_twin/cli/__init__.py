@@ -62,5 +62,18 @@ def main(argv=None) -> int:
         return 130
 
 
+def run() -> None:
+    """The process's entry (``sommer-twin``, ``python -m sommer_twin.cli``): :func:`main`,
+    then exit with its status.  An interrupted command (130) exits so whatever is pressed
+    while the interpreter shuts down: a second Ctrl-C (a user pressing again) would
+    otherwise end it by the signal instead."""
+    code = main()
+    if code == 130:
+        import signal
+
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    run()

@@ -1,6 +1,4 @@
 """``python -m sommer_twin.cli``: the same as the ``sommer-twin`` console script."""
-import sys
+from . import run
 
-from . import main
-
-sys.exit(main())
+run()

@@ -233,4 +233,4 @@ SUPERVISION_NODES = tuple(n for n in NODES if n.supervision)
 
 def console_scripts() -> list[str]:
     """``console_scripts`` entry points of ``setup.py``: the CLI and every node."""
-    return ["sommer-twin = sommer_twin.cli:main", *(e for n in NODES for e in n.entry_points)]
+    return ["sommer-twin = sommer_twin.cli:run", *(e for n in NODES for e in n.entry_points)]

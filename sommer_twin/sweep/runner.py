@@ -300,6 +300,7 @@ def run_sweep(spec: SweepSpec, out_dir, scheduler: str | None = None, workers: i
         counts["failed"] += sum(r["outcome"] in _BAD for r in rows)
         bar.update(rows)
 
+    previous_interrupt = None
     try:
         local_cluster = bool(pending) and client is None and not scheduler and workers != 0
         with _DeferredSignals(ignore_interrupt=local_cluster):
@@ -321,6 +322,10 @@ def run_sweep(spec: SweepSpec, out_dir, scheduler: str | None = None, workers: i
             _run_on_dask(executor.client, spec, pending, per_task, store_rows, n_workers)
     except KeyboardInterrupt:
         interrupted = True
+        # the stop is under way: a second Ctrl-C (a user pressing again) must not break off
+        # closing the client and the store (nor turn the caller's exit status into a signal's)
+        if threading.current_thread() is threading.main_thread():
+            previous_interrupt = signal.signal(signal.SIGINT, signal.SIG_IGN)
         # a terminal's Ctrl-C also reaches the local workers: results still in flight then
         # fail inside Dask's background gathers, which is expected now, not news
         for name in ("tornado.application", "distributed"):
@@ -330,6 +335,8 @@ def run_sweep(spec: SweepSpec, out_dir, scheduler: str | None = None, workers: i
         compute, cpu = time.perf_counter() - t0, time.process_time() - cpu0
         if executor is not None:
             executor.close()
+        if previous_interrupt is not None:
+            signal.signal(signal.SIGINT, previous_interrupt)
     mode = executor.mode if executor is not None else "interrupted while starting"
     run = SweepRun(out_dir=Path(out_dir), mode=mode, workers=n_workers, points_total=spec.n_points,
                    stored_before=len(done), computed=counts["computed"], failed=counts["failed"],
