@@ -675,12 +675,16 @@ class LockstepParticipant:
         if self._own_mirror is not None and self._own_mirror[0] > 0:
             # the peer offers this participant's last state: a twin is running and waiting
             # for it, however long its history takes to arrive (seconds on a loaded machine)
-            fresh = False
+            fresh = why = False
         elif self._peer_seen is None:
             fresh = now - self._join_started >= self.join_wait  # no peer yet: it will find our t = 0
+            why = f"no {self.names.peer_node} after {self.join_wait:g} s"
         else:  # a history holding t = 0 only, or none at all: the peer is starting as well
             fresh = now - self._peer_seen >= (FRESH_AFTER_T0 if self._join_history else HISTORY_WAIT)
+            why = (f"{self.names.peer_node} holds t = 0 only" if self._join_history else
+                   f"nothing from {self.names.peer_node} {HISTORY_WAIT:g} s after it was discovered")
         if fresh:
+            self.io.log("info", f"starting a new run at t = 0: {why}")
             self._start_fresh()
 
     def _check_peer(self) -> None:
