@@ -217,6 +217,28 @@ def test_a_supervisor_joining_a_running_twin_waits_to_know_whom_it_shares_it_wit
     assert run(s3, wall3, 0.4) == [Tick(4000, "st4000")]
 
 
+
+def test_a_mirror_left_from_an_earlier_stall_does_not_let_a_second_supervisor_command():
+    """The motor's mirror is latched: a second supervisor joining a twin whose first one
+    commands again after a stall gets that stall's mirror at once.  It resumes from it but
+    waits, as with no mirror, to hear the first (then stands by), not JOIN_SETTLE s only."""
+    values = {"outcome": "pending", "commands_sent": "4"}
+    s, wall = seat(started=50.0)
+    s.on_samples(8000)  # the present, seconds of simulated time past the stall at 3980
+    s.on_capture(8000, "st8000")
+    s.on_graph(matched=True, other_publishers=1)
+    assert s.on_mirror("supervisor_node/a", 3980, values) == [Resume(3980, values, "supervisor_node/a")]
+    assert run(s, wall, JOIN_SETTLE + 0.5) == [], "an old mirror: the motor is not held, someone commands"
+    s.on_other("supervisor_node/a", 10.0, 8000, {})
+    assert run(s, wall, 0.1) == [] and not s.commanding, "heard: it stands by, having decided nothing"
+    # a mirror of the present (the motor held at 3980 + 2 periods): settled at JOIN_SETTLE
+    held, wall2 = seat(started=50.0)
+    held.on_samples(3980 + 2 * N)
+    held.on_capture(3980 + 2 * N, "st4020")
+    held.on_graph(matched=True, other_publishers=1)
+    held.on_mirror("supervisor_node/a", 3980, values)
+    assert run(held, wall2, JOIN_SETTLE + 0.1) == [Tick(4020, "st4020")]
+
 def test_the_seat_reads_other_supervisors_statuses_only_while_one_may_be_there():
     """supervisor/status is read until the seat has joined and commands, while the graph
     shows another publisher on it, and while another supervisor has been heard from."""

@@ -20,7 +20,7 @@ Rules
   arrived nothing is ticked (the newest status waits); a first block past instant 0
   means a running twin: the seat waits :data:`JOIN_SETTLE` s for the histories -- and
   until discovery has matched its status with a subscriber and it has heard another
-  supervisor (then the older commands), resumed from the motor's mirror, or
+  supervisor (then the older commands), resumed from a mirror the motor is held at, or
   :data:`OTHER_LIVE` s have passed without either (counted from the graph's showing
   another publisher on ``supervisor/status``, if later) -- then ticks on the newest status.
 * **Rejoin.**  The motor offers the last status its gate took on ``supervisor/last_status``
@@ -50,7 +50,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 __all__ = ["SupervisorSeat", "Tick", "Resume", "JOIN_SETTLE", "OTHER_LIVE", "LAG_PERIODS", "MAX_CHECK_GAP",
-           "WAKE_GRACE", "SAMPLES_AFTER", "PRESENT_AFTER_PAUSE", "MATCH_WAIT"]
+           "WAKE_GRACE", "HELD_PERIODS", "SAMPLES_AFTER", "PRESENT_AFTER_PAUSE", "MATCH_WAIT"]
 
 #: s a supervisor joining a running twin waits for the topics' histories before its first tick
 JOIN_SETTLE = 0.5
@@ -60,6 +60,9 @@ MATCH_WAIT = 5.0
 OTHER_LIVE = 2.0
 #: control periods a detector status may lag the rotor's newest block and still be ticked on
 LAG_PERIODS = 5
+#: control periods the rotor's newest block may be past the motor's mirror while the motor is
+#: held at it (held at t_c + period for the status of t_c, having taken t_c - period: 2; one spare)
+HELD_PERIODS = 3
 #: s: a longer gap between two checks is a pause of this process, not the detector's silence
 MAX_CHECK_GAP = 0.5
 #: s of awake time without a detector status after which the seat wants the rotor's blocks
@@ -132,6 +135,7 @@ class SupervisorSeat:
         self.others: dict[str, _Other] = {}
         self.standby_of: str | None = None   #: the supervisor this one stands by for
         self.resumed_from: str | None = None
+        self.mirror_k = -1       #: the instant of the motor's mirror the seat resumed from
         #: (level, text) lines for the node's log (and /diagnostics for "error")
         self.notes: list[tuple[str, str]] = []
         self._join_since = None
@@ -209,7 +213,7 @@ class SupervisorSeat:
         if identity == self.identity or self.ticked_k >= 0 or self.resumed_from is not None or k < 0:
             return []
         self.resumed_from = identity
-        self.ticked_k = k
+        self.mirror_k = self.ticked_k = k
         if self._pending is not None and self._pending[0] <= k:
             self._pending = None
         return [Resume(k, values, identity)]
@@ -266,21 +270,30 @@ class SupervisorSeat:
     def _graph_settled(self, now: float) -> bool:
         """May a supervisor joining a running twin tick?  Only once discovery has matched its
         status with a subscriber (at most :data:`MATCH_WAIT` s), and once it has heard another
-        supervisor (then the older commands), resumed from the motor's mirror (no supervisor
-        commands: the motor is held), or waited :data:`OTHER_LIVE` s without either -- from
+        supervisor (then the older commands), resumed from a mirror the motor is held at (no
+        supervisor commands: :meth:`_held_at_mirror`), or waited :data:`OTHER_LIVE` s without either -- from
         the graph's showing another publisher on ``supervisor/status`` if that came later (a
         dead one's leftover).  On a loaded machine discovery can take longer than
         :data:`JOIN_SETTLE`: a second supervisor must not decide before it can know of the
         first."""
         if not self._matched and now - self._join_since < MATCH_WAIT:
             return False  # (a twin whose motor is not supervised has no subscriber: not forever)
-        if self.others or self.resumed_from is not None:
-            return True  # heard another supervisor (the older commands), or resumed the motor's mirror
+        if self.others or self._held_at_mirror():
+            return True  # heard another supervisor (the older commands), or the motor is held at its mirror
         # neither yet: discovery may not even show the other publisher (CI saw a second
         # supervisor tick 0.5 s after its join began, before it knew of the first), so wait
         # OTHER_LIVE s from the join's start, or from when the graph showed another publisher
         since = self._join_since if self._others_seen_at is None else max(self._join_since, self._others_seen_at)
         return now - since >= OTHER_LIVE
+
+    def _held_at_mirror(self) -> bool:
+        """Is the motor held at the mirror the seat resumed from (no supervisor commands)?
+        The mirror is latched: one offered during an earlier stall (a paused supervisor's,
+        seconds ago) reaches a supervisor joining a twin that another one commands again.
+        Only a mirror the rotor's newest block is at most :data:`HELD_PERIODS` past is the
+        present; an older one settles nothing (the CI saw a second supervisor resume from
+        such a mirror and command the twin beside the first until it heard it)."""
+        return self.mirror_k >= 0 and self.present_k <= self.mirror_k + HELD_PERIODS * self.n
 
     @property
     def needs_others(self) -> bool:
