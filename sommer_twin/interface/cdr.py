@@ -328,9 +328,10 @@ class DiagnosticEncoder:
     into its text by its key's format (default: the value is its text).  The bytes are
     the same.
 
-    Where every format has a ``%`` equivalent (:data:`~sommer_twin.interface.status.number_text`
-    is ``%.6g``, a text field ``%s``), the texts of all values are one ``%`` operation; the
-    CDR around them (keys, lengths, NULs, padding) is written by a compiled loop
+    The texts of all values are one ``%`` operation wherever every format has a ``%`` form
+    for its value's type (:data:`~sommer_twin.interface.status.PERCENT_FORMS`: ``%.6g`` for
+    :func:`~sommer_twin.interface.status.number_text`, ``%s`` for a text); the CDR around
+    them (keys, lengths, NULs, padding) is written by a compiled loop
     (:func:`~sommer_twin.interface.status_kernels.write_values`), and reused whole while the
     texts repeat (a supervisor's, period after period).
     """
@@ -345,32 +346,29 @@ class DiagnosticEncoder:
         if len(self.formats) != len(self.keys):
             raise ValueError(f"{len(self.formats)} formats for {len(self.keys)} keys")
         self._padded = tuple(_padded_string(key) for key in self.keys)
+        self._forms = [dict(_status.PERCENT_FORMS.get(f, {str: "%s"} if f is _text else {})) for f in self.formats]
+        self._numeric_forms = _status.NUMERIC_FORMS
         self._write = status_kernels.write_values
         keys_cdr = b"".join(self._padded)
         self._keys_cdr = np.frombuffer(keys_cdr, np.uint8)
         self._key_starts = np.cumsum([0] + [len(k) for k in self._padded]).astype(np.int64)
-        self._numeric = np.array([f is _status.number_text for f in self.formats], dtype=np.bool_)
-        # one % operation for all texts, where every format has its % form (a text field
-        # takes str values only: "%s" would write None as "None", its format as "")
-        texts = {_status.number_text: "%.6g", _text: "%s", _status.CAPTURE_FORMATS[0]: "%s"}
-        self._template = ("\0".join(texts[f] for f in self.formats)
-                          if all(f in texts for f in self.formats) else None)
-        self._text_places = tuple(i for i, f in enumerate(self.formats) if f is not _status.number_text)
+        self._templates: dict = {}    # the values' types -> (% template, numeric places) or None
         self._out = np.empty(len(keys_cdr) + 1024, np.uint8)
         self._texts = None            # the texts last encoded (NUL-separated)
+        self._texts_template = None   # ... the template that wrote them
         self._body = b""              # ... their CDR
         self._head_of = None          # (level, name, message) of _head
         self._head = b""              # the CDR from the level byte to the value count
-        self._write(self._out[:0], self._keys_cdr, self._key_starts, self._numeric, self._out)  # load the kernel now
+        self._write(self._out[:0], self._keys_cdr, self._key_starts, np.zeros(len(self.keys), np.bool_),
+                    self._out)  # load the kernel now
 
-    def _joined(self, values) -> str:
-        """The values' texts, NUL-separated (a format's exception propagates)."""
-        if self._template is not None and all(values[i].__class__ is str for i in self._text_places):
-            try:
-                return self._template % tuple(values)
-            except TypeError:  # None, or a value %g does not take: the formats say what it is
-                pass
-        return "\0".join([f(x) for f, x in zip(self.formats, values)])
+    def _template(self, types):
+        """(``%`` template, numeric places) for values of these types; None where a format
+        has no form for its value's type."""
+        forms = [f.get(t) for f, t in zip(self._forms, types)]
+        if None in forms:
+            return None
+        return "\0".join(forms), np.array([f in self._numeric_forms for f in forms], dtype=np.bool_)
 
     def encode(self, stamp_ns: int, level: int, name: str, message: str, values) -> bytes:
         """``values``: one per key, in the keys' order.  A value that cannot be encoded
@@ -383,22 +381,29 @@ class DiagnosticEncoder:
                              _padded_string(message), _padded_string(self.hardware_id, _PADDED),
                              _U32.pack(len(self.keys))))
             self._head_of, self._head = head_of, head
-        texts = self._joined(values)
-        if texts != self._texts:
+        types = tuple(map(type, values))
+        template = self._templates.get(types, False)
+        if template is False:
+            template = self._templates[types] = self._template(types)
+        if template is not None:
+            texts = template[0] % tuple(values)
+        else:  # a value of a type without a % form (None): each by its format
+            texts = "\0".join([f(x) for f, x in zip(self.formats, values)])
+        if texts != self._texts or template is not self._texts_template:  # ("nan": empty only where numeric)
             data = texts.encode()
-            if self._out.size < self._keys_cdr.size + len(data) + 8 * len(self.keys):
-                self._out = np.empty(2 * (self._keys_cdr.size + len(data) + 8 * len(self.keys)), np.uint8)
-            end = self._write(np.frombuffer(data, np.uint8), self._keys_cdr, self._key_starts, self._numeric,
-                              self._out)
+            end = -1
+            if template is not None:
+                if self._out.size < self._keys_cdr.size + len(data) + 8 * len(self.keys):
+                    self._out = np.empty(2 * (self._keys_cdr.size + len(data) + 8 * len(self.keys)), np.uint8)
+                end = self._write(np.frombuffer(data, np.uint8), self._keys_cdr, self._key_starts, template[1],
+                                  self._out)
             if end >= 0:
                 body = self._out[:end].tobytes()
-            else:  # a text with a NUL in it: its own CDR string, as encode_diagnostic writes it
+            else:  # each text by its format (and a text with a NUL in it as its own CDR string)
                 body = _values_bytes(self._padded, [f(x) for f, x in zip(self.formats, values)])
-            self._texts, self._body = texts, body
+            self._texts, self._texts_template, self._body = texts, template, body
         sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
         return b"".join((_ENCAPSULATION, _STAMP.pack(sec, nsec), _DIAG_HEAD, self._head, self._body))
-
-
 
 
 def decode_diagnostic(buf):
