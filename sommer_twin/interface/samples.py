@@ -10,7 +10,10 @@ samples for a node that restarts into a running twin.
 """
 from __future__ import annotations
 
+import math
 from collections import deque
+
+import numpy as np
 
 from ..cosim.steppers import MotorSample, ShaftSample
 from .cdr import JointStateEncoder, float64_array_at, unpack_joint_state
@@ -180,8 +183,6 @@ class SamplesCodec:
         Every full block of a run has the same layout, so the CDR before its data
         repeats: once seen, a message that starts with it and has its length is read
         straight from its data; any other is parsed whole."""
-        import numpy as np
-
         data = bytes(raw)
         head = self._head
         if head is not None and len(data) == self._size and data.startswith(head):
@@ -207,14 +208,12 @@ class SamplesCodec:
         """``(ks, voltage, current, joint_speed (n, n_joints), whirl (n, n_whirl))`` as numpy
         arrays (views of ``data``; the instants ``ks`` whole numbers as floats), or None when the data does not have this codec's width or its instants are
         not consecutive whole numbers."""
-        import numpy as np
-
         a = np.asarray(data, dtype=np.float64)
         if a.size == 0 or a.size % self.width:
             return None
         a = a.reshape(-1, self.width)
-        k0, k1 = float(a[0, 0]), float(a[-1, 0])
-        if not (k0 == int(k0) and k1 - k0 == a.shape[0] - 1):  # the rows are an encoder's: consecutive
+        k0, k1 = a[0, 0].item(), a[-1, 0].item()
+        if not (math.isfinite(k0) and k0 == int(k0) and k1 - k0 == a.shape[0] - 1):  # (NaN, inf: not instants)  # the rows are an encoder's: consecutive
             return None
         j = 3 + self.n_joints
         return a[:, 0], a[:, 1], a[:, 2], a[:, 3:j], a[:, j:]  # the instants: whole numbers, as floats

@@ -199,8 +199,9 @@ class _Now:
     __slots__ = ("t", "speed", "free", "whirl", "p_in")
 
     def __init__(self, row):
-        self.t, self.speed, self.free = float(row[_T]), float(row[_SPEED]), float(row[_FREE])
-        self.whirl, self.p_in = math.exp(row[_LOGWHIRL]), float(row[_PIN])
+        row = row.tolist()
+        self.t, self.speed, self.free = row[_T], row[_SPEED], row[_FREE]
+        self.whirl, self.p_in = math.exp(row[_LOGWHIRL]), row[_PIN]
 
 
 @kernel
@@ -551,7 +552,7 @@ class CaptureDetector:
         # ... and a smaller share of the power (Zone B's torque drive loses 8 % to the twist)
         swallowing = math.isfinite(vib_share) and vib_share > s.vibration_power * (0.6 if at is not None else 1.0)
         h, rows = self._hist, self._rows
-        full = rows >= 3 and h[rows - 1, _T] - h[0, _T] >= self.window * 0.95
+        full = rows >= 3 and p.t - h[0, _T] >= self.window * 0.95
         capture_now = full and held and swallowing
 
         if capture_now:
