@@ -379,3 +379,51 @@ def test_period_rows_join_motor_and_rotor_samples_in_either_order():
     got(rows.own(10, (10.0,), (0.0, 0.0)))
     got(rows.motor(10, 61.0, 1.0))
     assert blocks[-1] == [9, 61.0, 1.0, 9.0, 0.0, 0.0, 10, 61.0, 1.0, 10.0, 0.0, 0.0]
+
+
+def test_status_codecs_compiled_paths_agree_with_the_formats_and_float():
+    """The encoder's one-% template is chosen by the values' types and the decoder's
+    compiled number parse is taken only where it is exact: texts a %.6g never writes (17
+    digits, exponents past 1e22, 'inf', '1_0', ' 5', hex) decode as ``number`` reads them,
+    and an encoder whose texts repeat under another template ("nan" a text, then a NaN
+    number) writes each as its formats do."""
+    import math
+
+    import numpy as np
+
+    from sommer_twin.interface.cdr import DiagnosticDecoder, DiagnosticEncoder, encode_diagnostic
+    from sommer_twin.interface.status import CAPTURE_KEYS, CAPTURE_PARSES, number, value_text
+
+    encoder = DiagnosticEncoder(["a", "b", "c"], (value_text,) * 3)
+    rng = random.Random(3)
+    pool = ["nan", "", "text", math.nan, 1.0, -0.0, 0.0, 0, 1234567, True, False, None, np.float64(2.5),
+            1e300, -math.inf, 12345678901234567890]
+    for i in range(400):
+        values = [rng.choice(pool) for _ in range(3)]
+        want = encode_diagnostic(i, 0, "n", "m", {k: value_text(v) for k, v in zip("abc", values)})
+        assert encoder.encode(i, 0, "n", "m", values) == want, values
+    assert encoder.encode(0, 0, "n", "m", ["nan", 1.0, 1.0]) == encode_diagnostic(
+        0, 0, "n", "m", {"a": "nan", "b": "1", "c": "1"})
+    assert encoder.encode(0, 0, "n", "m", [math.nan, 1.0, 1.0]) == encode_diagnostic(
+        0, 0, "n", "m", {"a": "", "b": "1", "c": "1"}), "the same texts under another template"
+    keys = list(CAPTURE_KEYS.values())
+    decoder = DiagnosticDecoder(keys, CAPTURE_PARSES)
+    odd = ["1e-30", "123456789012345678", "1.00000000000000000001", "1e23", "9.999999999999999e22", "inf", "-inf",
+           "nan", "1_0", " 5", "0x10", "5.", ".5", "-0", "+7", "1e+22", "1E5", "", "e5", "1e", "--1", "1e-22", "4.9e-324"]
+    for text in odd:
+        values = {k: (text if k.endswith("rad_s") or k == "closing" else "x") for k in keys}
+        raw = encode_diagnostic(1, 0, "n", "m", values)
+        fields = decoder.decode(raw)[4]
+        for key, parse, got in zip(keys, CAPTURE_PARSES, fields):
+            if parse is number and values[key] == text:
+                want = number(text)
+                assert (got == want and math.copysign(1, got) == math.copysign(1, want)) or (
+                    math.isnan(got) and math.isnan(want)), (text, got, want)
+
+
+def test_samples_block_with_an_instant_that_is_not_a_number_is_refused():
+    from sommer_twin.interface.samples import SamplesCodec
+
+    codec = SamplesCodec(1, 2)
+    for first in (float("inf"), float("nan"), 0.5):
+        assert codec.decode([first, 1.0, 2.0, 3.0, 4.0, 5.0]) is None
