@@ -30,6 +30,14 @@ def _u32(buf, p):
 
 
 @kernel
+def _sign(buf, p, hi):
+    """(negative, the position after it) of an optional sign at ``p``."""
+    if p < hi and (buf[p] == _MINUS or buf[p] == _PLUS):
+        return buf[p] == _MINUS, p + 1
+    return False, p
+
+
+@kernel
 def decimal_value(buf, lo, hi, powers):
     """The double of the decimal text ``buf[lo:hi]`` (bytes) where it is exact: the text
     ``[-+]digits[.digits][(e|E)[-+]digits]`` with at most 15 significant digits (an exact
@@ -37,11 +45,7 @@ def decimal_value(buf, lo, hi, powers):
     M * 10**E or M / 10**-E is one correctly rounded operation on exact operands -- which is
     what Python's ``float(text)`` gives (correctly rounded).  ``%.6g`` texts are always of
     this kind.  Returns (True, value), or (False, 0.0) for any other text (Python parses it)."""
-    p = lo
-    negative = False
-    if p < hi and (buf[p] == _MINUS or buf[p] == _PLUS):
-        negative = buf[p] == _MINUS
-        p += 1
+    negative, p = _sign(buf, lo, hi)
     mantissa = 0
     significant = 0
     digits = 0
@@ -66,11 +70,7 @@ def decimal_value(buf, lo, hi, powers):
     if digits == 0:
         return False, 0.0
     if p < hi and (buf[p] == _E or buf[p] == _BIG_E):
-        p += 1
-        negative_exponent = False
-        if p < hi and (buf[p] == _MINUS or buf[p] == _PLUS):
-            negative_exponent = buf[p] == _MINUS
-            p += 1
+        negative_exponent, p = _sign(buf, p + 1, hi)
         e = 0
         e_digits = 0
         while p < hi and _ZERO <= buf[p] <= _NINE:
