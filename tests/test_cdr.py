@@ -381,12 +381,11 @@ def test_period_rows_join_motor_and_rotor_samples_in_either_order():
     assert blocks[-1] == [9, 61.0, 1.0, 9.0, 0.0, 0.0, 10, 61.0, 1.0, 10.0, 0.0, 0.0]
 
 
-def test_status_codecs_compiled_paths_agree_with_the_formats_and_float():
-    """The encoder's one-% template is chosen by the values' types and the decoder's
-    compiled number parse is taken only where it is exact: texts a %.6g never writes (17
-    digits, exponents past 1e22, 'inf', '1_0', ' 5', hex) decode as ``number`` reads them,
-    and an encoder whose texts repeat under another template ("nan" a text, then a NaN
-    number) writes each as its formats do."""
+def test_status_codecs_agree_with_the_formats_and_float_on_mixed_values():
+    """The encoder writes each value as its format does over mixed types (bools, ints past
+    1e6, numpy floats, None, a text "nan" then a NaN number: the same joined texts, other
+    bytes), and the decoder reads numbers a %.6g never writes (17 digits, exponents past
+    1e22, 'inf', '1_0', ' 5', hex) as ``number`` does."""
     import math
 
     import numpy as np

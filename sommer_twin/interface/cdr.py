@@ -18,6 +18,7 @@ Layout (alignment relative to the byte after the 4-byte encapsulation header):
 """
 from __future__ import annotations
 
+import re
 import struct
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -277,15 +278,9 @@ _VALUE_TAIL = tuple(b"\x00" + _PADS[-(n + 1) % 4] for n in range(256))
 def _diagnostic_bytes(stamp_ns: int, level: int, name: str, message: str, hardware_id: str,
                       padded_keys, strings) -> bytes:
     sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-    return b"".join((_ENCAPSULATION, _STAMP.pack(sec, nsec), _DIAG_HEAD, bytes((int(level) & 0xFF, 0, 0, 0)),
-                     _padded_string(name, _PADDED), _padded_string(message), _padded_string(hardware_id, _PADDED),
-                     _U32.pack(len(strings)), _values_bytes(padded_keys, strings)))
-
-
-def _values_bytes(padded_keys, strings) -> bytes:
-    """The CDR of the key values after their count: key, then text as a CDR string padded
-    to 4 bytes, but for the last."""
-    parts = []
+    parts = [_ENCAPSULATION, _STAMP.pack(sec, nsec), _DIAG_HEAD, bytes((int(level) & 0xFF, 0, 0, 0)),
+             _padded_string(name, _PADDED), _padded_string(message), _padded_string(hardware_id, _PADDED),
+             _U32.pack(len(strings))]
     append, head, tail = parts.append, _VALUE_HEAD, _VALUE_TAIL
     for key, value in zip(padded_keys, strings):
         append(key)
@@ -325,85 +320,71 @@ def _text(value) -> str:
 class DiagnosticEncoder:
     """:func:`encode_diagnostic` for statuses that always carry the same keys in the same
     order (a detector's, a supervisor's): the values come as a list, no dict, each turned
-    into its text by its key's format (default: the value is its text).  The bytes are
-    the same.
+    into its text by its key's format (default: the value is its text), and the keys' CDR
+    strings are built once.  The bytes are the same.
 
-    The texts of all values are one ``%`` operation wherever every format has a ``%`` form
-    for its value's type (:data:`~sommer_twin.interface.status.PERCENT_FORMS`: ``%.6g`` for
-    :func:`~sommer_twin.interface.status.number_text`, ``%s`` for a text); the CDR around
-    them (keys, lengths, NULs, padding) is written by a compiled loop
-    (:func:`~sommer_twin.interface.status_kernels.write_values`), and reused whole while the
-    texts repeat (a supervisor's, period after period).
+    A status repeats most of its values from one control period to the next (a
+    supervisor's nearly all of them): a value equal to the one last encoded in its place
+    (of the same type; values are immutable: text, numbers) is neither formatted nor
+    encoded again, and while none changes the values' CDR is reused whole.
     """
 
     def __init__(self, keys, formats=None, hardware_id: str = "sommer_twin"):
-        from . import status as _status
-        from . import status_kernels
-
         self.keys = tuple(keys)
         self.hardware_id = hardware_id
         self.formats = tuple(formats) if formats is not None else (_text,) * len(self.keys)
         if len(self.formats) != len(self.keys):
             raise ValueError(f"{len(self.formats)} formats for {len(self.keys)} keys")
         self._padded = tuple(_padded_string(key) for key in self.keys)
-        self._forms = [dict(_status.PERCENT_FORMS.get(f, {str: "%s"} if f is _text else {})) for f in self.formats]
-        self._numeric_forms = _status.NUMERIC_FORMS
-        self._write = status_kernels.write_values
-        keys_cdr = b"".join(self._padded)
-        self._keys_cdr = np.frombuffer(keys_cdr, np.uint8)
-        self._key_starts = np.cumsum([0] + [len(k) for k in self._padded]).astype(np.int64)
-        self._templates: dict = {}    # the values' types -> (% template, numeric places) or None
-        self._out = np.empty(len(keys_cdr) + 1024, np.uint8)
-        self._texts = None            # the texts last encoded (NUL-separated)
-        self._texts_template = None   # ... the template that wrote them
-        self._body = b""              # ... their CDR
+        n = len(self.keys)
+        self._last = [_UNSET] * n     # the values last encoded, by place
+        self._texts = [_UNSET] * n    # ... their texts
+        # ... and their CDR, four parts a value: key, length, text, NUL and padding (none after the last)
+        self._parts = [b""] * (4 * n)
+        self._parts[0::4] = self._padded
+        self._body = None             # the parts joined (None: to be joined again)
         self._head_of = None          # (level, name, message) of _head
         self._head = b""              # the CDR from the level byte to the value count
-        self._write(self._out[:0], self._keys_cdr, self._key_starts, np.zeros(len(self.keys), np.bool_),
-                    self._out)  # load the kernel now
-
-    def _template(self, types):
-        """(``%`` template, numeric places) for values of these types; None where a format
-        has no form for its value's type."""
-        forms = [f.get(t) for f, t in zip(self._forms, types)]
-        if None in forms:
-            return None
-        return "\0".join(forms), np.array([f in self._numeric_forms for f in forms], dtype=np.bool_)
 
     def encode(self, stamp_ns: int, level: int, name: str, message: str, values) -> bytes:
         """``values``: one per key, in the keys' order.  A value that cannot be encoded
         (its format fails, a text that is not UTF-8) raises and changes nothing cached."""
-        if len(values) != len(self.keys):
-            raise ValueError(f"{len(values)} values for {len(self.keys)} keys")
+        last, texts, parts, formats = self._last, self._texts, self._parts, self.formats
+        if len(values) != len(last):
+            raise ValueError(f"{len(values)} values for {len(last)} keys")
         head_of = (level, name, message)
         if head_of != self._head_of:
             head = b"".join((bytes((int(level) & 0xFF, 0, 0, 0)), _padded_string(name, _PADDED),
                              _padded_string(message), _padded_string(self.hardware_id, _PADDED),
-                             _U32.pack(len(self.keys))))
+                             _U32.pack(len(last))))
             self._head_of, self._head = head_of, head
-        types = tuple(map(type, values))
-        template = self._templates.get(types, False)
-        if template is False:
-            template = self._templates[types] = self._template(types)
-        if template is not None:
-            texts = template[0] % tuple(values)
-        else:  # a value of a type without a % form (None): each by its format
-            texts = "\0".join([f(x) for f, x in zip(self.formats, values)])
-        if texts != self._texts or template is not self._texts_template:  # ("nan": empty only where numeric)
-            data = texts.encode()
-            end = -1
-            if template is not None:
-                if self._out.size < self._keys_cdr.size + len(data) + 8 * len(self.keys):
-                    self._out = np.empty(2 * (self._keys_cdr.size + len(data) + 8 * len(self.keys)), np.uint8)
-                end = self._write(np.frombuffer(data, np.uint8), self._keys_cdr, self._key_starts, template[1],
-                                  self._out)
-            if end >= 0:
-                body = self._out[:end].tobytes()
-            else:  # each text by its format (and a text with a NUL in it as its own CDR string)
-                body = _values_bytes(self._padded, [f(x) for f, x in zip(self.formats, values)])
-            self._texts, self._texts_template, self._body = texts, template, body
+        for i, value in enumerate(values):
+            was = last[i]
+            # the same value formats the same (a zero's sign aside: -0.0 == 0.0, "-0" != "0")
+            if value is was or (type(value) is type(was) and value == was and value != 0):
+                continue
+            text = formats[i](value)
+            if text != texts[i]:
+                data = text.encode()
+                n = len(data)
+                if n < 256:
+                    size, tail = _VALUE_HEAD[n], _VALUE_TAIL[n]
+                else:
+                    size, tail = _U32.pack(n + 1), b"\x00" + _PADS[-(n + 1) % 4]
+                j = 4 * i
+                self._body = None  # before the parts change: joined again even if a later value fails
+                parts[j + 1], parts[j + 2], parts[j + 3] = size, data, tail
+                texts[i] = text
+            last[i] = value
+        if self._body is None:
+            if parts:
+                parts[-1] = b"\x00"  # nothing follows the last value: no padding after its NUL
+            self._body = b"".join(parts)
         sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
         return b"".join((_ENCAPSULATION, _STAMP.pack(sec, nsec), _DIAG_HEAD, self._head, self._body))
+
+
+_UNSET = object()  # no value encoded or decoded in this place yet
 
 
 def decode_diagnostic(buf):
@@ -461,44 +442,39 @@ def _decode_diagnostic(data: bytes):
     return stamp, int(level), strings[0], strings[1], values
 
 
+#: a CDR string (its length, text, NUL) padded to 4 bytes, as a pattern: (length, text)
+_STRING_PATTERN = rb"(.{4})([^\x00]*)\x00\x00{0,3}"
+
+
 class DiagnosticDecoder:
     """:func:`decode_diagnostic` for statuses that carry ``keys`` in this order (what a
     :class:`DiagnosticEncoder` of the same keys writes), each value turned into a field by
-    its key's parse (text in, default: the text itself).  Such a status is read by a
-    compiled walk of its layout (:func:`~sommer_twin.interface.status_kernels.read_status`:
-    the keys' CDR strings where they must be, every string's length, NUL and padding
-    checked) that also reads its numbers (:data:`~sommer_twin.interface.status.number`'s
-    places) where that is exact -- the ``%.6g`` texts always; a status of another layout
-    (other keys, another order, a frame id) is read by :func:`decode_diagnostic`, its
-    values taken by key (an absent key's parse gets None).  A status whose bytes after
-    its stamp repeat the last one's (a supervisor's, period after period) is not read
-    again.  ValueError if the message is malformed."""
+    its key's parse (text in, default: the text itself).  Such a status is read by one
+    pattern (the keys' CDR strings where they must be, every string's length checked
+    against its text); a status of another layout (other keys, another order, a frame id)
+    by :func:`decode_diagnostic`, its values taken by key (an absent key's parse gets
+    None).  A value whose bytes repeat those last decoded in its place is not parsed
+    again, and a status whose bytes after its stamp repeat the last one's (a supervisor's,
+    period after period) is not read again.  ValueError if the message is malformed."""
 
     def __init__(self, keys, parses=None):
-        from . import status as _status
-        from . import status_kernels
-
         self.keys = tuple(keys)
         self.parses = tuple(parses) if parses is not None else (_text,) * len(self.keys)
         if len(self.parses) != len(self.keys):
             raise ValueError(f"{len(self.parses)} parses for {len(self.keys)} keys")
         n = len(self.keys)
-        padded = [_padded_string(key) for key in self.keys]
-        self._read = status_kernels.read_status
-        self._powers = status_kernels.POWERS_OF_TEN
-        self._head_bytes = np.frombuffer(_ENCAPSULATION + _DIAG_HEAD, np.uint8)
-        self._keys_cdr = np.frombuffer(b"".join(padded), np.uint8)
-        self._key_starts = np.cumsum([0] + [len(k) for k in padded]).astype(np.int64)
-        self._numeric = np.array([p is _status.number for p in self.parses], dtype=np.bool_)
-        self._text_places = tuple(i for i, p in enumerate(self.parses) if p is not _status.number)
-        self._spans = np.zeros((n + 3, 2), np.int64)
-        self._numbers = np.zeros(n)
-        self._parsed = np.zeros(n, np.bool_)
+        values = b"".join(re.escape(_padded_string(key)) + _STRING_PATTERN for key in self.keys)
+        if n:  # nothing follows the last value: no padding after its NUL
+            values = values[:-len(rb"\x00{0,3}")]
+        # stamp, level, name, message, hardware id, the values' (length, text) pairs
+        self._pattern = re.compile(re.escape(_ENCAPSULATION) + rb"(.{8})" + re.escape(_DIAG_HEAD)
+                                   + rb"(.)\x00\x00\x00" + _STRING_PATTERN * 3 + re.escape(_U32.pack(n)) + values,
+                                   re.DOTALL)
+        self._lengths = struct.Struct(f"<{3 + n}I")
+        self._raw = [_UNSET] * n        # each place's value bytes last decoded
+        self._fields = [None] * n       # ... and what its parse made of them
         self._tail = None               # the last status of this layout after its stamp
-        self._head = None               # ... its (level, name, message)
-        self._fields = None             # ... and its fields
-        self._read(self._head_bytes[:0], self._head_bytes, self._keys_cdr, self._key_starts, self._numeric,
-                   self._powers, self._spans, self._numbers, self._parsed)  # load the kernel now
+        self._head = None               # ... and its (level, name, message)
 
     def decode(self, buf):
         """``(stamp_ns, level, name, message, fields)``: ``fields`` a new list, one per key."""
@@ -507,26 +483,27 @@ class DiagnosticDecoder:
             sec, nsec = _STAMP.unpack_from(data, 4)
             return (sec * 1_000_000_000 + nsec, *self._head, list(self._fields))
         self._tail = None
-        left = self._read(np.frombuffer(data, np.uint8), self._head_bytes, self._keys_cdr, self._key_starts,
-                          self._numeric, self._powers, self._spans, self._numbers, self._parsed)
-        if left < 0:  # another layout, or malformed
-            stamp, level, name, message, values = decode_diagnostic(data)
+        m = self._pattern.match(data)
+        got = m.groups() if m is not None else None
+        # every string where CDR puts it (4-aligned after the 4-byte header: a padding of NULs
+        # may look like the start of the next length) and as long as its length says
+        if (got is None or any(start & 3 for start, _ in m.regs[3::2])
+                or self._lengths.unpack(b"".join(got[2::2])) != tuple(len(t) + 1 for t in got[3::2])):
+            stamp, level, name, message, values = decode_diagnostic(data)  # another layout, or malformed
             return stamp, level, name, message, [parse(values.get(key)) for key, parse in zip(self.keys, self.parses)]
-        spans, fields, parses = self._spans.tolist(), self._numbers.tolist(), self.parses
+        texts = got[3::2]
+        sec, nsec = _STAMP.unpack(got[0])
+        raws, fields, parses = self._raw, self._fields, self.parses
         try:
-            name, message, _ = (data[a:b].decode() for a, b in spans[:3])
-            for i in self._text_places:
-                a, b = spans[3 + i]
-                fields[i] = parses[i](data[a:b].decode())
-            if left:  # numbers the compiled parse does not take exactly: Python's
-                for i in np.flatnonzero(self._numeric & ~self._parsed).tolist():
-                    a, b = spans[3 + i]
-                    fields[i] = parses[i](data[a:b].decode())
+            name, message, _ = (t.decode() for t in texts[:3])
+            for i, raw in enumerate(texts[3:]):
+                if raw != raws[i]:
+                    fields[i] = parses[i](raw.decode())
+                    raws[i] = raw
         except UnicodeDecodeError as exc:
             raise ValueError(f"malformed DiagnosticArray: {exc}") from None
-        self._tail, self._head, self._fields = data[12:], (data[24], name, message), fields
-        sec, nsec = _STAMP.unpack_from(data, 4)
-        return sec * 1_000_000_000 + nsec, data[24], name, message, list(fields)
+        self._tail, self._head = data[12:], (got[1][0], name, message)
+        return sec * 1_000_000_000 + nsec, got[1][0], name, message, list(fields)
 
 
 def diagnostic_value(buf, key: str):

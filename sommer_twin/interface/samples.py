@@ -213,7 +213,8 @@ class SamplesCodec:
             return None
         a = a.reshape(-1, self.width)
         k0, k1 = a[0, 0].item(), a[-1, 0].item()
-        if not (math.isfinite(k0) and k0 == int(k0) and k1 - k0 == a.shape[0] - 1):  # (NaN, inf: not instants)  # the rows are an encoder's: consecutive
+        # the rows are an encoder's: consecutive whole numbers (NaN and inf are not instants)
+        if not (math.isfinite(k0) and k0 == int(k0) and k1 - k0 == a.shape[0] - 1):
             return None
         j = 3 + self.n_joints
         return a[:, 0], a[:, 1], a[:, 2], a[:, 3:j], a[:, j:]  # the instants: whole numbers, as floats

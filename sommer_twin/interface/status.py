@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 
 __all__ = ["CAPTURE_KEYS", "SUPERVISOR_KEYS", "CaptureKey", "SupervisorKey", "CAPTURE_FORMATS",
-           "CAPTURE_PARSES", "SUPERVISOR_FORMATS", "PERCENT_FORMS", "NUMERIC_FORMS", "CAPTURE_TEXT_DEFAULTS", "number_text", "value_text", "number"]
+           "CAPTURE_PARSES", "SUPERVISOR_FORMATS", "CAPTURE_TEXT_DEFAULTS", "number_text", "value_text", "number"]
 
 #: capture/status: CaptureStatus field -> key
 CAPTURE_KEYS = {
@@ -117,16 +117,3 @@ CAPTURE_PARSES = tuple(_text_or(CAPTURE_TEXT_DEFAULTS[name]) if name in CAPTURE_
                        for name in CAPTURE_KEYS)
 #: supervisor/status: each field's text, in the keys' order
 SUPERVISOR_FORMATS = tuple(_clock_text if name == "started" else value_text for name in SUPERVISOR_KEYS)
-
-#: each format's text as a ``%`` conversion, by the value's exact type (a value of another
-#: type, None, has none): what lets an encoder format a whole status in one ``%`` operation.
-#: A float's NaN comes out "nan" and is written empty (:data:`NUMERIC_FORMS`), as the
-#: format writes it; int and bool under ``%.6g`` round as ``format(x, ".6g")`` does.
-PERCENT_FORMS = {
-    number_text: {float: "%.6g", int: "%.6g", bool: "%.6g"},
-    value_text: {float: "%.6g", int: "%d", bool: "%s", str: "%s"},
-    _text_value: {str: "%s"},
-    _clock_text: {float: "%.6f"},
-}
-#: the conversions whose "nan" is a value not known (written empty)
-NUMERIC_FORMS = frozenset({"%.6g", "%.6f"})
