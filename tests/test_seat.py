@@ -217,7 +217,6 @@ def test_a_supervisor_joining_a_running_twin_waits_to_know_whom_it_shares_it_wit
     assert run(s3, wall3, 0.4) == [Tick(4000, "st4000")]
 
 
-
 def test_a_mirror_left_from_an_earlier_stall_does_not_let_a_second_supervisor_command():
     """The motor's mirror is latched: a second supervisor joining a twin whose first one
     commands again after a stall gets that stall's mirror at once.  It resumes from it but
@@ -238,6 +237,7 @@ def test_a_mirror_left_from_an_earlier_stall_does_not_let_a_second_supervisor_co
     held.on_graph(matched=True, other_publishers=1)
     held.on_mirror("supervisor_node/a", 3980, values)
     assert run(held, wall2, JOIN_SETTLE + 0.1) == [Tick(4020, "st4020")]
+
 
 def test_the_seat_reads_other_supervisors_statuses_only_while_one_may_be_there():
     """supervisor/status is read until the seat has joined and commands, while the graph

@@ -78,8 +78,6 @@ class CaptureDetectorNode(Node):
         self.codec = SamplesCodec(len(model.spin_joints), len(model.whirl_names))
         self._encoder = DiagnosticEncoder(CAPTURE_KEYS.values(), CAPTURE_FORMATS)
         self._name = self.get_name()
-        self._step, self._period_ns = self.grid.step, self.grid.period_ns
-        self._messages: dict = {}  # (state, zone, bounds) -> the status's one-line message
         self.status_pub = create_publisher(self, itf.CAPTURE_STATUS)
         self.diag_pub = create_publisher(self, itf.DIAGNOSTICS)
         #: messages published so far, by fully qualified topic
@@ -115,10 +113,10 @@ class CaptureDetectorNode(Node):
             self._joining_since = time.monotonic()  # a running twin: warm up on its history first
         self._next_k = k + self.period_n
         self.blocks_received += 1
-        block = SampleBlock(ks * self._step, voltage, current, joint_speed, whirl)
+        block = SampleBlock(ks * self.grid.step, voltage, current, joint_speed, whirl)
         status = self.detector.update(self.sensors.measure(block))
         # the command the motor applies at the instant: the supervisor's own output, not a reading
-        status.command = voltage[-1].item()
+        status.command = float(voltage[-1])
         if self._joining_since is not None:
             self._held = (status, k)
         elif k > self._decided_k:  # stamped with the control instant, whatever the delay
@@ -158,16 +156,10 @@ class CaptureDetectorNode(Node):
 
     def _publish(self, status, k: int):
         """The status of exchange ``k`` (a control instant) on capture/status."""
-        stamp = k * self._period_ns
+        stamp = k * self.grid.period_ns
         if self._first_published is None:
             self._first_published = k
-        key = (status.state, status.zone, status.zone_low, status.zone_high)  # (a NaN bound: not cached)
-        message = self._messages.get(key)
-        if message is None:
-            message = self._messages[key] = status.message
-            if len(self._messages) > 64:
-                self._messages.clear()
-        raw = self._encoder.encode(stamp, status.level, self._name, message, capture_fields(status))
+        raw = self._encoder.encode(stamp, status.level, self._name, status.message, capture_fields(status))
         self.status_pub.publish(raw)
         count_published(self.published, itf.CAPTURE_STATUS)
         if status.state != self._last_state or status.time - self._last_diag >= 1.0 - 1e-9:

@@ -108,7 +108,6 @@ class SupervisorNode(Node):
         self._encoder = DiagnosticEncoder(SUPERVISOR_KEYS.values(), SUPERVISOR_FORMATS)
         self._capture = DiagnosticDecoder(CAPTURE_KEYS.values(), CAPTURE_PARSES)
         self._name = self.get_name()
-        self._step, self._period_ns = self.grid.step, self.grid.period_ns
         self.status_pub = create_publisher(self, itf.SUPERVISOR_STATUS)
         self.diag_pub = create_publisher(self, itf.DIAGNOSTICS)
         self._applied = 0.0                    # the motor's applied command, as last reported
@@ -199,14 +198,11 @@ class SupervisorNode(Node):
         except ValueError:
             self.get_logger().warning(f"ignoring a malformed {itf.CAPTURE_STATUS.name} message")
             return
-        k, off_grid = divmod(stamp, self._period_ns)
-        if off_grid:
+        k = exchange_index_ns(stamp, self.grid.period_ns)
+        if k is None:
             return
-        actions = self.seat.on_capture(k, CaptureStatus.from_fields(k * self._step, fields))
-        if actions:
-            self._act(actions)
-        elif self.seat.notes:
-            self._notes()
+        status = CaptureStatus.from_fields(k * self.grid.step, fields)
+        self._act(self.seat.on_capture(k, status))
 
     def _other_status(self, msg):
         """(identity, k, values) of a status on supervisor/status or supervisor/last_status
@@ -282,7 +278,7 @@ class SupervisorNode(Node):
             self.profile_pub.publish(Float64MultiArray(data=[float(x) for x in cmd.points]))
             count_published(self.published, itf.VOLTAGE_PROFILE)
         st = self.supervisor.status
-        stamp = k * self._period_ns
+        stamp = k * self.grid.period_ns
         text = f"{st.mode}: {st.plan}" if st.plan else st.mode
         msg = self._encoder.encode(stamp, st.level, self._name, text, supervisor_fields(st))
         self.status_pub.publish(msg)
