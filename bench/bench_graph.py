@@ -18,8 +18,11 @@ in one process from alternating 0.5 s segments of the two twins side by side
 (:func:`measure_paired`), and the same as node processes, one graph stopped (SIGSTOP)
 while the other runs (:func:`measure_paired_processes`): this machine's speed drifts by a
 third within a minute, and pairs a second apart see the same machine.  Node processes are
-timed by a probe on ``rotor/samples`` (50 messages per simulated second; one on the 1 kHz
-``rotor/state`` took CPU from the graph and pulled the two graphs' figures together).  Every rate is given per
+timed by a probe that reads no topic while they are timed (:func:`measure_processes`:
+``rotor/state`` until t = 1 s, then the rotor process's own run time until it goes idle at
+its stop time; a reader of the 1 kHz ``rotor/state`` took CPU from the graph and pulled
+the two graphs' figures together), the paired ones from ``rotor/samples`` (50 messages
+per simulated second).  Every rate is given per
 wall second and per CPU second of the measured process(es) (for node processes, all of
 them together): on a machine shared with other jobs the wall figures follow the load,
 the CPU figures mostly the code.  Graph rates are taken
@@ -37,6 +40,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import struct
 import subprocess
 import sys
 import tempfile
@@ -157,26 +161,43 @@ def _params_file(path: Path, node_parameters: dict) -> Path:
     return write(path, "second_kind", None, node_parameters)
 
 
-def measure_processes(sim: float, rtf: float, supervised: bool, wall_limit: float = 300.0):
+def _stamp_ns(raw: bytes) -> int:
+    """header.stamp (ns) of a serialized JointState: it leads the CDR after the 4-byte
+    encapsulation header (int32 sec, uint32 nanosec, little-endian) -- read here so the
+    probe imports nothing of the tree it times, whose codecs may predate this bench."""
+    sec, nanosec = struct.unpack_from("<iI", raw, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+def _runtime_ns(pid: int) -> int:
+    """ns the process's main thread (the executor: every callback, every step) has run."""
+    return int(Path(f"/proc/{pid}/schedstat").read_text().split()[0])
+
+
+def measure_processes(sim: float, rtf: float, supervised: bool, wall_limit: float = 300.0,
+                      poll: float = 0.005, idle_after: float = 0.5):
     """(simulated s per wall s from t = 1 s on, CPU share per node) of the node set as processes
-    (None, {} for a tree without the supervised set)."""
+    (None, {} for a tree without the supervised set).
+
+    The probe reads no topic while the graph is timed: a reader of the 1 kHz ``rotor/state``
+    costs the rotor a third reader and takes CPU the two cores lack (it pulled the
+    supervised and bare figures together), and ``rotor/samples`` is not in every tree.  It
+    reads ``rotor/state`` (volatile) until t = 1 s and drops the subscription; the graph
+    then runs to its ``stop_time`` (t = 1 s + ``sim``), and its end is when the rotor's
+    main thread stopped running (``/proc/PID/schedstat``, polled every ``poll`` s: the last
+    poll over which it ran more than a fifth of the time, once it has been idle
+    ``idle_after`` s); a transient-local reader then confirms that the last state is that
+    of the stop time."""
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
-    from std_msgs.msg import Float64MultiArray
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
 
-    from sommer_twin.interface import topics as itf
-    from sommer_twin.interface.cdr import decode_float64_array
-    from sommer_twin.interface.samples import SamplesCodec
-    from sommer_twin.simulation.scenario import load_scenario
     from sommer_twin.tools.launch import TwinProcesses, graph_environment
 
     if supervised and not _supports_supervised():
         return None, {}
-    if not hasattr(itf, "ROTOR_SAMPLES"):
-        raise SystemExit("error: this tree has no rotor/samples (before issue 18), which the probe reads")
-    model = load_scenario("second_kind").model
-    codec = SamplesCodec(len(model.spin_joints), len(model.whirl_names))
     tmp = tempfile.mkdtemp(prefix="bench_graph_p_")
     node_parameters = {"voltage_profile": [0.0, 60.0], "real_time_factor": rtf, "stop_time": sim + 1.0}
     if supervised:
@@ -186,45 +207,59 @@ def measure_processes(sim: float, rtf: float, supervised: bool, wall_limit: floa
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=DOMAIN)
     node = Node("bench_probe", context=context)
-    seen = {"first": None, "last": -1, "t_first": None, "t_last": None}
-
-    def on_samples(raw):
-        # the rotor's block of each control period (50 a simulated second): a probe that took
-        # every rotor/state (1 kHz) cost the rotor a third reader and this process CPU the
-        # graph's cores lack, and so pulled the supervised and bare graphs' figures together
-        got = codec.last(decode_float64_array(raw)[1])
-        if got is None:
-            return
-        ns = got[0] * 1_000_000
-        now = time.perf_counter()
-        if seen["first"] is None and ns >= 1_000_000_000:
-            seen["first"], seen["t_first"] = ns, now
-        if ns > seen["last"]:
-            seen["last"], seen["t_last"] = ns, now
-
-    node.create_subscription(Float64MultiArray, itf.ROTOR_SAMPLES.name, on_samples, 100, raw=True)
     ex = EventsExecutor(context=context)
     ex.add_node(node)
+    seen = {"first": None, "t_first": None, "last": None}
+
+    def on_start(raw):
+        if seen["first"] is None and _stamp_ns(raw) >= 1_000_000_000:
+            seen["first"], seen["t_first"] = _stamp_ns(raw), time.perf_counter()
+
+    def on_last(raw):
+        seen["last"] = max(seen["last"] or 0, _stamp_ns(raw))
+
+    volatile = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+    latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
     target = int(round((sim + 1.0) * 1e9))
     kwargs = {"supervised": True} if supervised else {}
-    with TwinProcesses(params, env, **kwargs) as procs:
-        pids = {n: p.pid for n, p in procs.procs.items()}
-        end = time.monotonic() + wall_limit
-        cpu0 = None
-        while seen["last"] < target and time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
-            if cpu0 is None and seen["first"] is not None:
-                cpu0 = {n: _cpu_seconds(pid) for n, pid in pids.items()}
-        cpu1 = {n: _cpu_seconds(pid) for n, pid in pids.items()}
-    ex.shutdown()
-    node.destroy_node()
-    rclpy.shutdown(context=context)
-    if seen["first"] is None or seen["last"] < target:
-        raise RuntimeError(f"the node processes reached t = {max(seen['last'], 0) * 1e-9:.3f} s of {sim + 1.0:g} s "
-                           f"in {wall_limit:g} s (another graph on ROS_DOMAIN_ID {DOMAIN}? use --domain)")
-    wall = seen["t_last"] - seen["t_first"]
-    simulated = (seen["last"] - seen["first"]) * 1e-9
-    cpu = {n: (cpu1[n] - cpu0[n]) / wall for n in pids} if cpu0 else {}
+    try:
+        with TwinProcesses(params, env, **kwargs) as procs:
+            pids = {n: p.pid for n, p in procs.procs.items()}
+            rotor = pids["rotor_node"]
+            end = time.monotonic() + wall_limit
+            start = node.create_subscription(JointState, "rotor/state", on_start, volatile, raw=True)
+            while seen["first"] is None and time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.01)
+            node.destroy_subscription(start)
+            if seen["first"] is None:
+                raise RuntimeError(f"the node processes did not reach t = 1 s in {wall_limit:g} s "
+                                   f"(another graph on ROS_DOMAIN_ID {DOMAIN}? use --domain)")
+            cpu0 = {n: _cpu_seconds(pid) for n, pid in pids.items()}
+            ran, busy_until = _runtime_ns(rotor), time.perf_counter()
+            while time.perf_counter() - busy_until < idle_after and time.monotonic() < end:
+                time.sleep(poll)
+                now, runtime = time.perf_counter(), _runtime_ns(rotor)
+                if runtime - ran > 0.2e9 * poll:
+                    busy_until = now
+                ran = runtime
+            cpu1 = {n: _cpu_seconds(pid) for n, pid in pids.items()}
+            node.create_subscription(JointState, "rotor/state", on_last, latched, raw=True)
+            confirm = time.monotonic() + 30.0
+            while (seen["last"] or 0) < target and time.monotonic() < confirm:
+                ex.spin_once(timeout_sec=0.05)
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    if seen["last"] != target:
+        last = "none" if seen["last"] is None else f"t = {seen['last'] * 1e-9:.3f} s"
+        raise RuntimeError(f"the node processes went idle at {last}, not at their stop time {sim + 1.0:g} s "
+                           f"(stalled, or {wall_limit:g} s were not enough)")
+    wall = busy_until - seen["t_first"]
+    simulated = (target - seen["first"]) * 1e-9
+    cpu = {n: (cpu1[n] - cpu0[n]) / wall for n in pids}
     return simulated / wall, cpu
 
 
@@ -281,6 +316,9 @@ def measure_paired_processes(sim: float, segment: float = 0.5, wall_limit: float
     import signal
     import statistics
 
+    if not _supports_supervised():
+        return {}  # a tree before the supervised set (and its rotor/samples)
+
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
@@ -292,8 +330,6 @@ def measure_paired_processes(sim: float, segment: float = 0.5, wall_limit: float
     from sommer_twin.simulation.scenario import load_scenario
     from sommer_twin.tools.launch import TwinProcesses, graph_environment
 
-    if not _supports_supervised() or not hasattr(itf, "ROTOR_SAMPLES"):
-        return {}
     model = load_scenario("second_kind").model
     codec = SamplesCodec(len(model.spin_joints), len(model.whirl_names))
     graphs = {}
@@ -378,6 +414,14 @@ def worker(kind: str, sim: float, domain: int) -> dict:
         _, out["cpu"] = measure_processes(min(sim, 10.0), 1.0, kind == "rt5")
     else:
         raise SystemExit(f"unknown measurement {kind!r}")
+    # a module the tree lacks may have come from another tree (an editable install's finder
+    # serves any sommer_twin subpackage it knows): then the figure is not the tree's
+    tree = Path(out["module"])
+    foreign = sorted(name for name, module in list(sys.modules.items())
+                     if name.split(".")[0] == "sommer_twin" and getattr(module, "__file__", None)
+                     and not Path(module.__file__).resolve().is_relative_to(tree))
+    if foreign:
+        raise SystemExit(f"error: measuring {tree} imported {', '.join(foreign)} from another tree")
     return out
 
 
