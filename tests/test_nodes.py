@@ -177,6 +177,50 @@ def test_namespaced_twin_keeps_to_its_namespace():
         assert holder["out"].data[itf.ROTOR_STATE] == []
 
 
+@pytest.mark.parametrize("fallback", [False, True])
+def test_a_standby_reader_keeps_the_newest_messages_and_no_executor_takes_them(fallback, monkeypatch):
+    """The motor's reader of rotor/whirl: the middleware keeps the newest ``depth``
+    messages until the node takes them; an executor spinning the node never runs a callback
+    for them (the fallback, where rclpy's implementation is not as expected, does)."""
+    from rclpy.duration import Duration
+    from rclpy.node import Node
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    from sommer_twin.ros import topics
+    from sommer_twin.ros.topics import StandbyReader, create_publisher
+
+    if fallback:
+        monkeypatch.setattr(topics, "_untaken_subscription", lambda *args: None)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=DOMAIN)
+    try:
+        node = Node("standby_test", context=context)
+        executor = EventsExecutor(context=context)
+        executor.add_node(node)
+        reader = StandbyReader(node, itf.ROTOR_WHIRL, depth=5)
+        assert (reader._handle is None) == fallback
+        assert len(list(node.subscriptions)) == (1 if fallback else 0)
+        pub = create_publisher(node, itf.ROTOR_WHIRL)
+        spin_until(executor, lambda: pub.get_subscription_count() == 1, 10.0)
+        for k in range(12):
+            msg = JointState()
+            msg.header.stamp.nanosec = k
+            pub.publish(msg)
+        assert pub.wait_for_all_acked(Duration(seconds=10)), "the reader did not acknowledge"
+        for _ in range(10):  # what an executor would take (the fallback's callbacks run here)
+            executor.spin_once(timeout_sec=0.05)
+        stamps = [deserialize_message(raw, JointState).header.stamp.nanosec
+                  for raw in reader.take()]
+        assert stamps == [7, 8, 9, 10, 11], "the newest five, oldest first"
+        assert reader.take() == []
+        reader.destroy()
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+
+
 def test_an_on_demand_subscription_lives_while_needed_and_lingers_before_it_goes():
     from sommer_twin.interface import topics as itf
     from sommer_twin.ros.topics import OnDemandSubscription

@@ -46,7 +46,7 @@ from ..interface.samples import (MotorStateCodec, RecentMessages, RotorMirror, d
 from ..physics.parameter_set import ParameterError
 from ..ros.params import declare
 from ..ros.session import node_main
-from ..ros.topics import create_publisher, create_subscription
+from ..ros.topics import StandbyReader, create_publisher, create_subscription
 from .lockstep_node import LockstepNode
 
 __all__ = ["MotorNode", "main"]
@@ -54,6 +54,9 @@ __all__ = ["MotorNode", "main"]
 #: where the supervised gate's three keys are among a supervisor/status's values
 _GATE_KEYS = tuple(list(SUPERVISOR_KEYS.values()).index(key) for key in
                    (SupervisorKey.COMMANDS_SENT, SupervisorKey.IDENTITY, SupervisorKey.SAFE_COMMAND))
+#: rotor/whirl messages the middleware keeps for the rotor's mirror (taken only to mirror)
+WHIRL_KEPT = 16
+
 
 class MotorNode(LockstepNode):
     EXECUTABLE = "motor_node"
@@ -75,7 +78,7 @@ class MotorNode(LockstepNode):
         self.mirror_pub = create_publisher(self, itf.ROTOR_LAST)
         self._rotor_raw, self._whirl_raw = RecentMessages(), RecentMessages()  # for the rotor's mirror
         create_subscription(self, itf.ROTOR_STATE, self._on_rotor, raw=True)
-        create_subscription(self, itf.ROTOR_WHIRL, self._whirl_raw.add, raw=True)
+        self._whirl_reader = StandbyReader(self, itf.ROTOR_WHIRL, WHIRL_KEPT)
         create_subscription(self, itf.MOTOR_LAST, self._on_mirror, raw=True)
         create_subscription(self, itf.VOLTAGE_CMD, self._on_voltage)
         create_subscription(self, itf.VOLTAGE_PROFILE, self._on_profile)
@@ -166,6 +169,8 @@ class MotorNode(LockstepNode):
     def publish_mirror(self, k: int) -> bool:
         """The rotor's state of exchange ``k`` on ``rotor/last_state``, from its raw messages."""
         stamp, rotor = self.clock_grid.ns(k), self.participant.peer_identity
+        for raw in self._whirl_reader.take():
+            self._whirl_raw.add(raw)
         state, whirl = self._rotor_raw.find(stamp, rotor), self._whirl_raw.find(stamp, rotor)
         if state is None or whirl is None:
             return False  # the whirl may still be on its way: tried again at the next tick
@@ -173,6 +178,10 @@ class MotorNode(LockstepNode):
         _, _, wp, wv, _ = decode_joint_state(whirl)
         self._send(self.mirror_pub, self._mirror.encode(self.clock_grid.ns(k), jp, jv, je, wp, wv))
         return True
+
+    def destroy_node(self):
+        self._whirl_reader.destroy()
+        return super().destroy_node()
 
     def _flush_warnings(self) -> None:
         for line in self._warnings.take(self.motor.supply.warnings):

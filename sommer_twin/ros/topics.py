@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import importlib
+from collections import deque
 from functools import lru_cache
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -9,7 +10,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from ..interface.topics import QosSpec, TopicSpec
 
 __all__ = ["qos_profile", "message_class", "create_publisher", "create_subscription", "OnDemandSubscription",
-           "count_published", "subscriber_qos", "SUBSCRIPTION_DEPTH"]
+           "StandbyReader", "count_published", "subscriber_qos", "SUBSCRIPTION_DEPTH"]
 
 #: history a recording or viewing subscriber keeps (10 s at 1 kHz) so a busy executor loses nothing
 SUBSCRIPTION_DEPTH = 10000
@@ -52,6 +53,69 @@ def create_subscription(node, spec: TopicSpec, callback, raw: bool = False, qos:
 def count_published(counts: dict, spec) -> None:
     """Count one message published on ``spec``'s topic in ``counts`` (by qualified name)."""
     counts[spec.qualified] = counts.get(spec.qualified, 0) + 1
+
+
+def _untaken_subscription(node, msg_type, topic: str, qos: QoSProfile):
+    """An rcl subscription of ``node`` that is not registered with it (so no executor takes
+    from it), made as ``Node.create_subscription`` makes one; None where rclpy's
+    implementation does not offer it so."""
+    try:
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        from rclpy.type_support import check_is_valid_msg_type
+    except ImportError:
+        return None
+    check_is_valid_msg_type(msg_type)  # loads the type support, as create_subscription does
+    try:
+        with node.handle:
+            return _rclpy.Subscription(node.handle, msg_type, topic, qos.get_c_qos_profile(), None)
+    except (AttributeError, TypeError):  # another rclpy's signature
+        return None
+
+
+class StandbyReader:
+    """A raw subscription to ``spec`` that no executor takes from: the middleware keeps its
+    newest ``depth`` messages and :meth:`take` hands them over when the node asks.
+
+    For a topic a node needs only now and then but cannot ask for later -- the motor keeps
+    the rotor's last ``rotor/whirl`` to mirror it should the rotor die, when the dead
+    rotor's history is gone with it.  Taken by a callback, those 1,000 messages a simulated
+    second cost the motor a callback each: side by side, the bare graph ran 8.6x real time
+    in one process without them against 7.5x with them (2026-12-22).  The reader is
+    the node's own (graph tools list it under the node), created through rclpy's
+    implementation as ``Node.create_subscription`` does, but not registered with the node,
+    so executors never see it; where that implementation is not as expected it falls back
+    to a subscription whose callback keeps the newest ``depth`` messages."""
+
+    def __init__(self, node, spec: TopicSpec, depth: int):
+        qos = qos_profile(spec)
+        qos.depth = int(depth)
+        self._type = message_class(spec.msgtype)
+        self._fallback = None
+        kept = self._kept = deque(maxlen=int(depth))  # the fallback's
+        self._handle = _untaken_subscription(node, self._type, spec.name, qos)
+        if self._handle is None:
+            self._fallback = (node, node.create_subscription(self._type, spec.name, lambda raw: kept.append(raw), qos,
+                                                             raw=True))
+
+    def take(self) -> list:
+        """The messages (serialized bytes) kept since the last call, oldest first."""
+        if self._handle is None:
+            taken = list(self._kept)
+            self._kept.clear()
+            return taken
+        taken = []
+        with self._handle:
+            while (got := self._handle.take_message(self._type, True)) is not None:
+                taken.append(got[0])
+        return taken
+
+    def destroy(self) -> None:
+        if self._handle is not None:
+            self._handle.destroy_when_not_in_use()
+            self._handle = None
+        elif self._fallback is not None:
+            self._fallback[0].destroy_subscription(self._fallback[1])
+            self._fallback = None
 
 
 class OnDemandSubscription:
