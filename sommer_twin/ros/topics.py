@@ -79,8 +79,7 @@ class StandbyReader:
     For a topic a node needs only now and then but cannot ask for later -- the motor keeps
     the rotor's last ``rotor/whirl`` to mirror it should the rotor die, when the dead
     rotor's history is gone with it.  Taken by a callback, those 1,000 messages a simulated
-    second cost the motor a callback each: side by side, the bare graph ran 8.6x real time
-    in one process without them against 7.5x with them (2026-12-22).  The reader is
+    second cost the motor a callback each (what that costs the graph: docs/timing.md).  The reader is
     the node's own (graph tools list it under the node), created through rclpy's
     implementation as ``Node.create_subscription`` does, but not registered with the node,
     so executors never see it; where that implementation is not as expected it falls back
@@ -94,8 +93,7 @@ class StandbyReader:
         kept = self._kept = deque(maxlen=int(depth))  # the fallback's
         self._handle = _untaken_subscription(node, self._type, spec.name, qos)
         if self._handle is None:
-            self._fallback = (node, node.create_subscription(self._type, spec.name, lambda raw: kept.append(raw), qos,
-                                                             raw=True))
+            self._fallback = (node, create_subscription(node, spec, lambda raw: kept.append(raw), raw=True, qos=qos))
 
     def take(self) -> list:
         """The messages (serialized bytes) kept since the last call, oldest first."""
