@@ -426,3 +426,30 @@ def test_samples_block_with_an_instant_that_is_not_a_number_is_refused():
     codec = SamplesCodec(1, 2)
     for first in (float("inf"), float("nan"), 0.5):
         assert codec.decode([first, 1.0, 2.0, 3.0, 4.0, 5.0]) is None
+
+
+def test_a_join_announcement_is_a_joint_state_and_no_mirror_is_taken_for_one():
+    from sommer_twin.interface.samples import (MotorStateCodec, RotorMirror, decode_announcement,
+                                               decode_motor_state, decode_rotor_mirror, encode_announcement)
+    from sommer_twin.cosim.steppers import MotorSample
+    from sommer_twin.simulation.scenario import load_scenario
+
+    for joining in (True, False):
+        raw = encode_announcement(joining, "rotor_node/1a2b3c4d")
+        msg = deserialize_message(raw, JointState)  # what any ROS tool reads
+        assert list(msg.name) == ["joining" if joining else "started"] and msg.header.frame_id == "rotor_node/1a2b3c4d"
+        assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (0, 0) and not len(msg.position)
+        assert decode_announcement(raw) == (joining, "rotor_node/1a2b3c4d")
+        assert decode_motor_state(raw, 1_000_000) is None  # the motor's mirror decoder refuses it
+    model = load_scenario("second_kind").model
+    n = len(model.spin_joints)
+    mirror = RotorMirror(model, "motor_node/1").encode(5_000_000, [0.1] * n, [1.0] * n, [0.0] * n,
+                                                        [0.0] * len(model.whirl_names), [0.0] * len(model.whirl_names))
+    motor = MotorStateCodec("rotor_node/2").encode(MotorSample(5, 0.005, 0.0, 0.0, 1.0, 2.0, 30.0, 0.1), 5_000_000)
+    assert decode_announcement(mirror) is None and decode_announcement(motor) is None
+    assert decode_rotor_mirror(mirror, 1_000_000, n)[0] == 5
+    # a JointState named "joining" that carries values, or is stamped, is no announcement
+    other = JointStateEncoder(("joining",), 1, 0, 0, frame_id="x").encode(0, (1.0,), ())
+    stamped = JointStateEncoder(("joining",), 0, 0, 0, frame_id="x").encode(1_000_000, (), ())
+    assert decode_announcement(other) is None and decode_announcement(stamped) is None
+    assert decode_announcement(b"\x00\x01\x00\x00") is None

@@ -55,7 +55,7 @@ class Port:
     def __init__(self, bus: "Bus", role: str, identity: str):
         self.bus, self.role, self.identity = bus, role, identity
         self.published, self.mirrors, self.lines, self.errors, self.stops = [], [], [], [], []
-        self.warnings, self.fallbacks = [], []
+        self.warnings, self.fallbacks, self.announcements = [], [], []
         self.gate_mirrors = 0
         self.mirror_complete = True
 
@@ -66,6 +66,10 @@ class Port:
     def publish_mirror(self, k: int) -> bool:
         self.mirrors.append(k)
         return self.mirror_complete and self.bus.mirror(PEER[self.role], k)
+
+    def announce(self, joining: bool):
+        self.announcements.append(joining)
+        self.bus.announce(self, joining)
 
     def log(self, level, text):
         self.lines.append((level, text))
@@ -97,6 +101,7 @@ class Bus:
         self.ports: dict[str, Port] = {}
         self.history = {"motor": [], "rotor": []}     # (k, sample, identity) as published
         self.latched: dict[str, tuple] = {}            # role -> (k, own state) on its mirror
+        self.announced: dict[str, tuple] = {}          # role -> (joining, identity) it said on its peer's mirror
         self.queue = deque()
         self.started = 0
 
@@ -118,7 +123,15 @@ class Bus:
         with the peer only as far as it was delivered (a lost writer's history is gone)."""
         self.nodes.pop(role)
         self.ports.pop(role)
+        self.announced.pop(role, None)  # what it said went with its writer
         self.queue = deque(m for m in self.queue if m[0] != role)
+
+    def announce(self, port: Port, joining: bool):
+        """Latched on the peer's mirror topic (the newest word replaces a mirror there too)."""
+        self.announced[port.role] = (joining, port.identity)
+        self.latched.pop(PEER[port.role], None)
+        if PEER[port.role] in self.nodes:
+            self.nodes[PEER[port.role]].peer_announced(joining, port.identity)
 
     def send(self, port: Port, sample):
         self.history[port.role].append((sample.k, sample, port.identity))
@@ -130,6 +143,8 @@ class Bus:
         node = self.nodes[role]
         if mirror and role in self.latched:
             node.own_mirror(*self.latched[role])
+        elif mirror and PEER[role] in self.announced:
+            node.peer_announced(*self.announced[PEER[role]])
         for k, sample, identity in self.history[PEER[role]][-last:]:
             self.queue.append((role, k, sample, identity))
 
@@ -147,6 +162,7 @@ class Bus:
         else:
             own = sample
         self.latched[stalled_peer_role] = (k, own)
+        self.announced.pop(PEER[stalled_peer_role], None)  # the mirror replaces a word said there
         if stalled_peer_role in self.nodes:
             self.nodes[stalled_peer_role].own_mirror(k, own)
         return True
@@ -265,16 +281,72 @@ def test_join_wait_without_any_peer_then_a_fresh_start():
     assert not node.joining and [s.k for s in bus.ports["rotor"].published] == [0]
 
 
-def test_a_discovered_peer_with_no_history_is_starting_too():
+def test_a_peer_that_says_it_is_joining_is_starting_too():
     bus = Bus(WallClock())
-    bus.add("motor", join_wait=5.0).start()
-    bus.add("rotor", join_wait=5.0).start()
-    bus.tick(HISTORY_WAIT - 0.2)
-    assert bus.nodes["motor"].joining and bus.nodes["rotor"].joining
-    bus.tick(0.4)  # HISTORY_WAIT s after discovery and nothing arrived: both start fresh
-    assert not bus.nodes["motor"].joining and not bus.nodes["rotor"].joining
+    bus.add("motor", join_wait=5.0, stop_time=1.2).start()
+    bus.add("rotor", join_wait=5.0, stop_time=1.2).start()  # its word reaches the motor at once
+    bus.join("rotor")  # the motor's latched word reaches the rotor when its reader matches
+    bus.tick(0.1)  # one health tick: no 3 s wait for a history that cannot exist
+    assert not bus.nodes["motor"].joining
+    assert any("rotor_node is starting as well" in t for _, t in bus.ports["motor"].lines)
+    # the motor took its word back as it started: the rotor goes by the motor's t = 0 (0.3 s)
+    bus.tick(0.4)
+    assert not bus.nodes["rotor"].joining
+    assert any("motor_node holds t = 0 only" in t for _, t in bus.ports["rotor"].lines)
+    for role in ("motor", "rotor"):
+        assert bus.ports[role].announcements == [True, False]  # joining, then taken back
     bus.pump(limit=2000)
     assert bus.nodes["rotor"].k > 100
+
+
+def test_a_discovered_peer_that_has_sent_nothing_is_waited_for_before_a_fresh_start():
+    bus = Bus(WallClock())
+    rotor = bus.add("rotor", join_wait=5.0)
+    rotor.start()
+    port = bus.ports["rotor"]
+    for _ in range(int(round((HISTORY_WAIT - 0.2) / 0.1))):  # its publisher discovered, nothing arrives
+        bus.wall.t += 0.1
+        rotor.tick({"/rotor/state": 1}, 1)
+    assert rotor.joining and not port.published
+    waits = [t for level, t in port.lines if level == "warning" and "nothing from it yet" in t]
+    assert len(waits) >= 3, port.lines  # said while it waits, not once per tick
+    assert len(waits) < HISTORY_WAIT
+    for _ in range(4):
+        bus.wall.t += 0.1
+        rotor.tick({"/rotor/state": 1}, 1)
+    assert not rotor.joining and [s.k for s in port.published] == [0]
+    assert ("warning", f"starting a new run at t = 0: nothing from motor_node {HISTORY_WAIT:g} s after it was "
+                       f"discovered") in port.lines
+
+
+def test_a_joining_word_beside_a_second_publisher_of_the_peer_topic_is_not_taken():
+    bus = Bus(WallClock())
+    rotor = bus.add("rotor", join_wait=5.0)
+    rotor.start()
+    rotor.peer_announced(True, "motor_node/dup")  # a duplicate's word; the running motor's history is late
+    for _ in range(20):
+        bus.wall.t += 0.1
+        rotor.tick({"/rotor/state": 1}, 2)
+    assert rotor.joining and not bus.ports["rotor"].published
+
+
+def test_a_running_twin_whose_history_arrives_late_is_rejoined_not_restarted(reference):
+    """A restarted rotor discovers the stalled motor, and nothing of it arrives for 10 s (a
+    loaded machine: CI saw more than the old 3 s): it waits, then rejoins exactly."""
+    bus, new, _ = _stalled_after_a_kill(reference, "rotor")
+    assert bus.ports["rotor"].announcements == [True]  # said to the motor, which is not joining: ignored
+    for _ in range(100):
+        bus.wall.t += 0.1
+        new.tick({"/rotor/state": 1}, 1)
+        bus.nodes["motor"].tick({"/motor/state": 1}, 1)
+    assert new.joining and not bus.ports["rotor"].published
+    bus.join("rotor")
+    bus.pump()
+    bus.tick(JOIN_QUIET + 0.1)
+    assert not new.joining and any("rejoined the running twin" in t for _, t in bus.ports["rotor"].lines)
+    assert bus.ports["rotor"].announcements == [True, False]
+    run_to(bus, 1000)
+    assert_exact(bus, reference, 1000)
 
 
 def test_a_peer_history_of_t0_only_means_a_fresh_start_after_0_3_s():

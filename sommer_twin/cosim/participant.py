@@ -17,10 +17,14 @@ The participant owns
     followed has been silent for ``peer_timeout`` s (it was restarted); a second
     publisher on its own state topics is an ERROR as well;
   * the **join/rejoin decision**: a starting participant (``join_wait`` > 0) waits for its
-    peer.  Its peer's transient-local history tells it what it joins: nothing, or t = 0
-    only (the peer is starting too) -> it starts fresh once the peer has been discovered
-    for 0.3 s with that history, or :data:`HISTORY_WAIT` s without any, or after
-    ``join_wait`` s with no peer at all; samples past t = 0 (a running twin, stalled and
+    peer, and says so on the peer's mirror topic (:meth:`ParticipantIO.announce`: it is
+    joining; once it steps, that it has started).  What it joins is decided on evidence
+    only: the peer's history holds t = 0 only (the peer started alone) -> fresh once that
+    has stood 0.3 s; the peer announces that it is joining too (and is the only publisher
+    of the peer topic) -> fresh at once; no peer at all for ``join_wait`` s -> fresh.  A
+    discovered peer that has delivered nothing yet is never taken as a new one before
+    :data:`HISTORY_WAIT` s (a running twin's history can take seconds to arrive on a
+    loaded machine: 3 s was too short on CI); samples past t = 0 (a running twin, stalled and
     waiting for it) -> it never starts from t = 0, and resumes from its own last state,
     which the stalled peer offers on its mirror (:meth:`own_mirror`), once the peer's
     history has been quiet for :data:`JOIN_QUIET` s and only from the *present* mirror
@@ -81,11 +85,14 @@ from .steppers import ExchangeClock, SimulationDiverged, Stepper
 __all__ = ["LockstepParticipant", "ParticipantIO", "ParticipantNames", "CommandGate", "HISTORY_WAIT",
            "JOIN_QUIET", "STALL_MIRROR_AFTER", "PEER_BUFFER", "ERROR_EVERY"]
 
-#: s a starting participant waits, once its peer's publisher is discovered, for that peer's
-#: transient-local history before concluding the peer has published nothing (it is
-#: starting too) and starting from t = 0.  Fast DDS took ~1.1 s to deliver the first
-#: sample of a 10,000-deep history to a new reader here.
-HISTORY_WAIT = 3.0
+#: s a starting participant waits, once its peer's publisher is discovered, for anything
+#: from that peer (its transient-local history, its mirror, its "joining" announcement)
+#: before starting from t = 0 with a warning.  Only a peer that never says anything ends
+#: this way: a peer that is starting announces it, a running one has a history.  Fast DDS
+#: took ~1.1 s to deliver the first sample of a 10,000-deep history to a new reader on an
+#: idle machine, and more than 3 s with both cores busy (a restarted rotor then started a
+#: new run beside a twin at t = 10.5 s).
+HISTORY_WAIT = 30.0
 #: s without a new peer sample after which a rejoining participant takes the peer's
 #: history as complete (the peer is stalled, waiting for it) and may resume from its
 #: mirror.  0.2 s was too short on a loaded CI machine (a 10,000-deep history in bursts).
@@ -254,6 +261,11 @@ class ParticipantIO(Protocol):
         """Offer the peer's state of exchange ``k`` on the peer's mirror topic; False if
         not all of it has arrived yet (asked again at the next tick)."""
 
+    def announce(self, joining: bool) -> None:
+        """Say on the peer's mirror topic (latched) that this participant is joining and
+        holds nothing of the peer (True), or that it has started (False: what it said
+        before no longer holds; a later mirror replaces this)."""
+
     def log(self, level: str, text: str) -> None:
         """A log line; ``level`` is ``"info"`` or ``"warning"``."""
 
@@ -345,6 +357,8 @@ class LockstepParticipant:
         self._join_started = now
         self._join_warned = 0                  # "waiting for the mirror" warnings so far
         self._peer_seen = None                 # when the peer's publisher was discovered
+        self._peer_joining = None              # identity of a peer that announced it is joining
+        self._announced_joining = False        # this participant said it is joining
         self._own_mirror = None                # (k, own state) from the peer's mirror
         self._mirrored_at = None               # own exchange index at which the peer's state was mirrored
         self._own_duplicated = False           # the last tick saw another publisher on an own state topic
@@ -407,9 +421,19 @@ class LockstepParticipant:
         """The node is ready (publishers, subscriptions): start at once if ``join_wait`` is 0."""
         if self.join_wait <= 0 and self.joining:
             self._start_fresh()
+        elif self.joining:
+            self.io.announce(True)
+            self._announced_joining = True
+
+    def _joined(self) -> None:
+        """No longer joining: a "joining" said before is taken back (the mirror is latched)."""
+        self.joining = False
+        if self._announced_joining:
+            self._announced_joining = False
+            self.io.announce(False)
 
     def _start_fresh(self) -> None:
-        self.joining = False
+        self._joined()
         self.io.publish(self.stepper.start())
         for k in sorted(self._join_history):
             sample, identity = self._join_history[k]
@@ -420,6 +444,16 @@ class LockstepParticipant:
     def _rejoining(self) -> bool:
         """The peer's history shows a twin that has been running (samples past t = 0)."""
         return bool(self._join_history) and max(self._join_history) > 0
+
+    def peer_announced(self, joining: bool, identity: str) -> None:
+        """The peer said on this participant's mirror topic that it is joining (True) or
+        has started (False)."""
+        if joining:
+            self._peer_joining = identity
+        elif identity == self._peer_joining:
+            self._peer_joining = None
+        if self.joining and self._peer_seen is None:
+            self._peer_seen = self._wall()  # it exists: discovered by what it said
 
     def own_mirror(self, k: int, own) -> None:
         """The peer's copy of this participant's last state (exchange ``k``) arrived.  It
@@ -443,7 +477,7 @@ class LockstepParticipant:
             return
         earlier = [history[j][0] for j in (k - 2, k - 1) if j in history]
         self.stepper.resume(k, own, earlier)
-        self.joining = False
+        self._joined()
         if self.gate is not None:
             self.gate.resync()
         self.peer_identity = history[k][1]
@@ -679,12 +713,23 @@ class LockstepParticipant:
         elif self._peer_seen is None:
             fresh = now - self._join_started >= self.join_wait  # no peer yet: it will find our t = 0
             why = f"no {self.names.peer_node} after {self.join_wait:g} s"
-        else:  # a history holding t = 0 only, or none at all: the peer is starting as well
-            fresh = now - self._peer_seen >= (FRESH_AFTER_T0 if self._join_history else HISTORY_WAIT)
-            why = (f"{self.names.peer_node} holds t = 0 only" if self._join_history else
-                   f"nothing from {self.names.peer_node} {HISTORY_WAIT:g} s after it was discovered")
+        elif self._join_history:  # the peer started alone and waits at t = 0
+            fresh = now - self._peer_seen >= FRESH_AFTER_T0
+            why = f"{self.names.peer_node} holds t = 0 only"
+        elif self._peer_joining is not None and peer_publishers <= 1:
+            fresh = True  # it says it is joining as well (a second publisher: whose word is it?)
+            why = f"{self.names.peer_node} is starting as well ({self._peer_joining})"
+        else:  # discovered, nothing delivered yet: a running twin's history may be on its way
+            fresh = now - self._peer_seen >= HISTORY_WAIT
+            why = f"nothing from {self.names.peer_node} {HISTORY_WAIT:g} s after it was discovered"
+            warnings = int((now - self._peer_seen) / max(self._peer_check_period, 1.0))
+            if not fresh and warnings > self._join_warned and now - self._peer_seen >= 1.0:
+                self._join_warned = warnings
+                self.io.log("warning", f"joining: {self.names.peer_node} discovered "
+                                       f"{now - self._peer_seen:.0f} s ago and nothing from it yet; waiting "
+                                       f"(a new run from t = 0 after {HISTORY_WAIT:g} s)")
         if fresh:
-            self.io.log("info", f"starting a new run at t = 0: {why}")
+            self.io.log("warning" if why.startswith("nothing") else "info", f"starting a new run at t = 0: {why}")
             self._start_fresh()
 
     def _check_peer(self) -> None:

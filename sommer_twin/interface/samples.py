@@ -6,21 +6,26 @@ and ``rotor/whirl`` carry a :class:`~sommer_twin.cosim.steppers.RotorSample` (la
 time; ``header.frame_id`` is the publishing node's identity (``name/token``), so a peer
 takes one publisher's samples only.  A message off the exchange grid or malformed decodes
 to None.  The mirrors ``motor/last_state`` and ``rotor/last_state`` carry the same
-samples for a node that restarts into a running twin.
+samples for a node that restarts into a running twin; a node that starts and waits for
+its peer says so there (:func:`encode_announcement`: a JointState stamped 0 with the one
+name ``joining``, or ``started`` once it steps, and no values).
 """
 from __future__ import annotations
 
 import math
+import struct
 from collections import deque
 
 import numpy as np
 
 from ..cosim.steppers import MotorSample, ShaftSample
-from .cdr import JointStateEncoder, float64_array_at, unpack_joint_state
+from .cdr import (JointStateEncoder, decode_stamp_ns, float64_array_at, joint_state_layout, read_frame_id,
+                  unpack_joint_state)
 from .topics import MOTOR_JOINTS
 
 __all__ = ["SamplesCodec", "PeriodRows", "exchange_index_ns", "stamp_and_identity", "MotorStateCodec", "RotorStateCodec", "decode_motor_state", "decode_shaft_speed",
-           "RotorMirror", "decode_rotor_mirror", "RecentMessages"]
+           "RotorMirror", "decode_rotor_mirror", "RecentMessages", "ANNOUNCEMENTS", "encode_announcement",
+           "decode_announcement"]
 
 
 def exchange_index_ns(stamp_ns: int, period_ns: int) -> int | None:
@@ -142,6 +147,28 @@ def decode_rotor_mirror(buf, period_ns: int, n_joints: int):
         return None
     k, _, pos, vel, _, _ = got
     return k, pos[:n_joints], vel[:n_joints], pos[n_joints:], vel[n_joints:]
+
+
+#: the joint name of a mirror-topic announcement -> joining?
+ANNOUNCEMENTS = {"joining": True, "started": False}
+
+
+def encode_announcement(joining: bool, identity: str) -> bytes:
+    """A participant's word on its peer's mirror topic: it is joining and holds nothing of
+    the peer (True), or it has started (False); ``header.frame_id`` is its ``identity``."""
+    return JointStateEncoder(("joining" if joining else "started",), 0, 0, 0, frame_id=identity).encode(0, (), ())
+
+
+def decode_announcement(buf):
+    """``(joining, identity)`` of a raw announcement, or None for anything else (a mirror)."""
+    try:
+        layout = joint_state_layout(buf)
+    except (ValueError, struct.error, UnicodeDecodeError):
+        return None
+    joining = ANNOUNCEMENTS.get(layout.names[0]) if len(layout.names) == 1 else None
+    if joining is None or any(count for _, count in layout.arrays) or decode_stamp_ns(buf) != 0:
+        return None
+    return joining, read_frame_id(buf)
 
 
 class RecentMessages:

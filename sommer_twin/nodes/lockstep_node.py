@@ -10,7 +10,8 @@ when ``real_time_factor`` > 0, and is the participant's port
 (:class:`~sommer_twin.cosim.participant.ParticipantIO`): log lines, ERRORs on
 ``/diagnostics``, a stop.  Subclasses build the stepper, their publishers and
 subscriptions, call :meth:`_begin`, translate messages into participant calls, and
-publish what the participant asks for (``_send_sample``, ``publish_mirror``).
+publish what the participant asks for (``_send_sample``, ``publish_mirror``; the
+announcements on the peer's mirror topic are this class's).
 """
 from __future__ import annotations
 
@@ -26,6 +27,7 @@ from rclpy.node import Node
 from ..cosim.participant import LockstepParticipant, ParticipantNames
 from ..cosim.steppers import ExchangeClock
 from ..interface import topics as itf
+from ..interface.samples import decode_announcement, encode_announcement
 from ..ros.diagnostics import ERROR, WARN, diagnostic
 from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters, watch_parameters
 from ..ros.topics import create_publisher
@@ -108,6 +110,18 @@ class LockstepNode(Node):
 
     def publish_mirror(self, k: int) -> bool:  # pragma: no cover - abstract
         raise NotImplementedError
+
+    def announce(self, joining: bool) -> None:
+        """Joining (or started), said on the peer's mirror topic (the subclass's ``mirror_pub``)."""
+        self._send(self.mirror_pub, encode_announcement(joining, self.identity))
+
+    def announced(self, raw) -> bool:
+        """Hand an announcement arriving on this node's mirror topic to the participant;
+        False if ``raw`` is something else (a mirror)."""
+        got = decode_announcement(raw)
+        if got is not None:
+            self.participant.peer_announced(*got)
+        return got is not None
 
     def fallback(self, command: float, at: float) -> None:
         """Only a gated (supervised motor) participant falls back to a safe command."""

@@ -108,6 +108,8 @@ class MotorNode(LockstepNode):
         self.participant.peer_sample(*got)
 
     def _on_mirror(self, raw):
+        if self.announced(raw):
+            return
         got = decode_motor_state(raw, self.clock_grid.period_ns)
         if got is not None:
             self.participant.own_mirror(got[0], got[1])

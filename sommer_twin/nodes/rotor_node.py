@@ -69,6 +69,8 @@ class RotorNode(LockstepNode):
         self.participant.peer_sample(*got)
 
     def _on_mirror(self, raw):
+        if self.announced(raw):
+            return
         model = self.scenario.model
         got = decode_rotor_mirror(raw, self.clock_grid.period_ns, len(model.spin_joints))
         if got is not None:
