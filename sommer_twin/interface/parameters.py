@@ -133,8 +133,8 @@ LOCKSTEP = (
        "restarted peer is followed)", runtime=True, low=0.0, low_open=True),
     _p("shutdown_ack_timeout", 2.0, "s", "wall-clock wait at shutdown for reliable subscribers (a recorder) "
        "to acknowledge every state message", runtime=True, low=0.0),
-    _p("join_wait", 5.0, "s", "wall-clock wait for the peer at start before starting a new run from t = 0 "
-       "(a running twin is rejoined instead; 0: start at once)", low=0.0),
+    _p("join_wait", 5.0, "s", "wall-clock wait at start for a peer to appear before starting a new run from "
+       "t = 0 (a peer that is starting too starts with it, a running twin is rejoined; 0: start at once)", low=0.0),
     SCENARIO_FILE,
 )
 
