@@ -95,9 +95,32 @@ def node_process(module: str, params_file: Path, env: dict, *extra_args) -> Node
     return proc
 
 
+def wait_until_alone(node: Node, timeout: float = 25.0, ours=()) -> bool:
+    """Wait (at most ``timeout`` s) until ``node`` sees no node on its graph but itself and
+    ``ours`` (this process's): the middleware has removed every participant that left (a
+    killed one's at its lease's end).
+
+    Destroying a publisher while Fast DDS (3.2, Kilted) is still removing a departed
+    participant's endpoints deadlocked the test process once, with both cores busy: the
+    removal held the discovery mutex and waited for the event thread, which waited for
+    that mutex, while the publisher's destruction waited for the event thread."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        try:
+            local = {(n.get_name(), n.get_namespace()) for n in (node, *ours)}
+            others = [n for n, ns in node.get_node_names_and_namespaces() if (n, ns) not in local]
+        except Exception:  # the context is gone already
+            return True
+        if not others:
+            return True
+        time.sleep(0.1)
+    return False
+
+
 def stop_graph(procs, executor, collector, context) -> None:
     """End a test graph: SIGINT to every node process still running, wait for each (SIGKILL
-    after 20 s), then the collector, its executor and its context."""
+    after 20 s) and for the middleware to have removed them (:func:`wait_until_alone`),
+    then the collector, its executor and its context."""
     import signal
 
     for p in procs.values():
@@ -105,6 +128,7 @@ def stop_graph(procs, executor, collector, context) -> None:
             p.send_signal(signal.SIGINT)
     for p in procs.values():
         p.finish(20)
+    wait_until_alone(collector, ours=executor.get_nodes())
     executor.shutdown()
     collector.destroy_node()
     rclpy.shutdown(context=context)
