@@ -299,6 +299,18 @@ def test_a_peer_that_says_it_is_joining_is_starting_too():
     assert bus.nodes["rotor"].k > 100
 
 
+def test_a_fresh_start_counts_the_peer_silence_from_the_start_not_from_the_node_creation():
+    bus = Bus(WallClock())
+    rotor = bus.add("rotor", join_wait=5.0, peer_timeout=2.0)
+    rotor.start()
+    bus.tick(5.1)  # no peer: a new run at t = 0 after join_wait
+    assert not rotor.joining
+    bus.tick(1.5)
+    assert not [t for _, t in bus.ports["rotor"].lines if "waiting for motor/state" in t]
+    bus.tick(1.0)  # 2 s after the start: now the silence is worth a word
+    assert [t for _, t in bus.ports["rotor"].lines if "waiting for motor/state" in t]
+
+
 def test_a_discovered_peer_that_has_sent_nothing_is_waited_for_before_a_fresh_start():
     bus = Bus(WallClock())
     rotor = bus.add("rotor", join_wait=5.0)

@@ -434,6 +434,7 @@ class LockstepParticipant:
 
     def _start_fresh(self) -> None:
         self._joined()
+        self.lockstep.last_peer_wall = self._wall()  # the peer's silence counts from the run's start
         self.io.publish(self.stepper.start())
         for k in sorted(self._join_history):
             sample, identity = self._join_history[k]
