@@ -22,6 +22,7 @@ __all__ = [
     "MOTOR_LAST", "ROTOR_LAST", "SUPERVISOR_LAST", "ROTOR_SAMPLES", "SAMPLES_QOS",
     "TOPICS", "STATE_TOPICS", "RECORDED_TOPICS", "BRIDGED_TOPICS", "MOTOR_JOINTS", "STAMPED_TYPES",
     "NODES", "GRAPH_NODES", "SUPERVISION_NODES", "topic_spec", "qualified", "console_scripts",
+    "Reader", "PER_EXCHANGE", "PER_CONTROL_PERIOD", "ON_DEMAND", "ON_STALL", "TOOLS",
 ]
 
 
@@ -51,8 +52,8 @@ STATE_QOS = QosSpec(depth=10000, reliable=True, transient_local=True)
 COMMAND_QOS = QosSpec(depth=100, reliable=True, transient_local=False)
 #: /clock: reliable and transient-local, so a late joiner learns the present simulated time at
 #: once (compatible with rclpy's best-effort, volatile TimeSource); as deep as the state
-#: topics (10 s at 1 kHz), so a recorder gets every instant they have -- with depth 1 the
-#: writer overwrote what a lagging reader had not yet acknowledged (a 20 s bag lacked 12 %)
+#: topics (10 s at 1 kHz), so a recorder gets every instant they have (a shallow history
+#: overwrites what a lagging reader has not yet acknowledged)
 CLOCK_QOS = QosSpec(depth=10000, reliable=True, transient_local=True)
 #: events (diagnostics): reliable, volatile, a short queue
 EVENT_QOS = QosSpec(depth=10, reliable=True, transient_local=False)
@@ -76,12 +77,40 @@ STAMPED_TYPES = frozenset({
 })
 
 
+#: ``publisher`` of a topic any tool may publish (``sommer-twin voltage``, ``ros2 topic pub``)
+TOOLS = "tools"
+
+#: how often a topic carries a message, at the default ``exchange_rate_hz`` (1000) and
+#: ``control_period`` (0.02 s)
+PER_EXCHANGE = "1 kHz (every exchange)"
+PER_CONTROL_PERIOD = "50 Hz (every control period)"
+ON_DEMAND = "on demand"
+ON_STALL = "once per stall (latched)"
+
+
+@dataclass(frozen=True)
+class Reader:
+    """One executable's subscription to a topic, as the node graph shows it.
+
+    ``waits`` says what the reader waits for on the topic: it steps or decides only once
+    the message it needs has arrived (empty: it takes messages as they come).  ``when``
+    limits the subscription to a phase or a configuration (empty: always).
+    """
+
+    executable: str
+    waits: str = ""
+    when: str = ""
+
+
 @dataclass(frozen=True)
 class TopicSpec:
     """One topic of the interface.
 
     ``name`` is relative (namespaced) unless it starts with ``/``; ``publisher`` names
-    the executable that publishes it (``"tools"``: any tool, e.g. ``ros2 topic pub``).
+    the executables that publish it, comma-separated (``"tools"``: any tool, e.g.
+    ``ros2 topic pub``); ``rate`` is how often it carries a message at the default rates;
+    ``readers`` are the twin's own subscriptions to it (the recorder's and the Rerun
+    bridge's are :data:`RECORDED_TOPICS` and :data:`BRIDGED_TOPICS`).
     """
 
     name: str
@@ -89,6 +118,8 @@ class TopicSpec:
     qos: QosSpec
     publisher: str
     content: str
+    rate: str = ""
+    readers: tuple = ()
 
     @property
     def qualified(self) -> str:
@@ -96,69 +127,102 @@ class TopicSpec:
         return qualified(self.name)
 
     @property
+    def publishers(self) -> tuple:
+        """The publishing executables (``"tools"``: any tool)."""
+        return tuple(p.strip() for p in self.publisher.split(","))
+
+    @property
     def stamped(self) -> bool:
         return self.msgtype in STAMPED_TYPES
 
 
 VOLTAGE_CMD = TopicSpec(
-    "motor/voltage_cmd", "std_msgs/msg/Float64", COMMAND_QOS, "tools",
-    "terminal voltage command, V (N·m for a torque drive); applies at the next exchange")
+    "motor/voltage_cmd", "std_msgs/msg/Float64", COMMAND_QOS, TOOLS,
+    "terminal voltage command, V (N·m for a torque drive); applies at the next exchange (supervised: at the "
+    "next control instant)", ON_DEMAND, (Reader("motor_node"),))
 VOLTAGE_PROFILE = TopicSpec(
-    "motor/voltage_profile", "std_msgs/msg/Float64MultiArray", COMMAND_QOS, "tools",
-    "[t0, v0, t1, v1, ...], s relative to the next exchange; executed exactly in simulated time")
+    "motor/voltage_profile", "std_msgs/msg/Float64MultiArray", COMMAND_QOS, f"{TOOLS}, supervisor_node",
+    "[t0, v0, t1, v1, ...], s relative to the next exchange (supervised: to the next control instant); "
+    "executed exactly in simulated time; what the supervisor commands with", ON_DEMAND, (Reader("motor_node"),))
 MOTOR_STATE = TopicSpec(
     "motor/state", "sensor_msgs/msg/JointState", STATE_QOS, "motor_node",
     'names ["armature", "shaft"]; position = [charge C, shaft angle rad]; velocity = [current A, '
     "shaft speed rad/s]; effort = [terminal voltage V, electromagnetic torque N·m]; header.frame_id = "
-    "the publishing node's identity (name/token): peers take one publisher's samples only")
+    "the publishing node's identity (name/token): peers take one publisher's samples only", PER_EXCHANGE,
+    (Reader("rotor_node", waits="every exchange (lockstep): steps t_k -> t_k+1 only holding the motor's "
+                                "sample of t_k"),))
 ROTOR_STATE = TopicSpec(
     "rotor/state", "sensor_msgs/msg/JointState", STATE_QOS, "rotor_node",
     "spin joints (spin; or input_shaft, output_shaft): position rad, velocity rad/s, effort = load "
-    "torque N·m (output shaft: its load-damping torque)")
+    "torque N·m (output shaft: its load-damping torque)", PER_EXCHANGE,
+    (Reader("motor_node", waits="every exchange (lockstep): steps t_k -> t_k+1 only holding the rotor's "
+                                "sample of t_k"),
+     Reader("clock_node", waits="follows it: one /clock per rotor/state, at its stamp")))
 ROTOR_WHIRL = TopicSpec(
     "rotor/whirl", "sensor_msgs/msg/JointState", STATE_QOS, "rotor_node",
     "generalised whirl coordinates (x, y, phi_x, phi_y; x, y; or twist): position m or rad, "
-    "velocity m/s or rad/s")
+    "velocity m/s or rad/s", PER_EXCHANGE,
+    (Reader("motor_node", when="kept unread by the middleware, taken only to mirror a stalled rotor"),))
 CLOCK = TopicSpec("/clock", "rosgraph_msgs/msg/Clock", CLOCK_QOS, "clock_node",
-                  "simulated time (tools use use_sim_time)")
+                  "simulated time (tools use use_sim_time)", "1 kHz (every rotor/state)")
 DIAGNOSTICS = TopicSpec("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", EVENT_QOS,
                         "motor_node, rotor_node, capture_detector_node, supervisor_node",
                         "the nodes' DiagnosticStatus (ERROR when a simulation stops; the detector's and "
-                        "supervisor's status once a second of simulated time and on every change)")
+                        "supervisor's status once a second of simulated time and on every change)",
+                        "on events (the statuses: 1 Hz of simulated time and on every change)")
 MOTOR_LAST = TopicSpec(
     "motor/last_state", "sensor_msgs/msg/JointState", LATCHED_QOS, "rotor_node",
     "the last motor/state sample the rotor stepped with, offered while the rotor waits for the motor: "
-    "a restarted motor_node resumes from it")
+    "a restarted motor_node resumes from it; a rotor_node waiting to join says so here (a JointState stamped 0 "
+    "named joining, then started, with no values)", ON_STALL,
+    (Reader("motor_node", when="joining a running twin: resumes from it"),))
 ROTOR_LAST = TopicSpec(
     "rotor/last_state", "sensor_msgs/msg/JointState", LATCHED_QOS, "motor_node",
     "the last rotor sample the motor stepped with (spin joints, then whirl coordinates: positions, "
     "velocities; efforts of the spin joints), offered while the motor waits for the rotor: a "
-    "restarted rotor_node resumes from it")
+    "restarted rotor_node resumes from it; a motor_node waiting to join says so here (joining, then started)",
+    ON_STALL, (Reader("rotor_node", when="joining a running twin: resumes from it"),))
 SUPERVISOR_LAST = TopicSpec(
     "supervisor/last_status", "diagnostic_msgs/msg/DiagnosticArray", LATCHED_QOS, "motor_node",
     "the last supervisor/status the motor's gate took, offered while the motor waits for the supervisor: "
-    "a restarted supervisor resumes its target, outcome and command count from it")
+    "a restarted supervisor resumes its target, outcome and command count from it", ON_STALL,
+    (Reader("supervisor_node", when="before its first decision: resumes from it"),))
 ROTOR_SAMPLES = TopicSpec(
     "rotor/samples", "std_msgs/msg/Float64MultiArray", SAMPLES_QOS, "rotor_node",
     "one message per control period: the period's exchange instants (k - N, k] (instant 0 alone first) as "
     "rows [k, terminal voltage V (N·m for a torque drive), armature current A, spin speeds rad/s, whirl "
     "coordinates m or rad] -- what the capture detector measures, off the 1 kHz path (layout.dim: "
-    "instants, columns; not recorded: the state topics hold the same values)")
-SPEED_TARGET = TopicSpec("supervisor/speed_target", "std_msgs/msg/Float64", COMMAND_QOS, "tools",
-                         "speed target for the supervisor, rad/s (of the reported speed)")
+    "instants, columns; not recorded: the state topics hold the same values)", PER_CONTROL_PERIOD,
+    (Reader("capture_detector_node", waits="every control period: measures each block and publishes the "
+                                           "status of its instant"),
+     Reader("supervisor_node", when="joining, after a pause, or the detector silent 0.3 s")))
+SPEED_TARGET = TopicSpec("supervisor/speed_target", "std_msgs/msg/Float64", COMMAND_QOS, TOOLS,
+                         "speed target for the supervisor, rad/s (of the reported speed)", ON_DEMAND,
+                         (Reader("supervisor_node"),))
 CAPTURE_STATUS = TopicSpec(
     "capture/status", "diagnostic_msgs/msg/DiagnosticArray", STATUS_QOS, "capture_detector_node",
     "one DiagnosticStatus per control period, stamped with its instant: level OK/WARN/ERROR "
     "(none, escaped / approaching, escaping / captured), message = state, kind and zone, values = "
     "the evidence (speed_rad_s, free_speed_rad_s, speed_ratio, closing, whirl, whirl_growth_1_s, "
-    "whirl_frequency_ratio, input_power_w, vibration_power_w, zone bounds, reason)")
+    "whirl_frequency_ratio, input_power_w, vibration_power_w, zone_low_rad_s, zone_high_rad_s, reason, ...)",
+    PER_CONTROL_PERIOD,
+    (Reader("supervisor_node", waits="every control period: decides on each status, at its instant; silent for "
+                                     "detector_timeout (2 s) of its awake time, the detector is stale and the "
+                                     "supervisor ticks on rotor/samples, holding the voltage"),))
 SUPERVISOR_STATUS = TopicSpec(
     "supervisor/status", "diagnostic_msgs/msg/DiagnosticArray", STATUS_QOS, "supervisor_node",
     "one DiagnosticStatus per control period, stamped with its instant: values mode, target_rad_s, "
     "goal_rad_s, outcome, plan, reason, command, attempt, commands_sent, safe_command (what the motor falls "
-    "back to should the supervisor fall silent), identity (node/token: one supervisor per twin), started")
+    "back to should the supervisor fall silent, V or N·m), identity (supervisor_node/ and a random token per "
+    "process: one supervisor per twin), started (s since the epoch: the earlier of two supervisors commands)", PER_CONTROL_PERIOD,
+    (Reader("motor_node", when="supervised: true",
+            waits="the supervisor joining (its first status) before the first control instant, then at every "
+                  "control instant t_c + P the status of t_c and every command it counts; after supervisor_wait "
+                  "(5 s) of wall time it steps on under the last status's safe_command"),
+     Reader("capture_detector_node", when="until the supervisor has decided on one of its statuses"),
+     Reader("supervisor_node", when="while another supervisor may publish it")))
 
-#: every topic, in the order docs/interface.md lists them
+#: every topic, in the order docs/interface.md's generated table lists them
 TOPICS = (VOLTAGE_CMD, VOLTAGE_PROFILE, MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL, CLOCK, DIAGNOSTICS, SPEED_TARGET,
           CAPTURE_STATUS, SUPERVISOR_STATUS, MOTOR_LAST, ROTOR_LAST, SUPERVISOR_LAST, ROTOR_SAMPLES)
 #: the lockstep state streams (JointState, one per exchange)
