@@ -17,8 +17,14 @@ bag has), with the model driven by the recorded terminal voltage (or torque):
    (the Schur complement), scaled by the residual, plus the input's own noise carried
    through the model by ``input_draws`` linearised draws (without it the input noise
    left k_m, R_m and J 3-10 standard errors off in Section 5);
-5. warnings by name for a parameter the data does not constrain (relative standard
-   error over 50 %) or cannot separate from another (correlation above 0.98).
+5. warnings by name for a parameter the data do not constrain (NaN standard error:
+   :func:`~.solver.parameter_covariance`; or a relative standard error over 50 %) or
+   cannot separate from another (correlation above 0.98), and for a fit that stalled or
+   ran out of iterations rather than converged.
+
+Offsets (``bias``): channels read with a constant offset (a current probe's zero, a
+tachometer's calibration) get it estimated with the parameters (:mod:`.problem`), so the
+offset does not bias the physical estimates.
 """
 from __future__ import annotations
 
@@ -33,8 +39,8 @@ from ..simulation.scenario import Scenario, load_scenario
 from .conditioning import INPUT_SMOOTHING, condition_input, noise_level
 from .problem import DEFAULT_SEGMENT, SegmentedModel, free_parameters, model_channels
 from .recorded import INPUT_CHANNEL, RecordedRun, read_run
-from .result import CORRELATION_LIMIT, RELATIVE_STD_LIMIT, ChannelFit, FitResult, ParameterEstimate
-from .solver import ArrowSystem, jacobian, levenberg_marquardt
+from .result import BIAS_PREFIX, CORRELATION_LIMIT, RELATIVE_STD_LIMIT, ChannelFit, FitResult, ParameterEstimate
+from .solver import MAX_ITERATIONS, ArrowSystem, Jacobians, jacobian, levenberg_marquardt, parameter_covariance
 
 __all__ = ["fit", "INPUT_DRAWS"]
 
@@ -62,7 +68,7 @@ def _sigma_floor(values) -> float:
 
 
 def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: float = DEFAULT_SEGMENT,
-        channels=None, input_draws: int = INPUT_DRAWS, input_smoothing: float = INPUT_SMOOTHING,
+        channels=None, bias=(), input_draws: int = INPUT_DRAWS, input_smoothing: float = INPUT_SMOOTHING,
         max_iterations: int = 60, seed: int = 0, progress=None) -> FitResult:
     """Estimate the ``free`` scenario keys from a recorded run.
 
@@ -83,6 +89,10 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
         Shooting segment length in s (0: one segment over the whole window).
     channels : sequence of str, optional
         Fit only these channels (default: every measured channel the model predicts).
+    bias : sequence of str
+        Fitted channels read with a constant offset (e.g. ``armature_current`` in A,
+        ``shaft_speed`` in rad/s): each offset is estimated with the parameters and
+        reported with its standard error (``FitResult.offsets``).
     input_draws : int
         Draws of input noise for the standard errors (0: measurement part only).
     input_smoothing : float
@@ -102,7 +112,8 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
     ------
     ParameterError
         One line: a bad key or value, no input in the bag, nothing to fit, a window
-        outside the recording, a model that diverges at the starting values.
+        outside the recording, a ``bias`` channel that is not fitted, a model that
+        diverges at the starting values.
     """
     wall = time.perf_counter()
     if isinstance(scenario, Scenario):
@@ -136,6 +147,14 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
     if not present:
         raise ParameterError(f"the bag measures nothing the {sc.model.name} model predicts "
                              f"({', '.join(predicted)}); measured: {', '.join(run.channels) or 'none'}")
+    bias = [str(c).strip() for c in (bias or ())]
+    for k, name in enumerate(bias):
+        if name in bias[:k]:
+            raise ParameterError(f"--bias {name} given twice")
+        if name not in predicted:
+            raise ParameterError(f"--bias {name}: not a channel of {sc.model.name} (known: {', '.join(predicted)})")
+        if name not in present:
+            raise ParameterError(f"--bias {name}: not a fitted channel (fitted: {', '.join(present)})")
 
     # 1. the input, without its sensor noise
     input_noise = noise_level(inp.values, order=1)
@@ -147,7 +166,7 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
     sensor_noise = dict(sigma)  # what the data's own differences say, for the adequacy check
 
     # 2. the segments and their starting states
-    model = SegmentedModel(sc, params, run, conditioned, present, sigma, segment)
+    model = SegmentedModel(sc, params, run, conditioned, present, sigma, segment, offsets=bias)
     notes = []
     if model.unmeasured:
         notes.append(f"the bag does not measure {', '.join(model.unmeasured)}: one segment, "
@@ -155,7 +174,7 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
     phi0 = model.initial_internal()
     guess = model.initial_guess()
     scales = model.nuisance_scales(guess)
-    steps = np.array([p.step for p in params])
+    steps = np.array([p.step for p in params] + [0.0] * len(bias))  # an offset's column is exact
     if model.residuals(phi0, guess) is None:
         raise ParameterError(f"the model {sc.name} diverges at the starting values over the window "
                              "(check --set values and the bag's units)")
@@ -165,11 +184,16 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
             vals = ", ".join(f"{p.key.split('.')[-1]}={p.from_internal(v):.6g}" for p, v in zip(params, phi))
             progress(f"iteration {it}: cost {cost:.6g}  {vals}")
 
+    def solve(phi_start, nu_start, iterations, mu0):
+        # the offsets' exact columns carry the weights of the moment
+        return levenberg_marquardt(model.residuals, phi_start, nu_start, steps, scales, model.seg_rows,
+                                   max_iterations=iterations, mu0=mu0, linear=model.offset_jacobian(),
+                                   callback=report)
+
     # 3. Levenberg-Marquardt, reweighting the channels from their residuals
     # a first pass of few iterations: segments stuck in another basin show by then, and
     # re-seeding them early saves the iterations Levenberg-Marquardt would crawl through
-    res = levenberg_marquardt(model.residuals, phi0, guess, steps, scales, model.seg_rows,
-                              max_iterations=min(max_iterations, _FIRST_PASS), mu0=1.0, callback=report)
+    res = solve(phi0, guess, min(max_iterations, _FIRST_PASS), 1.0)
     phi, nu = res.phi, res.nuisance
     iterations = res.iterations
     repaired = 0
@@ -190,13 +214,11 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
         if r_trial is None or 0.5 * float(r_trial @ r_trial) >= res.cost:
             break
         repaired += len(bad)
-        res = levenberg_marquardt(model.residuals, phi, trial, steps, scales, model.seg_rows,
-                                  max_iterations=max_iterations, mu0=1e-2, callback=report)
+        res = solve(phi, trial, max_iterations, 1e-2)
         phi, nu = res.phi, res.nuisance
         iterations += res.iterations
-    if not res.converged:  # the first pass ran out of iterations without stuck segments
-        res = levenberg_marquardt(model.residuals, phi, nu, steps, scales, model.seg_rows,
-                                  max_iterations=max_iterations, mu0=1e-2, callback=report)
+    if res.status == MAX_ITERATIONS:  # the first pass ran out of iterations without stuck segments
+        res = solve(phi, nu, max_iterations, 1e-2)
         phi, nu = res.phi, res.nuisance
         iterations += res.iterations
     if repaired:
@@ -204,8 +226,7 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
                      "into another basin there)")
     for rounds in range(_REWEIGHTS + 1):
         if rounds:  # after a reweighting the estimate is already close: start nearly Gauss-Newton
-            res = levenberg_marquardt(model.residuals, phi, nu, steps, scales, model.seg_rows,
-                                      max_iterations=max_iterations, mu0=1e-3, callback=report)
+            res = solve(phi, nu, max_iterations, 1e-3)
             phi, nu = res.phi, res.nuisance
             iterations += res.iterations
         raw = res.residuals * model.sigma_rows
@@ -228,20 +249,24 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
     # final weights; a fit that did not converge gets a fresh one
     if res.converged and res.jacobians is not None:
         scale = (weights_before / model.sigma_rows)[:, None]
-        jp, js = res.jacobians[0] * scale, res.jacobians[1] * scale
+        jac = Jacobians(res.jacobians.jp * scale, res.jacobians.js * scale, res.jacobians.diverged)
     else:
-        jp, js = jacobian(model.residuals, phi, nu, r, steps, scales, model.seg_rows)
-    system = ArrowSystem(jp, js, r, model.seg_rows)
-    dof = max(1, r.size - len(params) - nu.size)
+        jac = jacobian(model.residuals, phi, nu, r, steps, scales, model.seg_rows, model.offset_jacobian())
+    system = ArrowSystem(jac.jp, jac.js, r, model.seg_rows)
+    n = phi.size
+    dof = max(1, r.size - n - nu.size)
     s2 = 2.0 * cost / dof
-    info = system.schur()
-    try:
-        cov = s2 * np.linalg.inv(info)
-    except np.linalg.LinAlgError:
-        cov = s2 * np.linalg.pinv(info)
-    cov_meas = cov.copy()
-    cov_in = np.zeros_like(cov)
-    draws = int(input_draws) if input_noise > 0 else 0
+    # what the data cannot tell gets NaN, never the 0 a pseudo-inverse gives a direction without information
+    cov_meas, undetermined = parameter_covariance(
+        system.schur(), s2, columns=jac.jp, steps=steps, prediction_norm=float(np.linalg.norm(r + model.measured /
+                                                                                              model.sigma_rows)),
+        diverged=jac.diverged, gauss_newton=system.A)
+    keep = [j for j in range(n) if j not in undetermined]
+    cov_in = np.zeros_like(cov_meas)
+    bad = sorted(undetermined)
+    cov_in[bad, :] = np.nan
+    cov_in[:, bad] = np.nan
+    draws = int(input_draws) if input_noise > 0 and keep else 0
     if draws:
         rng = np.random.default_rng(seed)
         shifts = []
@@ -251,12 +276,12 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
             r_m = model.residuals(phi, nu, noisy)
             if r_m is None:
                 continue
-            shifts.append(system.parameter_shift(r_m - r))
+            shifts.append(system.parameter_shift(r_m - r, keep)[keep])
         if shifts:
             d = np.array(shifts)
-            cov_in = d.T @ d / d.shape[0]
+            cov_in[np.ix_(keep, keep)] = d.T @ d / d.shape[0]
     total = cov_meas + cov_in
-    deriv = np.array([p.derivative(v) for p, v in zip(params, phi)])
+    deriv = np.array([p.derivative(v) for p, v in zip(params, phi)] + [1.0] * len(bias))
     std_m = np.abs(deriv) * np.sqrt(np.clip(np.diag(cov_meas), 0, None))
     std_i = np.abs(deriv) * np.sqrt(np.clip(np.diag(cov_in), 0, None))
     std = np.abs(deriv) * np.sqrt(np.clip(np.diag(total), 0, None))
@@ -267,16 +292,25 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
     values = model.values(phi)
     estimates = [ParameterEstimate(p.key, values[p.key], float(s), p.initial, p.unit, float(sm), float(si))
                  for p, s, sm, si in zip(params, std, std_m, std_i)]
+    offset_values = model.offset_values(phi)
+    offsets = [ParameterEstimate(BIAS_PREFIX + c, offset_values[c], float(s), 0.0, run.channel(c).unit, float(sm),
+                                 float(si))
+               for c, s, sm, si in zip(bias, std[len(params):], std_m[len(params):], std_i[len(params):])]
+    unknowns = estimates + offsets
     # 5. what the data cannot tell
     warnings = []
+    for j in sorted(undetermined):
+        what = "drop its --bias" if j >= len(params) else "fix it with --set, or drop its --free"
+        warnings.append(f"{unknowns[j].key} is not constrained by these data: {undetermined[j]} "
+                        f"(standard error NaN; {what})")
     for e in estimates:
-        if not e.relative_std <= RELATIVE_STD_LIMIT:
-            warnings.append(f"{e.key} is not constrained by the data: standard error {e.std:.3g} {e.unit} is "
+        if math.isfinite(e.std) and not e.relative_std <= RELATIVE_STD_LIMIT:
+            warnings.append(f"{e.key} is not constrained by these data: standard error {e.std:.3g} {e.unit} is "
                             f"{e.relative_std * 100:.0f} % of its value")
-    for i in range(len(estimates)):
-        for j in range(i + 1, len(estimates)):
+    for i in range(len(unknowns)):
+        for j in range(i + 1, len(unknowns)):
             if abs(corr[i, j]) > CORRELATION_LIMIT:
-                warnings.append(f"{estimates[i].key} and {estimates[j].key} are correlated {corr[i, j]:+.3f}: "
+                warnings.append(f"{unknowns[i].key} and {unknowns[j].key} are correlated {corr[i, j]:+.3f}: "
                                 "the data does not separate them (fix one with --set)")
     if not res.converged:
         warnings.append(res.message)
@@ -285,12 +319,12 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
         signal = float(np.sqrt(np.mean(np.square(run.channel(name).values))))
         if ratio > _ADEQUACY and sigma[name] > _NEGLIGIBLE * signal:
             warnings.append(f"{name}: the model misses the data by {ratio:.1f}x the sensor noise estimated from "
-                            "the samples (a shorter --segment, more free keys, or a different model)")
+                            "the samples (a shorter --segment, more free keys, a --bias, or a different model)")
 
     fitted_scenario = sc.replace({**values, "scenario.name": f"{sc.name}_fitted",
                                   "scenario.description": f"{sc.name} fitted to {Path(str(run.path)).name}: "
                                   + ", ".join(f"{k}={v:.6g}" for k, v in values.items())})
-    pred = model.predict(phi, nu)
+    pred = model.measured_prediction(phi, nu)
     chans = []
     for ci, name in enumerate(present):
         rows = model.row_channel == ci
@@ -298,7 +332,8 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
                                 pred[rows], float(sigma[name])))
     return FitResult(
         scenario=fitted_scenario, bag=str(run.path), window=(float(run.window[0]), float(run.window[1])),
-        parameters=estimates, correlation=corr, channels=chans, converged=bool(res.converged),
+        parameters=estimates, offsets=offsets, correlation=corr, channels=chans, converged=bool(res.converged),
+        status=res.status,
         evaluations=model.evaluations, seconds=time.perf_counter() - wall, iterations=iterations,
         message=res.message, segments=[(s.start, s.end) for s in model.segments],
         segment_length=model.segment_length, input_noise=float(input_noise), input_unit=sc.command_unit,

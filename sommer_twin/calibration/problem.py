@@ -33,6 +33,16 @@ drive), ``shaft_speed`` and ``<joint>_speed`` (rad/s), ``whirl_<coordinate>`` (m
 rad) and, where the coordinate's rate is a state, ``whirl_<coordinate>_rate``.  The
 model is recorded every ``stride`` kernel steps and brought to each sample's own
 instant by 4-point Lagrange interpolation (exact on the step grid), so any stamps work.
+
+Offsets
+-------
+A sensor may read with a constant offset (a current probe's zero, a tachometer's
+calibration): measured = model + b_c.  The channels named in ``offsets`` get such a
+b_c (in the channel's unit) as a further unknown, after the physical parameters.  The
+residuals are linear in it, so its Jacobian column is exact (1/sigma on the channel's
+rows) and costs no model evaluation.  Without it an offset on the armature current or
+a speed is bought back by the physical parameters (Eq. 25: a current offset of i_0 is
+read as R_m i_0 of voltage drop and k_m i_0 of torque).
 """
 from __future__ import annotations
 
@@ -272,12 +282,19 @@ class SegmentedModel:
         Channel -> noise sigma (its unit) weighting its residuals.
     segment_length : float
         s; 0 = one segment (single shooting).
+    offsets : sequence of str
+        Channels (of ``channels``) read with a constant offset to estimate, in their
+        unit; its values follow the physical parameters in the internal vector.
     """
 
     def __init__(self, scenario: Scenario, free, run: RecordedRun, input_values, channels, sigma: dict,
-                 segment_length: float = DEFAULT_SEGMENT):
+                 segment_length: float = DEFAULT_SEGMENT, offsets=()):
         self.scenario = scenario
         self.free = list(free)
+        self.offsets = list(offsets)
+        unknown = [c for c in self.offsets if c not in channels]
+        if unknown:
+            raise ParameterError(f"--bias {unknown[0]}: not a fitted channel (fitted: {', '.join(channels)})")
         self.run = run
         inp = run.channel(INPUT_CHANNEL)
         self.input_time = np.ascontiguousarray(inp.time, dtype=np.float64)
@@ -403,6 +420,11 @@ class SegmentedModel:
         self.seg_rows = seg_rows
         self._record = np.empty((int(self.rec_offsets[-1]), self.scenario.model.n_states + 1))
         self._on_grid = bool(np.all(self.w4[:, 0] == 1.0) and not np.any(self.w4[:, 1:]))
+        # row -> index of its channel's offset (len(offsets): none), for residuals' gather
+        which = np.full(len(self.channels), len(self.offsets), dtype=np.int64)
+        for b, name in enumerate(self.offsets):
+            which[self.channels.index(name)] = b
+        self.row_offset = which[self.row_channel]
 
     @property
     def n_rows(self) -> int:
@@ -415,10 +437,36 @@ class SegmentedModel:
 
     # -- parameters and initial states -------------------------------------------------------------
     def initial_internal(self) -> np.ndarray:
-        return np.array([p.to_internal(p.initial) for p in self.free])
+        """Starting internal vector: the free keys' transformed values, then offsets of 0."""
+        return np.array([p.to_internal(p.initial) for p in self.free] + [0.0] * len(self.offsets))
 
     def values(self, phi) -> dict:
+        """Free key -> value at the internal vector ``phi`` (offsets not included)."""
         return {p.key: p.from_internal(float(v)) for p, v in zip(self.free, phi)}
+
+    def offset_values(self, phi) -> dict:
+        """Channel -> offset (its unit) at the internal vector ``phi``."""
+        n = len(self.free)
+        return {c: float(phi[n + b]) for b, c in enumerate(self.offsets)}
+
+    def offset_jacobian(self) -> np.ndarray | None:
+        """(rows, offsets): exact Jacobian of the residuals by the offsets (1/sigma on the
+        offset channel's rows) under the present weights; None without offsets."""
+        if not self.offsets:
+            return None
+        out = np.zeros((self.n_rows, len(self.offsets)))
+        for b in range(len(self.offsets)):
+            rows = self.row_offset == b
+            out[rows, b] = 1.0 / self.sigma_rows[rows]
+        return out
+
+    def measured_prediction(self, phi, nuisance, input_values=None) -> np.ndarray | None:
+        """What the sensors would read at every residual row: the model plus the offsets."""
+        pred = self.predict(phi, nuisance, input_values)
+        if pred is None or not self.offsets:
+            return pred
+        n = len(self.free)
+        return pred + np.append(np.asarray(phi[n:], dtype=np.float64), 0.0)[self.row_offset]
 
     def scenario_for(self, phi) -> Scenario:
         """The scenario with the free keys at ``phi`` (validated)."""
@@ -550,8 +598,8 @@ class SegmentedModel:
         return np.array([float(np.mean(r[rows] ** 2)) if rows.stop > rows.start else 0.0 for rows in self.seg_rows])
 
     def residuals(self, phi, nuisance, input_values=None) -> np.ndarray | None:
-        """Weighted residuals (model - measured) / sigma, or None if the model diverged."""
-        pred = self.predict(phi, nuisance, input_values)
+        """Weighted residuals (model + offset - measured) / sigma, or None if the model diverged."""
+        pred = self.measured_prediction(phi, nuisance, input_values)
         if pred is None:
             return None
         return (pred - self.measured) / self.sigma_rows

@@ -17,12 +17,16 @@ import numpy as np
 from ..simulation.scenario import SECTIONS, Scenario
 
 __all__ = ["ParameterEstimate", "ChannelFit", "FitResult", "write_scenario_file", "RELATIVE_STD_LIMIT",
-           "CORRELATION_LIMIT"]
+           "CORRELATION_LIMIT", "BIAS_PREFIX", "STATUS_TEXT"]
 
 #: a parameter whose standard error exceeds this fraction of its value is not constrained
 RELATIVE_STD_LIMIT = 0.5
 #: two parameters correlated beyond this are not separated by the data
 CORRELATION_LIMIT = 0.98
+#: key of a channel's fitted offset: ``bias.armature_current``
+BIAS_PREFIX = "bias."
+#: how each solver status (:data:`~.solver.CONVERGED`, ...) reads in the text
+STATUS_TEXT = {"converged": "converged", "stalled": "STALLED", "max_iterations": "NOT converged"}
 
 
 @dataclass(frozen=True)
@@ -31,7 +35,9 @@ class ParameterEstimate:
 
     ``std`` is the standard error: ``std_measurement`` (from the Jacobian at the
     optimum, scaled by the residual) and ``std_input`` (the recorded input's own noise
-    carried through the model) combined in quadrature.
+    carried through the model) combined in quadrature; NaN where the data do not
+    constrain it (:func:`~.solver.parameter_covariance`).  A channel's offset has the key
+    ``bias.<channel>``, its unit and an initial value of 0.
     """
 
     key: str
@@ -45,6 +51,11 @@ class ParameterEstimate:
     @property
     def relative_std(self) -> float:
         return self.std / abs(self.value) if self.value != 0 else math.inf
+
+    @property
+    def constrained(self) -> bool:
+        """The data determine it (a finite standard error)."""
+        return math.isfinite(self.std)
 
 
 @dataclass
@@ -103,10 +114,17 @@ class FitResult:
     scenario : Scenario
         The fitted model: the scenario with the estimates in place.
     parameters : list of ParameterEstimate
-    correlation : ndarray (p, p)
-        Correlation of the estimates (total covariance).
+    offsets : list of ParameterEstimate
+        The fitted channel offsets (``bias.<channel>``, in the channel's unit).
+    correlation : ndarray (p + b, p + b)
+        Correlation of the estimates, parameters then offsets (total covariance; NaN
+        beside an estimate the data do not constrain).
     channels : list of ChannelFit
     converged : bool
+        A real convergence: the cost stopped decreasing at a minimum.
+    status : str
+        ``converged``, ``stalled`` (no damped step lowers the cost although its gradient
+        says the iterate is not a minimum) or ``max_iterations``.
     evaluations : int
         Model evaluations (every segment simulated once each).
     seconds : float
@@ -134,10 +152,26 @@ class FitResult:
     warnings: list = field(default_factory=list)
     notes: list = field(default_factory=list)
     model_name: str = ""  #: the scenario fitted (before ``_fitted``)
+    offsets: list = field(default_factory=list)
+    status: str = ""
+
+    def __post_init__(self):
+        if not self.status:
+            self.status = "converged" if self.converged else "max_iterations"
+
+    @property
+    def stalled(self) -> bool:
+        return self.status == "stalled"
+
+    @property
+    def estimates(self) -> list:
+        """Parameters, then offsets (the order of :attr:`correlation`)."""
+        return list(self.parameters) + list(self.offsets)
 
     # -- figures -------------------------------------------------------------------------------
     def estimate(self, key: str) -> ParameterEstimate:
-        for p in self.parameters:
+        """The estimate of a free key, or of an offset by ``bias.<channel>``."""
+        for p in self.estimates:
             if p.key == key:
                 return p
         raise KeyError(key)
@@ -148,7 +182,7 @@ class FitResult:
         return {c.name: c.residual_rms for c in self.channels}
 
     def to_dict(self) -> dict:
-        keys = [p.key for p in self.parameters]
+        keys = [p.key for p in self.estimates]
         return {
             "scenario": self.model_name,
             "fitted_scenario": self.scenario.name,
@@ -157,6 +191,9 @@ class FitResult:
             "parameters": {p.key: {"value": p.value, "std": p.std, "initial": p.initial, "unit": p.unit,
                                    "std_measurement": p.std_measurement, "std_input": p.std_input}
                            for p in self.parameters},
+            "offsets": {p.key[len(BIAS_PREFIX):]: {"value": p.value, "std": p.std, "unit": p.unit,
+                                                   "std_measurement": p.std_measurement, "std_input": p.std_input}
+                        for p in self.offsets},
             "correlation": {a: {b: float(self.correlation[i, j]) for j, b in enumerate(keys)}
                             for i, a in enumerate(keys)},
             "residual_rms": self.residual_rms,
@@ -167,6 +204,9 @@ class FitResult:
             "segment_length_s": self.segment_length,
             "input_noise": self.input_noise,
             "converged": bool(self.converged),
+            "stalled": self.stalled,
+            "status": self.status,
+            "message": self.message,
             "iterations": self.iterations,
             "evaluations": self.evaluations,
             "seconds": self.seconds,
@@ -176,16 +216,25 @@ class FitResult:
     def text(self) -> str:
         lines = [f"fit of {self.model_name} to {self.bag} ({self.window[0]:g}-{self.window[1]:g} s, "
                  f"{len(self.segments)} segment{'s' if len(self.segments) != 1 else ''})"]
-        width = max(len(p.key) for p in self.parameters)
+        width = max(len(p.key) for p in self.estimates)
         for p in self.parameters:
-            rel = p.relative_std * 100
-            lines.append(f"  {p.key:<{width}}  {p.value:12.6g} ± {p.std:.3g} {p.unit}  ({rel:.2g} %; "
-                         f"started at {p.initial:g})")
-        if len(self.parameters) > 1:
-            keys = [p.key for p in self.parameters]
+            if p.constrained:
+                lines.append(f"  {p.key:<{width}}  {p.value:12.6g} ± {p.std:.3g} {p.unit}  "
+                             f"({p.relative_std * 100:.2g} %; started at {p.initial:g})")
+            else:
+                lines.append(f"  {p.key:<{width}}  {p.value:12.6g} ± NaN {p.unit}  (not constrained; started at "
+                             f"{p.initial:g})")
+        if self.offsets:
+            lines.append("  offsets (measured = model + offset):")
+            for p in self.offsets:
+                std = f"{p.std:.3g}" if p.constrained else "NaN (not constrained)"
+                lines.append(f"    {p.key:<{width}}  {p.value:+12.6g} ± {std} {p.unit}")
+        if len(self.estimates) > 1:
+            keys = [p.key for p in self.estimates]
             lines.append("  correlation:")
             for i, k in enumerate(keys):
-                row = " ".join(f"{self.correlation[i, j]:+.3f}" for j in range(len(keys)))
+                row = " ".join(f"{c:+.3f}" if math.isfinite(c) else "   NaN"
+                               for c in (float(self.correlation[i, j]) for j in range(len(keys))))
                 lines.append(f"    {k:<{width}}  {row}")
         lines.append("  residual rms (noise sigma used):")
         for c in self.channels:
@@ -194,7 +243,7 @@ class FitResult:
             how = (f"carried into the standard errors by {self.input_draws} draws" if self.input_draws
                    else "not in the standard errors: no draws")
             lines.append(f"  input noise {self.input_noise:.3g} {self.input_unit} ({how})")
-        state = "converged" if self.converged else "NOT converged"
+        state = STATUS_TEXT.get(self.status, self.status)
         lines.append(f"  {state} ({self.message}) after {self.iterations} iterations, {self.evaluations} model "
                      f"evaluations, {self.seconds:.1f} s")
         lines += [f"  note: {n}" for n in self.notes]
@@ -213,7 +262,12 @@ class FitResult:
         lines = [f"Scenario {self.scenario.name}: {self.model_name} fitted by sommer-twin fit to {self.bag}",
                  f"window {self.window[0]:g}-{self.window[1]:g} s; estimates (± standard error):"]
         for p in self.parameters:
-            lines.append(f"  {p.key} = {p.value:.8g} ± {p.std:.3g} {p.unit} (was {p.initial:g})")
+            std = f"{p.std:.3g}" if p.constrained else "NaN (not constrained by the data)"
+            lines.append(f"  {p.key} = {p.value:.8g} ± {std} {p.unit} (was {p.initial:g})")
+        for p in self.offsets:  # the sensor's, not the machine's: not part of the scenario
+            lines.append(f"  offset of {p.key[len(BIAS_PREFIX):]} (the rig's sensor, not in the model) = "
+                         f"{p.value:+.6g} ± {p.std:.3g} {p.unit}")
+        lines.append(f"fit {STATUS_TEXT.get(self.status, self.status)}: {self.message}")
         if self.warnings:
             lines += [f"warning: {w}" for w in self.warnings]
         lines.append("SI units throughout; loads with --scenario PATH and --ros-args --params-file PATH.")

@@ -27,31 +27,94 @@ through log/logit transforms (:class:`~.problem.FreeParameter`).
 Convergence: the cost is half the sum of residuals weighted by 1/sigma, so a cost
 decrease below ``tol`` (1e-3) moves the estimate by well under a tenth of a standard
 error; once the weights are the residuals' own (cost ~ rows/2), ``rtol`` 1e-8 of the
-cost is of the same order.
+cost is of the same order.  Where no damped step lowers the cost at all, the gradient
+decides: if the Gauss-Newton model itself promises less than that tolerance (the
+decrease ``-g.dx / 2`` of its undamped step), the iterate is a minimum to within it and
+the fit has *converged*; if it promises more, the iterate is not a minimum -- a model
+that is not smooth there, or a Jacobian the finite differences got wrong -- and the fit
+has *stalled* (:attr:`LMResult.status`).
+
+Standard errors (:func:`parameter_covariance`): the inverse of the Schur complement,
+except in the directions the data do not determine -- a Jacobian column that is zero
+(or at the level of rounding), one the finite differences could not take because the
+model diverges on both sides, a parameter the segment starts absorb, a (near-)singular
+Schur complement.  Those parameters get NaN, never the 0 that a pseudo-inverse assigns
+to a direction without information.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["LMResult", "levenberg_marquardt", "jacobian", "ArrowSystem"]
+__all__ = ["LMResult", "levenberg_marquardt", "jacobian", "Jacobians", "ArrowSystem", "parameter_covariance",
+           "CONVERGED", "STALLED", "MAX_ITERATIONS", "SINGULAR", "ROUNDING"]
+
+#: :attr:`LMResult.status`: an accepted step lowered the cost by less than the tolerance, or
+#: no step lowers it and the Gauss-Newton model promises less than the tolerance either
+CONVERGED = "converged"
+#: no damped step lowers the cost although the Gauss-Newton model promises more than the tolerance
+STALLED = "stalled"
+#: the iteration limit came first
+MAX_ITERATIONS = "max_iterations"
+#: Marquardt damping (relative to the diagonal) of the step whose predicted decrease judges a
+#: stall: it leaves the determined directions alone and keeps a direction with no information
+#: (eigenvalue below 1e-6 of the diagonal) from promising a decrease nobody can have
+_JUDGE_DAMPING = 1e-6
+#: an eigenvalue of the Schur complement scaled to unit diagonal below this is no information:
+#: the forward differences (step 1e-6) err by ~1e-6 of a column, so a pair of columns closer
+#: than that to parallel (eigenvalue ~ their difference squared, < 1e-10) is not resolved
+SINGULAR = 1e-10
+#: a parameter whose Schur diagonal is below this fraction of its Gauss-Newton diagonal is
+#: all but absorbed by the segment starts
+_ABSORBED = 1e-10
+#: a Jacobian column whose residual change over its finite-difference step is below this
+#: fraction of the weighted prediction's norm is rounding (the RK4 kernel's accumulated
+#: rounding is ~1e-14 of a state over a segment), not information
+ROUNDING = 1e-12
+
+
+class Jacobians(NamedTuple):
+    """Forward-difference Jacobians at one point.
+
+    ``jp`` (rows, p): by the parameters; ``js`` (rows, m): by the segments' initial
+    states; ``diverged``: indices of the parameters whose column could not be taken
+    because the model diverges on both sides (their column is 0).
+    """
+
+    jp: np.ndarray
+    js: np.ndarray
+    diverged: tuple = ()
 
 
 @dataclass
 class LMResult:
-    """Where Levenberg-Marquardt stopped (internal parameter values)."""
+    """Where Levenberg-Marquardt stopped (internal parameter values).
+
+    ``status`` is :data:`CONVERGED`, :data:`STALLED` or :data:`MAX_ITERATIONS`;
+    ``message`` says why in words.
+    """
 
     phi: np.ndarray
     nuisance: np.ndarray
     residuals: np.ndarray
     cost: float
     iterations: int
-    converged: bool
+    status: str
     message: str
-    #: (J_p, J_s) of the last iteration (at the iterate before the last, tiny, step)
-    jacobians: tuple = None
+    #: :class:`Jacobians` of the last iteration (at the iterate before the last, tiny, step)
+    jacobians: Jacobians = None
+
+    @property
+    def converged(self) -> bool:
+        """A real convergence (not a stall, not the iteration limit)."""
+        return self.status == CONVERGED
+
+    @property
+    def stalled(self) -> bool:
+        return self.status == STALLED
 
 
 class ArrowSystem:
@@ -119,27 +182,133 @@ class ArrowSystem:
             self._schur = S
         return self._schur
 
-    def parameter_shift(self, dr) -> np.ndarray:
-        """Linearised change of the parameter estimate when the residuals change by ``dr``."""
+    def predicted_decrease(self, mu: float = _JUDGE_DAMPING) -> float:
+        """Cost decrease the Gauss-Newton model promises for the step damped by ``mu``:
+        ``-(g . dx) / 2`` (exact for the undamped step of a linear model), 0 where the
+        step cannot be solved."""
+        try:
+            dphi, ds = self.step(mu)
+        except np.linalg.LinAlgError:
+            return 0.0
+        g_dx = float(self.gp @ dphi) + sum(float(g @ d) for g, d in zip(self.gs, ds))
+        value = -0.5 * g_dx
+        return value if math.isfinite(value) else 0.0
+
+    def parameter_shift(self, dr, keep=None) -> np.ndarray:
+        """Linearised change of the parameter estimate when the residuals change by ``dr``.
+
+        ``keep`` (indices): move only these parameters, the others held at their values
+        (the parameters the data determine; :func:`parameter_covariance`)."""
         g = self.jp.T @ dr
         for rows, B, Di in zip(self.seg_rows, self.B, self.d_inverse):
             if self.m:
                 g -= B @ (Di @ (self.js[rows].T @ dr[rows]))
-        return -np.linalg.solve(self.schur(), g)
+        if keep is None:
+            return -np.linalg.solve(self.schur(), g)
+        keep = np.asarray(keep, dtype=np.int64)
+        out = np.full(self.p, np.nan)
+        out[keep] = -np.linalg.solve(self.schur()[np.ix_(keep, keep)], g[keep])
+        return out
 
 
-def jacobian(residual, phi, nuisance, r0, phi_steps, state_scales, seg_rows):
-    """Forward-difference Jacobians ``(J_p, J_s)`` at ``(phi, nuisance)``.
+def parameter_covariance(information, scale: float, *, columns=None, steps=None, prediction_norm: float = 0.0,
+                         diverged=(), gauss_newton=None):
+    """Covariance of the parameters from the information the data hold on them.
+
+    ``scale * S^-1`` over the parameters the data determine; NaN rows and columns for
+    the others, each with its reason.  Not determined: a parameter whose Jacobian column
+    the model's divergence on both sides left at 0 (``diverged``), one whose column is
+    zero or at the level of rounding (its residual change over the finite-difference step
+    ``steps[j]`` below :data:`ROUNDING` of ``prediction_norm``), one whose Schur diagonal
+    is below 1e-10 of its Gauss-Newton diagonal (the segment starts absorb it), and every
+    parameter with a share in an eigenvector of the Schur complement (scaled to unit
+    diagonal) whose eigenvalue is below :data:`SINGULAR` (the data see only a combination
+    of them).  The others' covariance is that with the undetermined ones held at their
+    values.
+
+    Parameters
+    ----------
+    information : ndarray (p, p)
+        The undamped Schur complement (:meth:`ArrowSystem.schur`), in the internal units.
+    scale : float
+        The residual variance s^2 (dimensionless: residuals are weighted by 1/sigma).
+    columns : ndarray (rows, p), optional
+        The parameters' Jacobian columns (for the rounding test).
+    steps : ndarray (p,), optional
+        Their finite-difference steps (internal units; NaN or 0 for a column known exactly).
+    prediction_norm : float
+        Norm of the weighted model prediction (model / sigma) at the optimum.
+    diverged : sequence of int
+        Parameters whose column could not be taken (:attr:`Jacobians.diverged`).
+    gauss_newton : ndarray (p, p), optional
+        ``J_p^T J_p`` (for the absorbed test).
+
+    Returns
+    -------
+    (ndarray (p, p), dict)
+        The covariance (internal units) and ``{index: reason}`` of the undetermined ones.
+    """
+    S = np.asarray(information, dtype=np.float64)
+    p = S.shape[0]
+    reasons = {}
+    for j in diverged:
+        reasons[int(j)] = "the model diverges on both sides of its value"
+    if columns is not None and steps is not None:
+        norms = np.linalg.norm(columns, axis=0)
+        for j in range(p):
+            h = float(steps[j])
+            if j not in reasons and h > 0 and norms[j] * h <= ROUNDING * prediction_norm:
+                reasons[j] = "the residuals do not change with it"
+    diag = np.diag(S).copy()
+    for j in range(p):
+        if j in reasons:
+            continue
+        own = float(gauss_newton[j, j]) if gauss_newton is not None else math.nan
+        if own > 0 and not diag[j] > _ABSORBED * own:  # (a Schur diagonal that rounding left <= 0 too)
+            reasons[j] = "the segments' starting states absorb its effect"
+        elif not (diag[j] > 0 and math.isfinite(diag[j])):
+            reasons[j] = "the residuals do not change with it"
+    keep = [j for j in range(p) if j not in reasons]
+    if len(keep) > 1:
+        d = np.sqrt(diag[keep])
+        scaled = S[np.ix_(keep, keep)] / np.outer(d, d)
+        lam, vec = np.linalg.eigh(0.5 * (scaled + scaled.T))
+        null = lam < SINGULAR
+        if np.any(null):
+            share = np.sum(vec[:, null] ** 2, axis=1)
+            for i, j in enumerate(keep):
+                if share[i] > 1e-6:
+                    reasons[j] = "the data determine it only in a combination with others"
+            keep = [j for j in range(p) if j not in reasons]
+    cov = np.full((p, p), np.nan)
+    if keep:
+        idx = np.ix_(keep, keep)
+        try:
+            cov[idx] = scale * np.linalg.inv(S[idx])
+        except np.linalg.LinAlgError:
+            for j in keep:
+                reasons[j] = "the data determine it only in a combination with others"
+            keep = []
+    return cov, reasons
+
+
+def jacobian(residual, phi, nuisance, r0, phi_steps, state_scales, seg_rows, linear=None) -> Jacobians:
+    """Forward-difference Jacobians at ``(phi, nuisance)``.
 
     ``residual(phi, nuisance)`` returns the residual vector (or None where the model
-    diverges: then the step is taken backwards).  One evaluation per parameter, one per
-    initial-state component for all segments together.
+    diverges: then the step is taken backwards; where it diverges both ways the column is
+    0 and the parameter is listed in :attr:`Jacobians.diverged`).  One evaluation per
+    parameter, one per initial-state component for all segments together.  ``linear``
+    (rows, b): the exact columns of the last b parameters, which enter the residuals
+    linearly (per-channel offsets): no evaluation for them.
     """
     rows = r0.size
     p = phi.size
     m = nuisance.shape[1]
+    b = 0 if linear is None else linear.shape[1]
     jp = np.empty((rows, p))
-    for j in range(p):
+    diverged = []
+    for j in range(p - b):
         for sign in (1.0, -1.0):
             h = sign * phi_steps[j]
             ph = phi.copy()
@@ -150,6 +319,9 @@ def jacobian(residual, phi, nuisance, r0, phi_steps, state_scales, seg_rows):
                 break
         else:
             jp[:, j] = 0.0
+            diverged.append(j)
+    if b:
+        jp[:, p - b:] = linear
     js = np.empty((rows, m))
     for q in range(m):
         for sign in (1.0, -1.0):
@@ -164,11 +336,12 @@ def jacobian(residual, phi, nuisance, r0, phi_steps, state_scales, seg_rows):
                 break
         else:
             js[:, q] = 0.0
-    return jp, js
+    return Jacobians(jp, js, tuple(diverged))
 
 
 def levenberg_marquardt(residual, phi0, nuisance0, phi_steps, state_scales, seg_rows, *, tol: float = 1e-3,
-                        rtol: float = 1e-8, max_iterations: int = 60, mu0: float = 1.0, callback=None) -> LMResult:
+                        rtol: float = 1e-8, max_iterations: int = 60, mu0: float = 1.0, linear=None,
+                        callback=None) -> LMResult:
     """Minimise ``0.5 |residual(phi, nuisance)|^2`` over parameters and initial states.
 
     Parameters
@@ -186,18 +359,24 @@ def levenberg_marquardt(residual, phi0, nuisance0, phi_steps, state_scales, seg_
     seg_rows : list of slice
         Residual rows of each segment.
     tol, rtol : float
-        Stop when an accepted step lowers the cost by less than ``tol`` or ``rtol`` times
-        the cost (the second ends the first pass early when the residual weights are still
-        far too large, as for a noise-free bag, where the first guess of the noise is tiny).
+        Converged when an accepted step lowers the cost by less than ``tol`` or ``rtol``
+        times the cost (the second ends the first pass early when the residual weights are
+        still far too large, as for a noise-free bag, where the first guess of the noise is
+        tiny) -- or when no damped step lowers it and the Gauss-Newton step promises less
+        than that either.  No step lowering it while the Gauss-Newton step promises more
+        is a stall.
     mu0 : float
         Initial Marquardt damping (1: cautious first steps; a Gauss-Newton first step
         from a 10 % wrong model overshoots into another basin).
+    linear : ndarray (rows, b), optional
+        Exact Jacobian columns of the last b parameters (:func:`jacobian`).
     callback : callable, optional
         ``callback(iteration, cost, phi)`` after each accepted step.
 
     Returns
     -------
     LMResult
+        ``status`` :data:`CONVERGED`, :data:`STALLED` or :data:`MAX_ITERATIONS`.
     """
     phi = np.asarray(phi0, dtype=np.float64).copy()
     nu = np.asarray(nuisance0, dtype=np.float64).copy()
@@ -206,9 +385,10 @@ def levenberg_marquardt(residual, phi0, nuisance0, phi_steps, state_scales, seg_
         raise FloatingPointError("the model diverges at the starting values")
     cost = 0.5 * float(r @ r)
     mu = mu0
+    jac = None
     for it in range(1, max_iterations + 1):
-        jp, js = jacobian(residual, phi, nu, r, phi_steps, state_scales, seg_rows)
-        system = ArrowSystem(jp, js, r, seg_rows)
+        jac = jacobian(residual, phi, nu, r, phi_steps, state_scales, seg_rows, linear)
+        system = ArrowSystem(jac.jp, jac.js, r, seg_rows)
         accepted = False
         while mu < 1e12:
             try:
@@ -230,10 +410,18 @@ def levenberg_marquardt(residual, phi0, nuisance0, phi_steps, state_scales, seg_
             mu *= 10.0
         if callback is not None:
             callback(it, cost, phi)
+        limit = max(tol, rtol * cost)
         if not accepted:
-            return LMResult(phi, nu, r, cost, it, True, "no damped step lowers the cost further", (jp, js))
-        if decrease < max(tol, rtol * cost):
-            return LMResult(phi, nu, r, cost, it, True, f"cost decrease {decrease:.2g} < {max(tol, rtol * cost):.2g}",
-                            (jp, js))
-    return LMResult(phi, nu, r, cost, max_iterations, False, f"not converged in {max_iterations} iterations",
-                    (jp, js))
+            promised = system.predicted_decrease()
+            if promised < limit:
+                return LMResult(phi, nu, r, cost, it, CONVERGED,
+                                f"no step lowers the cost; the Gauss-Newton step promises {promised:.2g} < "
+                                f"{limit:.2g}", jac)
+            return LMResult(phi, nu, r, cost, it, STALLED,
+                            f"stalled: no damped step lowers the cost, though the gradient promises a decrease of "
+                            f"{promised:.3g} (> {limit:.2g}): the model is not smooth here or its finite-difference "
+                            "Jacobian is wrong", jac)
+        if decrease < limit:
+            return LMResult(phi, nu, r, cost, it, CONVERGED, f"cost decrease {decrease:.2g} < {limit:.2g}", jac)
+    return LMResult(phi, nu, r, cost, max_iterations, MAX_ITERATIONS,
+                    f"not converged in {max_iterations} iterations", jac)
