@@ -1,5 +1,5 @@
 """The detector's and supervisor's evaluation: a representative subset of the rows of
-``sommer-twin evaluate`` (the full matrix is the command's, and docs/supervision.md's table),
+``sommer-twin evaluate`` (the full matrix is the command's; docs/evaluation.md describes it),
 plants that differ from the model included, every verdict recomputed here from the run's
 own records -- and a supervisor that lies, or gives up, fails it."""
 import math

@@ -8,7 +8,7 @@ its detector (the supervisor goes stale; a restarted detector publishes from the
 present), a 10 s SIGSTOP of the supervisor (no false stale, ``reached`` kept), and a
 second supervisor (it stands by with an ERROR).  Every verdict is the plant's record
 (rotor speed, motor voltage), and no ``supervisor/status`` instant ever carries two
-contents.  The figures of ``docs/faults.md`` are printed (``pytest -s``).  Then ``up``
+contents.  The wall times measured are printed (``pytest -s``).  Then ``up``
 restarts a crashed node, and with ``--no-respawn`` stops.
 """
 from __future__ import annotations

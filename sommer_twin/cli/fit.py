@@ -5,8 +5,8 @@
     sommer-twin fit BAG --scenario NAME --free KEY [--free KEY ...] [--set KEY=VALUE ...]
         [--window T0:T1] [--remap TWIN:=BAG ...] [--out FITTED.yaml] [--json FILE] [--plot FILE.png]
 
-The estimate, its numerics and the walk-through are in ``docs/calibration.md``; the
-logic is :mod:`sommer_twin.calibration` (no ROS).
+The walk-through is ``docs/calibration.md``, the estimate and its numerics
+``docs/fitting.md``; the logic is :mod:`sommer_twin.calibration` (no ROS).
 """
 from __future__ import annotations
 
