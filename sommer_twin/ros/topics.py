@@ -79,7 +79,7 @@ class StandbyReader:
     For a topic a node needs only now and then but cannot ask for later -- the motor keeps
     the rotor's last ``rotor/whirl`` to mirror it should the rotor die, when the dead
     rotor's history is gone with it.  Taken by a callback, those 1,000 messages a simulated
-    second cost the motor a callback each (what that costs the graph: docs/timing.md).  The reader is
+    second would cost the motor a callback each, on the lockstep's path.  The reader is
     the node's own (graph tools list it under the node), created through rclpy's
     implementation as ``Node.create_subscription`` does, but not registered with the node,
     so executors never see it; where that implementation is not as expected it falls back
