@@ -21,8 +21,8 @@ composes them into numba-compiled kernels:
     makes the split exact.
 
 Why numba: the node set steps these models every millisecond and threshold searches
-need hundreds of transients; a compiled RK4 is ~50x faster than ``solve_ivp`` here
-(see ``bench/bench_kernel.py``).
+need hundreds of transients; a compiled RK4 is many times faster than ``solve_ivp``
+(``bench/bench_kernel.py`` prints by how much).
 
 Why module-level kernels with a model id: numba caches compiled code on disk only for
 module-level functions, not for closures.  ``run`` and ``advance_structure`` therefore

@@ -73,8 +73,8 @@ PRESENT_AFTER_PAUSE = 2.0
 #: s of awake time a paused process gives the detector on top of its timeout: the statuses
 #: published while it was stopped are lost at the socket, and a reliable reader delivers the
 #: newer ones only once the gap is repaired, on one of the writer's next heartbeats (Fast DDS:
-#: every 3 s).  Two periods: with one, CI once saw no status 5 s after a 10 s SIGSTOP (the
-#: 2 s timeout and 3 s grace), a first repair round missed
+#: every 3 s).  Two heartbeat periods, so that a first repair round that misses is not taken
+#: for a dead detector
 WAKE_GRACE = 6.0
 
 

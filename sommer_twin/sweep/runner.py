@@ -112,9 +112,8 @@ def local_worker_environ() -> dict:
 
     Dask sets it (65536) so that workers hand freed memory back to the OS; setting it
     at all also switches off glibc's adaptive mmap threshold, so every transient's
-    multi-MB record arrays are mmapped, page-faulted and zeroed afresh: measured ~8 %
-    slower points (81 -> 87 ms for a 100 s Section 5 transient).  The thread limits
-    (OMP/MKL/OPENBLAS = 1) stay.
+    multi-MB record arrays are mmapped, page-faulted and zeroed afresh, and every point
+    is slower for it.  The thread limits (OMP/MKL/OPENBLAS = 1) stay.
     """
     import dask
     import distributed  # noqa: F401  (loads distributed's configuration defaults)
@@ -360,7 +359,7 @@ def task_chunks(pending, per_task: int, n_workers: int) -> list[tuple]:
     """Consecutive points in tasks of ``per_task``, except the last ``2 n_workers``
     tasks' worth, which go one point per task: Dask runs the tasks of a map roughly in
     order, so the last round, where workers fall idle one by one, is made of short
-    tasks (measured: the idle tail was most of the time outside tasks)."""
+    tasks (the idle tail is most of a map's time outside tasks)."""
     if per_task <= 1:
         return [(p,) for p in pending]
     tail = min(len(pending), 2 * max(1, n_workers) * per_task)
