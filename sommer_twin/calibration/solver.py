@@ -18,10 +18,9 @@ evaluations per iteration, whatever K.
 
 Why not ``scipy.optimize.least_squares``: dense, its exact solver needs the full
 (rows x (p + K m)) Jacobian (280 MB for 70 s at 500 Hz with 35 segments); with
-``jac_sparsity`` and the iterative ``lsmr`` trust-region solver it stopped at
-``xtol`` with the nuisance gradient far from zero, k_m and R_m 2 standard errors off
-(measured on Section 5), after 158-2,592 evaluations where this solve took 144-207.  The exact arrow solve
-converges in 10-15 iterations.  Bounds need no special handling: the parameters enter
+``jac_sparsity`` and the iterative ``lsmr`` trust-region solver it stops at ``xtol``
+with the nuisance gradient far from zero, short of the optimum, after many times the
+evaluations the exact arrow solve needs.  Bounds need no special handling: the parameters enter
 through log/logit transforms (:class:`~.problem.FreeParameter`).
 
 Convergence: the cost is half the sum of residuals weighted by 1/sigma, so a cost
