@@ -109,10 +109,6 @@ class ZonePrediction:
                 return z
         return None
 
-    def zones_below(self, speed: float) -> list:
-        """Zones a coast-up to ``speed`` must pass (their band starts below it), ascending."""
-        return [z for z in sorted(self.zones, key=lambda z: z.low) if z.low < speed]
-
     def summary(self) -> str:
         lines = [f"capture zones of {self.scenario}:"]
         unit = self.command_unit

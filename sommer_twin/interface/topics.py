@@ -265,10 +265,6 @@ class NodeSpec:
     aliases: tuple = ()
 
     @property
-    def entry_point(self) -> str:
-        return f"{self.executable} = {self.module}:main"
-
-    @property
     def entry_points(self) -> list[str]:
         """The executable's and its aliases' ``console_scripts`` lines."""
         return [f"{name} = {self.module}:main" for name in (self.executable, *self.aliases)]

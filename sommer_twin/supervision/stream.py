@@ -38,15 +38,6 @@ class BlockAssembler:
         self.next_instant = 0  #: the control instant the next block ends at
         self.done = -1         #: the last instant handed out
 
-    def start_at(self, k: int) -> None:
-        """Begin at exchange ``k`` (a detector joining a running twin): the first block is
-        the control instant at or after it alone."""
-        self.next_instant = -(-int(k) // self.n) * self.n
-        self.done = self.next_instant - 1
-        for store in (self.motor, self.rotor, self.whirl):
-            for old in [j for j in store if j <= self.done]:
-                del store[old]
-
     def add_motor(self, k: int, voltage: float, current: float) -> None:
         if k > self.done:
             self.motor[k] = (voltage, current)
