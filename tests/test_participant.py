@@ -56,6 +56,7 @@ class Port:
         self.bus, self.role, self.identity = bus, role, identity
         self.published, self.mirrors, self.lines, self.errors, self.stops = [], [], [], [], []
         self.warnings, self.fallbacks, self.announcements = [], [], []
+        self.abandoned = []
         self.gate_mirrors = 0
         self.mirror_complete = True
 
@@ -90,6 +91,9 @@ class Port:
     def publish_gate_mirror(self) -> bool:
         self.gate_mirrors += 1
         return True
+
+    def abandon(self, text, stamp_ns):
+        self.abandoned.append(text)
 
 
 class Bus:
@@ -608,6 +612,52 @@ def test_a_held_motor_offers_the_last_status_then_steps_on_under_the_safe_comman
     assert any("no supervisor/status" in e and "safe command 30" in e for e in port.errors), port.errors
     run_to(bus, 300)
     assert bus.states("motor")[300][0].voltage == 30.0
+
+
+def test_a_supervised_motor_waits_for_a_starting_supervisor_past_the_lease_and_leases_from_its_first_status():
+    """A supervisor that takes 20 s to start (cold kernel caches) is not a dead one: the
+    motor holds at its first control instant, says so once and every 5 s, never falls back;
+    the 5 s lease counts from the supervisor's first status."""
+    bus = Bus(WallClock())
+    motor = bus.add("motor", gate=CommandGate(20), gate_wait=5.0, gate_join_wait=60.0)
+    bus.add("rotor")
+    for node in bus.nodes.values():
+        node.start()
+    bus.pump()
+    port = bus.ports["motor"]
+    bus.tick(20.0)
+    assert motor.k == 20 and port.fallbacks == [] and port.errors == [] and port.abandoned == []
+    waits = [(level, text) for level, text in port.lines if "to join" in text]
+    assert waits[0][0] == "info" and "waiting for the supervisor to join (supervisor/status) before t = 0.020 s: " \
+        "up to 60 s" in waits[0][1], waits
+    assert len(waits) == 4 and all(level == "warning" for level, _ in waits[1:]), waits  # 0, 5, 10, 15 s
+    motor.status_arrived(0, 0, "supervisor_node/1", 30.0)  # joined at last
+    bus.pump()
+    assert motor.k == 40 and motor.held_by() is not None
+    bus.tick(4.5)
+    assert port.fallbacks == [] and motor.k == 40, "the lease runs from the first status, not from the hold"
+    bus.tick(1.0)
+    assert port.fallbacks == [(30.0, CLOCK.time(40))] and motor.k > 40
+
+
+def test_a_supervised_motor_whose_supervisor_never_joins_exits_non_zero():
+    bus = Bus(WallClock())
+    motor = bus.add("motor", gate=CommandGate(20), gate_wait=5.0, gate_join_wait=60.0)
+    bus.add("rotor")
+    for node in bus.nodes.values():
+        node.start()
+    bus.pump()
+    port = bus.ports["motor"]
+    bus.tick(59.0)
+    assert port.abandoned == [] and motor.exit_code == 0
+    bus.tick(1.5)
+    assert len(port.abandoned) == 1 and motor.exit_code == 1 and motor.abandoned
+    assert "the supervisor never joined: no supervisor/status in 60 s" in port.abandoned[0], port.abandoned
+    assert port.fallbacks == [] and motor.k == 20
+    motor.status_arrived(0, 0, "supervisor_node/late", 30.0)  # too late: it stays stopped
+    bus.pump()
+    bus.tick(1.0)
+    assert motor.k == 20 and len(port.abandoned) == 1
 
 
 def test_a_supervised_motor_applies_each_command_at_its_control_instant(reference):

@@ -83,19 +83,20 @@ from .lockstep import Lockstep
 from .steppers import ExchangeClock, SimulationDiverged, Stepper
 
 __all__ = ["LockstepParticipant", "ParticipantIO", "ParticipantNames", "CommandGate", "HISTORY_WAIT",
-           "JOIN_QUIET", "STALL_MIRROR_AFTER", "PEER_BUFFER", "ERROR_EVERY"]
+           "JOIN_QUIET", "STALL_MIRROR_AFTER", "PEER_BUFFER", "ERROR_EVERY", "JOIN_REPORT_EVERY"]
 
 #: s a starting participant waits, once its peer's publisher is discovered, for anything
 #: from that peer (its transient-local history, its mirror, its "joining" announcement)
 #: before starting from t = 0 with a warning.  Only a peer that never says anything ends
-#: this way: a peer that is starting announces it, a running one has a history.  Fast DDS
-#: took ~1.1 s to deliver the first sample of a 10,000-deep history to a new reader on an
-#: idle machine, and more than 3 s with both cores busy (a restarted rotor then started a
-#: new run beside a twin at t = 10.5 s).
+#: this way: a peer that is starting announces it, a running one has a history.  Generous,
+#: because delivering the first sample of a 10,000-deep history to a new reader can take
+#: seconds on a loaded machine, and a participant that gave up on it early would start a
+#: second run beside a running twin.
 HISTORY_WAIT = 30.0
 #: s without a new peer sample after which a rejoining participant takes the peer's
 #: history as complete (the peer is stalled, waiting for it) and may resume from its
-#: mirror.  0.2 s was too short on a loaded CI machine (a 10,000-deep history in bursts).
+#: mirror.  Long enough that the pauses between the bursts a deep history arrives in on a
+#: loaded machine are not taken for its end.
 JOIN_QUIET = 1.0
 #: s a joining participant that holds only t = 0 of its discovered peer waits before starting fresh
 FRESH_AFTER_T0 = 0.3
@@ -109,6 +110,8 @@ PACE_SHORTFALL = 0.9
 PEER_BUFFER = 64
 #: s between two reports of the same ERROR text
 ERROR_EVERY = 5.0
+#: s between two "still waiting for the supervisor to join" lines
+JOIN_REPORT_EVERY = 5.0
 
 
 class CommandGate:
@@ -285,6 +288,10 @@ class ParticipantIO(Protocol):
     def stopped(self, k: int, text: str) -> None:
         """The simulation stopped at exchange ``k`` (the stepper diverged): report it."""
 
+    def abandon(self, text: str, stamp_ns: int) -> None:
+        """The participant cannot run (the supervisor it waits for never joined): an ERROR,
+        and the node exits with a non-zero status."""
+
 
 @dataclass(frozen=True)
 class ParticipantNames:
@@ -321,6 +328,15 @@ class LockstepParticipant:
         s to wait for a peer before starting fresh (0: start at :meth:`start`).
     gate : CommandGate, optional
         Supervised lockstep (the motor with ``supervised``).
+    gate_wait : float
+        s of wall time the motor waits at a control instant for a supervisor that has
+        joined (the lease) before it steps on under the supervisor's safe command.
+    gate_join_wait : float
+        s of wall time the motor waits at its first control instant for the supervisor to
+        *join* (its first status): a supervisor still starting (importing, compiling its
+        kernels, computing its plan tables) is not a dead one.  If none joins in that time
+        the participant gives up (:meth:`ParticipantIO.abandon`): an unsupervised run of a
+        graph started supervised is not what was asked for.
     wall_clock : callable
         Monotonic wall-clock seconds (``time.monotonic``; tests pass their own).
     """
@@ -328,7 +344,7 @@ class LockstepParticipant:
     def __init__(self, stepper: Stepper, clock: ExchangeClock, io: ParticipantIO, names: ParticipantNames, *,
                  real_time_factor: float = 0.0, stop_time: float = math.inf, peer_timeout: float = 2.0,
                  join_wait: float = 5.0, gate: CommandGate | None = None, gate_wait: float = 5.0,
-                 wall_clock: Callable[[], float] = time.monotonic):
+                 gate_join_wait: float = 60.0, wall_clock: Callable[[], float] = time.monotonic):
         self.stepper = stepper
         self.clock = clock
         self.io = io
@@ -337,7 +353,13 @@ class LockstepParticipant:
         #: s of wall time the motor waits at a control instant for the supervisor before it
         #: steps on without it, under the safe command the supervisor declared
         self.gate_wait = float(gate_wait)
+        #: s of wall time the motor waits for the supervisor to join (its first status)
+        self.gate_join_wait = float(gate_join_wait)
+        #: the participant gave up (the supervisor never joined): the node exits non-zero
+        self.abandoned = False
         self._held_since = None
+        self._held_at = None
+        self._join_reported = -math.inf
         self._gate_mirrored = False
         self._announced: set = set()
         self._wall = wall_clock
@@ -632,17 +654,22 @@ class LockstepParticipant:
         self._check_gate(now)
 
     def _check_gate(self, now: float) -> None:
-        """Held at a control instant: after STALL_MIRROR_AFTER s, offer the supervisor's last
-        status on its mirror (once per hold: what a restarted supervisor resumes from);
-        after ``follow_after`` s, follow a restarted supervisor; after ``gate_wait`` s the
-        supervisor is dead or silent: step on without it, under the safe command it last
-        declared, with an ERROR."""
-        if self.gate is None or self.held_by() is None:
+        """Held at a control instant.  Before the supervisor has joined (no status yet), wait
+        for it up to ``gate_join_wait`` s, saying so at once and every
+        :data:`JOIN_REPORT_EVERY` s, then give up (:meth:`ParticipantIO.abandon`).  Once it
+        has joined: after STALL_MIRROR_AFTER s, offer its last status on its mirror (once per
+        hold: what a restarted supervisor resumes from); after ``follow_after`` s, follow a
+        restarted supervisor; after ``gate_wait`` s (the lease) the supervisor is dead or
+        silent: step on without it, under the safe command it last declared, with an ERROR."""
+        if self.gate is None or self.abandoned or self.held_by() is None:
             self._held_since = None
             self._gate_mirrored = False
             return
-        if self._held_since is None:
-            self._held_since = now
+        if self._held_since is None or self._held_at != self.lockstep.k:
+            self._held_since, self._held_at = now, self.lockstep.k  # a hold is one control instant's
+            self._gate_mirrored = False
+        if self.gate.identity is None:
+            self._wait_for_gate_join(now)
             return
         if not self._gate_mirrored and now - self._held_since >= STALL_MIRROR_AFTER:
             self._gate_mirrored = self.io.publish_gate_mirror()
@@ -665,12 +692,34 @@ class LockstepParticipant:
             self.io.fallback(safe, self.clock.time(k))
         self.advance()
 
+    def _wait_for_gate_join(self, now: float) -> None:
+        """No status from any supervisor yet: it is starting, or it is not there at all."""
+        waited = now - self._held_since
+        t = self.clock.time(self.lockstep.k)
+        if waited >= self.gate_join_wait:
+            self.abandoned = True
+            self.exit_code = 1
+            self.lockstep.stop_time = t - self.clock.step  # never step past it unsupervised
+            self.io.abandon(f"{self.names.gate_node} never joined: no {self.names.gate_topic} in "
+                            f"{self.gate_join_wait:g} s of waiting at t = {t:.3f} s (start a supervisor_node "
+                            f"with this twin's parameters, or run the motor with supervised: false)",
+                            self.clock.ns(self.lockstep.k))
+            return
+        if now - self._join_reported >= JOIN_REPORT_EVERY:
+            first = self._join_reported == -math.inf
+            self._join_reported = now
+            self.io.log("info" if first else "warning",
+                        f"waiting for {self.names.gate_node} to join ({self.names.gate_topic}) before "
+                        f"t = {t:.3f} s" + (f": up to {self.gate_join_wait:g} s" if first else
+                                            f": {waited:.0f} s so far, up to {self.gate_join_wait:g} s"))
+
     def _check_pace(self, now: float) -> None:
         """Paced to the wall clock and stepping, but slower than asked for PACE_WINDOW s:
         say so once (a WARN with the achieved figure), again only after it has kept up."""
         lockstep = self.lockstep
-        if lockstep.rtf <= 0 or lockstep.finished or lockstep.seconds_since_peer() > 1.0:
-            self._pace_ref = None  # not paced, done, or held by a missing peer (said elsewhere)
+        if (lockstep.rtf <= 0 or lockstep.finished or lockstep.seconds_since_peer() > 1.0
+                or self.held_by() is not None):
+            self._pace_ref = None  # not paced, done, or held by a missing peer or the gate (said elsewhere)
             return
         if self._pace_ref is None:
             self._pace_ref = (now, lockstep.k)
@@ -737,7 +786,8 @@ class LockstepParticipant:
         held = self.held_by()
         lockstep = self.lockstep
         if held and not lockstep.waiting_for_peer():
-            self.io.log("warning", f"waiting for {held} at t = {self.clock.time(lockstep.k):.3f} s")
+            if self.gate is not None and self.gate.identity is not None:  # before it joins: _check_gate says it
+                self.io.log("warning", f"waiting for {held} at t = {self.clock.time(lockstep.k):.3f} s")
             return
         if lockstep.waiting_for_peer() and lockstep.seconds_since_peer() >= self.peer_timeout:
             self.io.log("warning",

@@ -50,6 +50,8 @@ class LockstepNode(Node):
         self._topic_names: dict = {}
         #: optional hook called with (k, t) after each publish, t None when the simulation stops
         self.on_step = None
+        #: set by whoever spins the node (``node_main``): called with a reason when the node must exit
+        self.on_exit_request = None
         self.peer, self.own_mirror = peer, own_mirror
         self.scenario = scenario_from_parameters(self)
         self.clock_grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz")))
@@ -152,6 +154,13 @@ class LockstepNode(Node):
         self.exit_code = 1
         if self.on_step is not None:
             self.on_step(k, None)
+
+    def abandon(self, text: str, stamp_ns: int) -> None:
+        """The participant gave up (the supervisor never joined): ERROR, then exit 1."""
+        self.error(text, stamp_ns)
+        self.exit_code = 1
+        if self.on_exit_request is not None:
+            self.on_exit_request(text)
 
     def _send(self, pub, message) -> None:
         """Publish and count; a publish racing the context's shutdown is dropped."""

@@ -232,6 +232,8 @@ def node_main(node_class, args=None, errors=None, after=None) -> int:
             print(f"error: {text}", file=sys.stderr)
             return 2
         ros.add(node)
+        if hasattr(node, "on_exit_request"):  # a node that decides it cannot run ends the spin
+            node.on_exit_request = lambda reason: ros.stop.done() or ros.stop.set_result(reason)
         lower_priority(getattr(node, "process_niceness", 0))
         if hasattr(node, "finished"):
             ros.spin_until(lambda: node.finished, poll=0.2)
