@@ -38,3 +38,7 @@
       summary_window: 20.0         # s
       capture_ratio: 0.9           # captured if mean speed < 0.9 x vibration-free speed
       whirl_limit: 1.0             # m or rad, divergence limit
+    machine:                       # the machine's data sheet: enforced by the nodes and the supervisor
+      rated_speed: 120.0           # rad/s: the chapter's Figs. 5-6 reach omega* = 2 (98 rad/s), x ~1.25
+      supply_voltage: 60.0         # V: the chapter's largest input, 44.83 V (Fig. 5), x ~1.3
+      overspeed_margin: 0.1        # the drive trips at 1.1 x rated_speed

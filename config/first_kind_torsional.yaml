@@ -30,3 +30,8 @@
       summary_window: 10.0         # s
       capture_ratio: 0.9           # captured if mean output speed < 0.9 x vibration-free speed
       whirl_limit: 20.0            # rad, twist magnitude treated as divergence
+    machine:                       # the machine's data sheet: enforced by the nodes and the supervisor
+      rated_speed: 450.0           # rad/s (output shaft): 4 kV holds ~364 rad/s (Fig. 13's ramp), x ~1.25
+      supply_voltage: 5200.0       # V, geared motor: Fig. 13's 4 kV x 1.3
+      torque_limit: 1000.0         # N·m, torque drive: the chapter's largest input, 770 N·m (Fig. 12), x 1.3
+      overspeed_margin: 0.1        # the drive trips at 1.1 x rated_speed

@@ -33,3 +33,7 @@
       summary_window: 10.0       # s
       capture_ratio: 0.9         # captured if mean speed < 0.9 x V/k_m
       whirl_limit: 1.0           # m, whirl radius treated as divergence
+    machine:                     # the machine's data sheet: enforced by the nodes and the supervisor
+      rated_speed: 250.0         # rad/s: the chapter's largest speed, 200 rad/s (Figs. 22-23), x 1.25
+      supply_voltage: 130.0      # V: the chapter's largest input, 100 V (Figs. 22-23), x 1.3
+      overspeed_margin: 0.1      # the drive trips at 1.1 x rated_speed

@@ -33,3 +33,7 @@
       summary_window: 10.0       # s
       capture_ratio: 0.9         # captured if mean speed < 0.9 x V/k_m
       whirl_limit: 1.0           # m, whirl radius treated as divergence
+    machine:                     # the machine's data sheet: enforced by the nodes and the supervisor
+      rated_speed: 250.0         # rad/s: the chapter's stability maps span 200 rad/s (Figs. 27-28), x 1.25
+      supply_voltage: 130.0      # V: Section 5's shaft and motor, 100 V largest input, x 1.3
+      overspeed_margin: 0.1      # the drive trips at 1.1 x rated_speed

@@ -78,7 +78,10 @@ def test_max_voltage_set_at_run_time_limits_the_voltage(twin):
     bad = motor.set("max_voltage", -5.0)
     assert not bad.successful and "max_voltage must be > 0 V" in bad.reason
     assert motor.get("max_voltage").double_value == 40.0  # the last good value kept
-    assert motor.set("max_voltage", 5000.0).successful
+    above = motor.set("max_voltage", 5000.0)  # the machine's supply is 130 V (machine.supply_voltage)
+    assert not above.successful and "above the machine's supply limit 130 V" in above.reason, above.reason
+    assert motor.get("max_voltage").double_value == 40.0
+    assert motor.set("max_voltage", 130.0).successful
     assert motor.set("max_slew_v_per_s", 2.0e4).successful
     assert twin.motor.motor.supply.limits.max_slew_v_per_s == 2.0e4
 
@@ -139,7 +142,7 @@ def test_a_speed_target_set_as_a_parameter_is_taken(twin):
     assert result.successful, result.reason
     assert twin.supervisor.supervisor.target == 130.0
     bad = sup.set("speed_target", 1.0e9)
-    assert not bad.successful and "beyond" in bad.reason
+    assert not bad.successful and "above the machine's rated speed 250 rad/s (machine.rated_speed)" in bad.reason
     assert twin.supervisor.supervisor.target == 130.0
 
 

@@ -290,6 +290,11 @@ class MotorStepper:
         self.speed = float(init[scenario.model.spin_index])
         self.voltage = 0.0
         self.torque = 0.0
+        #: the drive's overspeed protection (:class:`~sommer_twin.cosim.voltage.OverspeedTrip`,
+        #: checked on the rotor's drive-shaft speed at each exchange), None: none
+        self.trip = None
+        #: ("error" | "info", text) the trip reported, for the node to take
+        self.events: list = []
 
     def start(self) -> MotorSample:
         """Outputs at t_0 from the initial state and the supply's first target."""
@@ -350,6 +355,10 @@ class MotorStepper:
         omega, rate, curvature = speed.coefficients()
         v0 = self.voltage
         supply = self.supply
+        if self.trip is not None:
+            event = self.trip.check(rotor.shaft_speed, supply, t0)
+            if event is not None:
+                self.events.append(event)
         applied = supply.applied
         v1 = supply.advance(t0 + h, h)
         i0 = self.current

@@ -28,7 +28,7 @@ import numpy as np
 from ..physics.integrator import schedule_value
 from ..physics.parameter_set import ParameterError
 
-__all__ = ["VoltageSupply", "SupplyLimits", "WarningLimiter", "MAX_PROFILE_POINTS"]
+__all__ = ["VoltageSupply", "SupplyLimits", "WarningLimiter", "OverspeedTrip", "MAX_PROFILE_POINTS"]
 
 #: the longest voltage profile accepted, points (t, v): 10,000 (2.8 h at one point per second)
 MAX_PROFILE_POINTS = 10_000
@@ -47,6 +47,19 @@ class SupplyLimits:
         if not (self.max_slew_v_per_s > 0 and math.isfinite(self.max_slew_v_per_s)):
             raise ParameterError(f"max_slew_v_per_s must be > 0 V/s, got {self.max_slew_v_per_s!r}")
 
+    @classmethod
+    def for_machine(cls, scenario, max_voltage: float | None = None,
+                    max_slew_v_per_s: float = 1.0e5) -> "SupplyLimits":
+        """The limits of ``scenario``'s machine: ``max_voltage`` (default: the machine's
+        supply limit, :attr:`~sommer_twin.simulation.scenario.Scenario.supply_limit`), which
+        may be lower than the supply but never above it (a one-line ParameterError)."""
+        supply = scenario.supply_limit
+        value = supply if max_voltage is None else float(max_voltage)
+        if value > supply * (1 + 1e-12):
+            raise ParameterError(f"max_voltage {value:g} {scenario.command_unit} is above the machine's supply "
+                                 f"limit {supply:g} {scenario.command_unit} ({scenario.supply_limit_key})")
+        return cls(value, float(max_slew_v_per_s))
+
 
 @dataclass
 class VoltageSupply:
@@ -64,11 +77,17 @@ class VoltageSupply:
     #: nearly always) costs no kernel call.  Every writer assigns new arrays, which renews it.
     _ends: tuple = field(default=(None, None, True, 0.0, 0.0, 0.0, 0.0), repr=False, compare=False)
 
+    #: why commands are refused (an overspeed trip holds the supply at its safe command); None: taken
+    locked: str | None = None
+
     def _warn(self, text: str):
         self.warnings.append(text)
 
     def command(self, volts, source: str, now: float) -> bool:
         """Constant target from the next exchange after ``now``; False if rejected."""
+        if self.locked:
+            self._warn(f"rejected voltage command {volts!r} from {source}: {self.locked}")
+            return False
         try:
             v = float(volts)
         except (TypeError, ValueError):
@@ -83,6 +102,9 @@ class VoltageSupply:
 
     def profile(self, flat, source: str, now: float) -> bool:
         """Piecewise-linear target ``[t0, v0, t1, v1, ...]``, times relative to ``now``."""
+        if self.locked:
+            self._warn(f"rejected voltage profile from {source}: {self.locked}")
+            return False
         try:
             if len(flat) // 2 > MAX_PROFILE_POINTS:  # before any work on it
                 self._warn(f"rejected voltage profile from {source}: {len(flat) // 2} points, more than the "
@@ -182,6 +204,60 @@ class VoltageSupply:
         want = self.target(t0)
         self.applied = want
         return want
+
+
+class OverspeedTrip:
+    """The drive's overspeed protection, as a real drive has it.
+
+    Above ``trip_speed`` (rad/s, the machine's ``(1 + overspeed_margin) x rated_speed``)
+    the supply goes to ``safe_command`` (V or N·m; 0 by default: the drive's output off)
+    and refuses every command until the speed is back below ``reset_speed`` (the rated
+    speed); then commands are taken again, the safe command standing until one comes.
+    :meth:`check` is called with the drive-shaft speed at each exchange (the motor node)
+    or each control period (the ROS-free plant) and returns what to report: an ERROR when
+    it trips, an INFO when it resets.
+    """
+
+    def __init__(self, trip_speed: float, reset_speed: float, safe_command: float = 0.0):
+        if not (trip_speed > 0 and reset_speed > 0 and reset_speed <= trip_speed):
+            raise ParameterError(f"overspeed trip at {trip_speed!r} rad/s needs 0 < reset {reset_speed!r} <= trip")
+        if not math.isfinite(safe_command):
+            raise ParameterError(f"safe command must be finite, got {safe_command!r}")
+        self.trip_speed, self.reset_speed, self.safe_command = float(trip_speed), float(reset_speed), float(safe_command)
+        self.tripped = False
+        self.trips = 0
+
+    @classmethod
+    def for_machine(cls, scenario, safe_command: float = 0.0) -> "OverspeedTrip | None":
+        """The trip of ``scenario``'s machine (None if it states no rated speed)."""
+        if not math.isfinite(scenario.rated_speed):
+            return None
+        return cls(scenario.overspeed_trip, scenario.rated_speed, safe_command)
+
+    def check(self, speed: float, supply: VoltageSupply, now: float) -> tuple[str, str] | None:
+        """The drive-shaft ``speed`` (rad/s) at ``now`` (s): trip or reset ``supply``;
+        returns ``("error" | "info", text)`` when the state changes, else None."""
+        if not self.tripped:
+            if not speed > self.trip_speed:
+                return None
+            self.tripped = True
+            self.trips += 1
+            supply.locked = None
+            supply.command(self.safe_command, "the overspeed trip", now)
+            supply.locked = (f"the drive tripped on overspeed ({speed:.1f} rad/s above {self.trip_speed:g} rad/s) "
+                             f"and holds its safe command {self.safe_command:g} until the speed is below the rated "
+                             f"{self.reset_speed:g} rad/s")
+            return "error", (f"overspeed trip at t = {now:.3f} s: {speed:.1f} rad/s above the trip speed "
+                             f"{self.trip_speed:g} rad/s (machine.rated_speed x (1 + machine.overspeed_margin)): "
+                             f"the supply goes to its safe command {self.safe_command:g} and refuses commands until "
+                             f"the speed is below {self.reset_speed:g} rad/s")
+        if speed < self.reset_speed:
+            self.tripped = False
+            supply.locked = None
+            return "info", (f"overspeed trip reset at t = {now:.3f} s: {speed:.1f} rad/s is below the rated "
+                            f"{self.reset_speed:g} rad/s; commands are taken again (the safe command "
+                            f"{self.safe_command:g} stands until one comes)")
+        return None
 
 
 class WarningLimiter:

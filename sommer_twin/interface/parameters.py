@@ -140,16 +140,23 @@ LOCKSTEP = (
 
 NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
     "motor_node": LOCKSTEP + (
-        _p("max_voltage", 5000.0, "V", "supply limit: commands beyond +-max_voltage are limited (N·m for a "
-           "torque drive)", runtime=True, low=0.0, low_open=True),
+        _p("max_voltage", None, "V", "supply limit: commands beyond +-max_voltage are limited (N·m for a "
+           "torque drive); default and upper bound the machine's supply limit (machine.supply_voltage, "
+           "machine.torque_limit)", runtime=True, low=0.0, low_open=True, kind="number"),
         _p("max_slew_v_per_s", 1.0e5, "V/s", "supply slew limit", runtime=True, low=0.0, low_open=True),
+        _p("safe_voltage", 0.0, "V", "the drive's safe command (N·m for a torque drive): what the supply falls "
+           "back to on an overspeed trip, above (1 + machine.overspeed_margin) x machine.rated_speed"),
         _p("voltage_profile", None, "s, V", "start-up schedule [t0, v0, t1, v1, ...], absolute simulated "
            "time (default: the scenario's input.command from t = 0); at run time publish motor/voltage_cmd "
            "or motor/voltage_profile", kind="list"),
         _p("supervised", False, "", "step in lockstep with the supervisor's control instants"),
         _p("supervisor_wait", 5.0, "s", "supervised: wall-clock wait at a control instant for the supervisor's "
            "status before stepping on without it, under the safe command it last declared (ERROR on "
-           "/diagnostics); it is waited for again once its statuses catch up", runtime=True, low=0.0,
+           "/diagnostics); it is waited for again once its statuses catch up; counted from the supervisor's "
+           "first status (before it, supervisor_join_wait applies)", runtime=True, low=0.0, low_open=True),
+        _p("supervisor_join_wait", 60.0, "s", "supervised: wall-clock wait at the first control instant for "
+           "the supervisor to join (its first supervisor/status: a supervisor still starting is not a dead "
+           "one); if none joins, an ERROR and the node exits with status 1", runtime=True, low=0.0,
            low_open=True),
         CONTROL_PERIOD,
     ),
@@ -175,8 +182,9 @@ NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
         _p("detector_timeout_clock", "wall", "", "'wall': the detector is stale after detector_timeout s of "
            "wall-clock silence (node processes); 'simulated': only when its statuses fall behind in simulated "
            "time, which a supervised lockstep in one process never lets happen (sommer-twin supervise)"),
-        _p("max_voltage", 5000.0, "V", "the motor's supply limit the plans are built against (from the "
-           "motor's parameter file)", low=0.0, low_open=True),
+        _p("max_voltage", None, "V", "the motor's supply limit the plans are built against (from the "
+           "motor's parameter file; default the machine's supply limit, machine.supply_voltage or "
+           "machine.torque_limit)", low=0.0, low_open=True, kind="number"),
         _p("max_slew_v_per_s", 1.0e5, "V/s", "the motor's slew limit the plans are built against",
            low=0.0, low_open=True),
         _p("speed_target", math.nan, "rad/s", "speed target (NaN: none); setting it at run time is a new "
@@ -231,7 +239,7 @@ EXAMPLES = {
     "capture_detector_node": f"ros2 run sommer_twin capture_detector_node --ros-args --params-file "
                         f"{SHARE_CONFIG}/second_kind.yaml",
     "supervisor_node": f"ros2 run sommer_twin supervisor_node --ros-args --params-file {SHARE_CONFIG}/second_kind.yaml; "
-                  "ros2 param set /supervisor speed_target 130.0",
+                  "ros2 param set /supervisor_node speed_target 130.0",
     "recorder_node": "ros2 run sommer_twin recorder_node --ros-args -p out:=runs/bag1 -p scenario:=second_kind",
     "rerun_bridge_node": "ros2 run sommer_twin rerun_bridge_node --ros-args -p spawn:=true -p scenario:=second_kind",
 }

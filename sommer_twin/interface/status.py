@@ -36,7 +36,7 @@ CAPTURE_KEYS = {
 SUPERVISOR_KEYS = {
     "mode": "mode", "target": "target_rad_s", "goal": "goal_rad_s", "outcome": "outcome", "plan": "plan",
     "reason": "reason", "command": "command", "attempt": "attempt", "commands_sent": "commands_sent",
-    "safe_command": "safe_command", "identity": "identity", "started": "started",
+    "safe_command": "safe_command", "identity": "identity", "started": "started", "rejected": "rejected",
 }
 
 
@@ -66,6 +66,7 @@ class SupervisorKey:
     SAFE_COMMAND = SUPERVISOR_KEYS["safe_command"]
     IDENTITY = SUPERVISOR_KEYS["identity"]
     STARTED = SUPERVISOR_KEYS["started"]
+    REJECTED = SUPERVISOR_KEYS["rejected"]
 
 
 # -- the values' texts ---------------------------------------------------------------------------

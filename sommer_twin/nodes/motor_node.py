@@ -6,12 +6,12 @@ and the peer's ``rotor/state``; publishes ``motor/state`` every exchange, in loc
 
 Parameters (besides the scenario's, e.g. ``--params-file config/second_kind.yaml``):
 ``exchange_rate_hz`` (1000), ``real_time_factor`` (0 = as fast as the graph allows),
-``extrapolation_order`` (2), ``max_voltage`` (V, 5000), ``max_slew_v_per_s`` (V/s, 1e5),
+``extrapolation_order`` (2), ``max_voltage`` (V, the machine's supply limit), ``max_slew_v_per_s`` (V/s, 1e5),
 ``voltage_profile`` ([t0, v0, ...] absolute s; default: 0 V), ``stop_time`` (s, 0 = run
 forever), ``peer_timeout`` (s between warnings while waiting for ``rotor/state``),
 ``shutdown_ack_timeout`` (s, 2: at shutdown, wait this long for reliable subscribers
 such as a recorder to acknowledge every message), ``supervised`` (false) and
-``control_period`` (s, 0.02), ``supervisor_wait`` (s, 5).
+``control_period`` (s, 0.02), ``supervisor_wait`` (s, 5), ``supervisor_join_wait`` (s, 60).
 
 Supervised lockstep (``supervised: true``): the motor steps past a control instant
 t_k = t_c + control_period only once it holds the supervisor's ``supervisor/status``
@@ -19,8 +19,11 @@ stamped t_c (or later) and has received every voltage command that status counts
 (``commands_sent``); voltage commands received meanwhile, from the supervisor or any
 tool, take effect at the next control instant (profile times relative to it).  The
 supervisor's decisions therefore land at the same simulated instant in every run
-(:class:`~sommer_twin.cosim.participant.CommandGate`).  The motor waits for the
-supervisor at most ``supervisor_wait`` s of wall time: then it steps on without it
+(:class:`~sommer_twin.cosim.participant.CommandGate`).  Before its first control
+instant it waits for the supervisor to join (its first status) at most
+``supervisor_join_wait`` s of wall time, and exits with status 1 and an ERROR if none
+does.  From then on it waits for the supervisor at most ``supervisor_wait`` s of wall
+time at a control instant (the lease): then it steps on without it
 (ERROR on ``/diagnostics`` naming it) under the ``safe_command`` the supervisor's last
 status declared, and waits for it again once its statuses catch up.  It follows one
 supervisor (the ``identity`` on its statuses); another's statuses are ignored with an
@@ -37,7 +40,7 @@ import sys
 
 from ..cosim.participant import CommandGate
 from ..cosim.steppers import MotorStepper
-from ..cosim.voltage import SupplyLimits, WarningLimiter
+from ..cosim.voltage import OverspeedTrip, SupplyLimits, WarningLimiter
 from ..interface import topics as itf
 from ..interface.cdr import DiagnosticDecoder, decode_joint_state
 from ..interface.status import SUPERVISOR_KEYS, SupervisorKey
@@ -63,8 +66,13 @@ class MotorNode(LockstepNode):
 
     def __init__(self, name: str = "motor_node", **kwargs):
         super().__init__(name, itf.ROTOR_STATE, itf.MOTOR_LAST, **kwargs)
-        limits = SupplyLimits(float(declare(self, "max_voltage")), float(declare(self, "max_slew_v_per_s")))
+        limits = SupplyLimits.for_machine(self.scenario, float(declare(self, "max_voltage", self.scenario.supply_limit)),
+                                          float(declare(self, "max_slew_v_per_s")))
         self.motor = MotorStepper(self.scenario, self.clock_grid, limits, self.extrapolation_order)
+        safe = float(declare(self, "safe_voltage"))
+        if abs(safe) > limits.max_voltage:
+            raise ParameterError(f"safe_voltage {safe:g} is beyond max_voltage {limits.max_voltage:g}")
+        self.motor.trip = OverspeedTrip.for_machine(self.scenario, safe)
         # the scenario's input.command is the start-up command unless a profile is given
         profile = list(declare(self, "voltage_profile", [0.0, float(self.scenario.command)]))
         if len(profile) % 2 or not profile:
@@ -90,7 +98,10 @@ class MotorNode(LockstepNode):
             create_subscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor, raw=True)
             self.supervisor_mirror_pub = create_publisher(self, itf.SUPERVISOR_LAST)
         self._timing["gate_wait"] = float(declare(self, "supervisor_wait"))
+        self._timing["gate_join_wait"] = float(declare(self, "supervisor_join_wait"))
         self.runtime_parameters["supervisor_wait"] = lambda v: setattr(self.participant, "gate_wait", float(v))
+        self.runtime_parameters["supervisor_join_wait"] = lambda v: setattr(self.participant, "gate_join_wait",
+                                                                            float(v))
         self._begin(self.motor, gate)
         self._flush_warnings()
         self.get_logger().info(
@@ -155,7 +166,7 @@ class MotorNode(LockstepNode):
 
     def _set_max_voltage(self, value) -> None:
         supply = self.motor.supply
-        supply.set_limits(SupplyLimits(float(value), supply.limits.max_slew_v_per_s))
+        supply.set_limits(SupplyLimits.for_machine(self.scenario, float(value), supply.limits.max_slew_v_per_s))
         self._flush_warnings()
 
     def _set_max_slew(self, value) -> None:
@@ -165,7 +176,7 @@ class MotorNode(LockstepNode):
     # -- what the participant asks for -------------------------------------------------------------
     def _send_sample(self, sample) -> None:
         self._send(self.state_pub, self._codec.encode(sample, self.clock_grid.ns(sample.k)))
-        if self.motor.supply.warnings:
+        if self.motor.supply.warnings or self.motor.events:
             self._flush_warnings()
 
     def publish_mirror(self, k: int) -> bool:
@@ -186,6 +197,12 @@ class MotorNode(LockstepNode):
         return super().destroy_node()
 
     def _flush_warnings(self) -> None:
+        events, self.motor.events = self.motor.events, []
+        for level, text in events:  # the overspeed trip: an ERROR on /diagnostics, its reset a line
+            if level == "error":
+                self.error(text, self.clock_grid.ns(self.motor.k))
+            else:
+                self.get_logger().info(text)
         for line in self._warnings.take(self.motor.supply.warnings):
             self.get_logger().warning(line)
 

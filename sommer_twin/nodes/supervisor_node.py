@@ -27,7 +27,7 @@ status declares ``safe_command``, what the motor falls back to should this super
 fall silent.
 
 Parameters (besides the scenario's): ``exchange_rate_hz`` (1000), ``control_period``
-(s, 0.02), ``max_voltage`` (V, 5000) and ``max_slew_v_per_s`` (V/s, 1e5) -- the motor's,
+(s, 0.02), ``max_voltage`` (V, the machine's supply limit) and ``max_slew_v_per_s`` (V/s, 1e5) -- the motor's,
 from the same parameter file --, ``detector_timeout`` (s, 2), ``speed_target`` (rad/s,
 NaN: none until one is published), ``speed_target_time`` (s of simulated time at
 which that target takes effect, 0) and ``process_niceness`` (0; above 0, run alone in a
@@ -63,14 +63,14 @@ from ..ros.throttle import ThrottledLog
 from ..ros.topics import OnDemandSubscription, count_published, create_publisher, create_subscription
 from ..supervision.detector import CaptureStatus
 from ..supervision.seat import Resume, SupervisorSeat
-from ..supervision.supervisor import Supervisor, SupervisorSettings, supervisor_fields
+from ..supervision.supervisor import Supervisor, supervisor_fields, supervisor_settings
 
 __all__ = ["SupervisorNode", "main", "ALONE_FOR", "SAMPLES_DROP_AFTER"]
 
 #: s a supervisor commands as the only publisher on supervisor/status before it stops reading it
-#: (short: at 6x real time a wall second of reading for nothing is 300 control periods with a
-#: message more each; a second supervisor shows on the graph, and its kept statuses come
-#: with the new subscription)
+#: (short: running faster than real time, each wall second of reading for nothing is many
+#: control periods with a message more each; a second supervisor shows on the graph, and
+#: its kept statuses come with the new subscription)
 ALONE_FOR = 0.2
 #: s the seat has not needed the rotor's blocks before the supervisor stops reading them
 #: (the need itself has its hysteresis: the detector silent SAMPLES_AFTER s)
@@ -94,9 +94,8 @@ class SupervisorNode(Node):
         if self.timeout_clock not in ("wall", "simulated"):
             raise ParameterError(f"parameter detector_timeout_clock must be 'wall' or 'simulated', "
                                  f"got {self.timeout_clock!r}")
-        settings = SupervisorSettings(max_voltage=float(declare(self, "max_voltage")),
-                                      max_slew_v_per_s=float(declare(self, "max_slew_v_per_s")),
-                                      detector_timeout=timeout)
+        settings = supervisor_settings(self.scenario, float(declare(self, "max_voltage", self.scenario.supply_limit)),
+                                       float(declare(self, "max_slew_v_per_s")), detector_timeout=timeout)
         self.supervisor = Supervisor(self.scenario, settings).prepare()  # plan tables before the first tick
         #: this supervisor on supervisor/status: name/random token, and when it started (system clock)
         self.identity = f"{self.get_name()}/{secrets.token_hex(4)}"
@@ -135,6 +134,9 @@ class SupervisorNode(Node):
         initial = float(declare(self, "speed_target"))
         at = float(declare(self, "speed_target_time"))
         if not math.isnan(initial):
+            why = self.supervisor.check_target(initial, "parameter speed_target")
+            if why:  # at start-up a bad target is bad input: one line, exit 2
+                raise ParameterError(why.replace("; keeping no target", ""))
             self._scheduled = (at, initial)
         watch_parameters(self, {"detector_timeout": self._set_detector_timeout, "speed_target": self._set_target})
         freeze_other_parameters(self)

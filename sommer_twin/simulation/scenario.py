@@ -11,6 +11,8 @@ same file configures the nodes with ``--params-file``.  Its sections:
 ``input``      ``command``: default step input, V for a motor, N·m for a torque drive
 ``initial``    initial values of state variables by name (m, m/s, rad, rad/s, A)
 ``simulation`` :class:`SimulationSettings` fields
+``machine``    :class:`MachineRatings`: the machine's data sheet -- rated speed, supply
+               limit, overspeed trip -- which the nodes and the supervisor enforce
 
 Overrides use dotted keys of this layout (``structure.external_damping=100``).  Every
 error is a :class:`~sommer_twin.physics.parameter_set.ParameterError` with a one-line
@@ -34,6 +36,7 @@ from ..physics.parameter_set import ParameterError, check, from_mapping, param
 __all__ = [
     "Scenario",
     "SimulationSettings",
+    "MachineRatings",
     "load_scenario",
     "scenario_names",
     "parse_overrides",
@@ -71,7 +74,7 @@ def _config_dir() -> Path:
 
 
 CONFIG_DIR = _config_dir()
-SECTIONS = ("scenario", "structure", "drive", "input", "initial", "simulation")
+SECTIONS = ("scenario", "structure", "drive", "input", "initial", "simulation", "machine")
 
 
 @dataclass(frozen=True)
@@ -87,7 +90,8 @@ class SimulationSettings:
     )
     whirl_limit: float = param(10.0, "m or rad", "whirl/twist magnitude treated as divergence", "positive")
     max_command: float = param(
-        5000.0, "V or N·m", "largest |input| a transient accepts (the motor node's max_voltage default)", "positive"
+        5000.0, "V or N·m", "largest |input| a transient accepts (and the supply limit where machine.* states "
+        "none)", "positive"
     )
 
     def __post_init__(self):
@@ -96,6 +100,33 @@ class SimulationSettings:
     def record_every(self) -> int:
         """Kernel steps between recorded samples (at least 1)."""
         return max(1, int(round(1.0 / (self.record_rate_hz * self.time_step))))
+
+
+@dataclass(frozen=True)
+class MachineRatings:
+    """The machine's data sheet (SI units): what the twin's nodes and supervisor enforce.
+
+    A rig's drive has a rated speed and a supply it cannot exceed; the twin's motor node,
+    its supervisor and the command-line tools hold the same limits at the boundary:
+    a speed target above ``rated_speed`` is refused, no escape plan carries the rotor
+    past it, the motor trips to its safe command above ``(1 + overspeed_margin) x
+    rated_speed``, and the supply never gives more than ``supply_voltage`` (a motor
+    drive, V) or ``torque_limit`` (a torque source, N·m).  The shipped scenarios state
+    them from the chapter's ranges with a margin (each file's comments say which); 0
+    means "not stated": no speed limit, and the supply limit falls back to
+    ``simulation.max_command``.
+    """
+
+    rated_speed: float = param(0.0, "rad/s", "rated speed of the reported shaft (0: not stated)", "nonnegative")
+    supply_voltage: float = param(0.0, "V", "supply voltage limit of a motor drive (0: simulation.max_command)",
+                                  "nonnegative")
+    torque_limit: float = param(0.0, "N·m", "torque limit of a torque-source drive (0: simulation.max_command)",
+                                "nonnegative")
+    overspeed_margin: float = param(0.1, "-", "the drive trips at (1 + overspeed_margin) x rated_speed",
+                                    "fraction")
+
+    def __post_init__(self):
+        check(self, "machine.")
 
 
 @dataclass(frozen=True)
@@ -110,6 +141,7 @@ class Scenario:
     command: float
     initial: dict = field(default_factory=dict)
     settings: SimulationSettings = field(default_factory=SimulationSettings)
+    machine: MachineRatings = field(default_factory=MachineRatings)
     source: str = ""
     values: dict = field(default_factory=dict)  # the flat dotted-key mapping it was built from
 
@@ -121,6 +153,32 @@ class Scenario:
     @property
     def command_unit(self) -> str:
         return "N·m" if self.drive is None else "V"
+
+    @property
+    def rated_speed(self) -> float:
+        """rad/s: the machine's rated speed (``machine.rated_speed``; inf if not stated)."""
+        return self.machine.rated_speed if self.machine.rated_speed > 0 else math.inf
+
+    @property
+    def overspeed_trip(self) -> float:
+        """rad/s above which the drive trips to its safe command (inf: no rated speed stated)."""
+        return self.rated_speed * (1.0 + self.machine.overspeed_margin)
+
+    @property
+    def supply_limit(self) -> float:
+        """The largest |command| the machine's supply gives: ``machine.supply_voltage`` V
+        for a motor drive, ``machine.torque_limit`` N·m for a torque source, else
+        ``simulation.max_command``."""
+        stated = self.machine.torque_limit if self.drive is None else self.machine.supply_voltage
+        return stated if stated > 0 else self.settings.max_command
+
+    @property
+    def supply_limit_key(self) -> str:
+        """The scenario key :attr:`supply_limit` comes from (for messages)."""
+        stated = self.machine.torque_limit if self.drive is None else self.machine.supply_voltage
+        if stated <= 0:
+            return "simulation.max_command"
+        return "machine.torque_limit" if self.drive is None else "machine.supply_voltage"
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -262,6 +320,7 @@ def build_scenario(values: dict, source: str) -> Scenario:
         initial[key] = float(value)
 
     settings = from_mapping(SimulationSettings, _section(values, "simulation"), "simulation.")
+    machine = from_mapping(MachineRatings, _section(values, "machine"), "machine.")
     return Scenario(
         name=str(meta.get("name", Path(source).stem if source else "custom")),
         description=str(meta.get("description", "")),
@@ -271,6 +330,7 @@ def build_scenario(values: dict, source: str) -> Scenario:
         command=float(command),
         initial=initial,
         settings=settings,
+        machine=machine,
         source=source,
         values=values,
     )
@@ -309,7 +369,7 @@ def describe_key(key: str) -> tuple[str, str]:
     if key in fixed:
         return fixed[key]
     classes = {"structure": [m.parameters for m in MODELS.values()], "drive": [MotorParameters],
-               "simulation": [SimulationSettings]}.get(section, [])
+               "simulation": [SimulationSettings], "machine": [MachineRatings]}.get(section, [])
     for cls in classes:
         for f in dataclasses.fields(cls):
             if f.name == name and "unit" in f.metadata:

@@ -28,7 +28,7 @@ from ..cosim.voltage import SupplyLimits
 from .detector import CaptureDetector, DetectorSettings
 from .plant import MonolithicPlant
 from .sensors import Sensors, SensorSettings
-from .supervisor import Supervisor, SupervisorSettings
+from .supervisor import Supervisor, SupervisorSettings, supervisor_settings
 
 __all__ = ["SupervisedRun", "run_supervised", "run_open_loop", "summarize", "settle_time_within",
            "scenario_differences", "FINAL_WINDOW"]
@@ -171,8 +171,8 @@ def run_supervised(scenario, target: float | None, duration: float, target_time:
     model_set : sequence of str
         The ``KEY=VALUE`` overrides the model was built with (recorded in the result).
     """
-    limits = limits or SupplyLimits()
     plant_sc = scenario if plant is None else plant
+    limits = limits or SupplyLimits.for_machine(plant_sc)
     machine = MonolithicPlant(plant_sc, exchange_rate_hz, limits)
     n = int(round(control_period / machine.clock.step))
     if n < 1 or abs(n * machine.clock.step - control_period) > 1e-9:
@@ -181,8 +181,8 @@ def run_supervised(scenario, target: float | None, duration: float, target_time:
     _start(machine, u0)
     sense = Sensors(sensors, machine.clock.step)
     det = CaptureDetector(scenario, sense.step, detector)
-    sup_settings = supervisor or SupervisorSettings(max_voltage=limits.max_voltage,
-                                                    max_slew_v_per_s=limits.max_slew_v_per_s)
+    sup_settings = supervisor or supervisor_settings(scenario, min(limits.max_voltage, scenario.supply_limit),
+                                                     limits.max_slew_v_per_s)
     sup = Supervisor(scenario, sup_settings, det.zones)
     if plan_windows:
         sup._windows.update({k: (list(v), False) for k, v in plan_windows.items()})
@@ -226,8 +226,8 @@ def run_open_loop(scenario, profile_points, duration: float, start: float = 0.0,
     """An open-loop run: the profile ``[t0, v0, ...]`` (absolute s) applied from ``start``
     to the plant (default: the model ``scenario``), the detector (given the model)
     watching through ``sensors``."""
-    limits = limits or SupplyLimits()
     plant_sc = scenario if plant is None else plant
+    limits = limits or SupplyLimits.for_machine(plant_sc)
     machine = MonolithicPlant(plant_sc, exchange_rate_hz, limits)
     _start(machine, initial_command)
     sense = Sensors(sensors, machine.clock.step)

@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from ..cosim.steppers import ExchangeClock
-from ..cosim.voltage import SupplyLimits, VoltageSupply
+from ..cosim.voltage import OverspeedTrip, SupplyLimits, VoltageSupply
 from ..physics.integrator import STATUS_NONFINITE
 from ..physics.motor import drive_array
 from .detector import SampleBlock
@@ -64,7 +64,11 @@ class MonolithicPlant:
         h, dt = self.clock.step, scenario.settings.time_step
         self.substeps = max(1, int(round(h / dt)))
         self.dt = h / self.substeps
-        self.supply = VoltageSupply(limits or SupplyLimits())
+        self.supply = VoltageSupply(limits or SupplyLimits.for_machine(scenario))
+        #: the drive's overspeed protection, checked at the end of each block (None: no rated speed)
+        self.trip = OverspeedTrip.for_machine(scenario)
+        #: ("error" | "info", text) the trip reported
+        self.events: list = []
         self.state = scenario.initial_state()
         self.k = 0
         self.ps = scenario.structure.to_array()
@@ -115,4 +119,8 @@ class MonolithicPlant:
         mag = float(self.model.whirl_magnitude(self.state[:-1]))
         if not math.isfinite(mag) or mag > self.scenario.settings.whirl_limit:
             self.diverged = True
+        if self.trip is not None:
+            event = self.trip.check(float(self.state[self.model.spin_index]), self.supply, self.time)
+            if event is not None:
+                self.events.append(event)
         return block

@@ -68,7 +68,8 @@ from .detector import CaptureStatus
 from .planning import EscapeWindow, cached_escape_windows, cached_passage_windows, choose_boost
 from .reference import FreeRunningModel
 
-__all__ = ["SupervisorSettings", "SupervisorStatus", "Supervisor", "Command", "MODES", "OUTCOMES"]
+__all__ = ["SupervisorSettings", "SupervisorStatus", "Supervisor", "Command", "MODES", "OUTCOMES",
+           "supervisor_settings"]
 
 MODES = ("idle", "dip", "boost", "dwell", "approach", "descend", "hold", "stale")
 OUTCOMES = ("pending", "reached", "refused", "failed")
@@ -107,6 +108,21 @@ class SupervisorSettings:
                 raise ParameterError(f"supervisor {name} must be > 0, got {v!r}")
         if int(self.max_attempts) < 1:
             raise ParameterError(f"supervisor max_attempts must be >= 1, got {self.max_attempts!r}")
+
+
+def supervisor_settings(scenario, max_voltage: float | None = None, max_slew_v_per_s: float = 1.0e5,
+                        **settings) -> SupervisorSettings:
+    """The settings a supervisor of ``scenario``'s machine runs with: ``max_voltage``
+    defaults to the machine's supply limit (and may not exceed it), as the motor's does;
+    ``settings`` are any other :class:`SupervisorSettings` fields.  The supervisor node,
+    ``sommer-twin warm`` and the ROS-free loop all build them here, so the plan tables a
+    warm-up caches are the ones a node looks up."""
+    supply = scenario.supply_limit
+    value = supply if max_voltage is None else float(max_voltage)
+    if value > supply * (1 + 1e-12):
+        raise ParameterError(f"max_voltage {value:g} {scenario.command_unit} is above the machine's supply limit "
+                             f"{supply:g} {scenario.command_unit} ({scenario.supply_limit_key})")
+    return SupervisorSettings(max_voltage=value, max_slew_v_per_s=float(max_slew_v_per_s), **settings)
 
 
 @dataclass(frozen=True)
@@ -153,6 +169,9 @@ class SupervisorStatus:
     safe_command: float = math.nan
     identity: str = ""            #: which supervisor (node name/token): one per twin
     started: float = math.nan     #: s (system clock) at which it started: the older of two commands
+    #: the last target refused at the boundary, and why (empty once a target is taken): what
+    #: ``sommer-twin target`` reports instead of waiting for a confirmation that cannot come
+    rejected: str = ""
 
     def values(self) -> dict:
         """Key values for diagnostic_msgs/KeyValue (:data:`~sommer_twin.interface.status.SUPERVISOR_KEYS`)."""
@@ -220,7 +239,11 @@ class Supervisor:
         self._in_band_since = None
         self._ctl = None              # the tracking controller's state
         self._resumed = None          # (outcome, goal) of a previous supervisor's status (resume)
-        self.max_speed = float(self.scenario.vibration_free_speed(self.settings.max_voltage))
+        #: rad/s: the machine's rated speed (``machine.rated_speed``; inf if not stated)
+        self.rated_speed = float(self.scenario.rated_speed)
+        #: rad/s: the fastest a target may be -- what the drive reaches at max_voltage, and never
+        #: past the rated speed
+        self.max_speed = min(float(self.scenario.vibration_free_speed(self.settings.max_voltage)), self.rated_speed)
 
     def prepare(self) -> "Supervisor":
         """Compute every escape plan table now (step scans of the monolithic kernel, a few
@@ -303,16 +326,19 @@ class Supervisor:
 
     # -- plans ----------------------------------------------------------------------------------
     def _gap_speeds(self, zone, zones):
-        """(passage speed past ``zone``, ceiling below the next zone) in rad/s."""
+        """(passage speed past ``zone``, ceiling below the next zone) in rad/s.  The rated
+        speed is a ceiling too: a boost is cut before the rotor, extrapolated, reaches
+        ``(1 - safety_margin) x rated_speed``."""
         m = self.settings.safety_margin
+        rated = self.rated_speed * (1 - m)
         nxt = [q for q in zones if q.low > zone.high]
         if not nxt:
-            return zone.high * (1 + m), math.inf
+            return zone.high * (1 + m), rated
         top = nxt[0].low
         if top * (1 - m) <= zone.high * (1 + m):  # a narrow gap: meet in the middle
             mid = 0.5 * (zone.high + top)
-            return mid, mid
-        return zone.high * (1 + m), top * (1 - m)
+            return mid, min(mid, rated)
+        return zone.high * (1 + m), min(top * (1 - m), rated)
 
     def _next_boost(self, zone, windows) -> float | None:
         s = self.settings
@@ -339,6 +365,10 @@ class Supervisor:
             return _Route(goal)
         zone = max(crossing, key=lambda z: z.high)
         passage, ceiling = self._gap_speeds(zone, zones)
+        if passage >= self.rated_speed * (1 - s.safety_margin):
+            return _Route(goal, zone, None, passage, ceiling, False,
+                          refused=f"passing {zone.label} takes the rotor to {passage:.1f} rad/s, past the machine's "
+                                  f"rated speed {self.rated_speed:g} rad/s less its margin (machine.rated_speed)")
         windows, prompt = self._windows_past(zone)
         boost = self._next_boost(zone, windows) if windows or zone.name in self._failed_boost else None
         if boost is None:
@@ -404,16 +434,13 @@ class Supervisor:
     # -- inputs ---------------------------------------------------------------------------------
     def set_target(self, target, topic: str = "supervisor/speed_target") -> str | None:
         """Validate and take a new speed target (rad/s); returns a warning (and keeps the last
-        valid target) if it is rejected.  The same target again changes nothing."""
-        try:
-            v = float(target)
-        except (TypeError, ValueError):
-            return f"rejected target {target!r} on {topic}: not a number; keeping {self._target_text()}"
-        if not math.isfinite(v) or v < 0:
-            return f"rejected target {v!r} on {topic}: must be a finite speed >= 0 rad/s; keeping {self._target_text()}"
-        if v > self.max_speed:
-            return (f"rejected target {v:g} rad/s on {topic}: beyond the {self.max_speed:.1f} rad/s the drive reaches "
-                    f"at max_voltage {self.settings.max_voltage:g}; keeping {self._target_text()}")
+        valid target) if it is rejected -- also said on the status (``rejected``) until a
+        target is taken.  The same target again changes nothing."""
+        why = self.check_target(target, topic)
+        self.status.rejected = why or ""
+        if why:
+            return why
+        v = float(target)
         if self.target == v:
             return None
         self.target = v
@@ -422,6 +449,22 @@ class Supervisor:
         self.status.outcome = "pending"
         self.reached_at = None
         self._in_band_since = None
+        return None
+
+    def check_target(self, target, topic: str) -> str | None:
+        """Why ``target`` (rad/s, from ``topic``) would be rejected (one line), or None."""
+        try:
+            v = float(target)
+        except (TypeError, ValueError):
+            return f"rejected target {target!r} on {topic}: not a number; keeping {self._target_text()}"
+        if not math.isfinite(v) or v < 0:
+            return f"rejected target {v!r} on {topic}: must be a finite speed >= 0 rad/s; keeping {self._target_text()}"
+        if v > self.rated_speed:
+            return (f"rejected target {v:g} rad/s on {topic}: above the machine's rated speed {self.rated_speed:g} "
+                    f"rad/s (machine.rated_speed); keeping {self._target_text()}")
+        if v > self.max_speed:
+            return (f"rejected target {v:g} rad/s on {topic}: beyond the {self.max_speed:.1f} rad/s the drive reaches "
+                    f"at max_voltage {self.settings.max_voltage:g}; keeping {self._target_text()}")
         return None
 
     def resume(self, values: dict, now: float) -> str:

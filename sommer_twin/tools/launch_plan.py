@@ -238,6 +238,13 @@ def plan_twin(arguments: dict, config_dir: Path, environ=None, cwd: Path | None 
     if target is not None:
         extra["speed_target"] = target
     params = scenario_parameter_values(str(path), overrides, extra)  # validates the scenario and every override
+    if target is not None:
+        from ..simulation.scenario import load_scenario
+
+        rated = load_scenario(str(path), overrides).rated_speed
+        if target > rated:
+            raise _error(f"speed_target {target:g} rad/s is above the machine's rated speed {rated:g} rad/s "
+                         f"(machine.rated_speed)")
     plant = scenario_parameter_values(str(path), overrides + plant_set, extra) if plant_set else params
     names = itf.GRAPH_NODES + (itf.SUPERVISION_NODES if supervised else ())
     nodes = [PlannedNode(n.executable, namespace, dict(plant if n.executable in PLANT_EXECUTABLES else params))

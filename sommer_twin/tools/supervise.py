@@ -101,6 +101,9 @@ def supervise(scenario: str, overrides=None, target: float = math.nan, duration:
             raise ParameterError(f"{name} must be finite, got {v!r}")
     if target < 0:
         raise ParameterError(f"--target must be a speed >= 0 rad/s, got {target!r}")
+    if target > model.rated_speed:
+        raise ParameterError(f"--target {target:g} rad/s is above the machine's rated speed {model.rated_speed:g} "
+                             f"rad/s (machine.rated_speed)")
     if not duration > 0:
         raise ParameterError(f"--duration must be > 0 s, got {duration!r}")
     if not 0 <= target_time < duration:

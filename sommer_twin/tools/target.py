@@ -49,10 +49,17 @@ def send_target(value: float, namespace: str = "", domain_id: int | None = None,
             except ValueError:
                 return False
 
+        def rejected():
+            """The supervisor's own reason for refusing this target, if it said one."""
+            text = seen.get(SupervisorKey.REJECTED) or ""
+            return text if text.startswith(f"rejected target {value:g} rad/s") else ""
+
         while not confirmed():
+            if rejected():
+                raise ParameterError(f"the supervisor {rejected()}")
             if time.monotonic() > deadline:
                 raise ParameterError(f"the supervisor did not confirm the target {value:g} rad/s within {timeout:g} s")
             pub.publish(Float64(data=float(value)))
-            ros.spin_until(confirmed, 0.5)
+            ros.spin_until(lambda: confirmed() or bool(rejected()), 0.5)
         out(f"target {value:g} rad/s confirmed by the supervisor on {pub.topic_name}: mode {seen.get('mode')}")
         return 0
