@@ -20,6 +20,14 @@ composes them into numba-compiled kernels:
     ``T0 + T_rate (t - t0) - G (omega - omega0)``: for the static motor G = k_m^2/R_m
     makes the split exact.
 
+``advance_coupled``
+    The structure side of the *armature coupling*: one exchange interval of the
+    structure together with the drive's own equation (Eq. 17/25, or Eq. 3 for the
+    static circuit), in the monolithic state layout (structure states, then the armature
+    current), under the terminal voltage as a polynomial in time -- the monolithic
+    kernel's arithmetic over one interval, with the voltage exchanged instead of the
+    torque (see :mod:`sommer_twin.cosim.steppers`).
+
 Why numba: the node set steps these models every millisecond and threshold searches
 need hundreds of transients; a compiled RK4 is many times faster than ``solve_ivp``
 (``bench/bench_kernel.py`` prints by how much).
@@ -47,7 +55,7 @@ from .motor import STATIC_MOTOR, motor_derivative, steady_current
 
 __all__ = [
     "schedule_value", "Kernels", "kernels_for", "make_kernels", "model_id", "generic_run", "generic_advance_structure",
-    "advance_motor", "advance_motor_linear",
+    "advance_motor", "advance_motor_linear", "generic_advance_coupled", "coupled_kernel_for",
     "STRUCTURES", "STATUS_OK", "STATUS_NONFINITE",
 ]
 
@@ -220,6 +228,59 @@ def generic_advance_structure(model, n, spin, s, t0, dt, n_sub, torque0, torque_
     return load
 
 
+@kernel(depends=_DEPENDS, inline="always")
+def generic_advance_coupled(model, n, spin, s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd,
+                            rate):
+    """Advance structure and drive together over one exchange interval, in place.
+
+    The armature coupling's structure side: ``s`` holds the ``n`` structure states
+    followed by the armature current i_a in A (the monolithic layout of :func:`generic_run`),
+    advanced by ``n_sub`` RK4 steps of ``dt`` s of :func:`coupled_rhs` -- the structure's
+    equations with the drive's (Eq. 17/25: L_m di_a/dt = V - k_m omega - R_m i_a,
+    tau = k_m i_a; Eq. 3 for the static circuit, whose current is set to its steady value
+    after every step as :func:`generic_run` does; the torque itself for a torque source).
+    The drive input (terminal voltage in V, or torque in N·m) is the polynomial
+    ``command0 + command_rate tau + command_curvature tau^2`` in ``tau = t - t0``,
+    evaluated at every RK4 stage.
+
+    Returns the load torque (N·m) at the end of the interval, NaN if any state became
+    non-finite, and fills ``rate`` (``n`` values) with the structure's state derivative
+    there under zero drive torque: what a rotor sample reports (its whirl rates).
+    """
+    m = n + 1
+    k1 = np.empty(m); k2 = np.empty(m); k3 = np.empty(m); k4 = np.empty(m)
+    tmp = np.empty(m)
+    static = int(pd[0]) == STATIC_MOTOR
+    half = 0.5 * dt
+    tau = 0.0
+    for step in range(n_sub):
+        t = t0 + tau
+        a2 = tau + half
+        a4 = tau + dt
+        u1 = command0 + (command_rate + command_curvature * tau) * tau
+        u2 = command0 + (command_rate + command_curvature * a2) * a2
+        u4 = command0 + (command_rate + command_curvature * a4) * a4
+        coupled_rhs(model, n, spin, t, s, u1, ps, pd, k1)
+        for q in range(m):
+            tmp[q] = s[q] + half * k1[q]
+        coupled_rhs(model, n, spin, t + half, tmp, u2, ps, pd, k2)
+        for q in range(m):
+            tmp[q] = s[q] + half * k2[q]
+        coupled_rhs(model, n, spin, t + half, tmp, u2, ps, pd, k3)
+        for q in range(m):
+            tmp[q] = s[q] + dt * k3[q]
+        coupled_rhs(model, n, spin, t + dt, tmp, u4, ps, pd, k4)
+        for q in range(m):
+            s[q] += dt / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+        if static:
+            s[n] = steady_current(pd, u4, s[spin])
+        tau = (step + 1) * dt
+    for q in range(m):
+        if not np.isfinite(s[q]):
+            return np.nan  # a non-finite state shows as a NaN load torque
+    return structure_derivative(model, t0 + tau, s, 0.0, ps, rate)
+
+
 # -- one specialised entry point per structure and kernel -------------------------------
 # The generic bodies above are inlined (numba IR) into these, with the model id, state
 # size and spin index as compile-time constants: the branch on the model folds away and
@@ -279,6 +340,43 @@ def advance_jeffcott_shaft(s, t0, dt, n_sub, torque0, torque_rate, torque_curvat
     """:func:`generic_advance_structure` of the Jeffcott shaft."""
     return generic_advance_structure(JEFFCOTT_SHAFT, _N_JEFFCOTT, _SPIN_JEFFCOTT, s, t0, dt, n_sub, torque0,
                                      torque_rate, torque_curvature, admittance, speed0, ps)
+
+
+@kernel(depends=_DEPENDS)
+def advance_coupled_lateral_rotor(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+    """:func:`generic_advance_coupled` of the lateral rotor."""
+    return generic_advance_coupled(LATERAL_ROTOR, _N_LATERAL, _SPIN_LATERAL, s, t0, dt, n_sub, command0,
+                                   command_rate, command_curvature, ps, pd, rate)
+
+
+@kernel(depends=_DEPENDS)
+def advance_coupled_cardan_driveline(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+    """:func:`generic_advance_coupled` of the Cardan driveline."""
+    return generic_advance_coupled(CARDAN_DRIVELINE, _N_CARDAN, _SPIN_CARDAN, s, t0, dt, n_sub, command0,
+                                   command_rate, command_curvature, ps, pd, rate)
+
+
+@kernel(depends=_DEPENDS)
+def advance_coupled_jeffcott_shaft(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+    """:func:`generic_advance_coupled` of the Jeffcott shaft."""
+    return generic_advance_coupled(JEFFCOTT_SHAFT, _N_JEFFCOTT, _SPIN_JEFFCOTT, s, t0, dt, n_sub, command0,
+                                   command_rate, command_curvature, ps, pd, rate)
+
+
+#: model id -> advance_coupled, in the order of STRUCTURES
+_COUPLED_ENTRY_POINTS = (advance_coupled_lateral_rotor, advance_coupled_cardan_driveline,
+                         advance_coupled_jeffcott_shaft)
+
+
+def coupled_kernel_for(structure_derivative) -> Callable:
+    """The compiled :func:`generic_advance_coupled` of the structure whose module-level
+    ``derivative`` this is: ``advance_coupled(s, t0, dt, n_sub, command0, command_rate,
+    command_curvature, ps, pd, rate) -> load torque`` (s, V or N·m and their rates, N·m)."""
+    for ident, module in enumerate(STRUCTURES):
+        if module.derivative is structure_derivative:
+            return _COUPLED_ENTRY_POINTS[ident]
+    raise ValueError(f"no compiled kernels for {structure_derivative!r}: add its module to "
+                     "sommer_twin.physics.integrator.STRUCTURES and structure_derivative")
 
 
 #: model id -> (run, advance_structure), in the order of STRUCTURES
