@@ -7,10 +7,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..physics.motor import STATIC_MOTOR, TORQUE_SOURCE
 from ..simulation.profiles import InputProfile
 from ..simulation.scenario import Scenario
 from ..simulation.transient import TransientResult
-from .steppers import ExchangeClock, MotorStepper, SimulationDiverged, StructureStepper
+from .steppers import COUPLINGS, ExchangeClock, MotorStepper, SimulationDiverged, StructureStepper
 from .voltage import SupplyLimits
 
 __all__ = ["cosimulate"]
@@ -18,11 +19,32 @@ __all__ = ["cosimulate"]
 
 def cosimulate(scenario: Scenario, profile: InputProfile | float | None = None, duration: float | None = None,
                exchange_rate_hz: float = 1000.0, limits: SupplyLimits | None = None,
-               extrapolation_order: int = 2) -> TransientResult:
+               extrapolation_order: int = 2, coupling: str = COUPLINGS[0]) -> TransientResult:
     """Run motor and structure steppers in lockstep; return the exchange-instant record.
 
     The result has the same layout as :func:`~sommer_twin.simulation.transient.simulate`
     (states sampled at the exchange instants), so summaries compare directly.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    profile : InputProfile or float, optional
+        The supply's target schedule (V, or N·m for a torque drive); the scenario's
+        command by default.
+    duration : float, optional
+        s of simulated time (the scenario's by default).
+    exchange_rate_hz : float
+        Exchanges per simulated second (Hz).
+    limits : SupplyLimits, optional
+        The supply's voltage and slew limits (none by default).
+    extrapolation_order : int
+        0, 1 or 2: the polynomial both sides extrapolate their peer's variable with.
+    coupling : str
+        What the structure takes from the drive, one of
+        :data:`~sommer_twin.cosim.steppers.COUPLINGS` (see there).  In the
+        ``"armature"`` coupling the record's armature current is the structure's (the
+        current the shaft was driven with) and its drive torque follows from it and
+        the applied voltage (Eq. 3/17/25); in ``"extrapolated"`` both are the motor's.
     """
     if profile is None:
         profile = InputProfile.constant(scenario.command)
@@ -33,7 +55,8 @@ def cosimulate(scenario: Scenario, profile: InputProfile | float | None = None, 
     n = int(round(duration / clock.step))
     motor = MotorStepper(scenario, clock, limits, extrapolation_order)
     motor.supply.schedule(profile.times, profile.values)
-    rotor = StructureStepper(scenario, clock, extrapolation_order)
+    rotor = StructureStepper(scenario, clock, extrapolation_order, coupling)
+    armature = rotor.coupling == "armature"
     m, r = motor.start(), rotor.start()
     n_states = len(scenario.state_names)
     states = np.empty((n + 1, n_states))
@@ -54,6 +77,17 @@ def cosimulate(scenario: Scenario, profile: InputProfile | float | None = None, 
         u_col(m.voltage)
         tq_col(m.torque)
         ld_col(r.load_torque)
+
+    def record_armature(m, r):  # the drive torque follows after the loop, from the current
+        t_col(r.time)
+        s_col(r.state)
+        i_col(r.armature_current)
+        u_col(m.voltage)
+        tq_col(0.0)
+        ld_col(r.load_torque)
+
+    if armature:
+        record = record_armature
 
     def flush():
         nonlocal written
@@ -88,5 +122,26 @@ def cosimulate(scenario: Scenario, profile: InputProfile | float | None = None, 
         j -= 1
     flush()
     k = j + 1
+    if armature:
+        _armature_drive_torque(scenario, rotor.pd, command[:k], states[:k], torque[:k])
     return TransientResult(scenario=scenario, profile=profile, time=time[:k], states=states[:k],
                            command=command[:k], drive_torque=torque[:k], load_torque=load[:k], status=status)
+
+
+def _armature_drive_torque(scenario: Scenario, pd: np.ndarray, command: np.ndarray, states: np.ndarray,
+                           torque: np.ndarray) -> None:
+    """Fill ``torque`` (N·m) with the drive torque of each recorded instant from the
+    structure's armature current (the last column of ``states``, A), the applied command
+    and the shaft speed: k_m i_a (Eq. 17/25), the command itself for a torque source.  The
+    static circuit's current is its steady value under the applied voltage (Eq. 3), set
+    in ``states`` as the monolithic record has it."""
+    kind, km, resistance = int(pd[0]), pd[1], pd[2]
+    if kind == TORQUE_SOURCE:
+        torque[:] = command
+        return
+    if kind == STATIC_MOTOR:  # the kernels' own arithmetic (steady_current, motor_derivative)
+        emf_drop = command - km * states[:, scenario.model.spin_index]
+        states[:, -1] = emf_drop / resistance
+        torque[:] = km * emf_drop / resistance
+        return
+    torque[:] = km * states[:, -1]

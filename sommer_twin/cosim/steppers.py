@@ -2,24 +2,46 @@
 
 The motor and the rotor structure are advanced separately over exchange intervals
 [t_k, t_k+1] of length h = 1/exchange_rate_hz; each holds its peer's coupling variable
-only at the exchange instants.  The coupling scheme (Jacobi, both sides step k -> k+1
-from the values exchanged at t_k), with an :class:`Extrapolator` of order
-``extrapolation_order`` (2, quadratic through the last three exchanged values, by
-default; 1 linear; 0 a zero-order hold):
+only at the exchange instants.  The coupling scheme is Jacobi (both sides step
+k -> k+1 from the values exchanged at t_k); each extrapolates its peer's variable with
+an :class:`Extrapolator` of order ``extrapolation_order`` (2, quadratic through the
+last three exchanged values, by default; 1 linear; 0 a zero-order hold).  The
+**motor side** is the same in both couplings: it integrates the armature circuit
+(Eq. 17/25) with the shaft speed extrapolated from the rotor's exchanged values, and
+the terminal voltage linear between its applied values at t_k and t_k+1.  What the
+**structure side** takes from the motor is the ``coupling`` (:data:`COUPLINGS`):
 
-* **motor side** integrates the armature circuit with the shaft speed extrapolated
-  from the rotor's exchanged values, and the terminal voltage linear between its
-  applied values at t_k and t_k+1;
-* **structure side** sees the drive torque extrapolated from the motor's exchanged
-  torques.  For the static circuit (L = 0) the torque is an algebraic function of
-  speed, so the structure uses the motor's Norton form instead,
-  tau_k + (k_m/R)(V(t) - V_k) - (k_m^2/R)(omega - omega_hat_k), which is exact (the
-  voltage is extrapolated the same way);
-* for an ideal torque source the "motor" is the command itself.
+``"extrapolated"`` (the default)
+    The drive torque extrapolated from the motor's exchanged torques.  For the static
+    circuit (L = 0) the torque is an algebraic function of speed, so the structure uses
+    the motor's Norton form instead, tau_k + (k_m/R)(V(t) - V_k) - (k_m^2/R)(omega -
+    omega_hat_k), which is exact (the voltage is extrapolated the same way); for an
+    ideal torque source the "motor" is the command itself.  A zero-order hold every
+    1 ms was measured ~1 % off on the Section 4 motor-driven escapes; quadratic
+    extrapolation keeps every scenario's thresholds within 0.07 % of the monolithic
+    kernel at 1 kHz, but loses them in proportion to the exchange interval below
+    (Section 5 +0.66 %, Zone B beyond 3 % at 250 Hz: ``bench/bench_coupling.py``).
 
-A zero-order hold of the same variables every 1 ms was measured ~1 % off on the
-Section 4 motor-driven escapes; quadratic extrapolation keeps every scenario's
-thresholds within 0.06 % of the monolithic kernel (docs/timing.md, tests/test_cosim.py).
+``"armature"``
+    The Norton form generalised to the inductive circuit: the structure integrates the
+    drive's own equation alongside its own (Eq. 17/25, L_m di_a/dt = V - k_m omega -
+    R_m i_a, tau = k_m i_a; Eq. 3 for the static circuit; the torque for a torque
+    source), with the armature current i_a as a state of its step and the terminal
+    voltage V(t) (or the torque command) extrapolated from the motor's exchanged
+    values.  The electromagnetic torque then follows the true shaft speed inside the
+    interval, so the power the drive delivers is the power the structure receives, and
+    under a voltage that is constant or linear over the exchanged instants (every
+    threshold search; the inside of any ramp) the split is the monolithic kernel's
+    arithmetic exactly, at any exchange rate.  A voltage kink (a command landing, a
+    ramp's end) costs the structure one or two intervals of extrapolated voltage; the
+    errors of those intervals cancel in the charge they carry once the voltage holds
+    again (the extrapolation reproduces constants).  The armature current the structure
+    integrates is the twin's: it is in every :class:`RotorSample` (``armature_current``),
+    and a rotor resuming a run resumes it.  The motor's own integration (its published
+    current and torque) stays a prediction from the extrapolated speed.  Starting each
+    interval from the motor's current instead was measured to lose Section 4's Zone B at
+    250 Hz (+2.9 %): the input shaft's speed oscillates at the torsional mode (~28 Hz)
+    and no polynomial of past samples predicts it over 4 ms.
 
 The contract both steppers keep (:class:`Stepper`): ``start() -> sample`` gives the
 outputs at t_0; ``step(k, peer_sample) -> sample`` advances t_k -> t_k+1 from the peer's
@@ -39,12 +61,22 @@ import numpy as np
 
 from ..physics.motor import INDUCTIVE_MOTOR, STATIC_MOTOR, TORQUE_SOURCE, drive_array
 from ..physics.parameter_set import ParameterError
-from ..physics.integrator import advance_motor_linear
+from ..physics.integrator import advance_motor_linear, coupled_kernel_for
 from ..simulation.scenario import Scenario
 from .voltage import SupplyLimits, VoltageSupply
 
 __all__ = ["Extrapolator", "ExchangeClock", "MotorStepper", "StructureStepper", "MotorSample", "RotorSample",
-           "ShaftSample", "SimulationDiverged", "Stepper"]
+           "ShaftSample", "SimulationDiverged", "Stepper", "COUPLINGS", "check_coupling"]
+
+#: the structure side's couplings to the drive (module docstring); the first is the default
+COUPLINGS = ("extrapolated", "armature")
+
+
+def check_coupling(coupling: str) -> str:
+    """``coupling`` if it is one of :data:`COUPLINGS`, else a ParameterError naming them."""
+    if coupling not in COUPLINGS:
+        raise ParameterError(f"coupling must be one of {', '.join(COUPLINGS)}, got {coupling!r}")
+    return coupling
 
 
 class SimulationDiverged(RuntimeError):
@@ -147,6 +179,22 @@ class Extrapolator:
         curvature = (v0 - 2.0 * v1 + v2) / (2.0 * h * h)
         return v0, (3.0 * v0 - 4.0 * v1 + v2) / (2.0 * h), curvature
 
+    def difference_coefficients(self) -> tuple[float, float, float]:
+        """:meth:`coefficients` computed from the backward differences d1 = v0 - v1 and
+        d2 = v1 - v2 (rate (3 d1 - d2) / 2h, curvature (d1 - d2) / 2h^2): the same
+        polynomial, whose rate and curvature are exactly zero for a constant history (the
+        sums of :meth:`coefficients` leave a rounding residue, 3 v - 4 v + v != 0)."""
+        v0 = self._v0
+        order = self.order if self.order < self._n else self._n - 1
+        if order <= 0:
+            return v0, 0.0, 0.0
+        h = self.h
+        d1 = v0 - self._v1
+        if order == 1:
+            return v0, d1 / h, 0.0
+        d2 = self._v1 - self._v2
+        return v0, (3.0 * d1 - d2) / (2.0 * h), (d1 - d2) / (2.0 * h * h)
+
 
 def _substeps(scenario: Scenario, h: float) -> int:
     return max(1, int(math.ceil(h / scenario.settings.time_step - 1e-9)))
@@ -196,24 +244,31 @@ class RotorSample:
         N·m on the drive shaft.
     whirl_magnitude : float
         m (radius) or rad (|twist|).
+    armature_current : float
+        A, the armature current i_a the structure integrates in the ``"armature"``
+        coupling (what a resuming rotor needs besides ``state``); NaN in the
+        ``"extrapolated"`` coupling, where the rotor holds no drive state.
     """
 
-    __slots__ = ("k", "time", "state", "state_rate", "load_torque", "whirl_magnitude", "_model", "_structure")
+    __slots__ = ("k", "time", "state", "state_rate", "load_torque", "whirl_magnitude", "armature_current",
+                 "_model", "_structure")
 
     def __init__(self, k: int, time: float, state: tuple, state_rate: tuple, load_torque: float,
-                 whirl_magnitude: float, model, structure):
+                 whirl_magnitude: float, model, structure, armature_current: float = math.nan):
         self.k = k
         self.time = time
         self.state = state
         self.state_rate = state_rate
         self.load_torque = load_torque
         self.whirl_magnitude = whirl_magnitude
+        self.armature_current = armature_current
         self._model = model
         self._structure = structure
 
     def __repr__(self) -> str:
         return (f"RotorSample(k={self.k}, time={self.time!r}, state={self.state!r}, "
-                f"load_torque={self.load_torque!r}, whirl_magnitude={self.whirl_magnitude!r})")
+                f"load_torque={self.load_torque!r}, whirl_magnitude={self.whirl_magnitude!r}, "
+                f"armature_current={self.armature_current!r})")
 
     @property
     def shaft_speed(self) -> float:
@@ -385,23 +440,37 @@ class MotorStepper:
 
 
 class StructureStepper:
-    """The structure side: one of the rotor models, driven by the exchanged torque."""
+    """The structure side: one of the rotor models, driven by the exchanged torque
+    (``coupling="extrapolated"``) or by the drive's equation under the exchanged terminal
+    voltage (``"armature"``; module docstring).
 
-    def __init__(self, scenario: Scenario, clock: ExchangeClock, extrapolation_order: int = 2):
+    ``state`` is the structure state (the model's ``state_names``); in the armature
+    coupling it is the leading part of :attr:`drive_state`, the monolithic layout
+    (structure states, then the armature current in A) the step advances.
+    """
+
+    def __init__(self, scenario: Scenario, clock: ExchangeClock, extrapolation_order: int = 2,
+                 coupling: str = COUPLINGS[0]):
         self.scenario = scenario
         self.clock = clock
         self._period_ns = clock.period_ns
         self.model = model = scenario.model
+        self.coupling = check_coupling(coupling)
+        self._armature = coupling == "armature"
         self._torque = Extrapolator(extrapolation_order, clock.step)
         self._voltage = Extrapolator(extrapolation_order, clock.step)
         self.ps = scenario.structure.to_array()
         self.pd = drive_array(scenario.drive)
         self.kind = int(self.pd[0])
         self._advance = model.kernels.advance_structure
+        self._advance_coupled = coupled_kernel_for(model.derivative)
         self._derivative = model.derivative
         self.n_sub = _substeps(scenario, clock.step)
         self.dt_sub = clock.step / self.n_sub
-        self.state = np.array(scenario.initial_state()[:-1], dtype=np.float64)
+        #: structure state and armature current (A), the monolithic layout; ``state`` is a view of its structure part
+        self.drive_state = np.array(scenario.initial_state(), dtype=np.float64)
+        self.state = self.drive_state[:-1]
+        self._n = self.state.shape[0]
         self.k = 0
         self.load_torque = 0.0
         self._ds = np.zeros_like(self.state)
@@ -428,23 +497,36 @@ class StructureStepper:
         if whirl_magnitude is None:
             whirl_magnitude = float(self._magnitude(state_list))
         k = self.k
+        current = float(self.drive_state[-1]) if self._armature else math.nan
         return RotorSample(k, k * self._period_ns * 1e-9, tuple(state_list), tuple(ds.tolist()), load,
-                           whirl_magnitude, self.model, self.scenario.structure)
+                           whirl_magnitude, self.model, self.scenario.structure, current)
 
     def resume(self, k: int, own, earlier_peer=()) -> RotorSample:
         """Continue from this rotor's published state ``own`` at exchange ``k`` (a rotor
         node rejoining).
 
         ``own`` is the full structure state (exact: every state is on ``rotor/state`` and
-        ``rotor/whirl``); ``earlier_peer`` are the motor's samples just before ``k`` (oldest
-        first), which restore the torque (or voltage) extrapolation exactly.
+        ``rotor/whirl``), followed in the armature coupling by the armature current in A
+        (the sample's ``armature_current``: the monolithic layout, ``scenario.state_names``);
+        ``earlier_peer`` are the motor's samples just before ``k`` (oldest first), which
+        restore the torque (or voltage) extrapolation exactly.
         """
+        own = np.asarray(own, dtype=np.float64).ravel()
+        n = self._n
+        if self._armature:
+            if own.shape[0] != n + 1:
+                raise ValueError(f"the armature coupling resumes from {n} structure states and the armature "
+                                 f"current ({n + 1} values), got {own.shape[0]}")
+            self.drive_state[:] = own
+        elif own.shape[0] in (n, n + 1):
+            self.state[:] = own[:n]
+        else:
+            raise ValueError(f"a rotor resumes from {n} structure states, got {own.shape[0]}")
         self.k = int(k)
-        self.state[:] = np.asarray(own, dtype=np.float64)
         self._torque.clear()
         self._voltage.clear()
         for m in earlier_peer:
-            if self.kind == STATIC_MOTOR:
+            if self._armature or self.kind == STATIC_MOTOR:
                 self._voltage.push(m.voltage)
             else:
                 self._torque.push(m.torque)
@@ -462,6 +544,8 @@ class StructureStepper:
         """
         if k != self.k or motor.k != k:
             raise ValueError(f"rotor at exchange {self.k} got motor sample {motor.k} for exchange {k}")
+        if self._armature:
+            return self._step_armature(k, motor.voltage)
         t0 = k * self._period_ns * 1e-9
         if self.kind == STATIC_MOTOR:
             # Norton form of the static circuit: exact speed dependence, voltage extrapolated
@@ -495,3 +579,33 @@ class StructureStepper:
             raise SimulationDiverged(problem)
         self.k = k + 1
         return self.sample(mag, state_list)
+
+    def _step_armature(self, k: int, voltage: float) -> RotorSample:
+        """The armature coupling's step t_k -> t_k+1: structure and drive state together
+        (:func:`~sommer_twin.physics.integrator.generic_advance_coupled`) under the
+        terminal voltage (V, or the torque command in N·m) extrapolated from the motor's
+        exchanged values, the newest ``voltage`` of exchange k."""
+        history = self._voltage
+        history.push(voltage)
+        v0, v_rate, v_curv = history.difference_coefficients()
+        full = self.drive_state
+        last_good = full.copy()
+        ds = self._ds
+        load = self._advance_coupled(full, k * self._period_ns * 1e-9, self.dt_sub, self.n_sub, v0, v_rate, v_curv,
+                                     self.ps, self.pd, ds)
+        full_list = full.tolist()
+        current = full_list.pop()
+        mag = float(self._magnitude(full_list))
+        if not (mag <= self.whirl_limit and math.isfinite(load)):  # load is NaN for any non-finite state
+            if not (math.isfinite(mag) and math.isfinite(load)):
+                problem = f"structure state became non-finite at t = {self.clock.time(k + 1):.6f} s"
+            else:
+                problem = (f"whirl {mag:.4g} beyond simulation.whirl_limit {self.whirl_limit:g} "
+                           f"at t = {self.clock.time(k + 1):.6f} s")
+            full[:] = last_good  # keep the last good state; k stays at the last good instant
+            history.pop()
+            raise SimulationDiverged(problem)
+        self.k = k = k + 1
+        self.load_torque = load = float(load)
+        return RotorSample(k, k * self._period_ns * 1e-9, tuple(full_list), tuple(ds.tolist()), load, mag,
+                           self.model, self.scenario.structure, current)
