@@ -259,6 +259,10 @@ def test_cli_fit_json_out_plot(bags, tmp_path, capsys):
     (["--free", "drive.torque_constant", "--set", "drive.resistance=abc"], "drive.resistance must be a number"),
     (["--free", "drive.torque_constant", "--remap", "motor/state:=/nothing"], "no topic /nothing"),
     (["--free", "drive.torque_constant", "--segment", "-1"], "--segment"),
+    (["--free", "drive.torque_constant", "--bias", "whirl_z"], "--bias whirl_z: not a channel of jeffcott_shaft"),
+    (["--free", "drive.torque_constant", "--channel", "spin_speed", "--bias", "armature_current"],
+     "--bias armature_current: not a fitted channel (fitted: spin_speed)"),
+    (["--free", "drive.torque_constant", "--bias", "shaft_speed", "--bias", "shaft_speed"], "given twice"),
 ])
 def test_cli_fit_bad_input_one_line_exit_2(bags, capsys, args, message):
     try:

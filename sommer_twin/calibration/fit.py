@@ -53,6 +53,9 @@ _ADEQUACY = 3.0
 #: ... unless it is below this fraction of the channel's RMS (a noise-free bag of the twin's own
 #: co-simulation differs from the monolithic model by ~3e-5 of the speed: not worth a warning)
 _NEGLIGIBLE = 1e-3
+#: a channel whose residuals average more than this fraction of its sensor noise reads with an offset
+#: the model cannot have (a fit with every channel explained averages ~sigma / sqrt(samples))
+_OFFSET_SUSPECT = 0.25
 #: a segment whose mean squared weighted residual exceeds this multiple of the median is re-seeded
 _MISFIT = 4.0
 #: iterations of the first pass before stuck segments are looked for
@@ -243,6 +246,7 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
             break
     r = model.residuals(phi, nu)
     cost = 0.5 * float(r @ r)
+    raw_final = r * model.sigma_rows  # fitted - measured, in each channel's unit
 
     # 4. standard errors: measurement part, then the input's noise through the model.  The
     # last iteration's Jacobian serves (its step changed the cost by < 1e-3), rescaled to the
@@ -320,6 +324,13 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
         if ratio > _ADEQUACY and sigma[name] > _NEGLIGIBLE * signal:
             warnings.append(f"{name}: the model misses the data by {ratio:.1f}x the sensor noise estimated from "
                             "the samples (a shorter --segment, more free keys, a --bias, or a different model)")
+        if name not in bias:
+            rows = model.row_channel == present.index(name)
+            mean = float(np.mean(raw_final[rows])) if rows.any() else 0.0
+            if abs(mean) > _OFFSET_SUSPECT * sensor_noise[name]:
+                warnings.append(f"{name}: the samples read {-mean:+.3g} {run.channel(name).unit} off the model on "
+                                f"average ({abs(mean) / sensor_noise[name]:.1f}x their noise): the sensor may read "
+                                f"with an offset, which the parameters then absorb (--bias {name} estimates it)")
 
     fitted_scenario = sc.replace({**values, "scenario.name": f"{sc.name}_fitted",
                                   "scenario.description": f"{sc.name} fitted to {Path(str(run.path)).name}: "

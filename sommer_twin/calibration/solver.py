@@ -63,9 +63,13 @@ MAX_ITERATIONS = "max_iterations"
 #: (eigenvalue below 1e-6 of the diagonal) from promising a decrease nobody can have
 _JUDGE_DAMPING = 1e-6
 #: an eigenvalue of the Schur complement scaled to unit diagonal below this is no information:
-#: the forward differences (step 1e-6) err by ~1e-6 of a column, so a pair of columns closer
-#: than that to parallel (eigenvalue ~ their difference squared, < 1e-10) is not resolved
-SINGULAR = 1e-10
+#: the forward differences (step 1e-6) err by h J''/2, up to ~1e-5 of a column where a run-up
+#: through a resonance makes the response strongly nonlinear, so columns closer than that to
+#: dependent (eigenvalue ~ their distance squared) are not resolved.  Measured: the static
+#: motor's k_m, R_a, R_b, which the speeds see in two combinations only (exactly dependent),
+#: gave eigenvalues 3e-11 and 1.3e-10 from the forward differences; a correlation of 0.98
+#: is an eigenvalue of 0.02
+SINGULAR = 1e-8
 #: a parameter whose Schur diagonal is below this fraction of its Gauss-Newton diagonal is
 #: all but absorbed by the segment starts
 _ABSORBED = 1e-10

@@ -3,7 +3,15 @@
 ::
 
     sommer-twin fit BAG --scenario NAME --free KEY [--free KEY ...] [--set KEY=VALUE ...]
-        [--window T0:T1] [--remap TWIN:=BAG ...] [--out FITTED.yaml] [--json FILE] [--plot FILE.png]
+        [--window T0:T1] [--remap TWIN:=BAG ...] [--bias CHANNEL ...] [--out FITTED.yaml]
+        [--json FILE] [--plot FILE.png]
+
+Exit status: 0 when the fit converged (warnings about what the data do not constrain are
+printed, not failures: the estimate is a minimum and says where it cannot tell); 1 when
+it stalled or ran out of iterations -- the point reached is not a minimum, so its
+estimates and standard errors are no calibration -- with the text, ``--json``, ``--out``
+and ``--plot`` written all the same (to look at, or to restart from with ``--scenario
+FITTED.yaml``) and one line on stderr saying so; 2 for bad input (one ``error:`` line).
 
 The walk-through is ``docs/calibration.md``, the estimate and its numerics
 ``docs/fitting.md``; the logic is :mod:`sommer_twin.calibration` (no ROS).
@@ -25,8 +33,8 @@ def _cmd_fit(args) -> int:
     window = parse_window(args.window) if args.window is not None else None
     progress = (lambda line: print(line, file=sys.stderr, flush=True)) if args.verbose else None
     result = fit(args.bag, args.scenario, args.free, overrides=args.overrides, window=window, remap=args.remap,
-                 segment=args.segment, channels=args.channel or None, input_draws=args.input_draws,
-                 progress=progress)
+                 segment=args.segment, channels=args.channel or None, bias=args.bias,
+                 input_draws=args.input_draws, progress=progress)
     print(result.text())
     write_json(args.json, result.to_dict())
     if args.out:
@@ -35,6 +43,12 @@ def _cmd_fit(args) -> int:
     if args.plot:
         result.plot(args.plot)
         print(f"  plot              {args.plot}")
+    if not result.converged:
+        # a script that goes on to supervise with --out must not take a non-minimum for a calibration
+        what = "stalled" if result.stalled else "did not converge"
+        print(f"sommer-twin fit: the fit {what} ({result.message}); its estimates are not a minimum "
+              "(exit status 1)", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -80,6 +94,9 @@ def register(sub) -> None:
     p.add_argument("--channel", action="append", default=[], metavar="NAME",
                    help="fit only these channels (e.g. armature_current, spin_speed, whirl_x; default: every "
                         "measured channel the model predicts)")
+    p.add_argument("--bias", action="append", default=[], metavar="CHANNEL",
+                   help="estimate a constant offset of this channel's sensor with the parameters, e.g. "
+                        "armature_current (A) or shaft_speed (rad/s) (repeatable)")
     p.add_argument("--segment", type=_segment, default=None, metavar="S",
                    help="multiple-shooting segment length in s (default 0.5; 0: one segment over the window)")
     p.add_argument("--input-draws", type=_draws, default=16, metavar="N",
