@@ -14,6 +14,7 @@ $(STAMP): requirements.txt setup.py setup.cfg sommer_twin/interface/topics.py | 
 	$(PY) -m pip install --quiet --upgrade pip 'setuptools>=70' wheel
 	$(PY) -m pip install --quiet -r requirements.txt
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(VENV)/bin/sommer-twin warm
 	touch $(STAMP)
 
 install: $(STAMP)

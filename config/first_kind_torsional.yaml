@@ -32,6 +32,6 @@
       whirl_limit: 20.0            # rad, twist magnitude treated as divergence
     machine:                       # the machine's data sheet: enforced by the nodes and the supervisor
       rated_speed: 450.0           # rad/s (output shaft): 4 kV holds ~364 rad/s (Fig. 13's ramp), x ~1.25
-      supply_voltage: 5200.0       # V, geared motor: Fig. 13's 4 kV x 1.3
+      supply_voltage: 5000.0       # V, geared motor: Fig. 13's 4 kV x 1.25 (holds ~455 rad/s)
       torque_limit: 1000.0         # N·m, torque drive: the chapter's largest input, 770 N·m (Fig. 12), x 1.3
       overspeed_margin: 0.1        # the drive trips at 1.1 x rated_speed

@@ -1,4 +1,4 @@
-"""``sommer-twin up``, ``voltage`` and ``demo``: the node set as processes, and commands to it."""
+"""``sommer-twin up``, ``voltage``, ``target``, ``demo`` and ``warm``: the node set as processes, and commands to it."""
 from __future__ import annotations
 
 import math
@@ -39,7 +39,17 @@ def _cmd_target(args) -> int:
     return send_target(args.value, namespace=args.namespace, domain_id=args.domain_id, timeout=args.timeout)
 
 
+def _cmd_warm(args) -> int:
+    from ..tools.warm import warm
+
+    return warm()
+
+
 def register(sub) -> None:
+    p = sub.add_parser("warm", help="compile the kernels and fill the plan caches once (make runs it), so every "
+                                    "node starts warm")
+    p.set_defaults(func=_cmd_warm)
+
     p = sub.add_parser("demo", help="the twin up as five processes: a capture, its escape, and the supervisor freeing the rotor")
     p.add_argument("--domain-id", type=domain_id, default=None, help="ROS_DOMAIN_ID (default: env or 0)")
     p.add_argument("--real-time-factor", type=positive("--real-time-factor"), default=10.0)

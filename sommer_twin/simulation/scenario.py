@@ -321,6 +321,10 @@ def build_scenario(values: dict, source: str) -> Scenario:
 
     settings = from_mapping(SimulationSettings, _section(values, "simulation"), "simulation.")
     machine = from_mapping(MachineRatings, _section(values, "machine"), "machine.")
+    for key in ("supply_voltage", "torque_limit"):  # a supply the transients refuse cannot be planned with
+        if getattr(machine, key) > settings.max_command:
+            raise ParameterError(f"machine.{key} {getattr(machine, key):g} is above simulation.max_command "
+                                 f"{settings.max_command:g}: raise that too")
     return Scenario(
         name=str(meta.get("name", Path(source).stem if source else "custom")),
         description=str(meta.get("description", "")),

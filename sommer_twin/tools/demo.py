@@ -60,6 +60,7 @@ def _run(ros, params, env, dom, real_time_factor, out) -> int:
     say(f"sommer_twin demo: second kind (Section 5), five node processes (motor, rotor, clock, capture detector, "
         f"supervisor), ROS_DOMAIN_ID={dom}, localhost discovery, real-time factor {real_time_factor:g}")
     code = 0
+    launched = time.monotonic()
     with TwinProcesses(params, env, stdout=None, stderr=None, supervised=True):
         mon = StatusMonitor(ros.context, "", supervised=True)
         ros.add(mon.node)
@@ -84,7 +85,12 @@ def _run(ros, params, env, dom, real_time_factor, out) -> int:
             say(f"  t = {v['t']:5.1f} s: speed {v['w']:7.2f} rad/s, whirl {v['whirl'] * 1e3:7.3f} mm, "
                 f"detector: {v['capture']} -> {label}")
 
-        ros.spin_until(lambda: cmd.get_subscription_count() > 0 and mon.started, 120.0)
+        if ros.spin_until(lambda: mon.started, 120.0):
+            say(f"  first state from the twin {time.monotonic() - launched:.1f} s after the start")
+        # stepping: past the first control instant, which the motor passes once the supervisor has joined
+        if ros.spin_until(lambda: v["t"] > 0.02 + 1e-9, 120.0):
+            say(f"  the twin is stepping {time.monotonic() - launched:.1f} s after the start (the supervisor joined)")
+        ros.spin_until(lambda: cmd.get_subscription_count() > 0, 30.0)
         confirmed(lambda: cmd.publish(Float64(data=60.0)), lambda: abs(v["V"] - 60.0) < 1e-9, "60 V")
         say("  motor/voltage_cmd 60 V (step from rest), confirmed from motor/state")
         ok = wait_until(v["t"] + 20.0)
