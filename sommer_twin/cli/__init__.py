@@ -16,6 +16,7 @@
 ``sweep``      grid maps of a quantity over one or two parameters, on Dask
 ``fit``        scenario parameters estimated from a recorded run (calibration)
 ``detect``     the capture detector over a recorded run (a twin's or a rig's bag), offline
+``play``       a bag's messages published at their recorded pace (``ros2 bag play``'s stand-in)
 =============  ==========================================================================
 
 Every scenario command takes ``--scenario NAME`` (a file in ``config/`` or a path) and
@@ -29,13 +30,13 @@ import sys
 
 from ..physics.parameter_set import ParameterError
 from ..sweep import cli as sweep
-from . import analyze, detect, fit, record, reproduce, simulate, supervise, twin
+from . import analyze, detect, fit, play, record, reproduce, simulate, supervise, twin
 from .common import OneLineParser
 
 __all__ = ["main", "build_parser"]
 
 #: command groups in the order ``--help`` lists them
-GROUPS = (simulate, reproduce, twin, supervise, analyze, record, sweep, fit, detect)
+GROUPS = (simulate, reproduce, twin, supervise, analyze, record, sweep, fit, detect, play)
 
 
 def build_parser() -> argparse.ArgumentParser:
