@@ -301,9 +301,9 @@ def test_a_fit_that_stalls_says_so_and_exits_1(bags_s5, tmp_path, capsys, monkey
     assert captured.err.count("\n") == 1 and "the fit stalled" in captured.err and "exit status 1" in captured.err
     doc = json.loads(js.read_text())
     assert doc["status"] == "stalled" and doc["stalled"] is True and doc["converged"] is False
-    assert any(w.startswith("stalled: no damped step lowers the cost") for w in doc["warnings"])
-    assert "STALLED (stalled: no damped step" in captured.out
-    assert "# fit STALLED: stalled: no damped step" in out.read_text()
+    assert any(w.startswith("the fit stalled: no damped step lowers the cost") for w in doc["warnings"])
+    assert "STALLED (no damped step lowers the cost, though the gradient promises" in captured.out
+    assert "# fit STALLED: no damped step" in out.read_text()
 
 
 @pytest.fixture(scope="module")

@@ -146,7 +146,8 @@ def fit_case(case: FitCase, rate_hz: float, noise: float = NOISE, seed: int = 1,
                          "relative_error": e.value / true - 1.0, "tolerance": case.tolerance_of(e.key),
                          "z": (e.value - true) / e.std if e.std > 0 else math.inf}
     figures = {"rate_hz": rate_hz, "noise": noise, "duration_s": case.duration, "seed": seed, "z_limit": Z_LIMIT,
-               "converged": result.converged, "evaluations": result.evaluations, "seconds": result.seconds,
+               "converged": result.converged, "status": result.status, "evaluations": result.evaluations,
+               "seconds": result.seconds,
                "segments": len(result.segments), "parameters": params, "warnings": list(result.warnings)}
     rate = f"{rate_hz / 1000:g}khz" if rate_hz >= 1000 else f"{rate_hz:g}hz"
     return {"id": f"fit_{case.id}_{rate}", "scenario": case.scenario,

@@ -53,8 +53,9 @@ _ADEQUACY = 3.0
 #: ... unless it is below this fraction of the channel's RMS (a noise-free bag of the twin's own
 #: co-simulation differs from the monolithic model by ~3e-5 of the speed: not worth a warning)
 _NEGLIGIBLE = 1e-3
-#: a channel whose residuals average more than this fraction of its sensor noise reads with an offset
-#: the model cannot have (a fit with every channel explained averages ~sigma / sqrt(samples))
+#: a channel whose residuals average more than this fraction of its sensor noise, the mean being
+#: most of their power beyond the noise, reads with an offset the model cannot have (a fit with
+#: every channel explained averages ~sigma / sqrt(samples))
 _OFFSET_SUSPECT = 0.25
 #: a segment whose mean squared weighted residual exceeds this multiple of the median is re-seeded
 _MISFIT = 4.0
@@ -316,8 +317,10 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
             if abs(corr[i, j]) > CORRELATION_LIMIT:
                 warnings.append(f"{unknowns[i].key} and {unknowns[j].key} are correlated {corr[i, j]:+.3f}: "
                                 "the data does not separate them (fix one with --set)")
-    if not res.converged:
-        warnings.append(res.message)
+    if res.stalled:
+        warnings.append(f"the fit stalled: {res.message}; the estimates are not a minimum")
+    elif not res.converged:
+        warnings.append(f"{res.message}; the estimates are not a minimum")
     for name in present:
         ratio = sigma[name] / sensor_noise[name]
         signal = float(np.sqrt(np.mean(np.square(run.channel(name).values))))
@@ -327,7 +330,9 @@ def fit(bag, scenario, free, *, overrides=(), window=None, remap=(), segment: fl
         if name not in bias:
             rows = model.row_channel == present.index(name)
             mean = float(np.mean(raw_final[rows])) if rows.any() else 0.0
-            if abs(mean) > _OFFSET_SUSPECT * sensor_noise[name]:
+            excess = sigma[name] ** 2 - sensor_noise[name] ** 2  # residual power beyond the noise
+            # an offset when the mean is most of what the model misses (a shape error is not one)
+            if abs(mean) > _OFFSET_SUSPECT * sensor_noise[name] and mean ** 2 > 0.5 * excess:
                 warnings.append(f"{name}: the samples read {-mean:+.3g} {run.channel(name).unit} off the model on "
                                 f"average ({abs(mean) / sensor_noise[name]:.1f}x their noise): the sensor may read "
                                 f"with an offset, which the parameters then absorb (--bias {name} estimates it)")

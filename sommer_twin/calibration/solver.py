@@ -421,7 +421,7 @@ def levenberg_marquardt(residual, phi0, nuisance0, phi_steps, state_scales, seg_
                                 f"no step lowers the cost; the Gauss-Newton step promises {promised:.2g} < "
                                 f"{limit:.2g}", jac)
             return LMResult(phi, nu, r, cost, it, STALLED,
-                            f"stalled: no damped step lowers the cost, though the gradient promises a decrease of "
+                            f"no damped step lowers the cost, though the gradient promises a decrease of "
                             f"{promised:.3g} (> {limit:.2g}): the model is not smooth here or its finite-difference "
                             "Jacobian is wrong", jac)
         if decrease < limit:
