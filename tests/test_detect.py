@@ -57,17 +57,20 @@ def recorded_transitions(bag):
     return out[1:]  # from the initial "none"
 
 
-@pytest.mark.parametrize("bag, scenario", [("second_kind", "second_kind"),
-                                           ("supervised_second_kind", "second_kind")])
-def test_detect_on_the_twins_bag_says_what_its_live_detector_said(bag, scenario):
-    """The twin's own topics (1 kHz on the exchange grid) through the front-end: the
-    transitions of the bag's capture/status, each within one control period."""
-    timeline = detect_bag(str(BAGS / bag), scenario)
+@pytest.mark.parametrize("bag, scenario, overrides, step", [
+    ("second_kind", "second_kind", [], 0.001),
+    ("supervised_second_kind", "second_kind", [], 0.001),
+    ("first_kind_torsional", "first_kind_torsional", ["drive.kind=motor"], 0.004),  # 250 Hz, the twist's whirl
+])
+def test_detect_on_the_twins_bag_says_what_its_live_detector_said(bag, scenario, overrides, step):
+    """The twin's own topics (on the exchange grid) through the front-end: the transitions
+    of the bag's capture/status, each within one control period."""
+    timeline = detect_bag(str(BAGS / bag), scenario, overrides)
     ours = [(d["t"], d["state"], d["kind"], d["zone"]) for d in timeline.transitions]
     theirs = recorded_transitions(str(BAGS / bag))
     assert [x[1:] for x in ours] == [x[1:] for x in theirs], (ours, theirs)
     assert all(abs(a[0] - b[0]) <= PERIOD + 1e-9 for a, b in zip(ours, theirs)), (ours, theirs)
-    assert timeline.sample_step == 0.001 and not timeline.gaps
+    assert timeline.sample_step == step and not timeline.gaps
 
 
 def test_the_rigs_capture_at_60_v_is_flagged_with_the_second_kind():
