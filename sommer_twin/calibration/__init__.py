@@ -9,10 +9,12 @@ fitted scenario as a parameter file the nodes and the supervision run on.
 ``recorded``      the bag's channels (:func:`read_run`, remapping, windows)
 ``conditioning``  noise levels, the input's conditioning (total variation), state estimates
 ``problem``       free parameters, what the model predicts, the shooting segments
-``solver``        Levenberg-Marquardt on the arrow-structured normal equations
-``fit``           :func:`fit.fit`: the whole estimate
+``solver``        Levenberg-Marquardt on the arrow-structured normal equations (converged or
+                  stalled), the covariance of what the data determine (NaN for the rest)
+``fit``           :func:`fit.fit`: the whole estimate (optionally with sensor offsets)
 ``result``        :class:`FitResult` (text, JSON, plot, the fitted scenario file)
-``rig``           rig-like bags from a perturbed plant (:func:`record_rig_bag`)
+``rig``           rig-like bags from a perturbed plant (:func:`record_rig_bag`; the plant by
+                  the model's RK4 or by scipy's DOP853, sensor noise and offsets)
 ``evaluation``    the evaluation rows: mismatched plants, true values recovered
 
 ROS-free (it reads bags with :mod:`sommer_twin.recording.mcap_scan`); the command is
