@@ -108,7 +108,8 @@ def register(sub) -> None:
     p.add_argument("--duration", type=positive("--duration"), default=40.0, help="simulated time in s (default 40)")
     add_sensor_args(p)
     p.add_argument("--exchange-rate-hz", type=positive("--exchange-rate-hz"), default=1000.0)
-    p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID of the in-process graph")
+    p.add_argument("--domain-id", type=int, default=None, help="run the in-process graph on this ROS_DOMAIN_ID, visible to ROS tools (default: a private "
+                        "graph no other process sees or disturbs, so runs can go on side by side)")
     p.add_argument("--json", help="write outcome, reason, plan, detections, plant and model sets, energy as JSON")
     p.add_argument("--bag", metavar="DIR", help="record the run (state, detector and supervisor topics)")
     p.set_defaults(func=_cmd_supervise)

@@ -53,11 +53,15 @@ class InProcessTwin:
         How the machine differs from the model: applied on top of ``overrides`` for the
         motor and rotor nodes (the plant) only; the detector and supervisor get the
         scenario and ``overrides`` (the model).
+    private : bool
+        A graph no other process sees or disturbs (:class:`~sommer_twin.ros.session.RosSession`
+        ``private``: discovery off for this context), for runs that compute their own answer;
+        False (default) for a graph that tools and tests observe on ``domain_id``.
     """
 
     def __init__(self, scenario: str, overrides=None, node_parameters: dict | None = None,
                  extra_nodes=(), domain_id: int | None = None, namespace: str = "", supervised: bool = False,
-                 plant_overrides=None):
+                 plant_overrides=None, private: bool = False):
         self.scenario_name = scenario
         self.overrides = overrides
         self.plant_overrides = plant_overrides
@@ -66,6 +70,7 @@ class InProcessTwin:
         self.domain_id = int(os.environ.get("ROS_DOMAIN_ID", "0")) if domain_id is None else int(domain_id)
         self.namespace = namespace
         self.supervised = bool(supervised)
+        self.private = bool(private)
         self.node_parameters.setdefault("join_wait", 0.0)  # a new graph: no running twin to rejoin
         if self.supervised:
             self.node_parameters.setdefault("supervised", True)
@@ -92,7 +97,7 @@ class InProcessTwin:
         values = scenario_parameter_values(self.scenario_name, self.overrides, self.node_parameters)
         plant = values if not self.plant_overrides else scenario_parameter_values(
             self.scenario_name, _joined(self.overrides, self.plant_overrides), self.node_parameters)
-        self.session = RosSession(domain_id=self.domain_id, handle_signals=False).__enter__()
+        self.session = RosSession(domain_id=self.domain_id, handle_signals=False, private=self.private).__enter__()
         params = rclpy_parameters(values)
         rate = rclpy_parameters({k: v for k, v in values.items() if k == "exchange_rate_hz"})
         common = dict(context=self.context, parameter_overrides=params, namespace=self.namespace)

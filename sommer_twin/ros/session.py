@@ -20,21 +20,34 @@ import signal
 import sys
 import time
 
-__all__ = ["RosSession", "node_main", "lower_priority"]
+__all__ = ["RosSession", "node_main", "lower_priority", "SHUTDOWN_LIMIT"]
 
 
 class RosSession:
     """Context manager: ``with RosSession(domain_id=37) as ros: ros.add(node); ros.spin_until(...)``."""
 
-    def __init__(self, domain_id: int | None = None, args=None, handle_signals: bool = True):
+    def __init__(self, domain_id: int | None = None, args=None, handle_signals: bool = True, private: bool = False):
         self.domain_id = domain_id
         self.args = args
         self.handle_signals = handle_signals
+        #: a private graph: the context's DDS participant ignores every other process
+        #: (``ROS_AUTOMATIC_DISCOVERY_RANGE=OFF`` for this context alone), so a batch run in one
+        #: process (``sommer-twin supervise``, ``bags make``) neither sees nor disturbs any other
+        #: graph on the host, whatever its domain, and any number can run at once
+        self.private = bool(private)
         self.context = None
         self.executor = None
         self.stop = None
         self.nodes: list = []
         self._previous: dict = {}
+        #: a stop signal raises KeyboardInterrupt at once (set while a node is being built:
+        #: a node that compiles or plans for seconds must still end within launch's window)
+        self.interrupt_now = False
+        #: s after a stop signal at which the process exits with :attr:`exit_code` however far
+        #: its teardown has got (None: never; ``node_main`` sets it)
+        self.exit_within = None
+        self.exit_code = 0
+        self.name = "sommer_twin"
 
     # -- lifetime ------------------------------------------------------------------------------
     def __enter__(self) -> "RosSession":
@@ -44,13 +57,18 @@ class RosSession:
         from rclpy.task import Future
 
         self.context = rclpy.Context()
-        rclpy.init(args=self.args, context=self.context, domain_id=self.domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
+        with _discovery_range("OFF" if self.private else None):  # rcl reads it once, at init
+            rclpy.init(args=self.args, context=self.context, domain_id=self.domain_id,
+                       signal_handler_options=SignalHandlerOptions.NO)
         self.stop = Future()
         if self.handle_signals:
             def request_stop(signum, frame):
                 if not self.stop.done():
                     self.stop.set_result(signal.Signals(signum).name)
+                    if self.exit_within is not None:  # from the signal on, whatever the teardown does
+                        _exit_after(self.exit_within, lambda: self.exit_code, self.name)
+                if self.interrupt_now:  # still building a node (compiling, planning): abandon it now
+                    raise KeyboardInterrupt(signal.Signals(signum).name)
 
             self._previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
         self.executor = EventsExecutor(context=self.context)
@@ -131,14 +149,43 @@ class RosSession:
             left = 1.0 if end is None else end - time.monotonic()
             if left <= 0:
                 return
-            try:
-                self.executor.spin_until_future_complete(future, timeout_sec=min(1.0, left))
+            try:  # short waits: a future completed by a signal handler does not wake the executor
+                self.executor.spin_until_future_complete(future, timeout_sec=min(0.25, left))
             except ExternalShutdownException:  # pragma: no cover
                 return
 
     def spin_until_stopped(self) -> None:
         """Spin until a signal asks to stop (waking at least once a second)."""
         self.spin_until_future(self.stop)
+
+
+class _discovery_range:
+    """``with _discovery_range("OFF"):`` -- ``ROS_AUTOMATIC_DISCOVERY_RANGE`` set while a
+    context initialises (rcl reads it then, for that context only), restored after."""
+
+    KEY = "ROS_AUTOMATIC_DISCOVERY_RANGE"
+
+    def __init__(self, value: str | None):
+        self.value = value
+        self.before = None
+
+    def __enter__(self):
+        import os
+
+        if self.value is not None:
+            self.before = os.environ.get(self.KEY)
+            os.environ[self.KEY] = self.value
+        return self
+
+    def __exit__(self, *exc):
+        import os
+
+        if self.value is not None:
+            if self.before is None:
+                os.environ.pop(self.KEY, None)
+            else:
+                os.environ[self.KEY] = self.before
+        return False
 
 
 def _params_loader():
@@ -225,12 +272,23 @@ def node_main(node_class, args=None, errors=None, after=None) -> int:
         print(f"error: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2
     with _Closing(session) as ros:
+        ros.interrupt_now = True
+        ros.name = node_class.EXECUTABLE
         try:
             node = node_class(context=ros.context)
+        except KeyboardInterrupt:  # Ctrl-C / SIGTERM while it was still being built
+            return 0
         except errors as exc:
             text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             print(f"error: {text}", file=sys.stderr)
             return 2
+        finally:
+            ros.interrupt_now = False
+        if ros.stopped:  # a stop that came as the node was finished
+            node.destroy_node()
+            return 0
+        if not hasattr(node, "drain"):  # a recorder finishes its bag instead (it drains)
+            ros.exit_within = SHUTDOWN_LIMIT
         ros.add(node)
         if hasattr(node, "on_exit_request"):  # a node that decides it cannot run ends the spin
             node.on_exit_request = lambda reason: ros.stop.done() or ros.stop.set_result(reason)
@@ -242,13 +300,36 @@ def node_main(node_class, args=None, errors=None, after=None) -> int:
         drain = getattr(node, "drain", None)
         if drain is not None and ros.ok:
             drain(ros)
-        code = getattr(node, "exit_code", 0)
+        code = ros.exit_code = getattr(node, "exit_code", 0)
         ros.remove(node)
         if after is not None:
             result = after(node)
             if result is not None:
                 code = result
     return code
+
+
+#: s a node may take to shut down after a stop request before it exits regardless: ``ros2
+#: launch`` escalates to SIGTERM 5 s after its SIGINT (a recorder, which must finish its bag,
+#: is exempt: it drains instead)
+SHUTDOWN_LIMIT = 4.0
+
+
+def _exit_after(seconds: float, code, name: str) -> None:
+    """Exit the process with ``code()`` if it is still shutting down ``seconds`` s from now
+    (a daemon thread: a teardown that finishes in time ends the process first)."""
+    import os
+    import threading
+
+    def hard_exit():
+        print(f"{name}: shutdown took longer than {seconds:g} s (the middleware's teardown): exiting now",
+              file=sys.stderr, flush=True)
+        sys.stdout.flush()
+        os._exit(int(code()))
+
+    timer = threading.Timer(seconds, hard_exit)
+    timer.daemon = True
+    timer.start()
 
 
 def lower_priority(niceness: int) -> None:

@@ -79,7 +79,7 @@ def make_sample_bag(name: str, out_dir, domain_id: int | None = None, duration: 
     # look stale to the supervisor (wall clock) and put a load artefact into a sample bag
     node_params = {**bag.node_parameters, "stop_time": float(dur), "detector_timeout": 60.0}
     with InProcessTwin(bag.scenario, list(bag.overrides), node_parameters=node_params, extra_nodes=[recorder],
-                       domain_id=domain_id, supervised=True) as twin:
+                       domain_id=domain_id, supervised=True, private=domain_id is None) as twin:
         twin.run_until(dur)
         # the detector and supervisor finish the last control period after the rotor does
         period = twin.detector.period_n

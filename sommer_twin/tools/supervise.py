@@ -84,6 +84,9 @@ def supervise(scenario: str, overrides=None, target: float = math.nan, duration:
               timeout: float = 600.0) -> SupervisedGraphRun:
     """Run the five-node graph for ``duration`` s of simulated time; returns the outcome.
 
+    The graph is private (no other process sees or disturbs it) unless ``domain_id`` is
+    given: then it runs on that ROS domain, visible to ROS tools.
+
     ``plant_overrides`` (KEY=VALUE) make the machine differ from the model;
     ``sensors`` (:class:`~sommer_twin.supervision.sensors.SensorSettings`) is what the
     detector measures it with.
@@ -134,8 +137,10 @@ def supervise(scenario: str, overrides=None, target: float = math.nan, duration:
         return holder["recorder"]
 
     extra = [probe] + ([recorder] if bag else [])
+    # a private graph unless a domain is asked for (to watch it with ROS tools): any number of
+    # runs at once, beside any twin, each gives the answer it gives alone
     with InProcessTwin(scenario, overrides, node_parameters=params, extra_nodes=extra, domain_id=domain_id,
-                       supervised=True, plant_overrides=plant_overrides) as twin:
+                       supervised=True, plant_overrides=plant_overrides, private=domain_id is None) as twin:
         twin.run_until(duration, timeout=timeout)
         step = twin.motor.clock_grid.step
         twin.spin_until(lambda: len(holder["probe"].speed) >= int(round(twin.latest_time / step)) + 1, 30.0)
