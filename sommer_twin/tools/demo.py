@@ -87,8 +87,8 @@ def _run(ros, params, env, dom, real_time_factor, out) -> int:
 
         if ros.spin_until(lambda: mon.started, 120.0):
             say(f"  first state from the twin {time.monotonic() - launched:.1f} s after the start")
-        # stepping: past the first control instant, which the motor passes once the supervisor has joined
-        if ros.spin_until(lambda: v["t"] > 0.02 + 1e-9, 120.0):
+        # stepping: well past the first control instant, which the motor passes once the supervisor has joined
+        if ros.spin_until(lambda: v["t"] >= 0.1, 120.0):
             say(f"  the twin is stepping {time.monotonic() - launched:.1f} s after the start (the supervisor joined)")
         ros.spin_until(lambda: cmd.get_subscription_count() > 0, 30.0)
         confirmed(lambda: cmd.publish(Float64(data=60.0)), lambda: abs(v["V"] - 60.0) < 1e-9, "60 V")

@@ -16,7 +16,9 @@ transient.simulate`), the co-simulation steppers the motor and rotor nodes run
 (:func:`~sommer_twin.cosim.run.cosimulate`), the detector and its vibration-free twin
 (a short ROS-free supervised loop, :func:`~sommer_twin.supervision.harness.run_open_loop`),
 the zone prediction and the supervisor's plan tables with the node's default settings
-(:meth:`~sommer_twin.supervision.supervisor.Supervisor.prepare`).  Kernels are compiled
+(:meth:`~sommer_twin.supervision.supervisor.Supervisor.prepare`); then the five nodes
+themselves, for a second of Section 5 in one private process graph: what they decode
+from their messages reaches the kernels in array layouts of its own.  Kernels are compiled
 once (they dispatch on a model id, so the first scenario compiles them for all); each
 scenario then costs its plan scans.  A second run finds everything cached and takes a
 few seconds.
@@ -58,7 +60,20 @@ def _warm_one(name: str, overrides, out) -> tuple[float, float]:
     return t1 - t0, time.perf_counter() - t1
 
 
-def warm(names=None, out=sys.stdout) -> int:
+def _warm_nodes(out) -> float:
+    """The five nodes in one private process graph for 1 s of Section 5 with a target: the
+    nodes' own paths (messages decoded into the detector's blocks, the supervisor's status
+    codecs) compile array layouts of their own that the plain loops above do not.  Returns s."""
+    from ..nodes.graph import InProcessTwin
+
+    t0 = time.perf_counter()
+    with InProcessTwin("second_kind", node_parameters={"speed_target": 130.0}, supervised=True,
+                       private=True) as twin:
+        twin.run_until(1.0, timeout=300.0)
+    return time.perf_counter() - t0
+
+
+def warm(names=None, out=sys.stdout, nodes: bool = True) -> int:
     """Warm the kernels and plan tables of ``names`` ((scenario, overrides) pairs; default
     :data:`WARMED`), printing one line per scenario; returns 0."""
     cases = tuple(names) if names is not None else WARMED
@@ -76,6 +91,8 @@ def warm(names=None, out=sys.stdout) -> int:
         label = name + "".join(f" {o}" for o in overrides)
         kernels, plans = _warm_one(name, overrides, out)
         say(f"  {label:<38s} kernels {kernels:5.1f} s, plan tables {plans:5.1f} s")
+    if nodes:
+        say(f"  {'the node set (one private process)':<38s} {_warm_nodes(out):5.1f} s")
     say(f"sommer_twin: warm in {time.perf_counter() - start:.0f} s (plan tables in {cache_dir()})")
     return 0
 
