@@ -16,6 +16,7 @@ from sommer_twin.cli.detect import detect_bag
 from sommer_twin.interface.cdr import decode_diagnostic
 from sommer_twin.recording.bag_reader import RecordedBag
 from sommer_twin.simulation.scenario import load_scenario
+from sommer_twin.supervision.detector import STATES
 from sommer_twin.supervision.verdicts import false_alarms, held, intervals
 
 BAGS = ROOT / "bags"
@@ -39,7 +40,7 @@ def plant_record(bag, motor="/motor/state", rotor="/rotor/state", step=0.001):
 
 
 def captured_times(timeline):
-    return timeline.time[timeline.state == 2]  # STATES.index("captured")
+    return timeline.time[timeline.state == STATES.index("captured")]
 
 
 def recorded_transitions(bag):
@@ -169,3 +170,26 @@ def test_a_joint_missing_from_the_rigs_topic_is_named():
     with pytest.raises(ParameterError, match=r"no control period could be formed .*rotor/whirl "
                                              r"\(/rig/rotor/joint_states\): no joint 'x' \(its joints: spin"):
         detect_bag(RIG, "second_kind", remap=remap)
+
+
+def test_message_by_message_the_rigs_bag_gives_the_offline_timeline():
+    """What a node would do with the rig's topics (each raw message in the bag's log order,
+    ``add_cdr`` then ``update``) gives the statuses of ``detect``, block for block."""
+    from sommer_twin.supervision.frontend import MeasuredDetection, StreamNames
+
+    offline = detect_bag(RIG, "second_kind", remap=RIG_REMAP)
+    names = StreamNames({r.split(":=")[0]: r.split(":=")[1] for r in RIG_REMAP})
+    run = MeasuredDetection(load_scenario("second_kind"), names)
+    plan = RecordedBag.read(RIG)
+    times, topics, which, index = plan.schedule()
+    stream_of = [run.frontend.stream_of(t) for t in topics]
+    pairs = []
+    for w, i in zip(which, index):
+        stream = stream_of[w]
+        if stream is not None:
+            run.add_cdr(stream, plan.topics[topics[w]].payload(int(i)))
+            pairs += run.update()
+    pairs += run.flush()
+    assert [st.time for _, st in pairs] == list(offline.time)
+    assert [st.state for _, st in pairs] == [STATES[s] for s in offline.state]
+    assert run.runs == 2 and [b.stamp_ns for b, _ in pairs][:1] == [offline.origin_ns]
