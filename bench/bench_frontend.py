@@ -145,7 +145,8 @@ def bench_offline(bag_seconds: float, repeat: int) -> None:
     recipe = replace(SAMPLE_RIG_BAG, duration=bag_seconds, gaps=((14.0, 14.3),))
     t0 = time.perf_counter()
     record_rig_bag(bag, recipe)
-    print(f"\noffline: a {bag_seconds:g} s rig bag at {recipe.rate_hz:g} Hz written in {time.perf_counter() - t0:.1f} s "
+    print(f"\noffline: a {bag_seconds:g} s rig bag at {recipe.rate_hz:g} Hz written in "
+          f"{time.perf_counter() - t0:.1f} s "
           f"({sum(f.stat().st_size for f in bag.iterdir()) / 1e6:.1f} MB)")
     names = StreamNames({s: t for s, t in (r.split(":=") for r in REMAP)})
     scenario = load_scenario("second_kind")
@@ -184,7 +185,8 @@ def bench_offline(bag_seconds: float, repeat: int) -> None:
         subprocess.run([sys.executable, "-c", "import sommer_twin.cli, sommer_twin.supervision.frontend, "
                         "sommer_twin.analyses.stability"], check=True, cwd=str(ROOT))
         imports.append(time.perf_counter() - t0)
-    print(f"  {'sommer-twin detect, the process':<34} {min(walls):6.3f} s wall {duration / min(walls):6.0f}x real time  "
+    print(f"  {'sommer-twin detect, the process':<34} {min(walls):6.3f} s wall "
+          f"{duration / min(walls):6.0f}x real time  "
           f"(goal >= 50x); of which starting Python and its imports {min(imports):.3f} s")
     caps = ", ".join(f"{a:.2f}-{b:.2f}" for a, b in timeline[0].captured_intervals)
     print(f"  ({timeline[0].time.size} statuses over {duration:.1f} s; captured {caps} s)")

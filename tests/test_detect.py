@@ -150,7 +150,8 @@ def test_the_command_line_prints_the_timeline_and_writes_json_and_a_plot(tmp_pat
      "error: --remap: 'motor' is neither a state topic"),
     (["detect", str(BAGS / "no_such_bag"), "--scenario", "second_kind"],
      f"error: {BAGS / 'no_such_bag'}: no such bag (a rosbag2 directory or an .mcap file)"),
-    (["detect", RIG, "--scenario", "second_kind", "--max-gap", "0"], "error: argument --max-gap: --max-gap must be > 0"),
+    (["detect", RIG, "--scenario", "second_kind", "--max-gap", "0"],
+     "error: argument --max-gap: --max-gap must be > 0"),
     (["detect", RIG, "--scenario", "no_such_scenario"], "error: unknown scenario 'no_such_scenario'"),
 ])
 def test_bad_input_is_one_error_line(args, expected, capsys):

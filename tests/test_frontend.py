@@ -103,7 +103,8 @@ def test_the_twins_grid_passes_through_exactly():
     fe = frontend()
     blocks = feed_columns(fe, msgs)
     assert fe.sample_step == 0.001 and fe.per_block == 20 and fe.origin_ns == 0
-    assert len(blocks[0]) == 1 and blocks[0].restart and blocks[0].index == 0  # instant 0 alone, as the detector's first
+    # instant 0 alone, as the detector's first block
+    assert len(blocks[0]) == 1 and blocks[0].restart and blocks[0].index == 0
     assert all(len(b) == 20 and not b.restart for b in blocks[1:])
     assert [b.index for b in blocks] == list(range(0, 1001, 20))
     t, u, i, w, x = concat(blocks)
@@ -137,7 +138,8 @@ def test_any_rate_with_jitter_and_a_wall_clock(rate):
     for b in blocks:
         assert b.stamp_ns == fe.origin_ns + round(b.time[-1] * 1e9)
     dt = 1.6 / rate  # the longest interval with 30 % jitter, and a margin
-    bound = lambda amp, f: amp * (2 * np.pi * f) ** 2 * dt ** 2 / 8 + 1e-12  # linear interpolation's error  # noqa: E731
+    def bound(amp, f):  # linear interpolation's error on amp sin(2 pi f t)
+        return amp * (2 * np.pi * f) ** 2 * dt ** 2 / 8 + 1e-12
     s = t + (fe.origin_ns - EPOCH) * 1e-9  # the truth's time (its t = 0 is EPOCH, the front-end's the first stamp)
     assert np.max(np.abs(u - voltage(s))) <= bound(5.0, 0.7)
     assert np.max(np.abs(i - current(s))) <= bound(0.5, 0.3)

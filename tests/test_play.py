@@ -124,7 +124,8 @@ def test_play_stops_on_ctrl_c_with_status_130():
 @pytest.mark.parametrize("kwargs, message", [
     ({"topics": ["/nope"]}, "--topics: the bag has no topic /nope"),
     ({"remap": ["motor/state:=/rig/nope"]}, "--remap motor/state:=/rig/nope: the bag has no topic /rig/nope"),
-    ({"remap": ["a:=/rig/drive/joint_states", "a:=/rig/rotor/joint_states"]}, "--remap: two bag topics published as /a"),
+    ({"remap": ["a:=/rig/drive/joint_states", "a:=/rig/rotor/joint_states"]},
+     "--remap: two bag topics published as /a"),
     ({"rate": 0.0}, "--rate must be > 0"),
     ({"window": (100.0, 200.0)}, "no message to play in the window"),
 ])

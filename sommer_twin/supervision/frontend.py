@@ -26,13 +26,15 @@ is the front-end with its detector.
 The grid
 
 * **Time.**  Samples are placed at their ``header.stamp``.  t = 0 is the earliest first
-  stamp of the three streams (``origin_ns``); block times are s from it, so a rig's
+  stamp of the three streams (``origin_ns``, fixed once every stream has delivered);
+  block times are s from it, so a rig's
   wall-clock stamps (1.7e9 s) never reach the detector's float arithmetic and a twin's
   run (stamped from 0) keeps its own times.  Each block also carries the absolute stamp
   of its last instant (``stamp_ns``), the stamp a node publishes its status with.
 * **Step.**  h = P / n with n = round(P x rate), rate = ``sample_rate_hz`` or, when that
-  is 0, the fastest stream's own rate (1 / its median stamp interval over its first
-  samples); :attr:`SensorFrontEnd.sample_step` is the h to build the detector with.
+  is 0, the fastest stream's own rate (1 / its mean stamp interval over its first 200
+  samples, dropped messages' intervals left out); :attr:`SensorFrontEnd.sample_step` is
+  the h to build the detector with.
   Every stream is interpolated linearly onto the grid t_k = k h; a sample exactly on the
   grid is taken as it is (the twin's 1 kHz streams give the lockstep's own blocks).
 * **Blocks.**  As the detector expects: the first block is one control instant alone (the
@@ -53,16 +55,19 @@ When a block is emitted, and what a gap means
   control instant after the gap.  Nothing is invented across a long gap.
 * Shorter gaps (a dropped message) are bridged by the linear interpolation; each block
   counts its bridged instants (``bridged``, ``longest_gap``), and a warning sums them up
-  per topic at most once every ``report_interval`` s of stamps.
+  per topic at most once every ``report_interval`` s of stamps.  (A bridged whirl is a
+  chord of its orbit: the precession angle stays right while a gap is shorter than half
+  a whirl period, 17 ms at 180 rad/s; speed, current and voltage are what the capture
+  decision rests on.)
 * A stream that falls more than ``latency`` s behind the others (in stamps) is in a gap
   from its last sample: the blocks do not wait for it any longer.  At the end of a
   recording :meth:`SensorFrontEnd.flush` emits what the data allow.
 
 Bad input -- a message without a joint the detector needs, a field of the wrong length
 (the wrong layout), a NaN or infinite value in a field it takes, a stamp going back
-beyond the reorder window, an unstamped message -- is dropped with a warning naming
-the topic (:meth:`SensorFrontEnd.take_warnings`; repeats of one kind at most once every
-``report_interval`` s, with their count).  Nothing non-finite reaches the detector.
+beyond the reorder window, an unstamped publisher (stamp 0 again) -- is dropped with a
+warning naming the topic (:meth:`SensorFrontEnd.take_warnings`; repeats of one kind at
+most once every ``report_interval`` s, with their count).  Nothing non-finite reaches the detector.
 
 Times s (stamps ns), rates Hz, voltage V (N·m for a torque drive), current A, speeds
 rad/s, whirl m or rad.  ROS-free: nodes decode and feed, :mod:`sommer_twin.cli.detect`
@@ -217,7 +222,7 @@ class _Stream:
         self.newest: int | None = None                 # ns, the newest stamp accepted
         self.first: int | None = None                  # ns, the earliest stamp accepted
         self.unsorted = False
-        self.period_ns = 0.0                           # its own median interval (once the grid is fixed)
+        self.period_ns = 0.0                           # its own sample interval (once the grid is fixed)
         self.stalled = False
         self.bridged_gaps = 0                          # since the last report
         self.bridged_longest = 0.0
