@@ -69,3 +69,31 @@ def test_a_node_ends_within_launchs_sigint_window(mode):
         assert "shutdown took longer than 4 s" in err, err
     else:
         assert "Traceback" not in err, err
+
+
+TOOL = textwrap.dedent("""
+    import sys, time
+    import rclpy
+    from sommer_twin.physics.parameter_set import ParameterError
+    from sommer_twin.ros.session import RosSession
+
+    rclpy.shutdown = lambda *a, **k: time.sleep(60)   # the middleware's teardown hangs
+    with RosSession(deadline=time.monotonic() + 3.0) as ros:
+        if "{mode}" == "refused":
+            raise ParameterError("the supervisor rejected target 1000 rad/s: above the rated speed")
+    print("not reached", flush=True)
+""")
+
+
+@pytest.mark.parametrize("mode, code", [("done", 0), ("refused", 2)])
+def test_a_short_lived_tool_exits_by_its_deadline_with_its_result_whatever_the_teardown(mode, code):
+    env = isolate(DOMAIN)
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, "-c", TOOL.replace("{mode}", mode)], env=env, cwd=str(ROOT),
+                          capture_output=True, text=True, timeout=30)
+    took = time.monotonic() - t0
+    assert proc.returncode == code, (proc.returncode, proc.stderr)
+    assert took < 3.0 + 2.5, took  # the deadline, plus the interpreter's start
+    assert "shutdown took longer than" in proc.stderr and "not reached" not in proc.stdout
+    if mode == "refused":
+        assert "error: the supervisor rejected target 1000 rad/s" in proc.stderr, proc.stderr

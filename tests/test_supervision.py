@@ -331,6 +331,18 @@ def test_a_throttled_log_lets_a_few_lines_a_second_through_and_counts_the_rest()
     assert log.suppressed == {"rejected targets": 997, "new targets": 997}
     log.flush()
     assert log.logger.lines[-1] == ("warning", "... and 997 more new targets in the last 1.5 s")
+    # a burst that stops ends with its count at the next tick once its second is over
+    for _ in range(10):
+        log.log("rejected targets", "warning", "rejected")
+    shown = len(log.logger.lines)
+    now[0] = 2.0
+    log.tick()
+    assert len(log.logger.lines) == shown, "its second is not over"
+    now[0] = 2.6
+    log.tick()
+    assert log.logger.lines[-1] == ("warning", "... and 8 more rejected targets in the last 1.1 s")
+    log.tick()
+    assert log.logger.lines[-1] == ("warning", "... and 8 more rejected targets in the last 1.1 s")
 
 
 def test_the_detectors_kernel_sums_as_numpy_does():

@@ -28,7 +28,7 @@ import numpy as np
 from ..physics.integrator import schedule_value
 from ..physics.parameter_set import ParameterError
 
-__all__ = ["VoltageSupply", "SupplyLimits", "WarningLimiter", "OverspeedTrip", "MAX_PROFILE_POINTS"]
+__all__ = ["VoltageSupply", "SupplyLimits", "OverspeedTrip", "MAX_PROFILE_POINTS"]
 
 #: the longest voltage profile accepted, points (t, v): 10,000 (2.8 h at one point per second)
 MAX_PROFILE_POINTS = 10_000
@@ -258,41 +258,3 @@ class OverspeedTrip:
                             f"{self.reset_speed:g} rad/s; commands are taken again (the safe command "
                             f"{self.safe_command:g} stands until one comes)")
         return None
-
-
-class WarningLimiter:
-    """At most ``per_second`` of the supply's warnings logged per wall-clock second; the
-    rest are counted and summed up in one line when the next second begins, so a flood of
-    bad commands costs a counter, not a log line (and a blocked lockstep) each.
-
-    Parameters
-    ----------
-    per_second : int
-        Lines per second.
-    wall_clock : callable
-        Monotonic wall-clock seconds.
-    """
-
-    def __init__(self, per_second: int = 5, wall_clock=time.monotonic):
-        self.per_second = int(per_second)
-        self._wall = wall_clock
-        self._window = wall_clock()
-        self._logged = 0
-        self.suppressed = 0
-
-    def take(self, warnings: list) -> list[str]:
-        """The lines to log now for ``warnings`` (which is emptied)."""
-        lines = []
-        now = self._wall()
-        if now - self._window >= 1.0:
-            if self.suppressed:
-                lines.append(f"... and {self.suppressed} more supply warnings in the last second")
-            self._window, self._logged, self.suppressed = now, 0, 0
-        for text in warnings:
-            if self._logged < self.per_second:
-                lines.append(text)
-                self._logged += 1
-            else:
-                self.suppressed += 1
-        warnings.clear()
-        return lines

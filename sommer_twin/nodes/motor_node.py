@@ -40,7 +40,7 @@ import sys
 
 from ..cosim.participant import CommandGate
 from ..cosim.steppers import MotorStepper
-from ..cosim.voltage import OverspeedTrip, SupplyLimits, WarningLimiter
+from ..cosim.voltage import OverspeedTrip, SupplyLimits
 from ..interface import topics as itf
 from ..interface.cdr import DiagnosticDecoder, decode_joint_state
 from ..interface.status import SUPERVISOR_KEYS, SupervisorKey
@@ -49,6 +49,7 @@ from ..interface.samples import (MotorStateCodec, RecentMessages, RotorMirror, d
 from ..physics.parameter_set import ParameterError
 from ..ros.params import declare
 from ..ros.session import node_main
+from ..ros.throttle import ThrottledLog
 from ..ros.topics import StandbyReader, create_publisher, create_subscription
 from .lockstep_node import LockstepNode
 
@@ -79,7 +80,8 @@ class MotorNode(LockstepNode):
             raise ParameterError("voltage_profile must be [t0, v0, t1, v1, ...]")
         self.motor.supply.schedule(profile[0::2], profile[1::2])
         self.runtime_parameters.update(max_voltage=self._set_max_voltage, max_slew_v_per_s=self._set_max_slew)
-        self._warnings = WarningLimiter()
+        self.log = ThrottledLog(self.get_logger())  # a flood of bad commands: a few lines a second and a count
+        self.create_timer(0.5, self.log.tick, clock=self._steady)
         self._codec = MotorStateCodec(frame_id=self.identity)
         self._mirror = RotorMirror(self.scenario.model)
         self.state_pub = create_publisher(self, itf.MOTOR_STATE)
@@ -203,8 +205,10 @@ class MotorNode(LockstepNode):
                 self.error(text, self.clock_grid.ns(self.motor.k))
             else:
                 self.get_logger().info(text)
-        for line in self._warnings.take(self.motor.supply.warnings):
-            self.get_logger().warning(line)
+        warnings = self.motor.supply.warnings
+        for line in warnings:
+            self.log.log("supply warnings", "warning", line)
+        warnings.clear()
 
 
 def main(args=None):

@@ -236,6 +236,7 @@ class SupervisorNode(Node):
             self._act(self.seat.on_mirror(*other))
 
     def _check(self):
+        self.log.tick()
         self.seat.on_graph(self.status_pub.get_subscription_count() > 0,
                            self.count_publishers(self._status_topic) - 1)
         self._act(self.seat.check())

@@ -26,7 +26,8 @@ __all__ = ["RosSession", "node_main", "lower_priority", "SHUTDOWN_LIMIT"]
 class RosSession:
     """Context manager: ``with RosSession(domain_id=37) as ros: ros.add(node); ros.spin_until(...)``."""
 
-    def __init__(self, domain_id: int | None = None, args=None, handle_signals: bool = True, private: bool = False):
+    def __init__(self, domain_id: int | None = None, args=None, handle_signals: bool = True, private: bool = False,
+                 deadline: float | None = None):
         self.domain_id = domain_id
         self.args = args
         self.handle_signals = handle_signals
@@ -35,6 +36,10 @@ class RosSession:
         #: process (``sommer-twin supervise``, ``bags make``) neither sees nor disturbs any other
         #: graph on the host, whatever its domain, and any number can run at once
         self.private = bool(private)
+        #: ``time.monotonic()`` by which the process must have exited (a short-lived tool's
+        #: ``--timeout``): a teardown still running then -- Fast DDS can busy-wait for minutes
+        #: deleting a participant -- ends the process with the tool's result (None: no limit)
+        self.deadline = deadline
         self.context = None
         self.executor = None
         self.stop = None
@@ -77,6 +82,9 @@ class RosSession:
     def __exit__(self, *exc) -> bool:
         import rclpy
 
+        if self.deadline is not None:
+            code, message = _outcome(exc[1])
+            _exit_after(max(0.5, self.deadline - time.monotonic()), lambda: code, "sommer_twin", message)
         try:
             if self.executor is not None:
                 self.executor.shutdown(timeout_sec=1.0)
@@ -315,13 +323,29 @@ def node_main(node_class, args=None, errors=None, after=None) -> int:
 SHUTDOWN_LIMIT = 4.0
 
 
-def _exit_after(seconds: float, code, name: str) -> None:
+def _outcome(exc) -> tuple[int, str]:
+    """(exit status, the line to print) of a tool leaving its session with ``exc`` (None: done)."""
+    from ..physics.parameter_set import ParameterError
+
+    if exc is None:
+        return 0, ""
+    if isinstance(exc, ParameterError):
+        return 2, f"error: {exc}"
+    if isinstance(exc, KeyboardInterrupt):
+        return 130, ""
+    return 1, f"error: {type(exc).__name__}: {exc}"
+
+
+def _exit_after(seconds: float, code, name: str, message: str = "") -> None:
     """Exit the process with ``code()`` if it is still shutting down ``seconds`` s from now
-    (a daemon thread: a teardown that finishes in time ends the process first)."""
+    (a daemon thread: a teardown that finishes in time ends the process first); ``message``
+    is printed first (what the caller would have printed)."""
     import os
     import threading
 
     def hard_exit():
+        if message:
+            print(message, file=sys.stderr, flush=True)
         print(f"{name}: shutdown took longer than {seconds:g} s (the middleware's teardown): exiting now",
               file=sys.stderr, flush=True)
         sys.stdout.flush()

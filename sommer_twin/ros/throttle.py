@@ -3,8 +3,9 @@
 A node that logs every bad (or good) command turns 10,000 messages a second into 10,000
 log lines.  :class:`ThrottledLog` lets ``per_second`` lines of each kind through in
 every wall-clock second and, at the first line of a later second, says how many of that
-kind it held back ("... and 9,996 more rejected targets in the last 1.0 s").  One
-mechanism for every node: the motor's supply warnings, the supervisor's targets.
+kind it held back ("... and 9,996 more rejected targets in the last 1.0 s"); a node's
+timer calls :meth:`tick`, so a burst that stops still ends with its count.  One mechanism
+for every node: the motor's supply warnings, the supervisor's targets.
 """
 from __future__ import annotations
 
@@ -59,6 +60,15 @@ class ThrottledLog:
         self._held[kind] += 1
         self.suppressed[kind] = self.suppressed.get(kind, 0) + 1
         return False
+
+    def tick(self) -> None:
+        """Close every second that has passed with lines held back: a burst that ends ends with
+        its count, not only when the next line of its kind comes (call it from a timer)."""
+        now = self.clock()
+        for kind, held in self._held.items():
+            if held and now - self._window[kind] >= 1.0:
+                self.logger.warning(f"... and {held} more {kind} in the last {now - self._window[kind]:.1f} s")
+                self._window[kind], self._shown[kind], self._held[kind] = now, 0, 0
 
     def flush(self) -> None:
         """Say what is held back now (at shutdown, or from a timer)."""

@@ -3,7 +3,10 @@
 Publishes ``supervisor/speed_target`` (std_msgs/Float64, like ``ros2 topic pub``) and
 waits until ``supervisor/status`` reports it as its target -- a message published right
 after discovery can be lost (the writer may see the reader before the reader matched
-it), so it is re-sent until the supervisor confirms, within ``timeout`` s.
+it), so it is re-sent until the supervisor confirms, within ``timeout`` s.  A target the
+supervisor refuses (above the machine's rated speed, say) ends the command at once with
+the supervisor's own reason.  The command exits within ``timeout`` s whatever the
+middleware does at teardown.
 """
 from __future__ import annotations
 
@@ -34,14 +37,16 @@ def send_target(value: float, namespace: str = "", domain_id: int | None = None,
             kv = {k.key: k.value for k in msg.status[0].values}
             seen.update(kv)
 
-    with RosSession(domain_id=domain_id) as ros:
+    # one deadline for everything, the middleware's teardown included: exits within --timeout
+    exit_by = time.monotonic() + timeout
+    deadline = exit_by - min(1.0, 0.2 * timeout)  # the waits leave the teardown its share
+    with RosSession(domain_id=domain_id, deadline=exit_by) as ros:
         node = ros.add(Node("sommer_twin_target", context=ros.context, namespace=namespace or None))
         pub = create_publisher(node, itf.SPEED_TARGET)
         create_subscription(node, itf.SUPERVISOR_STATUS, on_status)
-        if not ros.spin_until(lambda: pub.get_subscription_count() > 0, timeout):
+        if not ros.spin_until(lambda: pub.get_subscription_count() > 0, max(0.0, deadline - time.monotonic())):
             raise ParameterError(f"no supervisor subscribed to {pub.topic_name} within {timeout:g} s "
                                  "(is the twin up with --supervised?)")
-        deadline = time.monotonic() + timeout
 
         def confirmed():
             try:
@@ -60,6 +65,6 @@ def send_target(value: float, namespace: str = "", domain_id: int | None = None,
             if time.monotonic() > deadline:
                 raise ParameterError(f"the supervisor did not confirm the target {value:g} rad/s within {timeout:g} s")
             pub.publish(Float64(data=float(value)))
-            ros.spin_until(lambda: confirmed() or bool(rejected()), 0.5)
+            ros.spin_until(lambda: confirmed() or bool(rejected()), min(0.5, max(0.0, deadline - time.monotonic())))
         out(f"target {value:g} rad/s confirmed by the supervisor on {pub.topic_name}: mode {seen.get('mode')}")
         return 0

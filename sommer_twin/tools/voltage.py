@@ -11,7 +11,8 @@
 Every command is confirmed from ``motor/state``: its terminal voltage takes the commanded
 value, or moves towards the profile's first new value, within a short simulated time; if
 not (a reliable, volatile message published right after discovery can be lost: the writer
-may see the reader before the reader has matched it), the command is sent again.
+may see the reader before the reader has matched it), the command is sent again.  The
+command exits within ``--timeout`` s whatever the middleware does at teardown.
 """
 from __future__ import annotations
 
@@ -72,7 +73,10 @@ def send_voltage(action: str, value=None, rate: float | None = None, start: floa
     if action == "profile":
         prof = InputProfile.from_file(profile_file)
         points = [x for t, v in zip(prof.times, prof.values) for x in (float(t - prof.times[0]), float(v))]
-    with RosSession(domain_id=domain_id) as ros:
+    # one deadline for everything, the middleware's teardown included: exits within --timeout
+    exit_by = time.monotonic() + timeout
+    deadline = exit_by - min(1.0, 0.2 * timeout)  # the waits leave the teardown its share
+    with RosSession(domain_id=domain_id, deadline=exit_by) as ros:
         node = ros.add(Node("sommer_twin_voltage", context=ros.context, namespace=namespace or None))
         latest = {}
 
@@ -87,8 +91,7 @@ def send_voltage(action: str, value=None, rate: float | None = None, start: floa
         if not wait_for_match and action == "set":
             pub.publish(Float64(data=float(value)))  # before any reader can have matched: lost
             sends += 1
-        deadline = time.monotonic() + timeout
-        if not ros.spin_until(lambda: "v" in latest, timeout):
+        if not ros.spin_until(lambda: "v" in latest, max(0.0, deadline - time.monotonic())):
             raise ParameterError(f"no {itf.MOTOR_STATE.name} within {timeout:g} s (is the twin running?)")
         if wait_for_match and not ros.spin_until(lambda: pub.get_subscription_count() > 0,
                                                  max(0.0, deadline - time.monotonic())):
