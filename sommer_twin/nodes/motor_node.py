@@ -80,8 +80,8 @@ class MotorNode(LockstepNode):
             raise ParameterError("voltage_profile must be [t0, v0, t1, v1, ...]")
         self.motor.supply.schedule(profile[0::2], profile[1::2])
         self.runtime_parameters.update(max_voltage=self._set_max_voltage, max_slew_v_per_s=self._set_max_slew)
-        self.log = ThrottledLog(self.get_logger())  # a flood of bad commands: a few lines a second and a count
-        self.create_timer(0.5, self.log.tick, clock=self._steady)
+        self.throttle = ThrottledLog(self.get_logger())  # a flood of bad commands: a few lines a second and a count
+        self.create_timer(0.5, self.throttle.tick, clock=self._steady)
         self._codec = MotorStateCodec(frame_id=self.identity)
         self._mirror = RotorMirror(self.scenario.model)
         self.state_pub = create_publisher(self, itf.MOTOR_STATE)
@@ -207,7 +207,7 @@ class MotorNode(LockstepNode):
                 self.get_logger().info(text)
         warnings = self.motor.supply.warnings
         for line in warnings:
-            self.log.log("supply warnings", "warning", line)
+            self.throttle.log("supply warnings", "warning", line)
         warnings.clear()
 
 
