@@ -381,8 +381,3 @@ def describe_key(key: str) -> tuple[str, str]:
     if section == "initial":
         return "SI", f"initial value of the state {name}"
     return "", ""
-
-
-def dataclass_values(record) -> dict:
-    """Field values of a parameter dataclass as a plain dict."""
-    return {f.name: getattr(record, f.name) for f in dataclasses.fields(record)}

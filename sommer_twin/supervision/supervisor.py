@@ -321,8 +321,7 @@ class Supervisor:
                     # no step ends between this zone and the next: one that passes it, cut at once
                     windows, prompt = cached_passage_windows(self.scenario, above, lo, hi), True
             self._windows[zone.name] = (list(windows), prompt)
-        value = self._windows[zone.name]
-        return value if isinstance(value, tuple) else (list(value), False)
+        return self._windows[zone.name]
 
     # -- plans ----------------------------------------------------------------------------------
     def _gap_speeds(self, zone, zones):
@@ -377,7 +376,7 @@ class Supervisor:
         if goal <= ceiling:  # the boost must also carry the rotor up to the goal (what it measured)
             gain = self._measured_gain if self._measured_gain is not None else self.gain
             boost = max(boost, self.hold_command(goal / gain) * (1 + s.boost_margin))
-        if boost is not None and zone.name in self._failed_boost:
+        if zone.name in self._failed_boost:
             boost = max(boost, self._boost_floor.get(zone.name, 0.0))
         if boost > s.max_voltage:
             return _Route(goal, zone, None, passage, ceiling, prompt,
