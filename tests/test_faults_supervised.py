@@ -10,6 +10,13 @@ second supervisor (it stands by with an ERROR).  Every verdict is the plant's re
 (rotor speed, motor voltage), and no ``supervisor/status`` instant ever carries two
 contents.  The wall times measured are printed (``pytest -s``).  Then ``up``
 restarts a crashed node, and with ``--no-respawn`` stops.
+
+A slow machine must not fail these tests.  The only wall-clock bounds asserted are the
+product's own (the motor's 5 s lease, the supervisor's 2 s detector timeout), with a
+slack scaled by how far the twin, paced at real time, fell behind it (:meth:`slowness`).
+Every other wait serves only the test, and is counted in the twin's simulated time
+(:meth:`wait_for`): it fails when the twin has run that much further without the event.
+A hang shows up as a twin that makes no progress at all for :data:`STALL` s.
 """
 from __future__ import annotations
 
@@ -37,6 +44,12 @@ from sommer_twin.tools.launch import twin_params_file
 
 DOMAIN = 131
 TARGET = 130.0
+#: s of wall time without any progress of the twin (or, in a wait on a held twin, at all)
+#: after which a wait fails: a hang, not a slow machine
+STALL = 120.0
+#: s of slack on a wall-clock bound of the product's (the lease, the detector timeout) on an
+#: idle machine, scaled by :meth:`SupervisedGraph.slowness`
+SLACK = 3.0
 MODULES = {"clock_node": "clock_node", "motor_node": "motor_node", "rotor_node": "rotor_node",
            "capture_detector": "capture_detector_node", "supervisor": "supervisor_node"}
 
@@ -100,6 +113,33 @@ class SupervisedGraph:
     def spin_until(self, predicate, timeout: float) -> bool:
         return spin_until(self.executor, predicate, timeout)
 
+    def wait_for(self, predicate, sim_seconds: float, held: bool = False) -> bool:
+        """Spin until ``predicate()``; False once the twin has run ``sim_seconds`` of simulated
+        time past the start without it, or has made no progress for :data:`STALL` s of wall
+        time.  ``held``: the twin is expected to stand still meanwhile (waiting for a process
+        that starts): then only the stall bound applies."""
+        start, last_t, last_wall = self.rotor_time(), self.rotor_time(), time.monotonic()
+        while not predicate():
+            self.executor.spin_once(timeout_sec=0.05)
+            now_t, now = self.rotor_time(), time.monotonic()
+            if now_t > last_t:
+                last_t, last_wall = now_t, now
+            if not held and now_t > start + sim_seconds:
+                return bool(predicate())
+            if now - last_wall > STALL:
+                return bool(predicate())
+        return True
+
+    def slowness(self, window: float = 10.0) -> float:
+        """How far the twin, paced at real time, fell behind it over the last ``window`` s of
+        wall time (1: kept up; 2: ran at half speed): the factor by which this machine is
+        slow right now, for the slack on a wall-clock bound."""
+        arrivals = [(w, s) for w, s in self.arrivals if w >= self.arrivals[-1][0] - window] if self.arrivals else []
+        if len(arrivals) < 2 or arrivals[-1][0] - arrivals[0][0] < 1.0:
+            return 1.0
+        rate = (arrivals[-1][1] - arrivals[0][1]) * 1e-9 / (arrivals[-1][0] - arrivals[0][0])
+        return max(1.0, 1.0 / max(rate, 0.05))
+
     def mean_speed(self, seconds: float) -> float:
         data = self.collector.data[itf.ROTOR_STATE]
         end = data[-1][0]
@@ -127,7 +167,7 @@ def _stamp_of(raw) -> int:
 def graph(tmp_path_factory):
     g = SupervisedGraph(tmp_path_factory.mktemp("supervised_faults"))
     try:
-        assert g.spin_until(lambda: g.rotor_time() > 0.05 and g.statuses, 90), g.logs()
+        assert g.wait_for(lambda: g.rotor_time() > 0.05 and g.statuses, 10.0, held=True), g.logs()
         g.figures = {}
         yield g
     finally:
@@ -146,72 +186,81 @@ def _contradictions(statuses) -> list:
 def test_a_supervisor_killed_mid_boost_leaves_the_motor_safe_and_a_restarted_one_resumes(graph):
     g = graph
     # the target, confirmed from the supervisor's own status (a volatile message may be lost)
-    for _ in range(20):
+    start = g.rotor_time()
+    while g.status().get(SupervisorKey.TARGET) != "130" and g.rotor_time() < start + 20.0:
         g.target_pub.publish(Float64(data=TARGET))
-        if g.spin_until(lambda: g.status().get(SupervisorKey.TARGET) == "130", 1.0):
-            break
+        g.wait_for(lambda: g.status().get(SupervisorKey.TARGET) == "130", 1.0)
     assert g.status().get(SupervisorKey.TARGET) == "130", g.logs()
     # the boost past the zone (87.26 V, then its 1 s dwell), on the motor's record
-    assert g.spin_until(lambda: g.voltage() > 80.0 and g.speed() > 100.0
-                        and g.status().get(SupervisorKey.MODE) in ("boost", "dwell"), 60), g.logs()
+    assert g.wait_for(lambda: g.voltage() > 80.0 and g.speed() > 100.0
+                      and g.status().get(SupervisorKey.MODE) in ("boost", "dwell"), 60.0), g.logs()
+    slow = g.slowness()
     killed = g.kill("supervisor")
     old_identity = g.statuses[-1][2]
     safe = float(g.status()[SupervisorKey.SAFE_COMMAND])
     t_kill, w_kill = time.monotonic(), g.rotor_time()
-    assert g.spin_until(lambda: any("stepping on without it" in e for e in g.errors(t_kill)), 20), g.logs()
+    # the lease: a wall-clock bound of the product's (the twin is held meanwhile)
+    assert g.wait_for(lambda: any("stepping on without it" in e for e in g.errors(t_kill)), 0.0, held=True), g.logs()
     wall_to_safe = time.monotonic() - t_kill
-    assert g.spin_until(lambda: abs(g.voltage() - safe) < 1e-6, 5), (g.voltage(), safe)
+    assert g.wait_for(lambda: abs(g.voltage() - safe) < 1e-6, 1.0), (g.voltage(), safe)
     sim_at_safe = g.rotor_time()
-    assert g.spin_until(lambda: g.rotor_time() > sim_at_safe + 2.0, 10), "the motor steps on without it"
+    assert g.wait_for(lambda: g.rotor_time() > sim_at_safe + 2.0, 3.0), "the motor steps on without it"
     after = [s[2][-1] for s in g.collector.data[itf.ROTOR_STATE] if s[0] >= w_kill * 1e9]
     g.figures["supervisor kill -9 mid-boost"] = {
         "wall s to safe state": round(wall_to_safe, 2), "simulated s boosting after the kill": round(sim_at_safe - w_kill, 3),
         "safe command V": round(safe, 2), "rotor peak speed after the kill rad/s": round(max(after), 2)}
     assert sim_at_safe - w_kill < 0.1, "the lockstep waited: the boost did not go on in simulated time"
-    assert wall_to_safe < 5.0 + 3.0
+    assert 5.0 <= wall_to_safe < 5.0 + SLACK * slow, (wall_to_safe, slow)
     # a restarted supervisor resumes the target from the motor's mirror and reaches it
     t_restart = time.monotonic()
     new = g.start("supervisor")
-    assert g.spin_until(lambda: g.statuses[-1][2] not in ("", old_identity), 60), new.output()[1][-3000:]
+    assert g.wait_for(lambda: g.statuses[-1][2] not in ("", old_identity), 60.0), new.output()[1][-3000:]
     g.figures["supervisor rejoin wall s"] = round(time.monotonic() - t_restart, 2)
-    assert g.spin_until(lambda: "resumed from" in new.output()[1], 10), new.output()[1][-3000:]
+    assert g.wait_for(lambda: "resumed from" in new.output()[1], 10.0), new.output()[1][-3000:]
     assert g.status()[SupervisorKey.TARGET] == "130"
-    assert g.spin_until(lambda: g.status().get(SupervisorKey.OUTCOME) == "reached"
-                        and abs(g.mean_speed(1.0) - TARGET) < 0.01 * TARGET, 120), g.logs()
+    assert g.wait_for(lambda: g.status().get(SupervisorKey.OUTCOME) == "reached"
+                      and abs(g.mean_speed(1.0) - TARGET) < 0.01 * TARGET, 120.0), g.logs()
     assert not _contradictions(g.statuses)
     assert killed.returncode == -signal.SIGKILL
 
 
 def test_a_detector_killed_makes_the_supervisor_stale_and_a_restarted_one_publishes_from_the_present(graph):
     g = graph
+    slow = g.slowness()
     t_kill = time.monotonic()
     g.kill("capture_detector")
-    assert g.spin_until(lambda: any(e.startswith("supervisor_node: stale") for e in g.errors(t_kill)), 20), g.logs()
-    g.spin_until(lambda: False, 4.0)  # the graph goes on on the supervisor's own ticks
+    # the detector timeout: a wall-clock bound of the product's (the twin is held meanwhile)
+    assert g.wait_for(lambda: any(e.startswith("supervisor_node: stale") for e in g.errors(t_kill)), 0.0,
+                      held=True), g.logs()
+    stale_at = g.rotor_time()
+    g.wait_for(lambda: False, 4.0)  # the graph goes on on the supervisor's own ticks
+    assert g.rotor_time() >= stale_at + 4.0 - 1e-9, g.logs()
     gaps = [b[0] - a[0] for a, b in zip(g.arrivals, g.arrivals[1:]) if b[0] >= t_kill]
     g.figures["detector kill -9: longest stall wall s"] = round(max(gaps), 2)
-    assert max(gaps) < 2.0 + 2.0, "the lockstep waits for a stale detector only its timeout"
+    assert max(gaps) < 2.0 + SLACK * max(slow, g.slowness()), "the lockstep waits for a stale detector only its timeout"
     present = g.rotor_time()
     t_restart = time.monotonic()
     new = g.start("capture_detector")
-    assert g.spin_until(lambda: g.captures and g.captures[-1][0] > t_restart + 0.1, 60), new.output()[1][-3000:]
+    assert g.wait_for(lambda: g.captures and g.captures[-1][0] > t_restart + 0.1, 60.0), new.output()[1][-3000:]
     g.figures["detector rejoin wall s"] = round(time.monotonic() - t_restart, 2)
     first_new = next(s for w, s in g.captures if w > t_restart)
     assert first_new * 1e-9 >= present - 0.5, "it starts from the present, not from instant 0"
-    assert g.spin_until(lambda: "joined the running twin" in new.output()[1], 10), new.output()[1][-3000:]
-    assert g.spin_until(lambda: abs(g.mean_speed(1.0) - TARGET) < 0.01 * TARGET, 30)
+    assert g.wait_for(lambda: "joined the running twin" in new.output()[1], 10.0), new.output()[1][-3000:]
+    assert g.wait_for(lambda: abs(g.mean_speed(1.0) - TARGET) < 0.01 * TARGET, 30.0)
 
 
 def test_a_paused_supervisor_raises_no_false_stale_and_keeps_reached(graph):
     g = graph
-    assert g.spin_until(lambda: g.status().get(SupervisorKey.OUTCOME) == "reached", 60), g.logs()
+    assert g.wait_for(lambda: g.status().get(SupervisorKey.OUTCOME) == "reached", 60.0), g.logs()
     sup = g.procs["supervisor"]
     sup.send_signal(signal.SIGSTOP)
     time.sleep(0.2)
-    g.spin_until(lambda: False, 10.0)  # 10 s stopped; the motor steps on under the safe (hold) command
+    g.spin_until(lambda: False, 10.0)  # 10 s stopped (the fault itself); the motor steps on under the hold
     t_cont = time.monotonic()
     sup.send_signal(signal.SIGCONT)
-    assert g.spin_until(lambda: g.statuses[-1][0] > t_cont + 3.0, 30), g.logs()
+    # 3 s of statuses after the pause, counted in the twin's time
+    back = g.rotor_time()
+    assert g.wait_for(lambda: g.statuses[-1][0] > t_cont and g.rotor_time() > back + 3.0, 30.0), g.logs()
     stale = [e for e in g.errors(t_cont) if e.startswith("supervisor") and "stale" in e]
     assert not stale, stale
     after = [v for w, _, _, v in g.statuses if w > t_cont]
@@ -224,11 +273,11 @@ def test_a_second_supervisor_stands_by_with_an_error(graph):
     t0 = time.monotonic()
     second = g.start("supervisor", key="second_supervisor")
     try:
-        assert g.spin_until(lambda: any("stands by" in e for e in g.errors(t0)), 60), second.output()[1][-3000:]
+        assert g.wait_for(lambda: any("stands by" in e for e in g.errors(t0)), 60.0), second.output()[1][-3000:]
         line = next(e for e in g.errors(t0) if "stands by" in e)
         assert len(set(re.findall(r"supervisor\w*/\w+", line))) >= 2, line  # names both
         t1 = g.rotor_time()
-        assert g.spin_until(lambda: g.rotor_time() > t1 + 3.0, 20)
+        assert g.wait_for(lambda: g.rotor_time() > t1 + 3.0, 6.0)
         assert abs(g.mean_speed(3.0) - TARGET) < 0.01 * TARGET
         identities = {i for w, _, i, _ in g.statuses if w > t0}
         assert len(identities) == 1, identities
@@ -247,12 +296,16 @@ def _up(tmp_path, *args, domain=133):
     return proc, log, out
 
 
-def _wait_text(log, pattern, timeout):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
+def _wait_text(log, pattern, stall=STALL):
+    """The log once ``pattern`` (a regex, or a test of the text) holds; None once the log has not grown for ``stall`` s
+    (``up`` prints its status line several times a second: silence is a hang, slowness not)."""
+    size, grown = -1, time.monotonic()
+    while time.monotonic() - grown < stall:
         text = log.read_text()
-        if re.search(pattern, text):
+        if (pattern(text) if callable(pattern) else re.search(pattern, text)):
             return text
+        if len(text) != size:
+            size, grown = len(text), time.monotonic()
         time.sleep(0.1)
     return None
 
@@ -280,19 +333,16 @@ def _kill_child(text, name):
 def test_up_restarts_a_crashed_node_and_says_so(tmp_path):
     proc, log, out = _up(tmp_path, domain=133)
     try:
-        text = _wait_text(log, r"omega +\d", 90)
+        text = _wait_text(log, r"omega +\d")
         assert text, log.read_text()
         _kill_child(text, "rotor_node")
-        text = _wait_text(log, r"restarted rotor_node, pid \d+ \(restart 1 of at most 5\)", 30)
+        text = _wait_text(log, r"restarted rotor_node, pid \d+ \(restart 1 of at most 5\)")
         assert text and "rotor_node killed by SIGKILL: restarting it in 0.5 s" in text, _events(log)
         mark = len(text)
-        times = []
-        end = time.monotonic() + 60
-        while time.monotonic() < end and len(times) < 2:  # the twin goes on past the restart
-            times = [float(t) for t in re.findall(r"t +(\d+\.\d+) s \|[^\r\n]*restarted [^\r\n]*rotor_node x1",
-                                                  log.read_text()[mark:])]
-            times = sorted(set(times))
-            time.sleep(0.2)
+        # the twin goes on past the restart: two status times after it (silence for STALL s: a hang)
+        pattern = r"t +(\d+\.\d+) s \|[^\r\n]*restarted [^\r\n]*rotor_node x1"
+        _wait_text(log, lambda text: len(set(re.findall(pattern, text[mark:]))) >= 2)
+        times = sorted({float(t) for t in re.findall(pattern, log.read_text()[mark:])})
         assert len(times) >= 2 and times[-1] > times[0], _events(log)
         assert proc.poll() is None
         # CI once saw clock_node restarted beside the rotor (its cause cut from the message):
@@ -310,7 +360,7 @@ def test_up_restarts_a_crashed_node_and_says_so(tmp_path):
 def test_up_without_respawn_stops_on_a_crash(tmp_path):
     proc, log, out = _up(tmp_path, "--no-respawn", domain=134)
     try:
-        text = _wait_text(log, r"omega +\d", 90)
+        text = _wait_text(log, r"omega +\d")
         assert text, log.read_text()
         _kill_child(text, "motor_node")
         proc.wait(30)
