@@ -29,16 +29,20 @@ the terminal voltage linear between its applied values at t_k and t_k+1.  What t
     source), with the armature current i_a as a state of its step and the terminal
     voltage V(t) (or the torque command) extrapolated from the motor's exchanged
     values.  The electromagnetic torque then follows the true shaft speed inside the
-    interval, so the power the drive delivers is the power the structure receives, and
-    under a voltage that is constant or linear over the exchanged instants (every
-    threshold search; the inside of any ramp) the split is the monolithic kernel's
-    arithmetic exactly, at any exchange rate.  A voltage kink (a command landing, a
-    ramp's end) costs the structure one or two intervals of extrapolated voltage; the
-    errors of those intervals cancel in the charge they carry once the voltage holds
-    again (the extrapolation reproduces constants).  The armature current the structure
-    integrates is the twin's: it is in every :class:`RotorSample` (``armature_current``),
-    and a rotor resuming a run resumes it.  The motor's own integration (its published
-    current and torque) stays a prediction from the extrapolated speed.  Starting each
+    interval, so the power the drive delivers is the power the structure receives.
+    Under a constant voltage (every threshold search) the split *is* the monolithic
+    kernel, bit for bit at the exchange instants, at any exchange rate that is a whole
+    number of time steps (:meth:`Extrapolator.difference_coefficients` extrapolates a
+    constant exactly); inside a ramp it differs from it by rounding.  A voltage kink (a
+    command landing, a ramp's end) costs the structure one or two intervals of
+    extrapolated voltage (Jacobi: the motor's sample of t_k cannot hold a command that
+    lands at t_k); with linear or quadratic extrapolation the voltage-time errors of those
+    intervals sum to zero once the voltage holds again, so the charge they carry through
+    the circuit does too (a hold, order 0, delays the step by half an interval).  The
+    armature current the structure integrates is the twin's: it is in every
+    :class:`RotorSample` (``armature_current``), and a rotor resuming a run resumes it.
+    The motor's own integration (its published current and torque) stays a prediction
+    from the extrapolated speed.  Starting each
     interval from the motor's current instead was measured to lose Section 4's Zone B at
     250 Hz (+2.9 %): the input shaft's speed oscillates at the torsional mode (~28 Hz)
     and no polynomial of past samples predicts it over 4 ms.
@@ -463,7 +467,7 @@ class StructureStepper:
         self.pd = drive_array(scenario.drive)
         self.kind = int(self.pd[0])
         self._advance = model.kernels.advance_structure
-        self._advance_coupled = coupled_kernel_for(model.derivative)
+        self._advance_coupled = coupled_kernel_for(model.derivative, self.kind)
         self._derivative = model.derivative
         self.n_sub = _substeps(scenario, clock.step)
         self.dt_sub = clock.step / self.n_sub

@@ -26,7 +26,8 @@ composes them into numba-compiled kernels:
     static circuit), in the monolithic state layout (structure states, then the armature
     current), under the terminal voltage as a polynomial in time -- the monolithic
     kernel's arithmetic over one interval, with the voltage exchanged instead of the
-    torque (see :mod:`sommer_twin.cosim.steppers`).
+    torque (see :mod:`sommer_twin.cosim.steppers`).  One entry point per structure and
+    drive kind (:func:`coupled_kernel_for`).
 
 Why numba: the node set steps these models every millisecond and threshold searches
 need hundreds of transients; a compiled RK4 is many times faster than ``solve_ivp``
@@ -51,11 +52,11 @@ import numpy as np
 
 from . import cardan_driveline, jeffcott_shaft, lateral_rotor, motor
 from .compile import kernel
-from .motor import STATIC_MOTOR, motor_derivative, steady_current
+from .motor import INDUCTIVE_MOTOR, STATIC_MOTOR, TORQUE_SOURCE, motor_derivative, steady_current
 
 __all__ = [
     "schedule_value", "Kernels", "kernels_for", "make_kernels", "model_id", "generic_run", "generic_advance_structure",
-    "advance_motor", "advance_motor_linear", "generic_advance_coupled", "coupled_kernel_for",
+    "advance_motor", "advance_motor_linear", "drive_rates", "generic_advance_coupled", "coupled_kernel_for",
     "STRUCTURES", "STATUS_OK", "STATUS_NONFINITE",
 ]
 
@@ -228,29 +229,45 @@ def generic_advance_structure(model, n, spin, s, t0, dt, n_sub, torque0, torque_
     return load
 
 
+@kernel(depends=(motor,), inline="always")
+def drive_rates(kind, drive, current, command, speed):
+    """:func:`~sommer_twin.physics.motor.motor_derivative` with the drive ``kind`` given
+    (a compile-time constant where the caller passes one): the same arithmetic, operation
+    for operation, so results are bit for bit the same (``tests/test_cosim.py`` holds it
+    to that), without the branch on ``drive[0]`` at every RK4 stage.
+
+    Returns (di_a/dt in A/s, electromagnetic torque in N·m) of Eq. 3/17/25.
+    """
+    if kind == TORQUE_SOURCE:
+        return 0.0, command
+    km = drive[1]
+    if kind == STATIC_MOTOR:
+        return 0.0, km * (command - km * speed) / drive[2]
+    return (command - km * speed - drive[2] * current) / drive[3], km * current
+
+
 @kernel(depends=_DEPENDS, inline="always")
-def generic_advance_coupled(model, n, spin, s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd,
-                            rate):
+def generic_advance_coupled(kind, model, n, spin, s, t0, dt, n_sub, command0, command_rate, command_curvature, ps,
+                            pd, rate):
     """Advance structure and drive together over one exchange interval, in place.
 
     The armature coupling's structure side: ``s`` holds the ``n`` structure states
     followed by the armature current i_a in A (the monolithic layout of :func:`generic_run`),
-    advanced by ``n_sub`` RK4 steps of ``dt`` s of :func:`coupled_rhs` -- the structure's
-    equations with the drive's (Eq. 17/25: L_m di_a/dt = V - k_m omega - R_m i_a,
-    tau = k_m i_a; Eq. 3 for the static circuit, whose current is set to its steady value
-    after every step as :func:`generic_run` does; the torque itself for a torque source).
-    The drive input (terminal voltage in V, or torque in N·m) is the polynomial
-    ``command0 + command_rate tau + command_curvature tau^2`` in ``tau = t - t0``,
-    evaluated at every RK4 stage.
+    advanced by ``n_sub`` RK4 steps of ``dt`` s of the structure's equations with the
+    drive's (:func:`drive_rates` of drive ``kind``: Eq. 17/25, L_m di_a/dt = V - k_m omega -
+    R_m i_a, tau = k_m i_a; Eq. 3 for the static circuit, whose current is set to its
+    steady value after every step as :func:`generic_run` does; the torque itself for a
+    torque source) -- :func:`coupled_rhs`'s arithmetic.  The drive input (terminal voltage
+    in V, or torque in N·m) is the polynomial ``command0 + command_rate tau +
+    command_curvature tau^2`` in ``tau = t - t0``, evaluated at every RK4 stage.
 
     Returns the load torque (N·m) at the end of the interval, NaN if any state became
     non-finite, and fills ``rate`` (``n`` values) with the structure's state derivative
     there under zero drive torque: what a rotor sample reports (its whirl rates).
     """
     m = n + 1
-    k1 = np.empty(m); k2 = np.empty(m); k3 = np.empty(m); k4 = np.empty(m)
-    tmp = np.empty(m)
-    static = int(pd[0]) == STATIC_MOTOR
+    work = np.empty((5, m))  # one allocation: the four RK4 stages and the stage state
+    k1 = work[0]; k2 = work[1]; k3 = work[2]; k4 = work[3]; tmp = work[4]
     half = 0.5 * dt
     tau = 0.0
     for step in range(n_sub):
@@ -260,19 +277,27 @@ def generic_advance_coupled(model, n, spin, s, t0, dt, n_sub, command0, command_
         u1 = command0 + (command_rate + command_curvature * tau) * tau
         u2 = command0 + (command_rate + command_curvature * a2) * a2
         u4 = command0 + (command_rate + command_curvature * a4) * a4
-        coupled_rhs(model, n, spin, t, s, u1, ps, pd, k1)
+        di, torque = drive_rates(kind, pd, s[n], u1, s[spin])
+        structure_derivative(model, t, s, torque, ps, k1)
+        k1[n] = di
         for q in range(m):
             tmp[q] = s[q] + half * k1[q]
-        coupled_rhs(model, n, spin, t + half, tmp, u2, ps, pd, k2)
+        di, torque = drive_rates(kind, pd, tmp[n], u2, tmp[spin])
+        structure_derivative(model, t + half, tmp, torque, ps, k2)
+        k2[n] = di
         for q in range(m):
             tmp[q] = s[q] + half * k2[q]
-        coupled_rhs(model, n, spin, t + half, tmp, u2, ps, pd, k3)
+        di, torque = drive_rates(kind, pd, tmp[n], u2, tmp[spin])
+        structure_derivative(model, t + half, tmp, torque, ps, k3)
+        k3[n] = di
         for q in range(m):
             tmp[q] = s[q] + dt * k3[q]
-        coupled_rhs(model, n, spin, t + dt, tmp, u4, ps, pd, k4)
+        di, torque = drive_rates(kind, pd, tmp[n], u4, tmp[spin])
+        structure_derivative(model, t + dt, tmp, torque, ps, k4)
+        k4[n] = di
         for q in range(m):
             s[q] += dt / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
-        if static:
+        if kind == STATIC_MOTOR:
             s[n] = steady_current(pd, u4, s[spin])
         tau = (step + 1) * dt
     for q in range(m):
@@ -342,39 +367,93 @@ def advance_jeffcott_shaft(s, t0, dt, n_sub, torque0, torque_rate, torque_curvat
                                      torque_rate, torque_curvature, admittance, speed0, ps)
 
 
-@kernel(depends=_DEPENDS)
-def advance_coupled_lateral_rotor(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
-    """:func:`generic_advance_coupled` of the lateral rotor."""
-    return generic_advance_coupled(LATERAL_ROTOR, _N_LATERAL, _SPIN_LATERAL, s, t0, dt, n_sub, command0,
-                                   command_rate, command_curvature, ps, pd, rate)
+# The armature coupling's kernels: one per structure and drive kind, the kind a constant
+# too (its branches fold away: ~12 % of a step); each is compiled on first use only, so a
+# scenario compiles the one it runs.
 
 
 @kernel(depends=_DEPENDS)
-def advance_coupled_cardan_driveline(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
-    """:func:`generic_advance_coupled` of the Cardan driveline."""
-    return generic_advance_coupled(CARDAN_DRIVELINE, _N_CARDAN, _SPIN_CARDAN, s, t0, dt, n_sub, command0,
-                                   command_rate, command_curvature, ps, pd, rate)
+def advance_coupled_lateral_rotor_torque_source(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+    """:func:`generic_advance_coupled` of the lateral rotor and a torque source."""
+    return generic_advance_coupled(TORQUE_SOURCE, LATERAL_ROTOR, _N_LATERAL, _SPIN_LATERAL, s, t0, dt, n_sub, command0, command_rate,
+                                   command_curvature, ps, pd, rate)
 
 
 @kernel(depends=_DEPENDS)
-def advance_coupled_jeffcott_shaft(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
-    """:func:`generic_advance_coupled` of the Jeffcott shaft."""
-    return generic_advance_coupled(JEFFCOTT_SHAFT, _N_JEFFCOTT, _SPIN_JEFFCOTT, s, t0, dt, n_sub, command0,
-                                   command_rate, command_curvature, ps, pd, rate)
+def advance_coupled_lateral_rotor_static_motor(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+    """:func:`generic_advance_coupled` of the lateral rotor and the static circuit."""
+    return generic_advance_coupled(STATIC_MOTOR, LATERAL_ROTOR, _N_LATERAL, _SPIN_LATERAL, s, t0, dt, n_sub, command0, command_rate,
+                                   command_curvature, ps, pd, rate)
 
 
-#: model id -> advance_coupled, in the order of STRUCTURES
-_COUPLED_ENTRY_POINTS = (advance_coupled_lateral_rotor, advance_coupled_cardan_driveline,
-                         advance_coupled_jeffcott_shaft)
+@kernel(depends=_DEPENDS)
+def advance_coupled_lateral_rotor_inductive_motor(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+    """:func:`generic_advance_coupled` of the lateral rotor and the inductive circuit."""
+    return generic_advance_coupled(INDUCTIVE_MOTOR, LATERAL_ROTOR, _N_LATERAL, _SPIN_LATERAL, s, t0, dt, n_sub, command0, command_rate,
+                                   command_curvature, ps, pd, rate)
 
 
-def coupled_kernel_for(structure_derivative) -> Callable:
+@kernel(depends=_DEPENDS)
+def advance_coupled_cardan_driveline_torque_source(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+    """:func:`generic_advance_coupled` of the Cardan driveline and a torque source."""
+    return generic_advance_coupled(TORQUE_SOURCE, CARDAN_DRIVELINE, _N_CARDAN, _SPIN_CARDAN, s, t0, dt, n_sub, command0, command_rate,
+                                   command_curvature, ps, pd, rate)
+
+
+@kernel(depends=_DEPENDS)
+def advance_coupled_cardan_driveline_static_motor(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+    """:func:`generic_advance_coupled` of the Cardan driveline and the static circuit."""
+    return generic_advance_coupled(STATIC_MOTOR, CARDAN_DRIVELINE, _N_CARDAN, _SPIN_CARDAN, s, t0, dt, n_sub, command0, command_rate,
+                                   command_curvature, ps, pd, rate)
+
+
+@kernel(depends=_DEPENDS)
+def advance_coupled_cardan_driveline_inductive_motor(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+    """:func:`generic_advance_coupled` of the Cardan driveline and the inductive circuit."""
+    return generic_advance_coupled(INDUCTIVE_MOTOR, CARDAN_DRIVELINE, _N_CARDAN, _SPIN_CARDAN, s, t0, dt, n_sub, command0, command_rate,
+                                   command_curvature, ps, pd, rate)
+
+
+@kernel(depends=_DEPENDS)
+def advance_coupled_jeffcott_shaft_torque_source(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+    """:func:`generic_advance_coupled` of the Jeffcott shaft and a torque source."""
+    return generic_advance_coupled(TORQUE_SOURCE, JEFFCOTT_SHAFT, _N_JEFFCOTT, _SPIN_JEFFCOTT, s, t0, dt, n_sub, command0, command_rate,
+                                   command_curvature, ps, pd, rate)
+
+
+@kernel(depends=_DEPENDS)
+def advance_coupled_jeffcott_shaft_static_motor(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+    """:func:`generic_advance_coupled` of the Jeffcott shaft and the static circuit."""
+    return generic_advance_coupled(STATIC_MOTOR, JEFFCOTT_SHAFT, _N_JEFFCOTT, _SPIN_JEFFCOTT, s, t0, dt, n_sub, command0, command_rate,
+                                   command_curvature, ps, pd, rate)
+
+
+@kernel(depends=_DEPENDS)
+def advance_coupled_jeffcott_shaft_inductive_motor(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+    """:func:`generic_advance_coupled` of the Jeffcott shaft and the inductive circuit."""
+    return generic_advance_coupled(INDUCTIVE_MOTOR, JEFFCOTT_SHAFT, _N_JEFFCOTT, _SPIN_JEFFCOTT, s, t0, dt, n_sub, command0, command_rate,
+                                   command_curvature, ps, pd, rate)
+
+
+#: model id -> drive kind -> advance_coupled, in the order of STRUCTURES and of the drive kinds
+_COUPLED_ENTRY_POINTS = (
+    (advance_coupled_lateral_rotor_torque_source, advance_coupled_lateral_rotor_static_motor, advance_coupled_lateral_rotor_inductive_motor),
+    (advance_coupled_cardan_driveline_torque_source, advance_coupled_cardan_driveline_static_motor, advance_coupled_cardan_driveline_inductive_motor),
+    (advance_coupled_jeffcott_shaft_torque_source, advance_coupled_jeffcott_shaft_static_motor, advance_coupled_jeffcott_shaft_inductive_motor),
+)
+
+
+def coupled_kernel_for(structure_derivative, drive_kind: int) -> Callable:
     """The compiled :func:`generic_advance_coupled` of the structure whose module-level
-    ``derivative`` this is: ``advance_coupled(s, t0, dt, n_sub, command0, command_rate,
-    command_curvature, ps, pd, rate) -> load torque`` (s, V or N·m and their rates, N·m)."""
+    ``derivative`` this is and of ``drive_kind`` (:data:`~.motor.TORQUE_SOURCE`,
+    :data:`~.motor.STATIC_MOTOR` or :data:`~.motor.INDUCTIVE_MOTOR`):
+    ``advance_coupled(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd,
+    rate) -> load torque`` (s, V or N·m and their rates, N·m)."""
+    if drive_kind not in (TORQUE_SOURCE, STATIC_MOTOR, INDUCTIVE_MOTOR):
+        raise ValueError(f"unknown drive kind {drive_kind!r}")
     for ident, module in enumerate(STRUCTURES):
         if module.derivative is structure_derivative:
-            return _COUPLED_ENTRY_POINTS[ident]
+            return _COUPLED_ENTRY_POINTS[ident][int(drive_kind)]
     raise ValueError(f"no compiled kernels for {structure_derivative!r}: add its module to "
                      "sommer_twin.physics.integrator.STRUCTURES and structure_derivative")
 
