@@ -1,10 +1,12 @@
 """Co-simulation (split motor / structure stepping, the node protocol) against the
 monolithic kernel: the coupling scheme's fidelity, without ROS."""
+from functools import lru_cache
+
 import numpy as np
 import pytest
 
 from sommer_twin.cosim.run import cosimulate
-from sommer_twin.cosim.steppers import ExchangeClock, Extrapolator
+from sommer_twin.cosim.steppers import ExchangeClock, Extrapolator, MotorStepper, StructureStepper
 from sommer_twin.cosim.voltage import SupplyLimits, VoltageSupply
 from sommer_twin.physics import ParameterError
 from sommer_twin.simulation.profiles import InputProfile
@@ -23,11 +25,21 @@ THRESHOLDS = [
 ]
 
 
+
+
+@lru_cache(maxsize=None)
+def monolithic_threshold(name, overrides, bracket, duration):
+    """The monolithic kernel's escape threshold of a THRESHOLDS case, bisected to 1e-4 of
+    its bracket's low end (computed once per test session: several tests bracket it)."""
+    sc = load_scenario(name, list(overrides))
+    return escape_threshold(sc, *bracket, tol=bracket[0] * 1e-4, duration=duration)
+
+
 @pytest.mark.parametrize("name, overrides, bracket, duration", THRESHOLDS,
                          ids=[f"{t[0]}{'-motor' if t[1] else ''}-{t[2][0]:g}" for t in THRESHOLDS])
 def test_cosimulated_threshold_within_half_percent(name, overrides, bracket, duration):
     sc = load_scenario(name, overrides)
-    mono = escape_threshold(sc, *bracket, tol=bracket[0] * 1e-4, duration=duration)
+    mono = monolithic_threshold(name, tuple(overrides), bracket, duration)
     below = cosimulate(sc, mono.threshold * 0.995, duration=duration).summary()
     above = cosimulate(sc, mono.threshold * 1.005, duration=duration).summary()
     assert below.captured, f"co-sim escapes at -0.5 % of {mono.threshold:.3f}"
@@ -202,3 +214,150 @@ def test_rotor_sample_topic_arrays_are_the_models_of_its_state():
         assert (r.joint_position, r.joint_velocity, r.joint_effort) == (pos, vel, eff)
         assert model.joint_state(s, load, sc.structure) == (pos, vel, eff)  # arrays are read as floats too
         assert r.whirl_magnitude == float(model.whirl_magnitude(s))
+
+
+# -- the armature coupling (issue 25): the structure integrates the drive's circuit ------------------
+#: (THRESHOLDS index, exchange rate Hz, relative bracket): the cases the torque extrapolation loses
+#: at 250 Hz (Section 5 +0.66 %, Zone A -1.8 %, Zone B beyond 3 %) and the hardest at 100 Hz
+ARMATURE_THRESHOLDS = [(0, 250.0, 1e-3), (4, 250.0, 1e-3), (3, 250.0, 1e-3), (3, 100.0, 3e-3)]
+
+
+@pytest.mark.parametrize("index, rate, margin", ARMATURE_THRESHOLDS,
+                         ids=[f"{THRESHOLDS[i][0]}{'-motor' if THRESHOLDS[i][1] else ''}-{THRESHOLDS[i][2][0]:g}"
+                              f"-{r:g}Hz" for i, r, _ in ARMATURE_THRESHOLDS])
+def test_armature_coupling_threshold_at_low_exchange_rates(index, rate, margin):
+    """At 250 Hz the armature coupling holds the monolithic escape threshold within 0.1 %
+    (0.3 % at 100 Hz), where the torque extrapolation is 0.66 % to beyond 3 % off."""
+    name, overrides, bracket, duration = THRESHOLDS[index]
+    sc = load_scenario(name, overrides)
+    mono = monolithic_threshold(name, tuple(overrides), bracket, duration)
+    below = cosimulate(sc, mono.threshold * (1 - margin), duration=duration, exchange_rate_hz=rate,
+                       coupling="armature").summary()
+    above = cosimulate(sc, mono.threshold * (1 + margin), duration=duration, exchange_rate_hz=rate,
+                       coupling="armature").summary()
+    assert below.captured, f"co-sim escapes at -{margin:.1%} of {mono.threshold:.3f}"
+    assert not above.captured, f"co-sim captured at +{margin:.1%} of {mono.threshold:.3f}"
+    ref = simulate(sc, mono.threshold * (1 + margin), duration=duration).summary()
+    assert above.mean_speed == pytest.approx(ref.mean_speed, rel=1e-3)
+
+
+@pytest.mark.parametrize("name, overrides, command", [
+    ("second_kind", [], 83.1), ("third_kind_c100", [], 70.0), ("first_kind_torsional", ["drive.kind=motor"], 1330.0),
+    ("first_kind_torsional", [], 770.0), ("first_kind_lateral", [], 44.7),
+])
+def test_armature_coupling_is_the_monolithic_kernel_under_a_constant_command(name, overrides, command):
+    """Under a constant voltage (or torque) the extrapolated command is that constant
+    exactly, and the structure's step is the monolithic RK4's arithmetic: the record equals
+    the monolithic kernel's at every exchange instant, bit for bit, at any exchange rate
+    that is a whole number of time steps (the inductive, static and torque drives)."""
+    sc = load_scenario(name, overrides)
+    mono = simulate(sc, command, duration=2.0)
+    for rate in (250.0, 100.0):
+        res = cosimulate(sc, command, duration=2.0, exchange_rate_hz=rate, coupling="armature")
+        at = np.searchsorted(mono.time, res.time - 1e-9)
+        assert np.allclose(mono.time[at], res.time, rtol=0.0, atol=1e-12)
+        assert np.array_equal(res.states, mono.states[at])
+        assert np.array_equal(res.drive_torque, mono.drive_torque[at])
+        assert np.array_equal(res.load_torque, mono.load_torque[at])
+    if sc.drive is not None:  # the torque extrapolation is not (for a torque source it is exact too)
+        old = cosimulate(sc, command, duration=2.0, exchange_rate_hz=250.0)
+        assert not np.array_equal(old.states, mono.states[np.searchsorted(mono.time, old.time - 1e-9)])
+
+
+def test_armature_coupling_settles_after_a_command_step():
+    """A command landing between two exchanges is the one thing the structure cannot know
+    in time (Jacobi): the voltage it extrapolates over that interval and the next is off.
+    The speed error is a transient of those intervals (the torque extrapolation's is the
+    same size) and is gone once the voltage holds again: the extrapolation reproduces a
+    constant, and the errors of the two intervals cancel in the charge they carry.  The
+    monolithic reference gets the supply's own voltage, linear over the interval the
+    command lands in; 30 -> 40 V keeps Section 5 below its zone (80 rad/s at the end)."""
+    sc = load_scenario("second_kind")
+    rate = 250.0
+    profile = InputProfile.from_points([(0.0, 30.0), (3.0, 30.0), (3.0 + 1.0 / rate, 40.0)])
+    mono = simulate(sc, profile, duration=6.0)
+    res = cosimulate(sc, profile, duration=6.0, exchange_rate_hz=rate, coupling="armature")
+    error = np.abs(res.reported_speed - np.interp(res.time, mono.time, mono.reported_speed))
+    t = res.time
+    assert np.max(error[t < 3.0]) < 1e-9  # before the step: the monolithic kernel (up to the interpolation)
+    assert 1e-3 < np.max(error[t >= 3.0]) < 0.1  # rad/s: one interval's voltage, 4 ms of 10 V
+    assert np.max(error[t >= 4.0]) < 1e-4
+    assert res.reported_speed[-1] == pytest.approx(80.0, abs=0.05)  # rad/s: V / k_m, the step taken
+
+
+def test_armature_rotor_resumes_from_its_state_and_current():
+    """A rotor resuming exchange k from its state and armature current (what its sample
+    holds) and the motor's two samples before k steps on exactly as the one that ran."""
+    sc = load_scenario("first_kind_torsional", ["drive.kind=motor"])
+    clock = ExchangeClock.from_rate(250.0)
+    motor, rotor = MotorStepper(sc, clock), StructureStepper(sc, clock, coupling="armature")
+    motor.supply.schedule([0.0, 0.2], [0.0, 1330.0])  # a ramp: the voltage extrapolation matters
+    m, r = motor.start(), rotor.start()
+    motors, rotors = [m], [r]
+    for k in range(60):
+        m, r = motor.step(k, r), rotor.step(k, m)
+        motors.append(m)
+        rotors.append(r)
+    k = 30
+    own = rotors[k]
+    fresh = StructureStepper(sc, clock, coupling="armature")
+    back = fresh.resume(k, list(own.state) + [own.armature_current], motors[k - 2:k])
+    assert back.state == own.state and back.armature_current == own.armature_current
+    for j in range(k, 60):
+        got = fresh.step(j, motors[j])
+        assert (got.state, got.armature_current, got.load_torque) == \
+            (rotors[j + 1].state, rotors[j + 1].armature_current, rotors[j + 1].load_torque)
+    with pytest.raises(ValueError, match="armature current"):
+        StructureStepper(sc, clock, coupling="armature").resume(k, own.state, motors[k - 2:k])
+    assert np.isnan(StructureStepper(sc, clock).start().armature_current)  # no drive state in the other coupling
+
+
+def test_armature_divergence_keeps_the_last_good_state():
+    from sommer_twin.cosim.steppers import MotorSample, SimulationDiverged
+
+    sc = load_scenario("second_kind", ["simulation.whirl_limit=0.2"])
+    rotor = StructureStepper(sc, ExchangeClock.from_rate(250.0), coupling="armature")
+    rotor.state[0] = 0.19999  # just inside the limit, moving outwards
+    rotor.state[2] = 50.0
+    rotor.drive_state[-1] = 3.0
+    good = rotor.drive_state.copy()
+    with pytest.raises(SimulationDiverged, match="whirl_limit"):
+        rotor.step(0, MotorSample(0, 0.0, 0.0, 0.0, 0.0, 0.0, 60.0, 0.0))
+    assert np.array_equal(rotor.drive_state, good) and rotor.k == 0 and rotor._voltage.history == []
+    rotor.drive_state[-1] = float("nan")
+    with pytest.raises(SimulationDiverged, match="non-finite"):
+        rotor.step(0, MotorSample(0, 0.0, 0.0, 0.0, 0.0, 0.0, 60.0, 0.0))
+
+
+def test_coupling_is_checked():
+    sc = load_scenario("second_kind")
+    with pytest.raises(ParameterError, match="coupling must be one of"):
+        StructureStepper(sc, ExchangeClock.from_rate(1000), coupling="gauss-seidel")
+    with pytest.raises(ParameterError, match="coupling"):
+        cosimulate(sc, 60.0, duration=0.01, coupling="")
+
+
+def test_difference_coefficients_are_the_same_polynomial_and_exact_for_constants():
+    e = Extrapolator(2, 2e-3)
+    for t in (0.0, 1.0, 2.0):
+        e.push(3.0 + 2.0 * t - 0.5 * t * t)
+    assert e.difference_coefficients() == pytest.approx(e.coefficients(), rel=1e-12)
+    for order in (0, 1, 2):
+        for value in (44.7, 83.1, 1322.3, -0.1):
+            c = Extrapolator(order, 4e-3)
+            for _ in range(3):
+                c.push(value)
+                assert c.difference_coefficients() == (value, 0.0, 0.0)
+
+
+def test_drive_rates_are_the_motor_derivative_bit_for_bit():
+    """The armature coupling's kernels take the drive kind as a constant; their drive
+    arithmetic must stay the circuit's own (Eq. 3/17/25), operation for operation."""
+    from sommer_twin.physics.integrator import drive_rates
+    from sommer_twin.physics.motor import MotorParameters, drive_array, motor_derivative
+
+    rng = np.random.default_rng(25)
+    for drive in (None, MotorParameters(0.497, 4.97, 0.0), MotorParameters(5.0, 10.0, 0.01), MotorParameters()):
+        pd = drive_array(drive)
+        for current, command, speed in rng.normal(0.0, 100.0, size=(200, 3)):
+            assert drive_rates(int(pd[0]), pd, current, command, speed) == motor_derivative(pd, current, command, speed)
