@@ -70,11 +70,15 @@ def test_zero_order_hold_is_worse_than_the_chosen_scheme():
     assert cosimulate(sc, v, duration=60.0, extrapolation_order=0).summary().captured
 
 
-def test_motor_ramp_shows_the_five_zones_when_cosimulated():
+@pytest.mark.parametrize("rate, coupling", [(1000.0, "extrapolated"), (250.0, "armature")])
+def test_motor_ramp_shows_the_five_zones_when_cosimulated(rate, coupling):
+    """Fig. 13's ramp (at 250 Hz the torque extrapolation loses zone A; the armature
+    coupling, whose voltage extrapolation is exact inside a ramp, keeps all five)."""
     from sommer_twin.reproduce.transients import cardan_zones
 
     sc = load_scenario("first_kind_torsional", ["drive.kind=motor"])
-    res = cosimulate(sc, InputProfile.ramp(50.0, 4000.0, hold=40.0, back_to=0.0), duration=200.0)
+    res = cosimulate(sc, InputProfile.ramp(50.0, 4000.0, hold=40.0, back_to=0.0), duration=200.0,
+                     exchange_rate_hz=rate, coupling=coupling)
     zones = cardan_zones(res, sc.structure.natural_frequency)
     assert all(zones[z] is not None for z in ("A", "B1", "B2", "C", "D"))
     times = [zones[z].time for z in ("A", "B1", "B2", "C", "D")]
