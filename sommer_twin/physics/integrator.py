@@ -373,73 +373,88 @@ def advance_jeffcott_shaft(s, t0, dt, n_sub, torque0, torque_rate, torque_curvat
 
 
 @kernel(depends=_DEPENDS)
-def advance_coupled_lateral_rotor_torque_source(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+def advance_coupled_lateral_rotor_torque_source(s, t0, dt, n_sub, command0, command_rate, command_curvature,
+                                                ps, pd, rate):
     """:func:`generic_advance_coupled` of the lateral rotor and a torque source."""
-    return generic_advance_coupled(TORQUE_SOURCE, LATERAL_ROTOR, _N_LATERAL, _SPIN_LATERAL, s, t0, dt, n_sub, command0, command_rate,
-                                   command_curvature, ps, pd, rate)
+    return generic_advance_coupled(TORQUE_SOURCE, LATERAL_ROTOR, _N_LATERAL, _SPIN_LATERAL, s, t0, dt, n_sub,
+                                   command0, command_rate, command_curvature, ps, pd, rate)
 
 
 @kernel(depends=_DEPENDS)
-def advance_coupled_lateral_rotor_static_motor(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+def advance_coupled_lateral_rotor_static_motor(s, t0, dt, n_sub, command0, command_rate, command_curvature,
+                                               ps, pd, rate):
     """:func:`generic_advance_coupled` of the lateral rotor and the static circuit."""
-    return generic_advance_coupled(STATIC_MOTOR, LATERAL_ROTOR, _N_LATERAL, _SPIN_LATERAL, s, t0, dt, n_sub, command0, command_rate,
-                                   command_curvature, ps, pd, rate)
+    return generic_advance_coupled(STATIC_MOTOR, LATERAL_ROTOR, _N_LATERAL, _SPIN_LATERAL, s, t0, dt, n_sub,
+                                   command0, command_rate, command_curvature, ps, pd, rate)
 
 
 @kernel(depends=_DEPENDS)
-def advance_coupled_lateral_rotor_inductive_motor(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+def advance_coupled_lateral_rotor_inductive_motor(s, t0, dt, n_sub, command0, command_rate, command_curvature,
+                                                  ps, pd, rate):
     """:func:`generic_advance_coupled` of the lateral rotor and the inductive circuit."""
-    return generic_advance_coupled(INDUCTIVE_MOTOR, LATERAL_ROTOR, _N_LATERAL, _SPIN_LATERAL, s, t0, dt, n_sub, command0, command_rate,
-                                   command_curvature, ps, pd, rate)
+    return generic_advance_coupled(INDUCTIVE_MOTOR, LATERAL_ROTOR, _N_LATERAL, _SPIN_LATERAL, s, t0, dt, n_sub,
+                                   command0, command_rate, command_curvature, ps, pd, rate)
 
 
 @kernel(depends=_DEPENDS)
-def advance_coupled_cardan_driveline_torque_source(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+def advance_coupled_cardan_driveline_torque_source(s, t0, dt, n_sub, command0, command_rate, command_curvature,
+                                                   ps, pd, rate):
     """:func:`generic_advance_coupled` of the Cardan driveline and a torque source."""
-    return generic_advance_coupled(TORQUE_SOURCE, CARDAN_DRIVELINE, _N_CARDAN, _SPIN_CARDAN, s, t0, dt, n_sub, command0, command_rate,
-                                   command_curvature, ps, pd, rate)
+    return generic_advance_coupled(TORQUE_SOURCE, CARDAN_DRIVELINE, _N_CARDAN, _SPIN_CARDAN, s, t0, dt, n_sub,
+                                   command0, command_rate, command_curvature, ps, pd, rate)
 
 
 @kernel(depends=_DEPENDS)
-def advance_coupled_cardan_driveline_static_motor(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+def advance_coupled_cardan_driveline_static_motor(s, t0, dt, n_sub, command0, command_rate, command_curvature,
+                                                  ps, pd, rate):
     """:func:`generic_advance_coupled` of the Cardan driveline and the static circuit."""
-    return generic_advance_coupled(STATIC_MOTOR, CARDAN_DRIVELINE, _N_CARDAN, _SPIN_CARDAN, s, t0, dt, n_sub, command0, command_rate,
-                                   command_curvature, ps, pd, rate)
+    return generic_advance_coupled(STATIC_MOTOR, CARDAN_DRIVELINE, _N_CARDAN, _SPIN_CARDAN, s, t0, dt, n_sub,
+                                   command0, command_rate, command_curvature, ps, pd, rate)
 
 
 @kernel(depends=_DEPENDS)
-def advance_coupled_cardan_driveline_inductive_motor(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+def advance_coupled_cardan_driveline_inductive_motor(s, t0, dt, n_sub, command0, command_rate, command_curvature,
+                                                     ps, pd, rate):
     """:func:`generic_advance_coupled` of the Cardan driveline and the inductive circuit."""
-    return generic_advance_coupled(INDUCTIVE_MOTOR, CARDAN_DRIVELINE, _N_CARDAN, _SPIN_CARDAN, s, t0, dt, n_sub, command0, command_rate,
-                                   command_curvature, ps, pd, rate)
+    return generic_advance_coupled(INDUCTIVE_MOTOR, CARDAN_DRIVELINE, _N_CARDAN, _SPIN_CARDAN, s, t0, dt, n_sub,
+                                   command0, command_rate, command_curvature, ps, pd, rate)
 
 
 @kernel(depends=_DEPENDS)
-def advance_coupled_jeffcott_shaft_torque_source(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+def advance_coupled_jeffcott_shaft_torque_source(s, t0, dt, n_sub, command0, command_rate, command_curvature,
+                                                 ps, pd, rate):
     """:func:`generic_advance_coupled` of the Jeffcott shaft and a torque source."""
-    return generic_advance_coupled(TORQUE_SOURCE, JEFFCOTT_SHAFT, _N_JEFFCOTT, _SPIN_JEFFCOTT, s, t0, dt, n_sub, command0, command_rate,
-                                   command_curvature, ps, pd, rate)
+    return generic_advance_coupled(TORQUE_SOURCE, JEFFCOTT_SHAFT, _N_JEFFCOTT, _SPIN_JEFFCOTT, s, t0, dt, n_sub,
+                                   command0, command_rate, command_curvature, ps, pd, rate)
 
 
 @kernel(depends=_DEPENDS)
-def advance_coupled_jeffcott_shaft_static_motor(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+def advance_coupled_jeffcott_shaft_static_motor(s, t0, dt, n_sub, command0, command_rate, command_curvature,
+                                                ps, pd, rate):
     """:func:`generic_advance_coupled` of the Jeffcott shaft and the static circuit."""
-    return generic_advance_coupled(STATIC_MOTOR, JEFFCOTT_SHAFT, _N_JEFFCOTT, _SPIN_JEFFCOTT, s, t0, dt, n_sub, command0, command_rate,
-                                   command_curvature, ps, pd, rate)
+    return generic_advance_coupled(STATIC_MOTOR, JEFFCOTT_SHAFT, _N_JEFFCOTT, _SPIN_JEFFCOTT, s, t0, dt, n_sub,
+                                   command0, command_rate, command_curvature, ps, pd, rate)
 
 
 @kernel(depends=_DEPENDS)
-def advance_coupled_jeffcott_shaft_inductive_motor(s, t0, dt, n_sub, command0, command_rate, command_curvature, ps, pd, rate):
+def advance_coupled_jeffcott_shaft_inductive_motor(s, t0, dt, n_sub, command0, command_rate, command_curvature,
+                                                   ps, pd, rate):
     """:func:`generic_advance_coupled` of the Jeffcott shaft and the inductive circuit."""
-    return generic_advance_coupled(INDUCTIVE_MOTOR, JEFFCOTT_SHAFT, _N_JEFFCOTT, _SPIN_JEFFCOTT, s, t0, dt, n_sub, command0, command_rate,
-                                   command_curvature, ps, pd, rate)
+    return generic_advance_coupled(INDUCTIVE_MOTOR, JEFFCOTT_SHAFT, _N_JEFFCOTT, _SPIN_JEFFCOTT, s, t0, dt, n_sub,
+                                   command0, command_rate, command_curvature, ps, pd, rate)
 
 
 #: model id -> drive kind -> advance_coupled, in the order of STRUCTURES and of the drive kinds
 _COUPLED_ENTRY_POINTS = (
-    (advance_coupled_lateral_rotor_torque_source, advance_coupled_lateral_rotor_static_motor, advance_coupled_lateral_rotor_inductive_motor),
-    (advance_coupled_cardan_driveline_torque_source, advance_coupled_cardan_driveline_static_motor, advance_coupled_cardan_driveline_inductive_motor),
-    (advance_coupled_jeffcott_shaft_torque_source, advance_coupled_jeffcott_shaft_static_motor, advance_coupled_jeffcott_shaft_inductive_motor),
+    (advance_coupled_lateral_rotor_torque_source,
+     advance_coupled_lateral_rotor_static_motor,
+     advance_coupled_lateral_rotor_inductive_motor),
+    (advance_coupled_cardan_driveline_torque_source,
+     advance_coupled_cardan_driveline_static_motor,
+     advance_coupled_cardan_driveline_inductive_motor),
+    (advance_coupled_jeffcott_shaft_torque_source,
+     advance_coupled_jeffcott_shaft_static_motor,
+     advance_coupled_jeffcott_shaft_inductive_motor),
 )
 
 
