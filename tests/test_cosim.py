@@ -306,7 +306,8 @@ def test_armature_rotor_resumes_from_its_state_and_current():
     own = rotors[k]
     fresh = StructureStepper(sc, clock, coupling="armature")
     back = fresh.resume(k, list(own.state) + [own.armature_current], motors[k - 2:k])
-    assert back.state == own.state and back.armature_current == own.armature_current
+    assert (back.state, back.state_rate, back.load_torque, back.armature_current) == \
+        (own.state, own.state_rate, own.load_torque, own.armature_current)
     for j in range(k, 60):
         got = fresh.step(j, motors[j])
         assert (got.state, got.armature_current, got.load_torque) == \
