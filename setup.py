@@ -26,7 +26,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{package_name}"]),
         (f"share/{package_name}", ["package.xml"]),
         (f"share/{package_name}/config", glob("config/*.yaml")),
-        (f"share/{package_name}/launch", glob("launch/*.launch.py")),
+        (f"share/{package_name}/launch", glob("launch/*.launch.py") + glob("launch/*.yaml")),
     ],
     install_requires=["setuptools", "numpy", "scipy", "numba", "PyYAML", "matplotlib"],
     zip_safe=True,

@@ -95,7 +95,7 @@ def _node_topics(executable: str) -> tuple[set, set]:
     return subscribed, published
 
 
-@pytest.mark.parametrize("executable", [n.executable for n in (*itf.GRAPH_NODES, *itf.SUPERVISION_NODES)])
+@pytest.mark.parametrize("executable", [n.executable for n in (*itf.GRAPH_NODES, *itf.MACHINE_NODES)])
 def test_topics_py_readers_and_publishers_are_the_nodes_own(executable):
     subscribed, published = _node_topics(executable)
     readers = {t.name for t in itf.TOPICS if any(r.executable == executable for r in t.readers)}
@@ -110,7 +110,21 @@ def test_help_texts_subscriptions_agree_with_topics_py():
     """``<node> --help`` lists subscriptions from interface/parameters.py: the same topics."""
     from sommer_twin.interface.parameters import SUBSCRIBES
 
-    for node in (*itf.GRAPH_NODES, *itf.SUPERVISION_NODES):
+    for node in (*itf.GRAPH_NODES, *itf.MACHINE_NODES):
         listed = {entry.split(" (")[0] for entry in SUBSCRIBES[node.executable]}
         readers = {t.name for t in itf.TOPICS if any(r.executable == node.executable for r in t.readers)}
         assert listed == readers, node.executable
+
+
+def test_the_machine_diagram_shows_who_waits_in_machine_timing():
+    """In machine timing nothing waits for the supervisor: the detector waits for the
+    machine's three streams, the drive's watchdog for the supervisor's heartbeat."""
+    text = diagram.mermaid(itf.MACHINE)
+    for node in itf.MACHINE_NODES:
+        assert f'{node.executable}["{node.executable}"]' in text
+    for publisher, reader, topic in (("machine_node", "capture_detector_node", "motor/state"),
+                                     ("supervisor_node", "machine_node", "motor/voltage_cmd")):
+        assert any(line.strip().startswith(f"{publisher} ==>|") and topic in line and line.endswith(reader)
+                   for line in text.splitlines()), (publisher, reader, topic)
+    assert not any("==>" in line and line.endswith("supervisor_node") for line in text.splitlines()), text
+    assert "rotor_node" not in text and "rotor/samples" not in text

@@ -286,7 +286,8 @@ def test_setup_installs_the_launch_file(monkeypatch):
     monkeypatch.chdir(ROOT)
     runpy.run_path(str(ROOT / "setup.py"), run_name="__main__")
     data = dict(seen["data_files"])
-    assert data["share/sommer_twin/launch"] == ["launch/twin.launch.py"]
+    assert sorted(data["share/sommer_twin/launch"]) == ["launch/machine.launch.py", "launch/rig_remaps.yaml",
+                                                       "launch/twin.launch.py"]
 
 
 def test_package_xml_has_the_launch_dependencies():
@@ -300,3 +301,51 @@ def test_launch_file_imports_only_launch_its_package_and_the_standard_library():
     roots |= {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
     assert roots <= {"launch", "launch_ros", "sommer_twin", "ament_index_python", "pathlib", "shutil", "tempfile"}
     assert any(isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description" for n in tree.body)
+
+
+# -- launch/machine.launch.py ---------------------------------------------------------------------
+
+def test_the_machine_launch_runs_the_supervision_in_machine_timing_on_the_rigs_names():
+    from sommer_twin.tools.launch_plan import plan_machine
+
+    plan = plan_machine({"remaps": str(ROOT / "launch" / "rig_remaps.yaml"), "speed_target": "130"},
+                        ROOT / "config", environ={})
+    nodes = {n.executable: n for n in plan.nodes}
+    assert sorted(nodes) == ["capture_detector_node", "supervisor_node"]
+    assert all(n.parameters["timing"] == "machine" and n.parameters["speed_target"] == 130.0 for n in plan.nodes)
+    assert dict(nodes["capture_detector_node"].remappings) == {
+        "motor/state": "/rig/drive/joint_states", "rotor/state": "/rig/rotor/joint_states",
+        "rotor/whirl": "/rig/rotor/proximity"}
+    assert dict(nodes["supervisor_node"].remappings) == {"motor/voltage_cmd": "/rig/drive/voltage_cmd"}
+    with_standin = plan_machine({"standin": "true", "plant_set": "drive.torque_constant=0.55"}, ROOT / "config",
+                                environ={})
+    machine = with_standin.nodes[0]
+    assert machine.executable == "machine_node" and machine.parameters["drive.torque_constant"] == 0.55
+    assert with_standin.nodes[1].parameters["drive.torque_constant"] == 0.5, "the model is not the plant"
+
+
+@pytest.mark.parametrize("arguments, message", [
+    ({"speed_target": "1000"}, "above the machine's rated speed 250 rad/s"),
+    ({"plant_set": "drive.resistance=6"}, "plant_set is the stand-in's: add standin:=true"),
+    ({"remaps": "/nonexistent/remaps.yaml"}, "remaps: /nonexistent/remaps.yaml"),
+    ({"standin": "yes"}, "standin must be true or false"),
+])
+def test_the_machine_launch_refuses_bad_arguments_in_one_line(arguments, message):
+    from sommer_twin.physics.parameter_set import ParameterError
+    from sommer_twin.tools.launch_plan import plan_machine
+
+    with pytest.raises(ParameterError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        plan_machine(arguments, ROOT / "config", environ={})
+
+
+def test_a_remap_file_names_only_the_topics_the_supervision_uses(tmp_path):
+    from sommer_twin.physics.parameter_set import ParameterError
+    from sommer_twin.tools.launch_plan import read_remaps
+
+    bad = tmp_path / "r.yaml"
+    bad.write_text("topics:\n  rotor/samples: /rig/samples\n")
+    with pytest.raises(ParameterError, match="not one the detector or supervisor uses"):
+        read_remaps(bad)
+    good = tmp_path / "g.yaml"
+    good.write_text("topics:\n  motor/state: /rig/drive\njoints:\n  armature: winding\n")
+    assert read_remaps(good) == ({"motor/state": "/rig/drive"}, {"armature": "winding"})

@@ -145,15 +145,21 @@ def test_three_processes_equal_one_process(tmp_path):
 
 
 def test_real_time_factor_paces_simulated_time():
+    ahead = []
     with InProcessTwin("second_kind", node_parameters={"voltage_profile": [0.0, 60.0], "real_time_factor": 2.0},
                        domain_id=DOMAIN) as twin:
-        twin.run_until(0.2, timeout=30)  # compile and settle
-        start_wall, start_sim = time.monotonic(), twin.latest_time
-        twin.run_until(start_sim + 1.0, timeout=30)
-        wall = time.monotonic() - start_wall
-    # pacing holds simulated time back to 2x the wall clock: never faster (how close to
-    # 2x a loaded machine gets is a benchmark figure, bench/bench_graph.py)
-    assert wall >= 0.5 * 0.98, f"1 s simulated in {wall:.3f} s wall at real-time factor 2"
+        lockstep = twin.rotor.lockstep
+
+        def check(k, t):
+            if t is not None and lockstep._wall_start is not None:
+                ahead.append(t - 2.0 * (time.monotonic() - lockstep._wall_start))
+
+        twin.rotor.on_step, on_step = (lambda k, t: (check(k, t), on_step(k, t))), twin.rotor.on_step
+        twin.run_until(1.2, timeout=30)
+    # pacing holds simulated time back to 2x the wall clock since the pace began: never
+    # ahead of it (a twin that fell behind on a loaded machine may catch up, never overtake;
+    # how close to 2x a machine gets is a benchmark figure, bench/bench_graph.py)
+    assert len(ahead) > 1000 and max(ahead) <= 1e-3 + 1e-9, max(ahead)
 
 
 def test_namespaced_twin_keeps_to_its_namespace():

@@ -17,6 +17,22 @@ def _cmd_demo(args) -> int:
 def _cmd_up(args) -> int:
     from ..tools.launch import up
 
+    if args.machine:
+        from ..supervision.standin import RigSensorSettings
+        from ..tools.machine import up_machine
+
+        for flag in ("join", "supervised"):
+            if getattr(args, flag):
+                from ..physics.parameter_set import ParameterError
+
+                raise ParameterError(f"--machine runs the stand-in with its supervision: --{flag} is the lockstep "
+                                     "twin's")
+        sensors = RigSensorSettings(args.sensor_rate_hz, args.jitter, args.noise, args.drop, args.delay)
+        return up_machine(args.scenario, args.overrides, args.plant_overrides, namespace=args.namespace,
+                          domain_id=args.domain_id, localhost_only=not args.any_host,
+                          real_time_factor=args.real_time_factor, sensors=sensors, voltage=args.voltage,
+                          duration=args.duration or 0.0, rig_names=args.rig_names, status=not args.quiet,
+                          respawn=not args.no_respawn)
     return up(args.scenario, args.overrides, namespace=args.namespace, domain_id=args.domain_id,
               localhost_only=not args.any_host, real_time_factor=args.real_time_factor,
               exchange_rate_hz=args.exchange_rate_hz, duration=args.duration or 0.0, voltage=args.voltage,
@@ -77,6 +93,22 @@ def register(sub) -> None:
     p.add_argument("--supervised", action="store_true",
                    help="also start capture_detector_node and supervisor_node (then: ros2 topic pub supervisor/speed_target "
                         "std_msgs/msg/Float64 \"{data: 130.0}\")")
+    m = p.add_argument_group("a free-running machine (the stand-in of a rig, for hardware-in-the-loop runs)")
+    m.add_argument("--machine", action="store_true",
+                   help="machine_node (plant, drive with watchdog, rig-like sensors) on the wall clock, and the "
+                        "detector and supervisor in machine timing: nothing waits for anything")
+    m.add_argument("--sensor-rate-hz", type=positive("--sensor-rate-hz"), default=500.0, help="Hz (500)")
+    m.add_argument("--jitter", type=number("--jitter", lambda v: math.isfinite(v) and v >= 0, ">= 0"),
+                   default=2.0e-4, help="s of uniform stamp jitter (0.0002)")
+    m.add_argument("--noise", type=number("--noise", lambda v: 0 <= v < 0.5, "in [0, 0.5)"), default=0.01,
+                   help="additive sensor noise, a fraction of each field's RMS (0.01)")
+    m.add_argument("--delay", type=number("--delay", lambda v: 0 <= v <= 10, "in [0, 10]"), default=0.0,
+                   help="s from a sample's instant to its publication (0)")
+    m.add_argument("--drop", type=number("--drop", lambda v: 0 <= v < 1, "in [0, 1)"), default=0.0,
+                   help="probability that a sample is lost (0)")
+    m.add_argument("--rig-names", action="store_true",
+                   help="publish on a rig's topic names (/rig/drive/joint_states, /rig/rotor/joint_states, "
+                        "/rig/rotor/proximity; commands on /rig/drive/voltage_cmd), the supervision remapped to them")
     p.set_defaults(func=_cmd_up)
 
     p = sub.add_parser("voltage", help="command a running twin's motor voltage")

@@ -25,9 +25,10 @@ import sys
 import textwrap
 from pathlib import Path
 
-from .topics import BRIDGED_TOPICS, NODES, RECORDED_TOPICS, TOOLS, TOPICS, TopicSpec
+from .topics import BRIDGED_TOPICS, MACHINE, MACHINE_NODES, NODES, RECORDED_TOPICS, TOOLS, TOPICS, TWIN, TopicSpec
 
-__all__ = ["mermaid", "waits_table", "topic_table", "node_graph_block", "BLOCKS", "COMMAND", "render",
+__all__ = ["mermaid", "waits_table", "topic_table", "node_graph_block", "machine_graph_block", "BLOCKS",
+           "COMMAND", "render",
            "replace_block", "read_block", "stale_blocks", "write_blocks", "main"]
 
 #: the command that regenerates every block
@@ -41,55 +42,65 @@ _THICK, _SOLID, _DOTTED = "waits", "reads", "at times"
 _ARROWS = {_THICK: "==>", _SOLID: "-->", _DOTTED: "-.->"}
 
 
-def _short_rate(topic: TopicSpec) -> str:
+def _rate(topic: TopicSpec, timing: str = TWIN) -> str:
+    return topic.rate if timing == TWIN else topic.machine_rate
+
+
+def _short_rate(topic: TopicSpec, timing: str = TWIN) -> str:
     """``"1 kHz (every exchange)"`` -> ``"1 kHz"``."""
-    return topic.rate.split(" (")[0]
+    return _rate(topic, timing).split(" (")[0]
 
 
-def _label(topic: TopicSpec) -> str:
-    return f"{topic.name} · {_short_rate(topic)}" if topic.rate else topic.name
+def _label(topic: TopicSpec, timing: str = TWIN) -> str:
+    return f"{topic.name} · {_short_rate(topic, timing)}" if _rate(topic, timing) else topic.name
 
 
 def _topic_id(topic: TopicSpec) -> str:
     return "topic_" + re.sub(r"\W", "_", topic.name.strip("/"))
 
 
-def _edges() -> list[tuple[str, str, str, list[str]]]:
-    """(publisher, reader, style, labels) of every topic a node of the twin reads: one edge
-    per publisher, reader and style, its topics in the order of :data:`TOPICS`."""
+def _edges(timing: str = TWIN) -> list[tuple[str, str, str, list[str]]]:
+    """(publisher, reader, style, labels) of every topic a node reads in ``timing``: one
+    edge per publisher, reader and style, its topics in the order of :data:`TOPICS`."""
     edges: dict[tuple[str, str, str], list[str]] = {}
     for topic in TOPICS:
-        for publisher in topic.publishers:
-            for r in topic.readers:
+        for publisher in topic.publishers_in(timing):
+            for r in topic.readers_in(timing):
                 style = _THICK if r.waits else _DOTTED if r.when else _SOLID
-                edges.setdefault((publisher, r.executable, style), []).append(_label(topic))
+                edges.setdefault((publisher, r.executable, style), []).append(_label(topic, timing))
     return [(p, r, s, labels) for (p, r, s), labels in edges.items()]
 
 
 def _observers_label() -> str:
-    watchers = [n.executable for n in NODES if not n.in_graph and not n.supervision]
+    watchers = [n.executable for n in NODES if not (n.in_graph or n.supervision or n.machine)]
     return " · ".join([*watchers, "ROS tools"])
 
 
-def mermaid() -> str:
-    """The node set as a Mermaid flowchart (a fenced ```mermaid block)."""
-    graph = [n.executable for n in NODES if n.in_graph]
-    supervision = [n.executable for n in NODES if n.supervision]
+def mermaid(timing: str = TWIN) -> str:
+    """The node set of ``timing`` as a Mermaid flowchart (a fenced ```mermaid block): the
+    twin (``sommer-twin up``, ``--supervised``) or a machine (``up --machine``, or a rig)."""
+    if timing == TWIN:
+        groups = (("twin", "sommer-twin up", [n.executable for n in NODES if n.in_graph]),
+                  ("supervision", "up --supervised adds", [n.executable for n in NODES if n.supervision]))
+    else:
+        groups = (("machine", "the machine: a rig, or up --machine's stand-in",
+                   [n.executable for n in NODES if n.machine]),
+                  ("supervision", "timing: machine", [n.executable for n in NODES if n.supervision]))
     lines = ["```mermaid", "flowchart LR",
-             f'    {TOOLS}(["{TOOLS}<br/>sommer-twin voltage, target<br/>ros2 topic pub"])',
-             '    subgraph twin["sommer-twin up"]']
-    lines += [f'        {name}["{name}"]' for name in graph]
-    lines += ["    end", '    subgraph supervision["up --supervised adds"]']
-    lines += [f'        {name}["{name}"]' for name in supervision]
-    lines.append("    end")
-    for publisher, reader, style, labels in _edges():
+             f'    {TOOLS}(["{TOOLS}<br/>sommer-twin voltage, target<br/>ros2 topic pub"])']
+    for key, title, names in groups:
+        lines.append(f'    subgraph {key}["{title}"]')
+        lines += [f'        {name}["{name}"]' for name in names]
+        lines.append("    end")
+    for publisher, reader, style, labels in _edges(timing):
         lines.append(f'    {publisher} {_ARROWS[style]}|"{"<br/>".join(labels)}"| {reader}')
-    unread = [t for t in TOPICS if not t.readers]  # for the recorder, the bridge and ROS tools
+    # what no node of this timing reads: for the recorder, the bridge and ROS tools
+    unread = [t for t in TOPICS if t.publishers_in(timing) and not t.readers_in(timing)]
     if unread:
         lines.append(f'    {OBSERVERS}(["{_observers_label()}"])')
         for topic in unread:
-            lines.append(f'    {_topic_id(topic)}[/"{_label(topic)}"/]')
-            lines += [f"    {publisher} --> {_topic_id(topic)}" for publisher in topic.publishers]
+            lines.append(f'    {_topic_id(topic)}[/"{_label(topic, timing)}"/]')
+            lines += [f"    {publisher} --> {_topic_id(topic)}" for publisher in topic.publishers_in(timing)]
             lines.append(f"    {_topic_id(topic)} --> {OBSERVERS}")
     lines.append("```")
     return "\n".join(lines)
@@ -99,13 +110,13 @@ def _cell(text: str) -> str:
     return text.replace("|", "\\|")
 
 
-def waits_table() -> str:
-    """Who waits for whom: every subscription with a waiting rule, as a Markdown table."""
+def waits_table(timing: str = TWIN) -> str:
+    """Who waits for whom in ``timing``: every subscription with a waiting rule, as a Markdown table."""
     rows = ["| node | waits for | on | rule |", "|---|---|---|---|"]
     for topic in TOPICS:
-        for r in topic.readers:
+        for r in topic.readers_in(timing):
             if r.waits:
-                whom = ", ".join(f"`{p}`" for p in topic.publishers)
+                whom = ", ".join("any tool" if p == TOOLS else f"`{p}`" for p in topic.publishers_in(timing))
                 when = f" ({r.when})" if r.when else ""
                 rows.append(f"| `{r.executable}`{when} | {whom} | `{topic.name}` | {_cell(r.waits)} |")
     return "\n".join(rows)
@@ -124,22 +135,40 @@ def node_graph_block() -> str:
                       "", waits_table()])
 
 
+def _who(t: TopicSpec, timing: str) -> tuple[str, str]:
+    readers = "; ".join(f"`{r.executable}`" + (f" ({r.when})" if r.when else "") for r in t.readers_in(timing))
+    publishers = ", ".join("any tool" if p == TOOLS else f"`{p}`" for p in t.publishers_in(timing))
+    return publishers or "-", readers or "-"
+
+
 def topic_table() -> str:
-    """docs/interface.md's block: every topic, its type, QoS, rate, publishers, readers, content."""
-    rows = ["| topic | type | QoS | rate | published by | read by | content (SI) |",
-            "|---|---|---|---|---|---|---|"]
+    """docs/interface.md's block: every topic, its type, QoS, rate, publishers, readers, content
+    (in twin timing; then who publishes and reads it in machine timing)."""
+    rows = ["| topic | type | QoS | rate | published by | read by | machine timing: by, read by, rate | "
+            "content (SI) |", "|---|---|---|---|---|---|---|---|"]
     for t in TOPICS:
-        readers = "; ".join(f"`{r.executable}`" + (f" ({r.when})" if r.when else "") for r in t.readers) or "-"
-        publishers = ", ".join("any tool" if p == TOOLS else f"`{p}`" for p in t.publishers)
+        publishers, readers = _who(t, TWIN)
+        m_publishers, m_readers = _who(t, MACHINE)
+        machine = "-" if m_publishers == "-" else f"{m_publishers}; read by {m_readers}; {t.machine_rate or '-'}"
         rows.append(f"| `{t.name}` | {t.msgtype} | {t.qos.describe()} | {t.rate or '-'} | {publishers} | "
-                    f"{_cell(readers)} | {_cell(t.content)} |")
+                    f"{_cell(readers)} | {_cell(machine)} | {_cell(t.content)} |")
     return "\n".join(rows)
+
+
+def machine_graph_block() -> str:
+    """docs/machine.md's block: the node set in machine timing and its waiting rules."""
+    legend = ("Thick arrows: the reader waits for it; plain: it reads every message; dotted: it reads the "
+              "topic only at times.  Nothing waits for the supervisor: the drive's watchdog takes a "
+              "silent one to its safe command.  On a rig, the rig's drivers take machine_node's place.")
+    return "\n".join([mermaid(MACHINE), "", textwrap.fill(legend, 90, break_on_hyphens=False,
+                                                          break_long_words=False), "", waits_table(MACHINE)])
 
 
 #: block name -> (file relative to the repository, its generator)
 BLOCKS = {
     "node-graph": ("README.md", node_graph_block),
     "topic-table": ("docs/interface.md", topic_table),
+    "machine-graph": ("docs/machine.md", machine_graph_block),
 }
 
 

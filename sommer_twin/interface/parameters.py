@@ -122,6 +122,10 @@ PROCESS_NICENESS = _p("process_niceness", 0, "", "Unix niceness this node's proc
                       "pair's none, so on a busy machine the pair keeps the CPU; 0 (default) leaves the process as started",
                       low=0, high=19, integer=True)
 
+TIMING = _p("timing", "twin", "", "'twin': the lockstep twin (rotor/samples, the motor's gate); 'machine': a "
+            "machine on its own clock (its JointState topics; the supervisor sends motor/voltage_cmd every "
+            "control period and never waits)")
+
 LOCKSTEP = (
     EXCHANGE_RATE,
     _p("extrapolation_order", 2, "", "order of the peer variable's extrapolation over an exchange "
@@ -174,6 +178,11 @@ NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
         _p("measurement_delay", 0.0, "s", "sensor delay: a sample of time t reaches the detector at t + delay",
            low=0.0),
         _p("noise_seed", 0, "", "seed of the sensor noise", low=0, integer=True),
+        TIMING,
+        _p("joint_names", [""], "", "timing machine: the rig's joint names, TWIN:=RIG (e.g. armature:=drive); "
+           "remap the topics with ROS remapping (-r motor/state:=/rig/drive/joint_states)"),
+        _p("sensor_qos", "best_effort", "", "timing machine: reliability of its subscriptions to the machine's "
+           "topics, 'best_effort' (matches any publisher, as sensor data usually are) or 'reliable'"),
     ),
     "supervisor_node": (
         EXCHANGE_RATE, CONTROL_PERIOD, SCENARIO_FILE, PROCESS_NICENESS,
@@ -189,8 +198,36 @@ NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
            low=0.0, low_open=True),
         _p("speed_target", math.nan, "rad/s", "speed target (NaN: none); setting it at run time is a new "
            "target, as publishing supervisor/speed_target is", runtime=True, nan_ok=True),
-        _p("speed_target_time", 0.0, "s", "simulated time at which the start-up speed_target takes effect",
-           low=0.0),
+        _p("speed_target_time", 0.0, "s", "simulated time at which the start-up speed_target takes effect "
+           "(timing machine: s of measured time from the first status)", low=0.0),
+        TIMING,
+        _p("idle_command", math.nan, "V", "timing machine: the command sent before any decision (NaN: the "
+           "first measured terminal voltage: it holds what the drive does)", nan_ok=True),
+    ),
+    "machine_node": (
+        SCENARIO_FILE,
+        _p("real_time_factor", 1.0, "", "machine seconds per wall-clock second (1: a real machine; 0.5 a slow "
+           "one, 2 a fast one: set publish_clock and use_sim_time on its controllers)", low=0.0, low_open=True),
+        _p("sensor_rate_hz", 500.0, "Hz", "sample rate of each of its three sensor streams", low=1.0,
+           high=1.0e5),
+        _p("stamp_jitter", 2.0e-4, "s", "each sample's instant moves by up to +- this (uniform)", low=0.0),
+        _p("measurement_noise", 0.01, "", "additive Gaussian sensor noise, 1-sigma as a fraction of each "
+           "field's running RMS (angles: rad)", low=0.0, high=0.49),
+        _p("drop_rate", 0.0, "", "probability that a sample is lost", low=0.0, high=0.99),
+        _p("measurement_delay", 0.0, "s", "s from a sample's instant to its publication", low=0.0, high=10.0),
+        _p("noise_seed", 0, "", "seed of the jitter, noise and drops", low=0, integer=True),
+        _p("voltage_profile", None, "s, V", "the start-up command [0.0, V] (default: the scenario's "
+           "input.command); then motor/voltage_cmd", kind="list"),
+        _p("command_timeout", 0.2, "s", "the drive's command watchdog: once commanded, no command for this long "
+           "and it falls back to safe_voltage with an ERROR (0: no watchdog)", low=0.0),
+        _p("safe_voltage", 0.0, "V", "the drive's safe command (N·m for a torque drive): the watchdog's and "
+           "the overspeed trip's"),
+        _p("max_voltage", None, "V", "supply limit (default and upper bound: the machine's, "
+           "machine.supply_voltage or machine.torque_limit)", low=0.0, low_open=True, kind="number"),
+        _p("max_slew_v_per_s", 1.0e5, "V/s", "supply slew limit", low=0.0, low_open=True),
+        _p("publish_clock", False, "", "publish /clock with machine time and stamp with it (for a real-time "
+           "factor other than 1: its controllers run with use_sim_time); false: stamps are the system clock"),
+        _p("stop_time", 0.0, "s", "machine time at which it stops (0: never)", low=0.0),
     ),
     "recorder_node": (
         _p("out", "", "", "bag directory (must not exist; default sommer_twin_<date>_<time>)"),
@@ -218,10 +255,13 @@ SUBSCRIBES = {
                    "motor/last_state", "supervisor/status (supervised)"),
     "rotor_node": ("motor/state", "rotor/last_state"),
     "clock_node": ("rotor/state",),
-    "capture_detector_node": ("rotor/samples", "supervisor/status (until the supervisor decides on its statuses)"),
+    "capture_detector_node": ("rotor/samples", "supervisor/status (until the supervisor decides on its statuses)",
+                              "motor/state (timing machine)", "rotor/state (timing machine)",
+                              "rotor/whirl (timing machine)"),
     "supervisor_node": ("supervisor/speed_target", "capture/status", "supervisor/last_status",
                         "rotor/samples (joining, or the detector silent 0.3 s)",
                         "supervisor/status (while another supervisor may publish it)"),
+    "machine_node": ("motor/voltage_cmd",),
     "recorder_node": ("every interface topic (parameter topics)",),
     "rerun_bridge_node": ("motor/state", "rotor/state", "rotor/whirl", "/diagnostics", "capture/status",
                      "supervisor/status"),
@@ -240,6 +280,8 @@ EXAMPLES = {
                         f"{SHARE_CONFIG}/second_kind.yaml",
     "supervisor_node": f"ros2 run sommer_twin supervisor_node --ros-args --params-file {SHARE_CONFIG}/second_kind.yaml; "
                   "ros2 param set /supervisor_node speed_target 130.0",
+    "machine_node": f"ros2 run sommer_twin machine_node --ros-args --params-file {SHARE_CONFIG}/second_kind.yaml "
+                    "-p drive.torque_constant:=0.55 -r motor/state:=/rig/drive/joint_states",
     "recorder_node": "ros2 run sommer_twin recorder_node --ros-args -p out:=runs/bag1 -p scenario:=second_kind",
     "rerun_bridge_node": "ros2 run sommer_twin rerun_bridge_node --ros-args -p spawn:=true -p scenario:=second_kind",
 }
@@ -270,7 +312,7 @@ def help_text(executable: str) -> str:
     """``<executable> --help``: what it does, its topics, its parameters (unit, default,
     run-time or read-only) and an example."""
     node = next(n for n in NODES if n.executable == executable)
-    published = [t for t in TOPICS if executable in t.publisher]
+    published = [t for t in TOPICS if executable in t.publishers]
     lines = [f"{executable}: {node.summary} (sommer_twin)", "",
              f"usage: {executable} [--help] [--ros-args [--params-file FILE] [-p NAME:=VALUE] ...]", ""]
     if published:
@@ -283,8 +325,9 @@ def help_text(executable: str) -> str:
         unit = f" {spec.unit}" if spec.unit and spec.default is not None else ""
         mark = "*" if spec.runtime else " "
         lines.append(f" {mark}{spec.name:<22} {_default_text(spec) + unit:<14} {spec.description}")
-    if executable in ("motor_node", "rotor_node", "clock_node", "capture_detector_node", "supervisor_node"):
-        lines.append("  and the scenario's keys (structure.*, drive.*, input.*, initial.*, simulation.*), "
+    if executable in ("motor_node", "rotor_node", "clock_node", "capture_detector_node", "supervisor_node",
+                      "machine_node"):
+        lines.append("  and the scenario's keys (structure.*, drive.*, input.*, initial.*, simulation.*, machine.*), "
                      "read-only, e.g. from --params-file config/<scenario>.yaml")
     lines += ["", "example:", f"  {EXAMPLES[executable]}"]
     return "\n".join(lines)

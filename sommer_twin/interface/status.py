@@ -37,6 +37,7 @@ SUPERVISOR_KEYS = {
     "mode": "mode", "target": "target_rad_s", "goal": "goal_rad_s", "outcome": "outcome", "plan": "plan",
     "reason": "reason", "command": "command", "attempt": "attempt", "commands_sent": "commands_sent",
     "safe_command": "safe_command", "identity": "identity", "started": "started", "rejected": "rejected",
+    "sensor_age": "sensor_age_s", "command_latency": "command_latency_s",
 }
 
 
@@ -67,6 +68,8 @@ class SupervisorKey:
     IDENTITY = SUPERVISOR_KEYS["identity"]
     STARTED = SUPERVISOR_KEYS["started"]
     REJECTED = SUPERVISOR_KEYS["rejected"]
+    SENSOR_AGE = SUPERVISOR_KEYS["sensor_age"]
+    COMMAND_LATENCY = SUPERVISOR_KEYS["command_latency"]
 
 
 # -- the values' texts ---------------------------------------------------------------------------

@@ -21,7 +21,8 @@ __all__ = [
     "SPEED_TARGET", "CAPTURE_STATUS", "SUPERVISOR_STATUS", "STATUS_QOS", "STATUS_TOPICS", "LATCHED_QOS",
     "MOTOR_LAST", "ROTOR_LAST", "SUPERVISOR_LAST", "ROTOR_SAMPLES", "SAMPLES_QOS",
     "TOPICS", "STATE_TOPICS", "RECORDED_TOPICS", "BRIDGED_TOPICS", "MOTOR_JOINTS", "STAMPED_TYPES",
-    "NODES", "GRAPH_NODES", "SUPERVISION_NODES", "topic_spec", "qualified", "console_scripts",
+    "NODES", "GRAPH_NODES", "SUPERVISION_NODES", "MACHINE_NODES", "TWIN", "MACHINE", "Reader",
+    "topic_spec", "qualified", "console_scripts",
     "Reader", "PER_EXCHANGE", "PER_CONTROL_PERIOD", "ON_DEMAND", "ON_STALL", "TOOLS",
 ]
 
@@ -79,6 +80,8 @@ STAMPED_TYPES = frozenset({
 
 #: ``publisher`` of a topic any tool may publish (``sommer-twin voltage``, ``ros2 topic pub``)
 TOOLS = "tools"
+#: how often the machine stand-in's sensors publish each stream (its ``sensor_rate_hz``)
+SENSOR_RATE = "500 Hz (the sensors' rate, jittered)"
 
 #: how often a topic carries a message, at the default ``exchange_rate_hz`` (1000) and
 #: ``control_period`` (0.02 s)
@@ -88,18 +91,25 @@ ON_DEMAND = "on demand"
 ON_STALL = "once per stall (latched)"
 
 
+#: the two ways the nodes run (the ``timing`` parameter of the detector and the supervisor)
+TWIN, MACHINE = "twin", "machine"
+
+
 @dataclass(frozen=True)
 class Reader:
     """One executable's subscription to a topic, as the node graph shows it.
 
     ``waits`` says what the reader waits for on the topic: it steps or decides only once
     the message it needs has arrived (empty: it takes messages as they come).  ``when``
-    limits the subscription to a phase or a configuration (empty: always).
+    limits the subscription to a phase or a configuration (empty: always).  ``timing``:
+    the timings it reads the topic in (:data:`TWIN`, the lockstep twin; :data:`MACHINE`,
+    a machine on its own clock).
     """
 
     executable: str
     waits: str = ""
     when: str = ""
+    timing: tuple = (TWIN,)
 
 
 @dataclass(frozen=True)
@@ -120,16 +130,29 @@ class TopicSpec:
     content: str
     rate: str = ""
     readers: tuple = ()
+    #: who publishes it in machine timing (comma-separated; empty: nobody), and how often
+    machine_publisher: str = ""
+    machine_rate: str = ""
 
     @property
     def qualified(self) -> str:
         """The name in the root namespace, as a bag stores it (``/motor/state``)."""
         return qualified(self.name)
 
+    def publishers_in(self, timing: str = TWIN) -> tuple:
+        """The executables publishing it in ``timing`` (``"tools"``: any tool)."""
+        text = self.publisher if timing == TWIN else self.machine_publisher
+        return tuple(p.strip() for p in text.split(",") if p.strip())
+
+    def readers_in(self, timing: str = TWIN) -> tuple:
+        return tuple(r for r in self.readers if timing in r.timing)
+
     @property
     def publishers(self) -> tuple:
-        """The publishing executables (``"tools"``: any tool)."""
-        return tuple(p.strip() for p in self.publisher.split(","))
+        """The publishing executables in either timing (``"tools"``: any tool)."""
+        out = list(self.publishers_in(TWIN))
+        out += [p for p in self.publishers_in(MACHINE) if p not in out]
+        return tuple(out)
 
     @property
     def stamped(self) -> bool:
@@ -139,37 +162,52 @@ class TopicSpec:
 VOLTAGE_CMD = TopicSpec(
     "motor/voltage_cmd", "std_msgs/msg/Float64", COMMAND_QOS, TOOLS,
     "terminal voltage command, V (N·m for a torque drive); applies at the next exchange (supervised: at the "
-    "next control instant)", ON_DEMAND, (Reader("motor_node"),))
+    "next control instant)", ON_DEMAND,
+    (Reader("motor_node"),
+     Reader("machine_node", timing=(MACHINE,),
+            waits="once commanded, a command every command_timeout (0.2 s) of machine time, else it falls "
+                  "back to safe_voltage (its watchdog)")),
+    machine_publisher=f"{TOOLS}, supervisor_node", machine_rate="50 Hz (every control period: the heartbeat)")
 VOLTAGE_PROFILE = TopicSpec(
     "motor/voltage_profile", "std_msgs/msg/Float64MultiArray", COMMAND_QOS, f"{TOOLS}, supervisor_node",
     "[t0, v0, t1, v1, ...], s relative to the next exchange (supervised: to the next control instant); "
     "executed exactly in simulated time; what the supervisor commands with", ON_DEMAND, (Reader("motor_node"),))
+#: the detector in machine timing reads each of a machine's three sensor streams so
+_MEASURED = Reader("capture_detector_node", timing=(MACHINE,),
+                   waits="its front-end: a block once every stream is past its end (or lags 0.25 s)")
 MOTOR_STATE = TopicSpec(
     "motor/state", "sensor_msgs/msg/JointState", STATE_QOS, "motor_node",
     'names ["armature", "shaft"]; position = [charge C, shaft angle rad]; velocity = [current A, '
     "shaft speed rad/s]; effort = [terminal voltage V, electromagnetic torque N·m]; header.frame_id = "
     "the publishing node's identity (name/token): peers take one publisher's samples only", PER_EXCHANGE,
     (Reader("rotor_node", waits="every exchange (lockstep): steps t_k -> t_k+1 only holding the motor's "
-                                "sample of t_k"),))
+                                "sample of t_k"),
+     _MEASURED),
+    machine_publisher="machine_node", machine_rate=SENSOR_RATE)
 ROTOR_STATE = TopicSpec(
     "rotor/state", "sensor_msgs/msg/JointState", STATE_QOS, "rotor_node",
     "spin joints (spin; or input_shaft, output_shaft): position rad, velocity rad/s, effort = load "
     "torque N·m (output shaft: its load-damping torque)", PER_EXCHANGE,
     (Reader("motor_node", waits="every exchange (lockstep): steps t_k -> t_k+1 only holding the rotor's "
                                 "sample of t_k"),
-     Reader("clock_node", waits="follows it: one /clock per rotor/state, at its stamp")))
+     Reader("clock_node", waits="follows it: one /clock per rotor/state, at its stamp"), _MEASURED),
+    machine_publisher="machine_node", machine_rate=SENSOR_RATE)
 ROTOR_WHIRL = TopicSpec(
     "rotor/whirl", "sensor_msgs/msg/JointState", STATE_QOS, "rotor_node",
     "generalised whirl coordinates (x, y, phi_x, phi_y; x, y; or twist): position m or rad, "
     "velocity m/s or rad/s", PER_EXCHANGE,
-    (Reader("motor_node", when="kept unread by the middleware, taken only to mirror a stalled rotor"),))
+    (Reader("motor_node", when="kept unread by the middleware, taken only to mirror a stalled rotor"), _MEASURED),
+    machine_publisher="machine_node", machine_rate=SENSOR_RATE)
 CLOCK = TopicSpec("/clock", "rosgraph_msgs/msg/Clock", CLOCK_QOS, "clock_node",
-                  "simulated time (tools use use_sim_time)", "1 kHz (every rotor/state)")
+                  "simulated time (tools use use_sim_time)", "1 kHz (every rotor/state)",
+                  machine_publisher="machine_node", machine_rate="1 kHz of wall time (with publish_clock)")
 DIAGNOSTICS = TopicSpec("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", EVENT_QOS,
                         "motor_node, rotor_node, capture_detector_node, supervisor_node",
                         "the nodes' DiagnosticStatus (ERROR when a simulation stops; the detector's and "
                         "supervisor's status once a second of simulated time and on every change)",
-                        "on events (the statuses: 1 Hz of simulated time and on every change)")
+                        "on events (the statuses: 1 Hz of simulated time and on every change)",
+                        machine_publisher="machine_node, capture_detector_node, supervisor_node",
+                        machine_rate="on events")
 MOTOR_LAST = TopicSpec(
     "motor/last_state", "sensor_msgs/msg/JointState", LATCHED_QOS, "rotor_node",
     "the last motor/state sample the rotor stepped with, offered while the rotor waits for the motor: "
@@ -198,7 +236,8 @@ ROTOR_SAMPLES = TopicSpec(
      Reader("supervisor_node", when="joining, after a pause, or the detector silent 0.3 s")))
 SPEED_TARGET = TopicSpec("supervisor/speed_target", "std_msgs/msg/Float64", COMMAND_QOS, TOOLS,
                          "speed target for the supervisor, rad/s (of the reported speed)", ON_DEMAND,
-                         (Reader("supervisor_node"),))
+                         (Reader("supervisor_node", timing=(TWIN, MACHINE)),), machine_publisher=TOOLS,
+                         machine_rate=ON_DEMAND)
 CAPTURE_STATUS = TopicSpec(
     "capture/status", "diagnostic_msgs/msg/DiagnosticArray", STATUS_QOS, "capture_detector_node",
     "one DiagnosticStatus per control period, stamped with its instant: level OK/WARN/ERROR "
@@ -208,7 +247,10 @@ CAPTURE_STATUS = TopicSpec(
     PER_CONTROL_PERIOD,
     (Reader("supervisor_node", waits="every control period: decides on each status, at its instant; silent for "
                                      "detector_timeout (2 s) of its awake time, the detector is stale and the "
-                                     "supervisor ticks on rotor/samples, holding the voltage"),))
+                                     "supervisor ticks on rotor/samples, holding the voltage"),
+     Reader("supervisor_node", timing=(MACHINE,), when="decides on each at its measured instant; silent for "
+                                                        "detector_timeout, it holds the voltage")),
+    machine_publisher="capture_detector_node", machine_rate="50 Hz (every control period of the measurements)")
 SUPERVISOR_STATUS = TopicSpec(
     "supervisor/status", "diagnostic_msgs/msg/DiagnosticArray", STATUS_QOS, "supervisor_node",
     "one DiagnosticStatus per control period, stamped with its instant: values mode, target_rad_s, "
@@ -221,7 +263,8 @@ SUPERVISOR_STATUS = TopicSpec(
                   "t_c + P the status of t_c and every command it counts; after supervisor_wait (5 s) of wall "
                   "time it steps on under the last status's safe_command"),
      Reader("capture_detector_node", when="until the supervisor has decided on one of its statuses"),
-     Reader("supervisor_node", when="while another supervisor may publish it")))
+     Reader("supervisor_node", when="while another supervisor may publish it")),
+    machine_publisher="supervisor_node", machine_rate="50 Hz (every control period of its clock)")
 
 #: every topic, in the order docs/interface.md's generated table lists them
 TOPICS = (VOLTAGE_CMD, VOLTAGE_PROFILE, MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL, CLOCK, DIAGNOSTICS, SPEED_TARGET,
@@ -264,6 +307,8 @@ class NodeSpec:
     supervision: bool = False
     #: former executable names, still installed (``ros2 run sommer_twin supervisor`` works)
     aliases: tuple = ()
+    #: started by ``sommer-twin up --machine`` (with the detector and supervisor in machine timing)
+    machine: bool = False
 
     @property
     def entry_points(self) -> list[str]:
@@ -281,6 +326,8 @@ NODES = (
     NodeSpec("supervisor_node", "sommer_twin.nodes.supervisor_node",
              "speed targets through escape plans; refuses speeds the machine cannot hold", supervision=True,
              aliases=("supervisor",)),
+    NodeSpec("machine_node", "sommer_twin.nodes.machine_node",
+             "the twin as a free-running machine: plant, drive with watchdog, rig-like sensors", machine=True),
     NodeSpec("recorder_node", "sommer_twin.nodes.recorder_node", "rosbag2/MCAP recorder of the interface topics",
              aliases=("recorder",)),
     NodeSpec("rerun_bridge_node", "sommer_twin.nodes.rerun_bridge_node", "live Rerun views of the twin",
@@ -290,6 +337,8 @@ NODES = (
 GRAPH_NODES = tuple(n for n in NODES if n.in_graph)
 #: what ``sommer-twin up --supervised`` adds
 SUPERVISION_NODES = tuple(n for n in NODES if n.supervision)
+#: what ``sommer-twin up --machine`` starts: the stand-in, then the supervision in machine timing
+MACHINE_NODES = tuple(n for n in NODES if n.machine) + SUPERVISION_NODES
 
 
 def console_scripts() -> list[str]:

@@ -45,8 +45,10 @@ from ..interface import topics as itf
 from ..interface.cdr import DiagnosticEncoder, diagnostic_values
 from ..interface.samples import SamplesCodec, exchange_index_ns
 from ..interface.status import CAPTURE_FORMATS, CAPTURE_KEYS, SupervisorKey
+from ..physics.parameter_set import ParameterError
 from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters
 from ..ros.session import node_main
+from ..ros.throttle import ThrottledLog
 from ..ros.topics import OnDemandSubscription, count_published, create_publisher, create_subscription
 from ..supervision.detector import CaptureDetector, SampleBlock, capture_fields
 from ..supervision.sensors import Sensors, SensorSettings
@@ -67,15 +69,17 @@ class CaptureDetectorNode(Node):
         self.scenario = scenario_from_parameters(self)
         self.grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz")))
         self.period_n = self.grid.exchanges(float(declare(self, "control_period")))
+        self.timing = str(declare(self, "timing"))
+        if self.timing not in ("twin", "machine"):
+            raise ParameterError(f"parameter timing must be 'twin' (the lockstep twin's rotor/samples) or 'machine' "
+                                 f"(a machine's JointState topics), got {self.timing!r}")
         sensors = SensorSettings(float(declare(self, "measurement_noise")), float(declare(self, "sensor_rate_hz")),
                                  float(declare(self, "measurement_delay")), int(declare(self, "noise_seed")))
         #: niceness its process lowers itself to when the node runs alone in it (node_main)
         self.process_niceness = int(declare(self, "process_niceness"))
+        joints = list(declare(self, "joint_names"))
+        sensor_qos = str(declare(self, "sensor_qos"))
         freeze_other_parameters(self)
-        self.sensors = Sensors(sensors, self.grid.step)
-        self.detector = CaptureDetector(self.scenario, self.sensors.step)
-        model = self.scenario.model
-        self.codec = SamplesCodec(len(model.spin_joints), len(model.whirl_names))
         self._encoder = DiagnosticEncoder(CAPTURE_KEYS.values(), CAPTURE_FORMATS)
         self._name = self.get_name()
         self.status_pub = create_publisher(self, itf.CAPTURE_STATUS)
@@ -84,8 +88,22 @@ class CaptureDetectorNode(Node):
         self.published: dict[str, int] = {}
         self._last_diag = -math.inf
         self._last_state = None
-        self._next_k = None  # the control instant of the next block expected
         self.blocks_received = 0
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        if self.timing == "machine":
+            self._init_machine(sensors, joints, sensor_qos, steady)
+        else:
+            self._init_twin(sensors, steady)
+        self.get_logger().info(self.zones.summary().replace("\n", "; "))
+
+    def _init_twin(self, sensors, steady) -> None:
+        """The lockstep twin: the rotor's blocks of each control period (rotor/samples)."""
+        self.sensors = Sensors(sensors, self.grid.step)
+        self.detector = CaptureDetector(self.scenario, self.sensors.step)
+        self.zones = self.detector.zones
+        model = self.scenario.model
+        self.codec = SamplesCodec(len(model.spin_joints), len(model.whirl_names))
+        self._next_k = None  # the control instant of the next block expected
         self._decided_k = -1      # the newest instant the supervisor has published a status for
         self._joining_since = None  # wall s: joining a running twin (first block past instant 0)
         self._held = None         # (status, instant) computed while joining, not yet published
@@ -93,8 +111,48 @@ class CaptureDetectorNode(Node):
         self._first_published = None  # the instant of its first status
         self._in_step = False  # the supervisor has decided on one of its statuses
         self._decided_sub = OnDemandSubscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor, 0.0)
-        self.create_timer(0.1, self._check_join, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(self.detector.zones.summary().replace("\n", "; "))
+        self.create_timer(0.1, self._check_join, clock=steady)
+
+    def _init_machine(self, sensors, joints, sensor_qos: str, steady) -> None:
+        """A machine's own sensors: its three JointState topics (remap them to the rig's names),
+        through the sensor front-end, stamped with what they measured."""
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        from ..calibration.recorded import parse_remaps
+        from ..supervision.frontend import FrontEndSettings, MeasuredDetection, StreamNames
+
+        if sensor_qos not in ("best_effort", "reliable"):
+            raise ParameterError(f"parameter sensor_qos must be 'best_effort' (takes any publisher) or 'reliable', "
+                                 f"got {sensor_qos!r}")
+        if sensors.noise or sensors.delay:
+            raise ParameterError("measurement_noise and measurement_delay emulate sensors on the twin: a machine's "
+                                 "topics carry its own (timing: machine takes them as they are)")
+        topics, joint_map = parse_remaps([j for j in joints if j])
+        if topics:
+            raise ParameterError(f"joint_names maps joints (TWIN:=RIG), not topics ({', '.join(topics)}): remap "
+                                 f"topics with ROS remapping, -r motor/state:=/rig/drive/joint_states")
+        self.measured = MeasuredDetection(self.scenario, StreamNames(joints=joint_map),
+                                          FrontEndSettings(control_period=self.period_n * self.grid.step,
+                                                           sample_rate_hz=sensors.rate_hz))
+        self.zones = self.measured.zones
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, durability=DurabilityPolicy.VOLATILE,
+                         reliability=ReliabilityPolicy.BEST_EFFORT if sensor_qos == "best_effort"
+                         else ReliabilityPolicy.RELIABLE)
+        self.log = ThrottledLog(self.get_logger(), per_second=2)
+        add = self.measured.add_cdr
+        create_subscription(self, itf.MOTOR_STATE, lambda raw: add(itf.MOTOR_STATE.name, raw), raw=True, qos=qos)
+        create_subscription(self, itf.ROTOR_STATE, lambda raw: add(itf.ROTOR_STATE.name, raw), raw=True, qos=qos)
+        create_subscription(self, itf.ROTOR_WHIRL, lambda raw: add(itf.ROTOR_WHIRL.name, raw), raw=True, qos=qos)
+        self.create_timer(0.005, self._on_measured, clock=steady)
+        self.create_timer(0.5, self.log.tick, clock=steady)
+
+    def _on_measured(self) -> None:
+        """The blocks the machine's samples complete: detect, publish stamped with their instant."""
+        for block, status in self.measured.update():
+            self.blocks_received += 1
+            self._publish_stamped(status, block.stamp_ns)
+        for line in self.measured.take_warnings():
+            self.log.log("sensor warnings", "warning", line)
 
     def _on_samples(self, raw):
         """One control period's samples (``rotor/samples``): measure, detect, publish."""
@@ -156,9 +214,13 @@ class CaptureDetectorNode(Node):
 
     def _publish(self, status, k: int):
         """The status of exchange ``k`` (a control instant) on capture/status."""
-        stamp = k * self.grid.period_ns
         if self._first_published is None:
             self._first_published = k
+        self._publish_stamped(status, k * self.grid.period_ns)
+
+    def _publish_stamped(self, status, stamp: int):
+        """``status`` on capture/status stamped ``stamp`` (ns), and on /diagnostics on a change
+        of state and once a second of its time."""
         raw = self._encoder.encode(stamp, status.level, self._name, status.message, capture_fields(status))
         self.status_pub.publish(raw)
         count_published(self.published, itf.CAPTURE_STATUS)

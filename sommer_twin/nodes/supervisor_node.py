@@ -47,7 +47,7 @@ import time
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64, Float64MultiArray
 
 from ..cosim.steppers import ExchangeClock
 from ..interface import topics as itf
@@ -63,6 +63,7 @@ from ..ros.throttle import ThrottledLog
 from ..ros.topics import OnDemandSubscription, count_published, create_publisher, create_subscription
 from ..supervision.detector import CaptureStatus
 from ..supervision.seat import Resume, SupervisorSeat
+from ..supervision.machine import MachineSupervisor
 from ..supervision.supervisor import Supervisor, supervisor_fields, supervisor_settings
 
 __all__ = ["SupervisorNode", "main", "ALONE_FOR", "SAMPLES_DROP_AFTER"]
@@ -101,9 +102,10 @@ class SupervisorNode(Node):
         self.identity = f"{self.get_name()}/{secrets.token_hex(4)}"
         self.supervisor.status.identity = self.identity
         self.supervisor.status.started = round(time.time(), 3)
-        self.seat = SupervisorSeat(self.identity, self.supervisor.status.started, self.period_n,
-                                   timeout if self.timeout_clock == "wall" else math.inf)
-        self.profile_pub = create_publisher(self, itf.VOLTAGE_PROFILE)
+        self.timing = str(declare(self, "timing"))
+        if self.timing not in ("twin", "machine"):
+            raise ParameterError(f"parameter timing must be 'twin' (the lockstep twin) or 'machine' (a machine on its "
+                                 f"own clock), got {self.timing!r}")
         self._encoder = DiagnosticEncoder(SUPERVISOR_KEYS.values(), SUPERVISOR_FORMATS)
         self._capture = DiagnosticDecoder(CAPTURE_KEYS.values(), CAPTURE_PARSES)
         self._name = self.get_name()
@@ -117,16 +119,7 @@ class SupervisorNode(Node):
         #: messages published so far, by fully qualified topic
         self.published: dict[str, int] = {}
         create_subscription(self, itf.SPEED_TARGET, self._on_target)
-        create_subscription(self, itf.CAPTURE_STATUS, self._on_capture, raw=True)
-        # read only while needed (see _check): the rotor's blocks, another supervisor's statuses
-        self._samples_sub = OnDemandSubscription(self, itf.ROTOR_SAMPLES, self._on_samples, SAMPLES_DROP_AFTER)
-        self._others_sub = OnDemandSubscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor_status, ALONE_FOR)
-        self._status_topic = self.status_pub.topic_name
-        create_subscription(self, itf.SUPERVISOR_LAST, self._on_last_status, raw=True)
-        model = self.scenario.model
-        self._samples = SamplesCodec(len(model.spin_joints), len(model.whirl_names))
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(0.1, self._check, clock=steady)
         self.log = ThrottledLog(self.get_logger())
         self._wrong_types: set = set()
         self.create_timer(1.0, self._check_target_publishers, clock=steady)
@@ -138,15 +131,50 @@ class SupervisorNode(Node):
             if why:  # at start-up a bad target is bad input: one line, exit 2
                 raise ParameterError(why.replace("; keeping no target", ""))
             self._scheduled = (at, initial)
+        idle = float(declare(self, "idle_command"))
+        if self.timing == "machine":
+            self._init_machine(timeout, idle, steady)
+        else:
+            self._init_twin(timeout, steady)
         watch_parameters(self, {"detector_timeout": self._set_detector_timeout, "speed_target": self._set_target})
         freeze_other_parameters(self)
         zones = self.supervisor.zones.summary().replace("\n", "; ")
-        self.get_logger().info(f"{self.identity}: control period {self.period_n * self.grid.step:g} s; {zones}")
+        period = self.period_n * self.grid.step
+        how = ("machine timing: decides on each status at its measured instant, sends motor/voltage_cmd every "
+               "control period" if self.timing == "machine" else "twin timing (lockstep)")
+        self.get_logger().info(f"{self.identity}: control period {period:g} s, {how}; {zones}")
+
+    def _init_twin(self, timeout: float, steady) -> None:
+        """The lockstep twin: a tick per detector status, the motor's gate waiting for each."""
+        self.seat = SupervisorSeat(self.identity, self.supervisor.status.started, self.period_n,
+                                   timeout if self.timeout_clock == "wall" else math.inf)
+        self.profile_pub = create_publisher(self, itf.VOLTAGE_PROFILE)
+        create_subscription(self, itf.CAPTURE_STATUS, self._on_capture, raw=True)
+        # read only while needed (see _check): the rotor's blocks, another supervisor's statuses
+        self._samples_sub = OnDemandSubscription(self, itf.ROTOR_SAMPLES, self._on_samples, SAMPLES_DROP_AFTER)
+        self._others_sub = OnDemandSubscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor_status, ALONE_FOR)
+        self._status_topic = self.status_pub.topic_name
+        create_subscription(self, itf.SUPERVISOR_LAST, self._on_last_status, raw=True)
+        model = self.scenario.model
+        self._samples = SamplesCodec(len(model.spin_joints), len(model.whirl_names))
+        self.create_timer(0.1, self._check, clock=steady)
+
+    def _init_machine(self, timeout: float, idle: float, steady) -> None:
+        """A machine on its own clock: decisions on each status's measured instant, the command
+        every control period of this node's clock (wall time, or /clock with use_sim_time)."""
+        self.machine = MachineSupervisor(self.supervisor, self.period_n * self.grid.step, timeout, idle)
+        self.cmd_pub = create_publisher(self, itf.VOLTAGE_CMD)
+        self._origin_ns = None  # the first status's stamp: measured time counts from it
+        create_subscription(self, itf.CAPTURE_STATUS, self._on_capture_measured, raw=True)
+        self.create_timer(self.period_n * self.grid.step, self._heartbeat)  # the node's clock: sim time or wall
+        self.create_timer(0.1, self.log.tick, clock=steady)
 
     # -- run-time parameters -------------------------------------------------------------------
     def _set_detector_timeout(self, value) -> None:
         self.supervisor.settings = dataclasses.replace(self.supervisor.settings, detector_timeout=float(value))
-        if self.timeout_clock == "wall":
+        if self.timing == "machine":
+            self.machine.detector_timeout = float(value)
+        elif self.timeout_clock == "wall":
             self.seat.detector_timeout = float(value)
 
     def _set_target(self, value) -> None:
@@ -249,6 +277,37 @@ class SupervisorNode(Node):
         # after it is not; a second publisher's kept history comes with a new subscription)
         self._others_sub.update(self.seat.needs_others, now)
 
+    # -- machine timing -----------------------------------------------------------------------
+    def _now(self) -> float:
+        """s on this node's clock (wall time, or /clock with use_sim_time)."""
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_capture_measured(self, msg):
+        """A detector status of a machine: one decision at its measured instant."""
+        try:
+            stamp, _, _, _, fields = self._capture.decode(msg)
+        except ValueError:
+            self.get_logger().warning(f"ignoring a malformed {itf.CAPTURE_STATUS.name} message")
+            return
+        if self._origin_ns is None:
+            self._origin_ns = stamp
+        t = (stamp - self._origin_ns) * 1e-9  # measured time from the first status
+        if self._scheduled is not None and t >= self._scheduled[0] - 1e-9:
+            self._on_target_value(self._scheduled[1], "parameter speed_target")
+            self._scheduled = None
+        self.machine.on_status(CaptureStatus.from_fields(t, fields), self._now(), stamp * 1e-9)
+        self.ticks += 1
+
+    def _heartbeat(self):
+        """Every control period of this node's clock: the present command to the drive, and
+        the status (stamped now)."""
+        now = self._now()
+        value = self.machine.heartbeat(now)
+        if value is not None:
+            self.cmd_pub.publish(Float64(data=float(value)))
+            count_published(self.published, itf.VOLTAGE_CMD)
+        self._publish_status(int(round(now * 1e9)), self.supervisor.status.time)  # logged in measured time
+
     # -- the control step ---------------------------------------------------------------------
     def _act(self, actions) -> None:
         for action in actions:
@@ -280,14 +339,17 @@ class SupervisorNode(Node):
         if cmd is not None:
             self.profile_pub.publish(Float64MultiArray(data=[float(x) for x in cmd.points]))
             count_published(self.published, itf.VOLTAGE_PROFILE)
+        self.ticks += 1
+        self._publish_status(k * self.grid.period_ns, k * self.grid.step)
+
+    def _publish_status(self, stamp: int, t: float) -> None:
+        """The supervisor's status on supervisor/status stamped ``stamp`` (ns), and on
+        /diagnostics on every change and once a second of ``t`` (s)."""
         st = self.supervisor.status
-        stamp = k * self.grid.period_ns
         text = f"{st.mode}: {st.plan}" if st.plan else st.mode
         msg = self._encoder.encode(stamp, st.level, self._name, text, supervisor_fields(st))
         self.status_pub.publish(msg)
         count_published(self.published, itf.SUPERVISOR_STATUS)
-        self.ticks += 1
-        t = k * self.grid.step
         # an event: a new mode, target or outcome (a target change while holding is one too)
         event = (st.mode, st.target, st.outcome)
         if event != self._last_event or t - self._last_diag >= 1.0 - 1e-9:

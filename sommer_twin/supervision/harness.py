@@ -30,7 +30,7 @@ from .plant import MonolithicPlant
 from .sensors import Sensors, SensorSettings
 from .supervisor import Supervisor, SupervisorSettings, supervisor_settings
 
-__all__ = ["SupervisedRun", "run_supervised", "run_open_loop", "summarize", "settle_time_within",
+__all__ = ["SupervisedRun", "run_supervised", "run_open_loop", "run_machine", "summarize", "settle_time_within",
            "scenario_differences", "FINAL_WINDOW"]
 
 #: s: the final window over which a run's speed and whirl are judged
@@ -244,3 +244,78 @@ def run_open_loop(scenario, profile_points, duration: float, start: float = 0.0,
     t, w, a, u, _, q = machine.record.arrays()
     return summarize(scenario, plant_sc, None, start, None, det, t, w, a, u, machine.energy, machine.diverged,
                      sense.settings, torque=q)
+
+
+def run_machine(scenario, target: float | None, duration: float, target_time: float = 0.0,
+                initial_command: float | None = None, plant=None, sensors=None, control_period: float = 0.02,
+                command_delay: float = 0.0, control_jitter: float = 0.0, command_timeout: float = 0.2,
+                safe_command: float = 0.0, tick: float = 1e-3, detector_timeout: float = 2.0,
+                supervisor: SupervisorSettings | None = None, model_set=(), seed: int = 0) -> SupervisedRun:
+    """The supervisor in machine timing on a free-running machine, without ROS: what
+    ``sommer-twin up --machine`` runs as processes, in one deterministic loop.
+
+    The machine (:class:`~.standin.StandInMachine`: the plant, its drive with watchdog,
+    rig-like ``sensors``) runs on its own clock; its samples reach the detector's front-end
+    (:class:`~.frontend.MeasuredDetection`) when the sensors deliver them (their delay);
+    the supervisor (:class:`~.machine.MachineSupervisor`) decides on each status at its
+    measured time and sends its command every ``control_period`` of its own clock (each
+    heartbeat moved by up to +- ``control_jitter`` s), which reaches the drive
+    ``command_delay`` s later.  Nothing waits for anything.  Every ``tick`` s the loop
+    advances the machine and delivers what is due (the node's timer period).  The verdict
+    comes from the plant's own record (:func:`summarize`), as for every other run.
+
+    Parameters mirror :func:`run_supervised`; ``sensors`` is a
+    :class:`~.standin.RigSensorSettings` (500 Hz, exact, by default); the target is
+    given at ``target_time`` s.
+    """
+    from .frontend import FrontEndSettings, MeasuredDetection
+    from .machine import MachineSupervisor
+    from .standin import RigSensorSettings, StandInMachine
+
+    plant_sc = scenario if plant is None else plant
+    sensors = sensors or RigSensorSettings()
+    rng = np.random.default_rng(seed)
+    u0 = initial_command if initial_command is not None else scenario.command
+    machine = StandInMachine(plant_sc, sensors, command_timeout=command_timeout, safe_command=safe_command,
+                             initial_command=u0)
+    detection = MeasuredDetection(scenario, settings=FrontEndSettings(control_period=control_period))
+    sup_settings = supervisor or supervisor_settings(scenario)
+    sup = MachineSupervisor(Supervisor(scenario, sup_settings, detection.zones), control_period,
+                            detector_timeout, idle_command=u0)
+    in_flight: list = []  # (arrival s, value) of commands on their way to the drive
+    next_beat = control_period
+    target_sent = target is None
+    log = []
+    n_ticks = int(round(duration / tick))
+    for i in range(1, n_ticks + 1):
+        now = i * tick
+        while in_flight and in_flight[0][0] <= now + 1e-12:
+            machine.command(in_flight.pop(0)[1], "the supervisor's heartbeat")
+        for smp in machine.advance_to(now):
+            detection.add(smp.stream, int(round(smp.time * 1e9)), smp.names, smp.position, smp.velocity,
+                          smp.effort)
+        for block, status in detection.update():
+            if not target_sent and status.time >= target_time - 1e-9:
+                sup.supervisor.set_target(target)
+                target_sent = True
+            sup.on_status(status, now, stamp=block.stamp_ns * 1e-9)
+            log.append((status.time, status.state, status.kind, status.zone, sup.status.mode))
+        if now >= next_beat - 1e-12:
+            value = sup.heartbeat(now)
+            if value is not None:
+                in_flight.append((now + command_delay, value))
+            jitter = rng.uniform(-control_jitter, control_jitter) if control_jitter > 0 else 0.0
+            next_beat += control_period
+            next_beat = max(next_beat + jitter, now + tick)
+        machine.events.clear()
+        if machine.plant.diverged:
+            break
+    from types import SimpleNamespace
+
+    det = SimpleNamespace(transitions=detection.all_transitions())
+    t, w, a, u, _, q = machine.plant.record.arrays()
+    run = summarize(scenario, plant_sc, target, target_time, sup.supervisor if target is not None else None, det,
+                    t, w, a, u, machine.plant.energy, machine.plant.diverged, None, model_set, log, q)
+    run.sensors = dict(sensors.to_dict(), command_delay_s=command_delay, control_jitter_s=control_jitter,
+                       timing="machine")
+    return run

@@ -106,6 +106,8 @@ class MonolithicPlant:
             self.diverged = True
             n = max(n, 1)
         t, s, u, tq = t[1:n], s[1:n], u[1:n], tq[1:n]
+        #: (time s, composite states, applied command, drive torque N·m) of this advance's instants
+        self.last = (t, s, u, tq)
         if t.size:
             self.state = s[-1].copy()
             self.k += t.size

@@ -172,6 +172,10 @@ class SupervisorStatus:
     #: the last target refused at the boundary, and why (empty once a target is taken): what
     #: ``sommer-twin target`` reports instead of waiting for a confirmation that cannot come
     rejected: str = ""
+    #: s (machine timing): how old the measurements were when they arrived (NaN: twin timing)
+    sensor_age: float = math.nan
+    #: s (machine timing): from a command step's heartbeat to the drive's measured voltage halfway there
+    command_latency: float = math.nan
 
     def values(self) -> dict:
         """Key values for diagnostic_msgs/KeyValue (:data:`~sommer_twin.interface.status.SUPERVISOR_KEYS`)."""

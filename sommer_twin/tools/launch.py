@@ -29,7 +29,7 @@ from ..ros.params import scenario_parameter_values, write_params_file
 from .respawn import RespawnPolicy, Respawner
 
 __all__ = ["TwinProcesses", "ParamsFile", "twin_node_parameters", "graph_environment", "twin_params_file",
-           "running_twin", "check_domain_id", "up"]
+           "running_twin", "check_domain_id", "up", "watch_children", "StatusMonitor", "PLANT_EXECUTABLES"]
 
 
 def twin_params_file(path: Path, scenario: str, overrides=None, node_parameters: dict | None = None) -> Path:
@@ -125,7 +125,7 @@ def running_twin(ros, namespace: str = "", wait: float = 3.0) -> list[str]:
 
     probe = ros.add(Node("sommer_twin_probe", context=ros.context))
     ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
-    ours = {n.executable for n in itf.GRAPH_NODES + itf.SUPERVISION_NODES}  # a recorder or bridge waiting is no twin
+    ours = {n.executable for n in itf.GRAPH_NODES + itf.MACHINE_NODES}  # a recorder or bridge waiting is no twin
     topics = [f"{ns}/{t.name}" for t in itf.STATE_TOPICS]
 
     def found():
@@ -142,7 +142,7 @@ def running_twin(ros, namespace: str = "", wait: float = 3.0) -> list[str]:
 
 
 #: the executables that are the machine (the plant): they read the plant's parameter file
-PLANT_EXECUTABLES = ("motor_node", "rotor_node")
+PLANT_EXECUTABLES = ("motor_node", "rotor_node", "machine_node")
 #: s a restarted motor or rotor node waits for its peer's history (the parameter's default)
 JOIN_WAIT_DEFAULT = 5.0
 #: s ``up --duration`` waits, once the rotor has reached the duration, for /clock to follow
@@ -153,9 +153,11 @@ class TwinProcesses:
     """The node set as child processes; a context manager that always cleans up."""
 
     def __init__(self, params_file, env: dict, namespace: str = "", nodes=None, stdout=None, stderr=None,
-                 supervised: bool = False, plant_params_file=None):
+                 supervised: bool = False, plant_params_file=None, remaps: dict | None = None):
         """``params_file``: a :class:`ParamsFile` or a path (the model's); ``plant_params_file``
-        the same for the motor and rotor nodes when the plant differs from the model."""
+        the same for the plant's nodes when the plant differs from the model; ``remaps``:
+        executable -> ROS remappings (``from:=to``) of that node."""
+        self.remaps = dict(remaps or {})
         self.pass_fds = tuple(getattr(params_file, "pass_fds", ())) + tuple(getattr(plant_params_file, "pass_fds", ()))
         self.params_file = Path(getattr(params_file, "path", params_file))
         self.plant_params_file = (None if plant_params_file is None
@@ -174,6 +176,8 @@ class TwinProcesses:
         cmd = [sys.executable, "-m", self.specs[name].module, "--ros-args", "--params-file", str(params)]
         if self.namespace:
             cmd += ["-r", f"__ns:=/{self.namespace.strip('/')}"]
+        for remap in self.remaps.get(name, ()):
+            cmd += ["-r", remap]
         return cmd
 
     def start(self):
@@ -230,14 +234,20 @@ class StatusMonitor:
     """A small subscriber node that keeps the twin's latest values for a status line
     (with the detector's state and the supervisor's mode when they run)."""
 
-    def __init__(self, context, namespace: str, supervised: bool = False):
+    def __init__(self, context, namespace: str, supervised: bool = False, machine: bool = False, remaps=()):
+        """``machine``: a free-running machine's topics (stamps on its own clock: the status
+        line counts time from its first sample; no /clock to wait for); ``remaps``: ROS
+        remappings of the topics (a rig's names)."""
         from rclpy.node import Node
 
         from ..interface.cdr import decode_joint_state
         from ..ros.topics import create_publisher, create_subscription
 
         self.decode = decode_joint_state
-        self.node = Node("sommer_twin_status", context=context, namespace=namespace or None)
+        cli = ["--ros-args", *[x for r in remaps for x in ("-r", r)]] if remaps else None
+        self.node = Node("sommer_twin_status", context=context, namespace=namespace or None, cli_args=cli)
+        self.machine = bool(machine)
+        self._origin_ns = None
         self.values = {"t": math.nan, "V": math.nan, "i": math.nan, "w": math.nan, "whirl": math.nan,
                        "capture": "-", "mode": "-"}
         self.supervised = supervised
@@ -265,6 +275,10 @@ class StatusMonitor:
 
     def _rotor(self, raw):
         ns, _, _, vel, _ = self.decode(raw)
+        if self.machine:  # a machine's clock: its time from the first sample
+            if self._origin_ns is None:
+                self._origin_ns = ns
+            ns -= self._origin_ns
         self.values["t"], self.values["w"] = ns * 1e-9, vel[-1]
 
     def _whirl(self, raw):
@@ -286,6 +300,11 @@ class StatusMonitor:
     @property
     def started(self) -> bool:
         return not math.isnan(self.values["t"])
+
+    @property
+    def no_clock(self) -> bool:
+        """No /clock to wait for (a machine that stamps with the system clock)."""
+        return self.machine and math.isnan(self.clock)
 
     def report(self, level: int, text: str, node: str) -> None:
         """``text`` about child ``node`` on ``/diagnostics`` (stamped with the twin's present)."""
@@ -334,8 +353,6 @@ def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None
     env = graph_environment(domain_id, localhost_only)
     dom = check_domain_id(env["ROS_DOMAIN_ID"])
     node_params = twin_node_parameters(real_time_factor, exchange_rate_hz, duration, voltage, supervised, join)
-    code = 0
-    why = None
     plant_set = list(overrides or []) + list(plant_overrides or [])
     with ParamsFile(scenario, overrides, node_params) as params, \
             (ParamsFile(scenario, plant_set, node_params) if plant_overrides else _NoFile()) as plant_params:
@@ -367,53 +384,62 @@ def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None
                                             or "nothing to start"), file=out, flush=True)
                 mon = StatusMonitor(ros.context, namespace, supervised)
                 ros.add(mon.node)
-                last = 0.0
-                reached_at = None
-                while not ros.stopped:
-                    ros.spin_once(0.05)
-                    dead = {n: c for n, c in procs.exited().items() if respawner is None or
-                            respawner.nodes.get(n) is None or respawner.nodes[n].due is None}
-                    if dead and respawner is not None:
-                        now = time.monotonic()
-                        for n, c in sorted(dead.items()):
-                            again, said = respawner.exited(n, c, now)
-                            if again:
-                                print(f"\rsommer_twin up: {said}", file=out, flush=True)
-                                mon.report(1, said, n)
-                        dead = {n: c for n, c in dead.items() if respawner.nodes[n].due is None}
-                    if dead:
-                        bad = {n: c for n, c in dead.items() if c != 0}
-                        if bad:
-                            why = "child exit " + ", ".join(f"{n}={c}" for n, c in bad.items())
-                            code = 1
-                        else:
-                            why = "finished"
-                        break
-                    for n in (respawner.due(time.monotonic()) if respawner is not None else ()):
-                        p = procs.restart(n)
-                        mon.restarts[n] = respawner.restarted(n, time.monotonic())
-                        said = f"restarted {n}, pid {p.pid} (restart {mon.restarts[n]} of at most " \
-                               f"{respawner.policy.max_restarts}): it rejoins the running twin"
-                        print(f"\rsommer_twin up: {said}", file=out, flush=True)
-                        mon.report(1, said, n)
-                    if duration > 0 and mon.values["t"] >= duration - 1e-9:
-                        # the end of the run, once /clock has caught up with it (it follows the
-                        # rotor, one message per instant: a recorder takes every one)
-                        reached_at = reached_at or time.monotonic()
-                        if mon.clock >= duration - 1e-9 or time.monotonic() - reached_at > CLOCK_CATCH_UP:
-                            why = "duration reached"
-                            break
-                    now = time.monotonic()
-                    if status and now - last > 0.2:
-                        last = now
-                        print("\r" + mon.line(), end="", file=out, flush=True)
-                why = why or ros.stop_reason
-                if status:
-                    print("\r" + mon.line(), file=out, flush=True)
+                code, why = watch_children(ros, procs, mon, respawner, duration, status, out)
             finally:
                 procs.stop()
     print(f"sommer_twin up: stopped ({why}); all node processes ended", file=out, flush=True)
     return code
+
+
+def watch_children(ros, procs, mon, respawner, duration: float, status: bool, out) -> tuple[int, str]:
+    """The launcher's loop: the status line, restarts of crashed children (``respawner``;
+    None: a crash stops everything), the end of ``duration`` (s of the twin's time, 0 =
+    none) or a stop request.  Returns (exit code, why it stopped)."""
+    code, why = 0, None
+    last = 0.0
+    reached_at = None
+    while not ros.stopped:
+        ros.spin_once(0.05)
+        dead = {n: c for n, c in procs.exited().items() if respawner is None or
+                respawner.nodes.get(n) is None or respawner.nodes[n].due is None}
+        if dead and respawner is not None:
+            now = time.monotonic()
+            for n, c in sorted(dead.items()):
+                again, said = respawner.exited(n, c, now)
+                if again:
+                    print(f"\rsommer_twin up: {said}", file=out, flush=True)
+                    mon.report(1, said, n)
+            dead = {n: c for n, c in dead.items() if respawner.nodes[n].due is None}
+        if dead:
+            bad = {n: c for n, c in dead.items() if c != 0}
+            if bad:
+                why = "child exit " + ", ".join(f"{n}={c}" for n, c in bad.items())
+                code = 1
+            else:
+                why = "finished"
+            break
+        for n in (respawner.due(time.monotonic()) if respawner is not None else ()):
+            p = procs.restart(n)
+            mon.restarts[n] = respawner.restarted(n, time.monotonic())
+            said = f"restarted {n}, pid {p.pid} (restart {mon.restarts[n]} of at most " \
+                   f"{respawner.policy.max_restarts}): it rejoins the running twin"
+            print(f"\rsommer_twin up: {said}", file=out, flush=True)
+            mon.report(1, said, n)
+        if duration > 0 and mon.values["t"] >= duration - 1e-9:
+            # the end of the run, once /clock has caught up with it (it follows the
+            # rotor, one message per instant: a recorder takes every one)
+            reached_at = reached_at or time.monotonic()
+            if mon.clock >= duration - 1e-9 or mon.no_clock or time.monotonic() - reached_at > CLOCK_CATCH_UP:
+                why = "duration reached"
+                break
+        now = time.monotonic()
+        if status and now - last > 0.2:
+            last = now
+            print("\r" + mon.line(), end="", file=out, flush=True)
+    why = why or ros.stop_reason
+    if status:
+        print("\r" + mon.line(), file=out, flush=True)
+    return code, why
 
 
 class _NoFile:

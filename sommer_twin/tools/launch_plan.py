@@ -266,3 +266,106 @@ def plan_twin(arguments: dict, config_dir: Path, environ=None, cwd: Path | None 
         nodes.append(PlannedNode("recorder_node", namespace, rec, remap))
     return TwinPlan(args["scenario"].strip(), path, namespace, supervised, out, domain_id, tuple(nodes),
                     tuple(plant_set), respawn)
+
+
+# -- launch/machine.launch.py: the detector and supervisor on a machine ----------------------------
+
+#: the machine launch file's arguments
+MACHINE_ARGUMENTS = (
+    LaunchArgument("scenario", "second_kind",
+                   "the model the detector and supervisor are given: a name in the package's config/ "
+                   "({scenarios}), a path, or a fitted model (sommer-twin fit --out fitted.yaml)"),
+    LaunchArgument("set", "", "the model's overrides KEY=VALUE separated by spaces (SI units)"),
+    LaunchArgument("remaps", "",
+                   "a YAML file of the rig's names: topics (twin name: rig topic) and joints (twin joint: rig "
+                   "joint); '' = the twin's names (e.g. the package's launch/rig_remaps.yaml for "
+                   "bags/rig_second_kind's rig)"),
+    LaunchArgument("speed_target", "", "a speed target from the start, rad/s ('' = none until one is published)"),
+    LaunchArgument("idle_command", "",
+                   "V the supervisor sends before any decision ('' = the first measured terminal voltage)"),
+    LaunchArgument("standin", "false",
+                   "true: also start machine_node, the twin as a free-running stand-in of the rig (hardware in the "
+                   "loop without the hardware), publishing on the rig's names", ("true", "false")),
+    LaunchArgument("plant_set", "",
+                   "the stand-in's plant: KEY=VALUE on top of set (standin:=true; e.g. 'drive.torque_constant=0.55')"),
+    LaunchArgument("use_sim_time", "false",
+                   "true: the supervisor's control clock is /clock (a simulated machine that is slower or faster "
+                   "than real time publishes it)", ("true", "false")),
+    LaunchArgument("namespace", "", "namespace of the nodes ('' = root)"),
+)
+
+
+def read_remaps(path) -> tuple[dict, dict]:
+    """(topics, joints) of a remap file (YAML: ``topics: {TWIN: RIG}``, ``joints: {TWIN: RIG}``)."""
+    import yaml
+
+    from ..supervision.frontend import STREAMS
+
+    try:
+        doc = yaml.safe_load(Path(path).expanduser().read_text()) or {}
+    except OSError as exc:
+        raise _error(f"remaps: {path}: {exc.strerror or exc}") from None
+    except yaml.YAMLError as exc:
+        raise _error(f"remaps: {path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    if not isinstance(doc, dict) or set(doc) - {"topics", "joints"}:
+        raise _error(f"remaps: {path}: expected 'topics:' and 'joints:' mappings, got {sorted(doc) if isinstance(doc, dict) else doc!r}")
+    topics, joints = doc.get("topics") or {}, doc.get("joints") or {}
+    known = set(STREAMS) | {itf.VOLTAGE_CMD.name}
+    for name in topics:
+        if name not in known:
+            raise _error(f"remaps: {path}: topic {name!r} is not one the detector or supervisor uses "
+                         f"(known: {', '.join(sorted(known))})")
+    if not all(isinstance(v, str) and v for v in (*topics.values(), *joints.values(), *joints)):
+        raise _error(f"remaps: {path}: every name must be a non-empty string")
+    return dict(topics), dict(joints)
+
+
+def plan_machine(arguments: dict, config_dir: Path, environ=None) -> TwinPlan:
+    """The nodes of ``launch/machine.launch.py``: ``capture_detector_node`` and
+    ``supervisor_node`` in machine timing, on the rig's names (the remap file), plus the
+    stand-in ``machine_node`` with ``standin:=true``; every argument checked."""
+    from ..ros.params import scenario_parameter_values
+    from .launch import check_domain_id
+
+    known = {a.name for a in MACHINE_ARGUMENTS}
+    unknown = sorted(set(arguments) - known)
+    if unknown:
+        raise _error(f"unknown launch arguments {', '.join(unknown)} (known: {', '.join(sorted(known))})")
+    args = {a.name: str(arguments.get(a.name, a.default)) for a in MACHINE_ARGUMENTS}
+    environ = os.environ if environ is None else environ
+    domain_id = check_domain_id(environ.get("ROS_DOMAIN_ID", "0") or "0")
+    standin = _flag("standin", args["standin"])
+    sim_time = _flag("use_sim_time", args["use_sim_time"])
+    namespace = _namespace(args["namespace"])
+    overrides = args["set"].replace(",", " ").split()
+    plant_set = args["plant_set"].replace(",", " ").split()
+    if plant_set and not standin:
+        raise _error("plant_set is the stand-in's: add standin:=true")
+    path = scenario_path(args["scenario"], config_dir)
+    topics, joints = read_remaps(args["remaps"]) if args["remaps"].strip() else ({}, {})
+    extra = {"timing": "machine", "use_sim_time": sim_time}
+    if joints:
+        extra["joint_names"] = [f"{twin}:={rig}" for twin, rig in joints.items()]
+    if args["speed_target"].strip():
+        extra["speed_target"] = _number("speed_target", args["speed_target"], lambda v: v >= 0, "a number >= 0 (rad/s)")
+    if args["idle_command"].strip():
+        extra["idle_command"] = _number("idle_command", args["idle_command"], lambda v: True, "a number (V)")
+    params = scenario_parameter_values(str(path), overrides, extra)
+    if "speed_target" in extra:
+        from ..simulation.scenario import load_scenario
+
+        rated = load_scenario(str(path), overrides).rated_speed
+        if extra["speed_target"] > rated:
+            raise _error(f"speed_target {extra['speed_target']:g} rad/s is above the machine's rated speed "
+                         f"{rated:g} rad/s (machine.rated_speed)")
+    streams = tuple((f"{namespace}/{twin}" if namespace else twin, rig) for twin, rig in topics.items()
+                    if twin != itf.VOLTAGE_CMD.name)
+    command = tuple((itf.VOLTAGE_CMD.name, rig) for twin, rig in topics.items() if twin == itf.VOLTAGE_CMD.name)
+    nodes = [PlannedNode("capture_detector_node", namespace, dict(params), streams),
+             PlannedNode("supervisor_node", namespace, dict(params), command)]
+    if standin:
+        plant = scenario_parameter_values(str(path), overrides + plant_set,
+                                          {"publish_clock": sim_time, "use_sim_time": False})
+        nodes.insert(0, PlannedNode("machine_node", namespace, plant, streams + command))
+    return TwinPlan(args["scenario"].strip(), path, namespace, True, None, domain_id, tuple(nodes), tuple(plant_set),
+                    False)
