@@ -155,11 +155,17 @@ def _lateral(scenario):
                           escape_command=None if up is None else float(up[name]),
                           drop_command=None if down is None else float(down[name])))
     refs = [(f"{c.mode} {c.speed:.1f} rad/s", float(c.speed)) for c in crit]
+    return zones, refs
 
+
+def _lateral_hold(scenario):
+    """The energy-balance command curve (Eq. 7) at one speed."""
     def hold(w):
-        return float(command_curve(st, drive, [max(w, 1e-6)])[0][0])
+        from .steady_state import command_curve
 
-    return zones, refs, hold
+        return float(command_curve(scenario.structure, scenario.drive, [max(w, 1e-6)])[0][0])
+
+    return hold
 
 
 def _jeffcott(scenario):
@@ -167,7 +173,7 @@ def _jeffcott(scenario):
 
     st = scenario.structure
     res = stability(st, n_speeds=301)
-    hold = _free_hold(scenario)
+    hold = _free_hold(scenario)  # the capture commands: V = k_m Omega at the bounds
     zones = []
     for lo, hi in res.unstable_intervals_rad_s:
         if hi is None:  # unstable to the top: the permanent instability (Section 6)
@@ -182,29 +188,65 @@ def _jeffcott(scenario):
             refs += [(f"instability bound {z.low:.1f} rad/s", z.low), (f"instability bound {z.high:.1f} rad/s", z.high)]
         else:
             refs.append((f"permanent threshold {z.low:.1f} rad/s", z.low))
-    return zones, refs, hold
+    return zones, refs
 
 
 def _cardan(scenario):
     wn = float(scenario.structure.natural_frequency)
     zones = [Zone("first", name, lo * wn, hi * wn, centre * wn, centre * wn) for name, centre, lo, hi in CARDAN_BANDS]
     refs = [(f"omega_n0 {wn:.1f} rad/s", wn), (f"omega_n0/2 {wn / 2:.1f} rad/s", wn / 2)]
-    return zones, refs, _free_hold(scenario)
+    return zones, refs
 
 
-#: parameter class -> zone analysis ``f(scenario) -> (zones, references, hold)``
+#: parameter class -> (zone analysis ``f(scenario) -> (zones, references)``, the hold
+#: command curve ``g(scenario) -> (speed -> command)``)
 ZONE_ANALYSES = {
-    LateralRotorParameters: _lateral,
-    JeffcottParameters: _jeffcott,
-    CardanParameters: _cardan,
+    LateralRotorParameters: (_lateral, _lateral_hold),
+    JeffcottParameters: (_jeffcott, _free_hold),
+    CardanParameters: (_cardan, _free_hold),
 }
 
 
+def _zone_code() -> list:
+    """What a zone prediction depends on: the physics and the analyses."""
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    return sorted((here.parent / "physics").glob("*.py")) + sorted(here.glob("*.py"))
+
+
+def _cache():
+    from ..simulation.cache import DiskCache
+
+    global _ZONES
+    if _ZONES is None:
+        _ZONES = DiskCache("zones", _zone_code)
+    return _ZONES
+
+
+_ZONES = None
+
+
 def predict_zones(scenario) -> ZonePrediction:
-    """The capture zones of ``scenario`` from the analyses for its own parameters."""
-    zones, refs, hold = ZONE_ANALYSES[type(scenario.structure)](scenario)
+    """The capture zones of ``scenario`` from the analyses for its own parameters.
+
+    Kept on disk (:class:`~sommer_twin.simulation.cache.DiskCache`, ``zones/``) by the
+    scenario's parameters: a node or a command that starts later takes them at once,
+    without the stability analysis (a second of cold start)."""
+    analysis, hold = ZONE_ANALYSES[type(scenario.structure)]
+    structure = scenario.structure
+    key = [type(structure).__name__, sorted((k, str(v)) for k, v in scenario.values.items()
+                                            if k.split(".", 1)[0] in ("structure", "drive"))]
+    cache = _cache()
+    stored = cache.get(key)
+    try:
+        zones = [Zone(**{**z, "high": math.inf if z["high"] is None else z["high"]}) for z in stored["zones"]]
+        refs = [(r[0], float(r[1])) for r in stored["references"]]
+    except (TypeError, KeyError, ValueError, IndexError):
+        zones, refs = analysis(scenario)
+        cache.put(key, {"zones": [z.to_dict() for z in zones], "references": [list(r) for r in refs]})
     zones = sorted(zones, key=lambda z: z.low)
-    return ZonePrediction(scenario.name, scenario.command_kind, scenario.command_unit, zones, refs, hold)
+    return ZonePrediction(scenario.name, scenario.command_kind, scenario.command_unit, zones, refs, hold(scenario))
 
 
 def reference_speeds(scenario) -> list[tuple[str, float]]:

@@ -18,16 +18,14 @@ past.  Speeds rad/s, commands V (or N·m), times s.
 """
 from __future__ import annotations
 
-import hashlib
-import json
 import math
-import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
+from ..simulation.cache import DiskCache
 from ..simulation.scenario import build_scenario
 from ..simulation.transient import simulate
 
@@ -148,51 +146,35 @@ def choose_boost(windows: list, margin: float, attempt: int = 0) -> float | None
     return float(w.low + step * (1 + extra))
 
 
-def cache_dir() -> Path:
-    """Where plan tables are kept between processes: ``$SOMMER_TWIN_CACHE``, else
-    ``$XDG_CACHE_HOME/sommer_twin``, else ``~/.cache/sommer_twin`` (``plans/`` in it)."""
-    root = os.environ.get("SOMMER_TWIN_CACHE")
-    if not root:
-        root = str(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "sommer_twin")
-    return Path(root) / "plans"
-
-
-@lru_cache(maxsize=1)
-def _code_digest() -> str:
-    """Hash of the code a plan table depends on (the physics, the transients, this file):
-    an edit of any of them makes every cached table stale."""
+def _plan_code() -> list:
+    """The code a plan table depends on: the physics, the transients, this file."""
     here = Path(__file__).resolve().parent
-    files = sorted((here.parent / "physics").glob("*.py")) + sorted((here.parent / "simulation").glob("*.py"))
-    h = hashlib.sha256()
-    for f in files + [Path(__file__).resolve()]:
-        h.update(f.name.encode())
-        h.update(f.read_bytes())
-    return h.hexdigest()
+    return (sorted((here.parent / "physics").glob("*.py")) + sorted((here.parent / "simulation").glob("*.py"))
+            + [Path(__file__).resolve()])
 
 
-def _disk_path(key) -> Path:
-    text = json.dumps([_code_digest(), key], sort_keys=True, default=str)
-    return cache_dir() / (hashlib.sha256(text.encode()).hexdigest()[:32] + ".json")
+#: plan tables between processes (:class:`~sommer_twin.simulation.cache.DiskCache`, ``plans/``)
+PLANS = DiskCache("plans", _plan_code)
+
+
+def cache_dir() -> Path:
+    """Where plan tables are kept between processes (``plans/`` under
+    :func:`~sommer_twin.simulation.cache.cache_root`)."""
+    return PLANS.directory
 
 
 def _disk_get(key):
+    data = PLANS.get(key)
     try:
-        data = json.loads(_disk_path(key).read_text())
-        return tuple(EscapeWindow(float(w["low"]), float(w["high"]), bool(w["open"])) for w in data["windows"])
-    except (OSError, ValueError, KeyError, TypeError):
+        return None if data is None else tuple(EscapeWindow(float(w["low"]), float(w["high"]), bool(w["open"]))
+                                                for w in data)
+    except (KeyError, TypeError, ValueError):
         return None
 
 
 def _disk_put(key, windows) -> None:
     """Best effort: a read-only or full cache directory only costs the next process the scan."""
-    path = _disk_path(key)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(json.dumps({"key": key, "windows": [w.to_dict() for w in windows]}, default=str))
-        os.replace(tmp, path)
-    except OSError:
-        pass
+    PLANS.put(key, [w.to_dict() for w in windows])
 
 
 @lru_cache(maxsize=64)
