@@ -187,6 +187,10 @@ class RigSensors:
         self._spin_speed = [w for _, w in m.spin_joint_index]
         self._whirl = list(m.whirl_index)
         self._whirl_rate = list(m.whirl_rate_index)
+        #: whirl coordinates whose rate is not a state (the Cardan line's coupler twist): their
+        #: velocity is the structure's own time derivative at the sample (as the rig bags' is)
+        self._derived_rate = [q for q, r in zip(m.whirl_index, m.whirl_rate_index) if r is None]
+        self._ps = scenario.structure.to_array()
 
     def sample(self, t: np.ndarray, states: np.ndarray, command: np.ndarray, torque: np.ndarray,
                charge: np.ndarray) -> list[SensorSample]:
@@ -220,7 +224,7 @@ class RigSensors:
             elif stream.name == ROTOR_STATE.name:
                 pos, vel, eff = x[:, self._spin_angle], x[:, self._spin_speed], None
             else:
-                pos, vel, eff = x[:, self._whirl], x[:, self._whirl_rate], None
+                pos, vel, eff = x[:, self._whirl], self._whirl_rates(t[idx], x, torque[idx]), None
             pos = stream.noisy("position", pos)
             vel = stream.noisy("velocity", vel) if vel is not None else None
             eff = stream.noisy("effort", eff) if eff is not None else None
@@ -230,6 +234,21 @@ class RigSensors:
                                         [] if eff is None else eff[r].tolist()))
         out.sort(key=lambda smp: smp.deliver)
         return out
+
+
+    def _whirl_rates(self, t, states, torque) -> np.ndarray:
+        """The whirl coordinates' rates (m/s, rad/s) at the samples: a state where the
+        model has one, else the structure's derivative of the coordinate (``torque``: the
+        drive torque N·m at each sample)."""
+        if not self._derived_rate:
+            return states[:, self._whirl_rate]
+        m = self.model
+        ds = np.empty(m.n_states + 1)
+        rates = np.empty((t.size, len(self._whirl)))
+        for k in range(t.size):
+            m.derivative(float(t[k]), states[k], float(torque[k]), self._ps, ds)
+            rates[k] = [states[k, r] if r is not None else ds[q] for q, r in zip(self._whirl, self._whirl_rate)]
+        return rates
 
 
 class StandInMachine:
