@@ -235,7 +235,6 @@ class RigSensors:
         out.sort(key=lambda smp: smp.deliver)
         return out
 
-
     def _whirl_rates(self, t, states, torque) -> np.ndarray:
         """The whirl coordinates' rates (m/s, rad/s) at the samples: a state where the
         model has one, else the structure's derivative of the coordinate (``torque``: the
