@@ -182,3 +182,66 @@ def test_up_machine_frees_the_rig_plant_on_its_rig_names_at_twice_real_time(tmp_
     assert proc.returncode == 0, out[-3000:]
     assert "a free-running machine at real-time factor 2 (/clock, use_sim_time)" in out
     assert not re.search(r"Traceback|\[ERROR\].*(watchdog|no command for)", out), out[-3000:]
+
+
+def test_the_live_detector_on_a_played_rig_bag_gives_detects_timeline(tmp_path):
+    """``sommer-twin play bags/rig_second_kind`` (its first 17 s: the capture, the logging gap
+    at 14 s and the recapture after it; at 4x its pace) into a capture_detector_node in
+    machine timing on the rig's names: the same transitions as the offline ``detect``, each
+    within one control period."""
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.node import Node
+
+    from rosgraph import node_process
+    from sommer_twin.cli.detect import detect_bag
+    from sommer_twin.interface import topics as itf
+    from sommer_twin.ros.diagnostics import read_status
+    from sommer_twin.ros.topics import create_subscription
+    from sommer_twin.tools.launch import twin_params_file
+
+    remap = ["motor/state:=/rig/drive/joint_states", "rotor/state:=/rig/rotor/joint_states",
+             "rotor/whirl:=/rig/rotor/proximity"]
+    offline = detect_bag(ROOT / "bags" / "rig_second_kind", "second_kind", remap=remap)
+    env = isolate(146)
+    params = twin_params_file(tmp_path / "p.yaml", "second_kind", None, {"timing": "machine",
+                                                                          "sensor_qos": "reliable"})
+    detector = node_process("sommer_twin.nodes.capture_detector_node", params, env,
+                            *[x for r in remap for x in ("-r", r)])
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=146)
+    statuses = []
+    try:
+        node = Node("test_status_reader", context=context)
+        create_subscription(node, itf.CAPTURE_STATUS,
+                            lambda m: statuses.append((read_status(m)[0], read_status(m)[-1]["state"])))
+        ex = EventsExecutor(context=context)
+        ex.add_node(node)
+        end = time.monotonic() + 120
+        while time.monotonic() < end and "capture zones" not in detector.output()[1]:
+            ex.spin_once(timeout_sec=0.1)
+        play = subprocess.Popen([sys.executable, "-m", "sommer_twin.cli", "play", str(ROOT / "bags" / "rig_second_kind"),
+                                 "--rate", "4", "--window", ":17", "--wait-for-subscribers", "60", "--delay", "1",
+                                 "--domain-id", "146"],
+                                env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=str(ROOT))
+        end = time.monotonic() + 180
+        while play.poll() is None and time.monotonic() < end:  # take every status as it comes
+            ex.spin_once(timeout_sec=0.05)
+        assert play.wait(timeout=30) == 0, play.stdout.read()
+        end = time.monotonic() + 10
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.1)
+        ex.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+        detector.send_signal(2)
+        out, err = detector.finish(timeout=30)
+    assert statuses, err[-3000:]
+    live = []
+    for stamp, state in statuses:
+        if (live[-1][1] if live else "none") != state:  # the timeline's transitions start from "none"
+            live.append(((stamp - offline.origin_ns) * 1e-9, state))
+    recorded = [(t["t"], t["state"]) for t in offline.transitions if t["t"] < 16.9]  # the 17 s played
+    assert [s for _, s in live] == [s for _, s in recorded], (live, recorded)
+    assert all(abs(a - b) <= 0.02 + 1e-9 for (a, _), (b, _) in zip(live, recorded)), (live, recorded)

@@ -3,7 +3,7 @@
 ::
 
     sommer-twin play BAG [--rate R] [--remap PUBLISHED:=BAG_TOPIC ...] [--clock [HZ]] [--topics T ...]
-        [--window T0:T1] [--loop] [--delay S] [--domain-id N]
+        [--window T0:T1] [--loop] [--delay S] [--wait-for-subscribers S] [--domain-id N]
 
 The playing is :mod:`sommer_twin.tools.play` (rclpy, raw CDR); exit status 0 at the end
 of the bag, 130 on Ctrl-C, 2 with one ``error:`` line on bad input.
@@ -23,7 +23,8 @@ def _cmd_play(args) -> int:
 
     window = parse_window(args.window) if args.window is not None else None
     return play(args.bag, rate=args.rate, remap=args.remap, clock_hz=args.clock, topics=args.topics,
-                window=window, loop=args.loop, delay=args.delay, domain_id=args.domain_id)
+                window=window, loop=args.loop, delay=args.delay, domain_id=args.domain_id,
+                wait_for_subscribers=args.wait_for_subscribers)
 
 
 def _clock_rate(text):
@@ -58,6 +59,10 @@ def register(sub) -> None:
     p.add_argument("--delay", type=number("--delay", lambda v: 0 <= v < 3600, "in [0, 3600) s"), default=0.5,
                    metavar="S", help="s between creating the publishers and the first message, for discovery "
                                      "(default 0.5)")
+    p.add_argument("--wait-for-subscribers", type=number("--wait-for-subscribers", lambda v: 0 <= v < 3600,
+                                                         "in [0, 3600) s"), default=0.0, metavar="S",
+                   help="wait up to S s until a played topic has a subscriber, then the --delay (a reader "
+                        "started first then gets the bag from its start; default 0: no wait)")
     p.add_argument("--domain-id", type=domain_id, default=None, metavar="N",
                    help="ROS_DOMAIN_ID to publish on (default: the environment's)")
     p.set_defaults(func=_cmd_play)

@@ -135,7 +135,9 @@ class CaptureDetectorNode(Node):
                                           FrontEndSettings(control_period=self.period_n * self.grid.step,
                                                            sample_rate_hz=sensors.rate_hz))
         self.zones = self.measured.zones
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, durability=DurabilityPolicy.VOLATILE,
+        self.measured.warm_up()  # the kernels loaded before the first sample, not while samples queue
+        # deep enough for a second of a fast sensor's samples while the first blocks are taken
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, durability=DurabilityPolicy.VOLATILE,
                          reliability=ReliabilityPolicy.BEST_EFFORT if sensor_qos == "best_effort"
                          else ReliabilityPolicy.RELIABLE)
         self.log = ThrottledLog(self.get_logger(), per_second=2)

@@ -818,6 +818,16 @@ class MeasuredDetection:
         self.add_columns = self.frontend.add_columns
         self.take_warnings = self.frontend.take_warnings
 
+    def warm_up(self) -> None:
+        """Load the detector's compiled kernels now (a throwaway detector on two blocks of
+        rest), so the first real block does not stall the stream for the load."""
+        detector = CaptureDetector(self.scenario, 1e-3, self.detector_settings, self.zones)
+        m = self.scenario.model
+        for n in (1, 20):
+            t = np.arange(n, dtype=float) * 1e-3
+            detector.update(SampleBlock(t, np.zeros(n), np.zeros(n), np.zeros((n, len(m.spin_joints))),
+                                        np.zeros((n, len(m.whirl_names)))))
+
     def update(self) -> list:
         """``(block, status)`` of every block due now."""
         return self._run(self.frontend.blocks())

@@ -26,7 +26,8 @@ _ACK_WAIT = 1.0
 
 
 def play(bag, rate: float = 1.0, remap=(), clock_hz: float | None = None, topics=None, window=None,
-         loop: bool = False, delay: float = 0.5, domain_id: int | None = None, out=None) -> int:
+         loop: bool = False, delay: float = 0.5, domain_id: int | None = None, out=None,
+         wait_for_subscribers: float = 0.0) -> int:
     """Publish ``bag``'s messages at their recorded pace; returns 0 at the end, 130 when
     stopped (SIGINT/SIGTERM).
 
@@ -47,6 +48,10 @@ def play(bag, rate: float = 1.0, remap=(), clock_hz: float | None = None, topics
         Start again at the end, until stopped.
     delay : float
         s of wall time between creating the publishers and the first message (discovery).
+    wait_for_subscribers : float
+        s to wait, before the ``delay``, until a played topic has a subscriber (0: do not
+        wait; a reader of several topics matches them within the ``delay``): what a reader
+        started beforehand needs not to miss the bag's start, however long discovery takes.
     domain_id : int, optional
     out : callable, optional
         Where the progress lines go (default: print to stdout).
@@ -79,6 +84,11 @@ def play(bag, rate: float = 1.0, remap=(), clock_hz: float | None = None, topics
             say(f"  {note}")
         say(f"playing {len(plan)} messages over {plan.duration:.2f} s (rate {plan.rate:g}"
             + (f", /clock at {clock_hz:g} Hz" if clock_hz else "") + ")")
+        if wait_for_subscribers > 0:
+            live = [pub for pub in pubs if pub is not None]
+            if not ros.spin_until(lambda: ros.stopped or any(pub.get_subscription_count() for pub in live),
+                                  timeout=wait_for_subscribers):
+                say(f"  no subscriber on any played topic after {wait_for_subscribers:g} s: playing anyway")
         ros.spin_until(lambda: ros.stopped, timeout=delay)
         if ros.stopped:
             return 130
