@@ -64,7 +64,9 @@ class SupervisedRun:
     speed: np.ndarray = field(default=None, repr=False)
     whirl: np.ndarray = field(default=None, repr=False)
     command: np.ndarray = field(default=None, repr=False)
-    status_log: list = field(default_factory=list, repr=False)  #: (t, state, kind, zone, mode)
+    #: (t, state, kind, zone, mode) of every status; in machine timing (:func:`run_machine`) also the
+    #: s of the control clock at which it reached the supervisor
+    status_log: list = field(default_factory=list, repr=False)
     torque: np.ndarray = field(default=None, repr=False)  #: N·m, the plant's drive torque (ROS-free runs)
 
     def to_dict(self) -> dict:
@@ -266,7 +268,9 @@ def run_machine(scenario, target: float | None, duration: float, target_time: fl
 
     Parameters mirror :func:`run_supervised`; ``sensors`` is a
     :class:`~.standin.RigSensorSettings` (500 Hz, exact, by default); the target is
-    given at ``target_time`` s.
+    given at ``target_time`` s.  The run's ``status_log`` has, for every status, its
+    measured instant and the instant (s, control clock) it reached the supervisor: a flag
+    is acted on only from its arrival.
     """
     from .frontend import FrontEndSettings, MeasuredDetection
     from .machine import MachineSupervisor
@@ -299,7 +303,7 @@ def run_machine(scenario, target: float | None, duration: float, target_time: fl
                 sup.supervisor.set_target(target)
                 target_sent = True
             sup.on_status(status, now, stamp=block.stamp_ns * 1e-9)
-            log.append((status.time, status.state, status.kind, status.zone, sup.status.mode))
+            log.append((status.time, status.state, status.kind, status.zone, sup.status.mode, now))
         if now >= next_beat - 1e-12:
             value = sup.heartbeat(now)
             if value is not None:
