@@ -97,3 +97,51 @@ def test_a_short_lived_tool_exits_by_its_deadline_with_its_result_whatever_the_t
     assert "shutdown took longer than" in proc.stderr and "not reached" not in proc.stdout
     if mode == "refused":
         assert "error: the supervisor rejected target 1000 rad/s" in proc.stderr, proc.stderr
+
+
+def test_a_node_that_stops_at_once_survives_launchs_forwarded_second_sigint(tmp_path):
+    """``ros2 launch`` forwards the terminal's Ctrl-C a moment after the terminal sent it to
+    the whole group: a node that is already past its session when the second SIGINT comes
+    must still exit 0 ("finished cleanly"), not die by the signal."""
+    from rosgraph import node_process
+    from sommer_twin.tools.launch import twin_params_file
+
+    env = isolate(DOMAIN)
+    params = twin_params_file(tmp_path / "p.yaml", "second_kind", None, {})
+    for gap in (0.02, 0.06, 0.15):
+        proc = node_process("sommer_twin.nodes.clock_node", params, env)
+        time.sleep(3.0)  # built and spinning (clock_node says nothing when it is)
+        assert proc.poll() is None, proc.output()
+        proc.send_signal(signal.SIGINT)
+        time.sleep(gap)
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+        out, err = proc.finish(timeout=30)
+        assert proc.returncode == 0, (gap, proc.returncode, err[-2000:])
+
+
+def test_the_pace_makes_up_a_hold_only_in_part():
+    """A paced twin held 40 s (waiting for its supervisor to join, a stalled peer) makes up at
+    most MAX_CATCH_UP s of it, then runs at its real-time factor -- not flat out for 40 s."""
+    from sommer_twin.cosim.lockstep import MAX_CATCH_UP, Lockstep
+
+    wall = [0.0]
+    lock = Lockstep(1e-3, real_time_factor=1.0, wall_clock=lambda: wall[0])
+
+    def run_for(seconds):
+        end = wall[0] + seconds
+        while wall[0] < end:
+            while True:
+                lock.peer[lock.k] = object()
+                if lock.next_step() is None:
+                    break
+                lock.advanced()
+            wall[0] += 1e-3
+
+    run_for(1.0)
+    assert abs(lock.k * 1e-3 - 1.0) < 0.01
+    wall[0] += 40.0  # held
+    k0 = lock.k
+    run_for(1.0)
+    made = (lock.k - k0) * 1e-3
+    assert 1.0 <= made <= 1.0 + MAX_CATCH_UP + 0.01, made

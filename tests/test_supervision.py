@@ -419,3 +419,22 @@ def test_the_detectors_evidence_kernel_computes_the_numpy_formulas(name):
             assert status.whirl_growth == pytest.approx(growth, rel=1e-9, abs=1e-9)
             assert status.vibration_power == pytest.approx(p_vib, rel=1e-9, abs=1e-9)
             assert status.mean_speed == wm
+
+
+def test_the_detector_compiles_one_kernel_whatever_layout_its_blocks_come_in():
+    """A node's blocks are read-only views of a message (one row first, then strided columns):
+    each layout would be a numba specialization of its own, compiled for seconds on a cold cache
+    while the supervisor waits.  The detector hands its kernel one array type."""
+    from sommer_twin.supervision.detector import CaptureDetector, SampleBlock, _period_evidence
+
+    sc = load_scenario("second_kind")
+    det = CaptureDetector(sc, 1e-3)
+    raw = np.zeros((21, 6))
+    raw[:, 0] = np.arange(21) * 1e-3
+    raw[:, 1] = 60.0
+    raw.setflags(write=False)
+    for rows in (raw[:1], raw[1:]):  # one row, then 20: strided, read-only columns of one array
+        det.update(SampleBlock(rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3:4], rows[:, 4:6]))
+    det.update(SampleBlock(np.arange(21.0, 41.0) * 1e-3, np.full(20, 60.0), np.zeros(20), np.zeros((20, 1)),
+                           np.zeros((20, 2))))
+    assert len(_period_evidence.signatures) == 1, _period_evidence.signatures

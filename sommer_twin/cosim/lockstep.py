@@ -13,7 +13,12 @@ import time
 
 from ..physics.parameter_set import ParameterError
 
-__all__ = ["Lockstep"]
+__all__ = ["Lockstep", "MAX_CATCH_UP"]
+
+#: s of wall time by which the pacing may be behind and catch up (a scheduling hiccup); a longer
+#: hold -- the peer or the supervisor waited for -- is not made up beyond it, so that the twin does
+#: not run flat out for as long as it was held
+MAX_CATCH_UP = 0.5
 
 
 class Lockstep:
@@ -59,6 +64,9 @@ class Lockstep:
             now = self._wall()
             if self._wall_start is None:
                 self._wall_start = now - self.k * self.period / self.rtf
+            elif now - self._wall_start - (self.k + 1) * self.period / self.rtf > MAX_CATCH_UP:
+                # held (or slower than asked): at most MAX_CATCH_UP s of the delay is made up
+                self._wall_start = now - (self.k + 1) * self.period / self.rtf - MAX_CATCH_UP
             if now - self._wall_start < (self.k + 1) * self.period / self.rtf:
                 return None
         return sample

@@ -53,6 +53,8 @@ class RosSession:
         self.exit_within = None
         self.exit_code = 0
         self.name = "sommer_twin"
+        #: the process ends with this session: a SIGINT after it is ignored, not fatal
+        self.ignore_after = False
 
     # -- lifetime ------------------------------------------------------------------------------
     def __enter__(self) -> "RosSession":
@@ -98,7 +100,12 @@ class RosSession:
             if self.context is not None and self.context.ok():
                 rclpy.shutdown(context=self.context)
             for s, h in self._previous.items():
-                signal.signal(s, h)
+                # a process that ends with its session (node_main) ignores a repeated SIGINT from
+                # here on: ``ros2 launch`` forwards the terminal's Ctrl-C a moment after the
+                # terminal sent it to the whole group, and Python's own handler -- reset to
+                # SIG_DFL as the interpreter finalizes -- would turn it into "process has died
+                # [exit code -2]" (SIGTERM keeps its handler: launch's escalation still ends it)
+                signal.signal(s, signal.SIG_IGN if self.ignore_after and s == signal.SIGINT else h)
             self._previous = {}
         return False
 
@@ -275,7 +282,9 @@ def node_main(node_class, args=None, errors=None, after=None) -> int:
         return 0
     try:
         _check_arguments(argv)
-        session = RosSession(args=argv).__enter__()
+        session = RosSession(args=argv)
+        session.ignore_after = True
+        session.__enter__()
     except (ParameterError, RCLError) as exc:
         print(f"error: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2
@@ -346,8 +355,8 @@ def _exit_after(seconds: float, code, name: str, message: str = "") -> None:
     def hard_exit():
         if message:
             print(message, file=sys.stderr, flush=True)
-        print(f"{name}: shutdown took longer than {seconds:g} s (the middleware's teardown): exiting now",
-              file=sys.stderr, flush=True)
+        print(f"{name}: shutdown took longer than {seconds:g} s (a callback or the middleware's teardown): "
+              "exiting now", file=sys.stderr, flush=True)
         sys.stdout.flush()
         os._exit(int(code()))
 

@@ -502,8 +502,13 @@ class CaptureDetector:
         elif self._rows == self._hist.shape[0]:  # full: twice the room (a long window of short blocks)
             self._hist = np.concatenate([self._hist, np.empty_like(self._hist)])
         has_last = self._last_xy is not None
+        # one array type for the kernel whatever the caller holds (a node's blocks are read-only
+        # column views of a message, one row first, then strided): each other layout or flag is
+        # a numba specialization of its own, compiled -- seconds, on a cold cache -- at first use
+        time_, command, current, joint_speed, whirl = (np.require(a, np.float64, ("C", "W")) for a in (
+            block.time, block.command, block.current, block.joint_speed, block.whirl))
         rows, u_last, last_xy, twist_sign, finite = _period_evidence(
-            block.time, block.command, block.current, block.joint_speed, block.whirl, self.reported_joint,
+            time_, command, current, joint_speed, whirl, self.reported_joint,
             self._drive_kind, self._km, self._resistance, ref.x, ref.phi, ref.gamma0, ref.gamma1,
             ref._u if ref._u is not None else float(block.command[0]), first, self.planar, has_last,
             self._last_xy if has_last else 0.0, self._twist_sign, self._angle, self._hist, self._rows,
