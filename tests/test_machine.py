@@ -55,6 +55,19 @@ def test_the_stand_ins_sensors_sample_at_their_rate_with_jitter_noise_drops_and_
     assert all(math.isfinite(x) for s in samples for x in (*s.position, *s.velocity, *s.effort))
 
 
+def test_the_stand_ins_cardan_line_reports_its_twist_rate_which_is_no_state():
+    """Section 4's coupler twist has no rate among the states: the stand-in's rotor/whirl
+    velocity is the structure's derivative of it, which the twist's own samples confirm
+    (their finite difference at 10 kHz, within 1e-3 of the rate's range)."""
+    machine = StandInMachine(load_scenario("first_kind_torsional"), RigSensorSettings(rate_hz=10000.0),
+                             command_timeout=0.0, initial_command=474.0)
+    whirl = [s for s in _run(machine, 0.5) if s.stream == "rotor/whirl"]
+    t = np.array([s.time for s in whirl])
+    twist, rate = np.array([s.position[0] for s in whirl]), np.array([s.velocity[0] for s in whirl])
+    assert whirl[0].names == ("twist",) and np.ptp(rate) > 10.0
+    assert np.max(np.abs(np.gradient(twist, t)[5:-5] - rate[5:-5])) < 1e-3 * np.ptp(rate)
+
+
 def test_the_stand_ins_watchdog_falls_back_once_commanded_and_takes_commands_again():
     machine = StandInMachine(MODEL, RigSensorSettings(), command_timeout=0.2, safe_command=5.0,
                              initial_command=60.0)
