@@ -344,7 +344,7 @@ class LockstepParticipant:
     def __init__(self, stepper: Stepper, clock: ExchangeClock, io: ParticipantIO, names: ParticipantNames, *,
                  real_time_factor: float = 0.0, stop_time: float = math.inf, peer_timeout: float = 2.0,
                  join_wait: float = 5.0, gate: CommandGate | None = None, gate_wait: float = 5.0,
-                 gate_join_wait: float = 60.0, wall_clock: Callable[[], float] = time.monotonic):
+                 gate_join_wait: float = 120.0, wall_clock: Callable[[], float] = time.monotonic):
         self.stepper = stepper
         self.clock = clock
         self.io = io

@@ -158,7 +158,7 @@ NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
            "status before stepping on without it, under the safe command it last declared (ERROR on "
            "/diagnostics); it is waited for again once its statuses catch up; counted from the supervisor's "
            "first status (before it, supervisor_join_wait applies)", runtime=True, low=0.0, low_open=True),
-        _p("supervisor_join_wait", 60.0, "s", "supervised: wall-clock wait at the first control instant for "
+        _p("supervisor_join_wait", 120.0, "s", "supervised: wall-clock wait at the first control instant for "
            "the supervisor to join (its first supervisor/status: a supervisor still starting is not a dead "
            "one); if none joins, an ERROR and the node exits with status 1", runtime=True, low=0.0,
            low_open=True),

@@ -259,7 +259,7 @@ SUPERVISOR_STATUS = TopicSpec(
     "process: one supervisor per twin), started (s since the epoch: the earlier of two supervisors commands)", PER_CONTROL_PERIOD,
     (Reader("motor_node", when="supervised: true",
             waits="the supervisor joining (its first status) before the first control instant -- at most "
-                  "supervisor_join_wait (60 s) of wall time, then it exits 1 -- then at every control instant "
+                  "supervisor_join_wait (120 s) of wall time, then it exits 1 -- then at every control instant "
                   "t_c + P the status of t_c and every command it counts; after supervisor_wait (5 s) of wall "
                   "time it steps on under the last status's safe_command"),
      Reader("capture_detector_node", when="until the supervisor has decided on one of its statuses"),
