@@ -67,8 +67,6 @@ class MachineNode(Node):
                                       float(declare(self, "max_slew_v_per_s")))
         self.publish_clock = bool(declare(self, "publish_clock"))
         freeze_other_parameters(self)
-        #: ns added to machine time in the stamps (the system clock at start; 0 with /clock)
-        self.origin_ns = 0 if self.publish_clock else time.time_ns()
         self.pubs = {itf.MOTOR_STATE.name: create_publisher(self, itf.MOTOR_STATE),
                      itf.ROTOR_STATE.name: create_publisher(self, itf.ROTOR_STATE),
                      itf.ROTOR_WHIRL.name: create_publisher(self, itf.ROTOR_WHIRL)}
@@ -79,7 +77,10 @@ class MachineNode(Node):
         #: messages published so far, by stream
         self.published = {s: 0 for s in self.pubs}
         create_subscription(self, itf.VOLTAGE_CMD, self._on_command)
+        # machine time 0 is now, on both clocks: the stamps are the system clock's present
         self._wall0 = time.monotonic()
+        #: ns added to machine time in the stamps (the system clock at start; 0 with /clock)
+        self.origin_ns = 0 if self.publish_clock else time.time_ns()
         self._stopped = False
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(STEP_PERIOD, self._step, clock=steady)
