@@ -1,7 +1,8 @@
 """The detector's and supervisor's evaluation: a representative subset of the rows of
 ``sommer-twin evaluate`` (the full matrix is the command's; docs/evaluation.md describes it),
-plants that differ from the model included, every verdict recomputed here from the run's
-own records -- and a supervisor that lies, or gives up, fails it."""
+plants that differ from the model included, in the twin's timing and the machine's, and a
+rig-like bag written by another integrator -- every verdict recomputed here from the run's
+own records; and a supervisor that lies, or gives up, fails it in either timing."""
 import math
 
 import numpy as np
@@ -18,11 +19,14 @@ from sommer_twin.supervision.verdicts import scenario_from
 #: attempt judged on the drive's 9.6 s time scale), the torque-driven Cardan line to 230,
 #: the third kind's nearest reachable safe speed, recovery from a capture; detections with
 #: an overshooting capture (Zone B, the third kind) and a mismatched drive; false alarms
-#: on mismatched plants
+#: on mismatched plants; in machine timing, the k_m row on 200 Hz sensors 20 ms late with 2 ms
+#: jitter and 1 % of the samples lost
 SUBSET = [("mm_s5_km055", ""), ("mm_s5_km055", "_noise"), ("mm_s5_kz190_135", "_sensors"), ("mm_s3_e12", ""),
           ("ctl_s4_torque_230", ""), ("ctl_s6_c60_140", "_noise"), ("rec_s5_captured_130", "_sensors"),
           ("det_s4_zone_b", ""), ("det_s6_c100", "_noise"), ("det_s5_km055", "_sensors"),
-          ("fa_s5_km055_40v", "_noise"), ("fa_s4_rd36_steady", "")]
+          ("fa_s5_km055_40v", "_noise"), ("fa_s4_rd36_steady", ""), ("mm_s5_km055", "_m200_20ms")]
+#: the machine-timing configuration of the subset's machine row and the impostors'
+MACHINE = "_m200_20ms"
 
 
 def _rows(pairs, workers=2):
@@ -43,11 +47,13 @@ def rows():
 
 
 def _case(row_id):
-    base = row_id
-    for sfx in ("_noise", "_sensors"):
-        if base.endswith(sfx):
-            base = base[: -len(sfx)]
-    return next(c for cases, _ in ev.GROUPS.values() for c in cases if c.id == base)
+    return ev.case_of(row_id)
+
+
+def _known(run, t):
+    """s at which the status of measured instant ``t`` reached the supervisor: machine
+    timing's log carries it; in the twin's a status is stamped with its control instant."""
+    return next((e[5] for e in run.status_log if len(e) > 5 and e[0] == t), t)
 
 
 def _plant_free(plant, t, w, u, window=2.0):
@@ -119,7 +125,7 @@ def test_detection_latency_and_false_alarms_recomputed_from_the_plant_record(row
         flags = [d.time for d in run.detections if d.state == "captured"]
         assert run.detections[-1].state == "captured" and run.detections[-1].zone == case.zone
         assert onset is not None and at is not None
-        assert flags[-1] - at <= ev.DETECTION_DELAY, row_id       # not late
+        assert _known(run, flags[-1]) - at <= ev.DETECTION_DELAY, row_id       # not late, once known
         mask = held(plant, run.time, run.speed, run.torque)
         for f in flags:                                          # never while the plant runs free
             near = (run.time >= f - 1.0) & (run.time <= f + 0.5)
@@ -150,22 +156,120 @@ class _GivesUp(Supervisor):
         return None
 
 
-@pytest.mark.parametrize("impostor", [_Claims, _GivesUp])
-def test_a_wrong_supervisor_fails_the_evaluation(monkeypatch, impostor):
-    """The verdict is the plant's, not the supervisor's word."""
+@pytest.mark.parametrize("impostor, suffix", [(_Claims, ""), (_GivesUp, ""), (_Claims, MACHINE)])
+def test_a_wrong_supervisor_fails_the_evaluation(monkeypatch, impostor, suffix, rows):
+    """The verdict is the plant's, not the supervisor's word: in the twin's lockstep and on
+    the free-running machine, where the honest supervisor reaches the same row (in machine
+    timing the one that claims ``reached`` is also the one that does nothing: its heartbeat
+    holds the idle command)."""
     from sommer_twin.supervision import harness
 
+    assert rows["mm_s5_km055" + suffix].passed
     monkeypatch.setattr(harness, "Supervisor", impostor)
-    row = ev.control_row(next(c for c in ev.CONTROLS if c.id == "mm_s5_km055"), ev.CONFIGURATIONS[0][1])
+    row = ev._task(("control", "mm_s5_km055", suffix, ()))
+    assert row.id == "mm_s5_km055" + suffix and row.timing == ("machine" if suffix else "twin")
     assert not row.passed, row.measured
     assert row.figures["hold_scan"]["holdable"]  # the plant could: refusing it fails the row too
     assert math.isfinite(row.figures["plant"]["mean_speed_rad_s"])
+    if impostor is _Claims:  # it said reached; the plant's record says where the rotor is
+        assert row.run.outcome == "reached" and row.figures["plant"]["mean_speed_rad_s"] < 0.9 * 130.0
+
+
+def test_the_machine_row_runs_on_the_free_running_machine_and_counts_a_flag_from_its_arrival(rows):
+    """The machine-timing row is the stand-in's run: its sensors' settings, the plant
+    recorded at the plant's own step, and statuses reaching the supervisor after the
+    sensors' delay."""
+    row = rows["mm_s5_km055" + MACHINE]
+    sensors = row.run.sensors
+    assert sensors["timing"] == "machine" and sensors["rate_hz"] == 200.0 and sensors["delay_s"] == 0.02
+    assert sensors["jitter_s"] == 2e-3 and sensors["drop"] == 0.01 and sensors["command_delay_s"] == 0.002
+    assert np.diff(row.run.time[:3]) == pytest.approx([2e-4, 2e-4])  # the plant's record, every RK4 step
+    # a status of instant t is known once every stream has delivered a sample 10 ms (the reorder
+    # window) past t, 20 ms late: from 30 ms on, within three 5 ms periods more (jitter, a lost
+    # sample, the 1 ms tick); the first waits for the front-end's estimate of the rate (9 samples)
+    ages = np.array([e[5] - e[0] for e in row.run.status_log])
+    assert ages[0] <= 9 / 200.0 + 0.02 + 0.001
+    assert ages[1:].min() >= 0.03 - 1e-9 and ages[1:].max() <= 0.03 + 3 * 0.005
+
+
+@pytest.fixture(scope="module")
+def bag_row(tmp_path_factory):
+    from sommer_twin.calibration import detection
+
+    where = tmp_path_factory.mktemp("bags")
+    case = next(c for c in detection.BAG_CASES if c.id == "bag_s5_dop853")
+    return detection.bag_row(case, directory=where), case, where
+
+
+def test_detection_on_a_bag_another_integrator_wrote_recomputed_from_the_plant_record(bag_row):
+    """Section 5's rig plant written by DOP853 at 487 Hz: the capture flagged second kind at
+    the parametric bound within 2 s of it being in place, never while the plant runs free --
+    recomputed from the plant's noise-free record; the row's timeline is ``sommer-twin
+    detect``'s on the bag."""
+    from sommer_twin.cli.detect import detect_bag
+    from sommer_twin.simulation.scenario import load_scenario
+    from sommer_twin.supervision.verdicts import capture_instant, held, plant_state
+
+    row, case, where = bag_row
+    assert row.passed, row.measured
+    assert case.recipe.integrator == "dop853" and row.configuration.startswith("DOP853, 487 Hz")
+    plant = load_scenario(case.recipe.scenario, list(case.recipe.plant))
+    run = row.run
+    assert np.median(np.diff(run.time)) == pytest.approx(1 / 487.0, rel=1e-6)  # off every step of the twin
+    onset, at = capture_instant(plant, run.time, run.speed, run.torque)
+    state = plant_state(plant, run.time, run.speed, run.whirl, run.command)
+    assert onset is not None and (state.captured or state.zone == "parametric")
+    transitions = run.timeline.transitions
+    assert transitions[-1]["state"] == "captured" and (transitions[-1]["kind"], transitions[-1]["zone"]) == (
+        "second", "parametric")
+    flags = [d["t"] for d in transitions if d["state"] == "captured"]
+    assert 0.0 <= flags[-1] - at <= ev.DETECTION_DELAY
+    mask = held(plant, run.time, run.speed, run.torque)
+    for f in flags:
+        near = (run.time >= f - 1.0) & (run.time <= f + 0.5)
+        assert mask[near].any(), f
+    offline = detect_bag(where / case.id, case.recipe.scenario)
+    assert offline.transitions == transitions
+    # the plant's record is the bag's own solution without its noise: the bag's (jittered, noisy)
+    # speeds scatter about it by the recipe's 1 % of their RMS, and no more
+    from sommer_twin.recording.bag_reader import RecordedBag
+
+    rotor = RecordedBag.read(where / case.id).joint_states("/rotor/state")
+    measured = rotor.column("velocity", "spin")
+    residual = measured - np.interp((rotor.stamp_ns - rotor.stamp_ns[0]) * 1e-9, run.time, run.speed)
+    rms = float(np.sqrt(np.mean(measured ** 2)))
+    assert abs(np.mean(residual)) < 0.002 * rms and 0.9 < np.std(residual) / (0.01 * rms) < 1.1
 
 
 def test_the_configurations_and_the_matrix():
     assert [c[0] for c in ev.CONFIGURATIONS] == ["", "_noise", "_sensors"]
     noise, sensors = ev.CONFIGURATIONS[1][1], ev.CONFIGURATIONS[2][1]
     assert noise.noise == 0.01 and (sensors.rate_hz, sensors.delay) == (250.0, 0.005)
+    # machine timing: 200 Hz to 1 kHz, 5-20 ms late, 2 ms jitter with 1 % lost, 1 % lost at 1 kHz
+    machine = [m for _, m in ev.MACHINE_CONFIGURATIONS]
+    assert {m.sensors.rate_hz for m in machine} == {200.0, 500.0, 1000.0}
+    assert {m.sensors.delay for m in machine} >= {0.005, 0.02}
+    assert all(0.005 <= m.sensors.delay <= 0.02 and m.sensors.noise == 0.01 for m in machine)
+    assert any(m.sensors.jitter == 2e-3 and m.sensors.drop == 0.01 for m in machine)
+    assert any(m.sensors.rate_hz == 1000.0 and m.sensors.drop == 0.01 for m in machine)
+    assert all(m.command_delay > 0 and m.control_jitter > 0 for m in machine)
+    from sommer_twin.cli.supervise import CONFIGURATION_NAMES
+
+    assert list(CONFIGURATION_NAMES) == ["exact"] + [c[0] for c in ev.CONFIGURATIONS[1:] + ev.MACHINE_CONFIGURATIONS]
+    # the machine rows: every group in every section, plants apart from the model among them
+    cases = {c.id: c for cases, _ in ev.GROUPS.values() for c in cases}
+    assert ev.MACHINE_ROWS <= set(cases)
+    for group, (rows_of, _) in ev.GROUPS.items():
+        mine = [c for c in rows_of if c.id in ev.MACHINE_ROWS]
+        assert any(c.plant_set for c in mine), group
+        if group != "false_alarm":
+            assert {c.scenario.split("_c100")[0] for c in mine} >= {"first_kind_lateral", "first_kind_torsional",
+                                                                   "second_kind", "third_kind"}, group
+    tasks = ev.tasks_of(timing="machine")
+    assert len(tasks) == 3 * len(ev.MACHINE_ROWS) and {t[2] for t in tasks} == {c[0] for c in ev.MACHINE_CONFIGURATIONS}
+    assert len(ev.tasks_of(timing="twin")) == 3 * len(cases)
+    assert ev.split_id("det_s5_km055_m1k_drops") == ("det_s5_km055", "_m1k_drops")
+    assert ev.split_id("mm_s5_km055+plant_noise") == ("mm_s5_km055+plant", "_noise")
     ids = {c.id for cases, _ in ev.GROUPS.values() for c in cases}
     assert len(ids) == sum(len(cases) for cases, _ in ev.GROUPS.values())  # unique
     mismatched = [c for c in ev.CONTROLS if c.plant_set]

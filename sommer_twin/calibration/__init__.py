@@ -16,6 +16,8 @@ fitted scenario as a parameter file the nodes and the supervision run on.
 ``rig``           rig-like bags from a perturbed plant (:func:`record_rig_bag`; the plant by
                   the model's RK4 or by scipy's DOP853, sensor noise and offsets)
 ``evaluation``    the evaluation rows: mismatched plants, true values recovered
+``detection``     the detector's rows on rig-like bags (one written by DOP853), judged on the
+                  plant's noise-free record
 
 ROS-free (it reads bags with :mod:`sommer_twin.recording.mcap_scan`); the command is
 :mod:`sommer_twin.cli.fit`; the numerical choices are in ``docs/calibration.md``.
@@ -29,6 +31,7 @@ _EXPORTS = {
     "result": ("FitResult", "ParameterEstimate", "write_scenario_file"),
     "rig": ("RigRecipe", "record_rig_bag", "SAMPLE_RIG_BAG"),
     "evaluation": ("fit_rows", "FIT_CASES"),
+    "detection": ("bag_rows", "BAG_CASES"),
 }
 __all__ = sorted(n for names in _EXPORTS.values() for n in names)
 _module_of, __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

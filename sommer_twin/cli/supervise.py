@@ -51,23 +51,29 @@ def _cmd_supervise(args) -> int:
     return 0 if ok else 1
 
 
-GROUPS = ("detection", "false_alarm", "control", "fit", "loop")
+GROUPS = ("detection", "false_alarm", "control", "bag", "fit", "loop")
+#: the sensor configurations of the supervision rows, by their --configuration names
+CONFIGURATION_NAMES = ("exact", "_noise", "_sensors", "_m500_5ms", "_m200_20ms", "_m1k_drops")
 
 
 def _cmd_evaluate(args) -> int:
     from pathlib import Path
 
+    from ..calibration import detection
     from ..calibration import evaluation as calibration
-    from ..supervision.evaluation import CONFIGURATIONS, EvaluationRow, evaluate, markdown, table
+    from ..supervision.evaluation import EvaluationRow, evaluate, markdown, table
     from ..supervision.evaluation import GROUPS as SUPERVISION
 
-    known = {c[0] or "exact": c[0] for c in CONFIGURATIONS}
-    configs = None if not args.configuration else [known[c] for c in args.configuration]
+    configs = None if not args.configuration else ["" if c == "exact" else c for c in args.configuration]
     groups = set(args.group or GROUPS)
     only = set(args.only) if args.only else None
     ids = {c.id for g in groups & set(SUPERVISION) for c in SUPERVISION[g][0]}
     rows = evaluate(ids=ids if only is None else ids & only, configurations=configs, workers=args.workers,
-                    plant_set=args.plant_overrides) if groups & set(SUPERVISION) else []
+                    plant_set=args.plant_overrides, timing=args.timing) if groups & set(SUPERVISION) else []
+    # the bags are their own sensors: they run in machine timing unless --configuration picks others
+    bags = (detection.bag_rows(ids=only, workers=args.workers, plant_set=args.plant_overrides)
+            if "bag" in groups and args.timing != "twin" and not args.configuration else [])
+    rows = rows + bags
     fits = loops = []
     if "fit" in groups and not args.plant_overrides:
         fits = calibration.fit_rows(ids=only, workers=args.workers)
@@ -76,13 +82,16 @@ def _cmd_evaluate(args) -> int:
     extra = [EvaluationRow(r["id"], r["scenario"], r["what"], r["expected"], r["measured"], r["pass"], r["figures"])
              for r in fits + loops]
     if not rows and not extra:
-        print("error: no evaluation row matches --only/--group" + (" and takes every --plant-set key"
-                                                                   if args.plant_overrides else ""))
+        print("error: no evaluation row matches --only/--group"
+              + (f" in --timing {args.timing}" if args.timing != "both" else "")
+              + (" and takes every --plant-set key" if args.plant_overrides else ""))
         return 2
     print(table(rows + extra))
     write_json(args.json, {"rows": [r.to_dict() for r in rows + extra]})
     if args.markdown:
-        parts = [markdown(rows)] if rows else []
+        parts = [markdown([r for r in rows if r.timing != "bag"])] if len(rows) > len(bags) else []
+        if bags:
+            parts.append(detection.bag_table(bags))
         if fits:
             parts.append(calibration.table(fits))
         if loops:
@@ -116,22 +125,30 @@ def register(sub) -> None:
 
     p = sub.add_parser("evaluate", help="the detector's and supervisor's evaluation suite",
                        description="Detection, false alarms and control, on plants equal to the model and on "
-                                   "plants that differ from it, every verdict from the plant's own record; with "
-                                   "exact sensors, 1 %% noise on every channel, and 250 Hz sensors 5 ms late. "
-                                   "Then the calibration: fits of rig-like bags of mismatched plants, and the loop "
-                                   "record -> fit -> supervise with the fit.")
+                                   "plants that differ from it, every verdict from the plant's own record; in the "
+                                   "twin's lockstep with exact sensors, 1 % noise on every channel, and 250 Hz "
+                                   "sensors 5 ms late; in machine timing (a free-running stand-in, rig-like sensors "
+                                   "at 200 Hz to 1 kHz, 5-20 ms late, with jitter and lost samples); detection on "
+                                   "rig-like bags of mismatched plants, one written by scipy's DOP853. Then the "
+                                   "calibration: fits of rig-like bags of mismatched plants, and the loop record -> "
+                                   "fit -> supervise with the fit.")
     p.add_argument("--json", help='write {"rows": [{"id", "scenario", "what", "expected", "measured", "pass", '
                                   '"figures"}]}')
-    p.add_argument("--markdown", metavar="FILE", help="write the rows as a Markdown table (one column per "
-                                                      "configuration)")
+    p.add_argument("--markdown", metavar="FILE", help="write the rows as Markdown tables (one per timing, one "
+                                                      "column per configuration; the bag rows with their bag)")
     p.add_argument("--only", action="append", default=[], metavar="ID",
                    help="run only this row (its id without a configuration suffix; repeatable)")
-    p.add_argument("--configuration", action="append", default=[], choices=("exact", "_noise", "_sensors"),
-                   help="run only this sensor configuration of the supervision rows (repeatable; default all "
-                        "three)")
+    p.add_argument("--configuration", action="append", default=[], choices=CONFIGURATION_NAMES,
+                   help="run only this sensor configuration of the supervision rows (repeatable; default all of "
+                        "--timing's): exact, _noise, _sensors in the twin's timing; _m500_5ms, _m200_20ms, "
+                        "_m1k_drops in machine timing (the bag rows run only without --configuration)")
+    p.add_argument("--timing", choices=("twin", "machine", "both"), default="both",
+                   help="the supervision rows in the twin's lockstep, in machine timing (a representative subset, "
+                        "and the bag rows), or both (default)")
     p.add_argument("--group", action="append", default=[], choices=GROUPS,
-                   help="run only this group (repeatable; default all: the detector's, the supervisor's, the "
-                        "calibration's fits of mismatched plants, and the loop record -> fit -> supervise)")
+                   help="run only this group (repeatable; default all: the detector's, the supervisor's, detection "
+                        "on rig-like bags, the calibration's fits of mismatched plants, and the loop record -> fit "
+                        "-> supervise)")
     p.add_argument("--plant-set", dest="plant_overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="make every row's plant differ further from its model (the rows whose scenario takes the "
                         "key; their ids get +plant), e.g. drive.resistance=5.5 (repeatable)")
