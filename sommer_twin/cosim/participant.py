@@ -24,7 +24,7 @@ The participant owns
     of the peer topic) -> fresh at once; no peer at all for ``join_wait`` s -> fresh.  A
     discovered peer that has delivered nothing yet is never taken as a new one before
     :data:`HISTORY_WAIT` s (a running twin's history can take seconds to arrive on a
-    loaded machine: 3 s was too short on CI); samples past t = 0 (a running twin, stalled and
+    loaded machine); samples past t = 0 (a running twin, stalled and
     waiting for it) -> it never starts from t = 0, and resumes from its own last state,
     which the stalled peer offers on its mirror (:meth:`own_mirror`), once the peer's
     history has been quiet for :data:`JOIN_QUIET` s and only from the *present* mirror

@@ -178,7 +178,7 @@ class SupervisorNode(Node):
             self.seat.detector_timeout = float(value)
 
     def _set_target(self, value) -> None:
-        """``ros2 param set /supervisor speed_target 130.0``: a new target now (refused with
+        """``ros2 param set /supervisor_node speed_target 130.0``: a new target now (refused with
         the supervisor's reason, the last target kept)."""
         warning = self.supervisor.set_target(value, "parameter speed_target")
         if warning:

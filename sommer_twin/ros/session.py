@@ -8,8 +8,8 @@ the in-process runners) goes through :class:`RosSession`:
 * SIGINT/SIGTERM (when ``handle_signals``) only complete :attr:`RosSession.stop`, a
   future the spin loops wait on, so no exception is thrown into a running callback and a
   node finishes its present exchange before it exits;
-* the ``EventsExecutor`` (6-8x faster than ``SingleThreadedExecutor`` here).  Its
-  ``spin()`` busy-waits and ignores shutdown in these wheels (measured), so the loops
+* the ``EventsExecutor`` (several times faster than ``SingleThreadedExecutor``).  Its
+  ``spin()`` busy-waits and ignores shutdown in these wheels, so the loops
   spin on futures with a timeout instead;
 * on exit: executor shutdown, every added node destroyed, the context shut down, the
   previous signal handlers restored.
