@@ -62,12 +62,14 @@ def test_cosimulated_mean_speed_within_half_percent(name, command):
 
 
 def test_zero_order_hold_is_worse_than_the_chosen_scheme():
-    """The documented reason for quadratic extrapolation: ZOH drifts (motor-driven Zone A)."""
+    """The documented reason for quadratic extrapolation of the torque: ZOH drifts
+    (motor-driven Zone A, the extrapolated coupling at 1 kHz)."""
     sc = load_scenario("first_kind_torsional", ["drive.kind=motor"])
     mono = escape_threshold(sc, 1300.0, 1400.0, tol=0.2, duration=60.0)
     v = mono.threshold * 1.004
-    assert not cosimulate(sc, v, duration=60.0, extrapolation_order=2).summary().captured
-    assert cosimulate(sc, v, duration=60.0, extrapolation_order=0).summary().captured
+    old = dict(duration=60.0, exchange_rate_hz=1000.0, coupling="extrapolated")
+    assert not cosimulate(sc, v, extrapolation_order=2, **old).summary().captured
+    assert cosimulate(sc, v, extrapolation_order=0, **old).summary().captured
 
 
 @pytest.mark.parametrize("rate, coupling", [(1000.0, "extrapolated"), (250.0, "armature")])
@@ -130,7 +132,7 @@ def test_divergence_keeps_the_last_good_state():
 
     sc = load_scenario("second_kind", ["simulation.whirl_limit=0.2"])
     clock = ExchangeClock.from_rate(1000)
-    rotor = StructureStepper(sc, clock)
+    rotor = StructureStepper(sc, clock, coupling="extrapolated")
     rotor.state[0] = 0.19999  # just inside the limit, moving outwards
     rotor.state[2] = 50.0
     good = rotor.state.copy()
@@ -194,14 +196,15 @@ def test_supply_target_is_the_schedule_kernels_value_everywhere():
     assert s.target(9.0) == 40.0
 
 
-def test_rotor_sample_topic_arrays_are_the_models_of_its_state():
+@pytest.mark.parametrize("coupling", ["armature", "extrapolated"])
+def test_rotor_sample_topic_arrays_are_the_models_of_its_state(coupling):
     """The rotor's topic arrays, derived when asked, are those of the full state and its rate."""
     for name in ("second_kind", "first_kind_lateral", "first_kind_torsional"):
         sc = load_scenario(name)
         clock = ExchangeClock.from_rate(1000)
         from sommer_twin.cosim.steppers import MotorStepper, StructureStepper
 
-        motor, rotor = MotorStepper(sc, clock), StructureStepper(sc, clock)
+        motor, rotor = MotorStepper(sc, clock), StructureStepper(sc, clock, coupling=coupling)
         motor.supply.schedule([0.0], [sc.command])
         m, r = motor.start(), rotor.start()
         for k in range(50):
@@ -264,7 +267,7 @@ def test_armature_coupling_is_the_monolithic_kernel_under_a_constant_command(nam
         assert np.array_equal(res.drive_torque, mono.drive_torque[at])
         assert np.array_equal(res.load_torque, mono.load_torque[at])
     if sc.drive is not None:  # the torque extrapolation is not (for a torque source it is exact too)
-        old = cosimulate(sc, command, duration=2.0, exchange_rate_hz=250.0)
+        old = cosimulate(sc, command, duration=2.0, exchange_rate_hz=250.0, coupling="extrapolated")
         assert not np.array_equal(old.states, mono.states[np.searchsorted(mono.time, old.time - 1e-9)])
 
 
@@ -314,7 +317,7 @@ def test_armature_rotor_resumes_from_its_state_and_current():
             (rotors[j + 1].state, rotors[j + 1].armature_current, rotors[j + 1].load_torque)
     with pytest.raises(ValueError, match="armature current"):
         StructureStepper(sc, clock, coupling="armature").resume(k, own.state, motors[k - 2:k])
-    assert np.isnan(StructureStepper(sc, clock).start().armature_current)  # no drive state in the other coupling
+    assert np.isnan(StructureStepper(sc, clock, coupling="extrapolated").start().armature_current)  # no drive state
 
 
 def test_armature_divergence_keeps_the_last_good_state():
@@ -366,3 +369,77 @@ def test_drive_rates_are_the_motor_derivative_bit_for_bit():
         pd = drive_array(drive)
         for current, command, speed in rng.normal(0.0, 100.0, size=(200, 3)):
             assert drive_rates(int(pd[0]), pd, current, command, speed) == motor_derivative(pd, current, command, speed)
+
+
+# -- the defaults and the record between exchanges (issue 25, item 2) ------------------------------
+def test_the_plain_loop_defaults_to_the_armature_coupling_at_250_hz():
+    """The nodes' defaults (docs/timing.md, "Rates"): the same record as asking for them."""
+    from sommer_twin.cosim.steppers import DEFAULT_COUPLING, DEFAULT_EXCHANGE_RATE_HZ
+    from sommer_twin.interface.parameters import parameter_spec
+
+    assert (DEFAULT_COUPLING, DEFAULT_EXCHANGE_RATE_HZ) == ("armature", 250.0)
+    assert parameter_spec("rotor_node", "exchange_rate_hz").default == DEFAULT_EXCHANGE_RATE_HZ
+    assert parameter_spec("rotor_node", "coupling").default == DEFAULT_COUPLING
+    sc = load_scenario("second_kind")
+    a = cosimulate(sc, 60.0, duration=0.5)
+    b = cosimulate(sc, 60.0, duration=0.5, exchange_rate_hz=250.0, coupling="armature")
+    assert a.time.size == 126 and np.array_equal(a.states, b.states) and np.array_equal(a.command, b.command)
+
+
+@pytest.mark.parametrize("name, overrides, command", [
+    ("second_kind", [], 60.0), ("first_kind_torsional", ["drive.kind=motor"], 1330.0),
+    ("first_kind_torsional", [], 770.0),
+])
+def test_the_1_khz_record_at_250_hz_is_the_integrations_own_states(name, overrides, command):
+    """state_rate_hz = 4 x the exchange: the exchange instants are those of the run without
+    the record, bit for bit, and the instants between them are the RK4 sub-step states --
+    under a constant command, in the armature coupling, the monolithic kernel's own 1 kHz
+    record, bit for bit (an interpolation would not be)."""
+    sc = load_scenario(name, overrides)
+    plain = cosimulate(sc, command, duration=2.0)
+    record = cosimulate(sc, command, duration=2.0, state_rate_hz=1000.0)
+    assert record.time.size == 2001 and np.array_equal(np.round(record.time * 1e9), np.arange(2001) * 1e6)
+    for field in ("time", "states", "command", "drive_torque", "load_torque"):
+        assert np.array_equal(getattr(record, field)[::4], getattr(plain, field)), field
+    mono = simulate(sc, command, duration=2.0)
+    assert mono.time.size == 2001
+    assert np.array_equal(record.states, mono.states)
+    assert np.array_equal(record.drive_torque, mono.drive_torque) and np.array_equal(record.load_torque, mono.load_torque)
+    between = np.arange(2001) % 4 != 0
+    halfway = np.interp(record.time, plain.time, plain.states[:, sc.model.spin_index])
+    assert not np.array_equal(halfway[between], record.states[between, sc.model.spin_index])
+
+
+def test_the_record_between_exchanges_in_a_ramp_and_in_the_extrapolated_coupling():
+    """Inside a ramp and in the torque extrapolation too the exchange instants do not
+    depend on the record, and the motor's between instants are its own integration's."""
+    sc = load_scenario("first_kind_torsional", ["drive.kind=motor"])
+    ramp = InputProfile.ramp(50.0, 1400.0)
+    for coupling in ("armature", "extrapolated"):
+        plain = cosimulate(sc, ramp, duration=3.0, coupling=coupling)
+        record = cosimulate(sc, ramp, duration=3.0, coupling=coupling, state_rate_hz=500.0)
+        assert np.array_equal(record.states[::2], plain.states) and np.array_equal(record.command[::2], plain.command)
+        mono = simulate(sc, ramp, duration=3.0)  # a 1 kHz record: the between instants are its 2 + 4 j ms
+        speed, at = sc.model.spin_index, slice(2, None, 4)
+        assert np.array_equal(np.round(record.time[1::2] * 1e9), np.round(mono.time[at] * 1e9))
+        assert np.max(np.abs(record.states[1::2, speed] - mono.states[at, speed])) < 0.5  # rad/s, fidelity
+        assert np.allclose(record.command[1::2], mono.command[at], rtol=1e-12, atol=1e-9)  # V: the ramp
+
+
+def test_record_and_clock_rates_are_checked():
+    clock = ExchangeClock.from_rate(250.0)
+    assert (clock.records(0.0), clock.records(250.0), clock.records(1000.0)) == (1, 1, 4)
+    assert (clock.clock_exchanges(50.0), clock.clock_exchanges(125.0), clock.clock_exchanges(250.0)) == (5, 2, 1)
+    for bad in (100.0, 300.0, -250.0, float("nan")):
+        with pytest.raises(ParameterError, match="state_rate_hz must be 0"):
+            clock.records(bad)
+    for bad in (100.0, 500.0, 0.0, float("inf")):
+        with pytest.raises(ParameterError, match="clock_rate_hz must divide"):
+            clock.clock_exchanges(bad)
+    with pytest.raises(ParameterError, match="state_rate_hz must be 0"):
+        clock.records(750.0)  # 3 instants 4/3 ms apart: not whole nanoseconds
+    sc = load_scenario("second_kind")  # 20 RK4 steps of 0.2 ms per 4 ms interval: 3 or 8 record instants are off them
+    with pytest.raises(ParameterError, match="do not fall on its 20 RK4 steps"):
+        StructureStepper(sc, clock, records_per_exchange=3)
+    with pytest.raises(ParameterError, match="do not fall on its 20 RK4 steps"):
+        cosimulate(sc, 60.0, duration=0.1, state_rate_hz=2000.0)

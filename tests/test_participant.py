@@ -25,6 +25,7 @@ from sommer_twin.simulation.scenario import load_scenario
 
 VOLTS = 60.0
 SCENARIO = load_scenario("second_kind")
+#: the rules do not depend on the rate: 1 kHz keeps the instants' arithmetic plain (the default coupling)
 CLOCK = ExchangeClock.from_rate(1000.0)
 NAMES = {
     "motor": ParticipantNames(own="motor_node", peer_topic="rotor/state", peer_node="rotor_node",
@@ -38,7 +39,15 @@ PEER = {"motor": "rotor", "rotor": "motor"}
 @pytest.fixture(scope="module")
 def reference():
     """The uninterrupted plain co-simulation of the first 1.2 s."""
-    return cosimulate(SCENARIO, VOLTS, duration=1.2)
+    return cosimulate(SCENARIO, VOLTS, duration=1.2, exchange_rate_hz=CLOCK.rate_hz)
+
+
+def mirrored(sample):
+    """What a rotor resumes from of its ``sample`` as the motor's mirror carries it (the
+    rotor node's reading of ``rotor/last_state``): the structure state from the topics'
+    arrays, then the armature current (the armature coupling's ``armature`` joint)."""
+    pos, vel, _ = sample.joint_state()
+    return list(SCENARIO.model.state_from_topics(pos, vel, *sample.whirl_state())) + [sample.armature_current]
 
 
 class WallClock:
@@ -159,10 +168,7 @@ class Bus:
             return False
         sample = got[-1]
         if stalled_peer_role == "rotor":
-            model = SCENARIO.model
-            pos, vel, _ = sample.joint_state()
-            wpos, wvel = sample.whirl_state()
-            own = model.state_from_topics(pos, vel, wpos, wvel)
+            own = mirrored(sample)
         else:
             own = sample
         self.latched[stalled_peer_role] = (k, own)
@@ -222,7 +228,8 @@ def assert_exact(bus: Bus, reference, upto: int):
     assert all(len(v) == 1 for v in motor.values()), [k for k, v in motor.items() if len(v) > 1][:5]
     for k in range(upto + 1):
         assert rotor[k][0].state == tuple(reference.states[k, :model.n_states].tolist()), k
-        assert motor[k][0].current == reference.states[k, -1], k
+        assert rotor[k][0].armature_current == reference.states[k, -1], k  # the twin's current: the rotor's
+        assert motor[k][0].voltage == reference.command[k], k
 
 
 # -- the lockstep pair ------------------------------------------------------------------------
@@ -437,8 +444,7 @@ def test_a_latched_mirror_of_an_earlier_stall_is_not_resumed_from(reference):
     # a mirror left from an earlier, shorter stall (300 instants before) is what arrives
     k_old = stalled_at - 301
     sample = bus.states("rotor")[k_old][0]
-    pos, vel, _ = sample.joint_state()
-    new.own_mirror(k_old, SCENARIO.model.state_from_topics(pos, vel, *sample.whirl_state()))
+    new.own_mirror(k_old, mirrored(sample))
     bus.join("rotor", last=400, mirror=False)
     bus.pump()
     bus.tick(JOIN_QUIET + 0.5)
@@ -476,11 +482,10 @@ def test_a_node_already_running_on_the_graph_does_not_join():
     # even with a present mirror of "its" state and the history quiet, it does not join
     k = history[-1][0] - 1
     sample = bus.states("rotor")[k][0]
-    pos, vel, _ = sample.joint_state()
     for _ in range(30):
         bus.wall.t += 0.1
         dup.tick({"/rotor/state": 2}, 1)
-    dup.own_mirror(k, SCENARIO.model.state_from_topics(pos, vel, *sample.whirl_state()))
+    dup.own_mirror(k, mirrored(sample))
     for _ in range(10):
         bus.wall.t += 0.1
         dup.tick({"/rotor/state": 2}, 1)

@@ -1,7 +1,8 @@
 """Plain (ROS-free) co-simulation loop: the node protocol in one Python loop.
 
 Used to measure the fidelity of the exchange scheme against the monolithic kernel,
-and as the reference the ROS node set must reproduce value for value.
+and as the reference the ROS node set must reproduce value for value (at the nodes'
+defaults: the armature coupling at 250 Hz, ``docs/timing.md``).
 """
 from __future__ import annotations
 
@@ -11,19 +12,22 @@ from ..physics.motor import STATIC_MOTOR, TORQUE_SOURCE
 from ..simulation.profiles import InputProfile
 from ..simulation.scenario import Scenario
 from ..simulation.transient import TransientResult
-from .steppers import COUPLINGS, ExchangeClock, MotorStepper, SimulationDiverged, StructureStepper
+from .steppers import (DEFAULT_COUPLING, DEFAULT_EXCHANGE_RATE_HZ, ExchangeClock, MotorStepper, SimulationDiverged,
+                       StructureStepper)
 from .voltage import SupplyLimits
 
 __all__ = ["cosimulate"]
 
 
 def cosimulate(scenario: Scenario, profile: InputProfile | float | None = None, duration: float | None = None,
-               exchange_rate_hz: float = 1000.0, limits: SupplyLimits | None = None,
-               extrapolation_order: int = 2, coupling: str = COUPLINGS[0]) -> TransientResult:
-    """Run motor and structure steppers in lockstep; return the exchange-instant record.
+               exchange_rate_hz: float = DEFAULT_EXCHANGE_RATE_HZ, limits: SupplyLimits | None = None,
+               extrapolation_order: int = 2, coupling: str = DEFAULT_COUPLING,
+               state_rate_hz: float = 0.0) -> TransientResult:
+    """Run motor and structure steppers in lockstep; return the record of the state instants.
 
     The result has the same layout as :func:`~sommer_twin.simulation.transient.simulate`
-    (states sampled at the exchange instants), so summaries compare directly.
+    (states sampled at the exchange instants, or at ``state_rate_hz``), so summaries
+    compare directly.
 
     Parameters
     ----------
@@ -34,7 +38,8 @@ def cosimulate(scenario: Scenario, profile: InputProfile | float | None = None, 
     duration : float, optional
         s of simulated time (the scenario's by default).
     exchange_rate_hz : float
-        Exchanges per simulated second (Hz).
+        Exchanges per simulated second (Hz; 250 by default, the nodes' default:
+        :data:`~sommer_twin.cosim.steppers.DEFAULT_EXCHANGE_RATE_HZ`).
     limits : SupplyLimits, optional
         The supply's voltage and slew limits (none by default).
     extrapolation_order : int
@@ -45,6 +50,13 @@ def cosimulate(scenario: Scenario, profile: InputProfile | float | None = None, 
         ``"armature"`` coupling the record's armature current is the structure's (the
         current the shaft was driven with) and its drive torque follows from it and
         the applied voltage (Eq. 3/17/25); in ``"extrapolated"`` both are the motor's.
+        ``"armature"`` by default.
+    state_rate_hz : float
+        Hz, the record's rate: 0 (default) the exchange instants; a whole multiple m of
+        ``exchange_rate_hz`` adds the m - 1 instants inside each interval, the steppers'
+        own states there (:attr:`~sommer_twin.cosim.steppers.StructureStepper.between`):
+        what the nodes' state topics carry at that ``state_rate_hz``.  The exchange
+        instants' values do not depend on it.
     """
     if profile is None:
         profile = InputProfile.constant(scenario.command)
@@ -52,18 +64,20 @@ def cosimulate(scenario: Scenario, profile: InputProfile | float | None = None, 
         profile = InputProfile.constant(float(profile))
     duration = scenario.settings.duration if duration is None else float(duration)
     clock = ExchangeClock.from_rate(exchange_rate_hz)
+    records = clock.records(state_rate_hz)
     n = int(round(duration / clock.step))
-    motor = MotorStepper(scenario, clock, limits, extrapolation_order)
+    motor = MotorStepper(scenario, clock, limits, extrapolation_order, records)
     motor.supply.schedule(profile.times, profile.values)
-    rotor = StructureStepper(scenario, clock, extrapolation_order, coupling)
+    rotor = StructureStepper(scenario, clock, extrapolation_order, coupling, records)
     armature = rotor.coupling == "armature"
     m, r = motor.start(), rotor.start()
     n_states = len(scenario.state_names)
-    states = np.empty((n + 1, n_states))
-    time = np.empty(n + 1)
-    command = np.empty(n + 1)
-    torque = np.empty(n + 1)
-    load = np.empty(n + 1)
+    size = n * records + 1
+    states = np.empty((size, n_states))
+    time = np.empty(size)
+    command = np.empty(size)
+    torque = np.empty(size)
+    load = np.empty(size)
     # the record goes through Python lists, written to the arrays in blocks: one numpy
     # assignment per exchange and column costs more than the rest of the loop's Python
     columns = ([], [], [], [], [], [])  # time, structure state, current, command, drive torque, load torque
@@ -114,6 +128,9 @@ def cosimulate(scenario: Scenario, profile: InputProfile | float | None = None, 
             m_next = motor_step(k, r)  # Jacobi: both step from the samples of exchange k
             r = rotor_step(k, m)
             m = m_next
+            if records > 1:  # the record instants inside the interval, before its end
+                for mb, rb in zip(motor.between, rotor.between):
+                    record(mb, rb)
             record(m, r)
             if j % 1024 == 0:
                 flush()
@@ -121,7 +138,7 @@ def cosimulate(scenario: Scenario, profile: InputProfile | float | None = None, 
         status = 1
         j -= 1
     flush()
-    k = j + 1
+    k = j * records + 1
     if armature:
         _armature_drive_torque(scenario, rotor.pd, command[:k], states[:k], torque[:k])
     return TransientResult(scenario=scenario, profile=profile, time=time[:k], states=states[:k],

@@ -9,9 +9,10 @@ last three exchanged values, by default; 1 linear; 0 a zero-order hold).  The
 **motor side** is the same in both couplings: it integrates the armature circuit
 (Eq. 17/25) with the shaft speed extrapolated from the rotor's exchanged values, and
 the terminal voltage linear between its applied values at t_k and t_k+1.  What the
-**structure side** takes from the motor is the ``coupling`` (:data:`COUPLINGS`):
+**structure side** takes from the motor is the ``coupling`` (:data:`COUPLINGS`;
+:data:`DEFAULT_COUPLING`, ``"armature"``, by default):
 
-``"extrapolated"`` (the default)
+``"extrapolated"``
     The drive torque extrapolated from the motor's exchanged torques.  For the static
     circuit (L = 0) the torque is an algebraic function of speed, so the structure uses
     the motor's Norton form instead, tau_k + (k_m/R)(V(t) - V_k) - (k_m^2/R)(omega -
@@ -22,7 +23,7 @@ the terminal voltage linear between its applied values at t_k and t_k+1.  What t
     kernel at 1 kHz, but loses them in proportion to the exchange interval below
     (Section 5 +0.66 %, Zone B beyond 3 % at 250 Hz: ``bench/bench_coupling.py``).
 
-``"armature"``
+``"armature"`` (the default)
     The Norton form generalised to the inductive circuit: the structure integrates the
     drive's own equation alongside its own (Eq. 17/25, L_m di_a/dt = V - k_m omega -
     R_m i_a, tau = k_m i_a; Eq. 3 for the static circuit; the torque for a torque
@@ -47,6 +48,25 @@ the terminal voltage linear between its applied values at t_k and t_k+1.  What t
     250 Hz (+2.9 %): the input shaft's speed oscillates at the torsional mode (~28 Hz)
     and no polynomial of past samples predicts it over 4 ms.
 
+The default exchange rate, :data:`DEFAULT_EXCHANGE_RATE_HZ` (250 Hz), is the fidelity
+table's (``docs/timing.md``, ``bench/bench_coupling.py``): in the armature coupling every
+escape threshold of the table is within the bisection tolerance (2e-5) of the monolithic
+kernel at 250 Hz as at 1 kHz, and the motor's predicted current on ``motor/state`` is
+within 0.05 % (RMS) of the twin's in Section 5 (0.36 % at 100 Hz, 8-10 % against 18-46 %
+in the driveline's Zones A and B); the scenarios' RK4 steps (0.1 and 0.2 ms) divide its
+4 ms interval and the control period (0.02 s) is five intervals of it.
+
+**The record between exchanges.**  With ``records_per_exchange`` m > 1 each stepper also
+gives the states of the m - 1 instants t_k + j h/m inside the interval it just stepped
+(:attr:`MotorStepper.between`, :attr:`StructureStepper.between`, j = 1 .. m - 1, oldest
+first): what the state topics carry at a ``state_rate_hz`` above the exchange rate.  They
+are the integration's own states, not interpolations: an instant j h/m is the end of the
+first j n/m of the interval's n RK4 sub-steps (m must divide n), and those sub-steps are
+the same arithmetic whether a kernel call ends there or runs on to t_k+1 -- so each is
+computed by the same kernel from the interval's start, and the exchange samples are bit
+for bit those of a run without the record.  What it costs: (m - 1)/2 intervals' RK4 work
+per interval on each side, and the messages.
+
 The contract both steppers keep (:class:`Stepper`): ``start() -> sample`` gives the
 outputs at t_0; ``step(k, peer_sample) -> sample`` advances t_k -> t_k+1 from the peer's
 sample of exchange k and returns the outputs at t_k+1; a non-finite or (structure)
@@ -70,10 +90,16 @@ from ..simulation.scenario import Scenario
 from .voltage import SupplyLimits, VoltageSupply
 
 __all__ = ["Extrapolator", "ExchangeClock", "MotorStepper", "StructureStepper", "MotorSample", "RotorSample",
-           "ShaftSample", "SimulationDiverged", "Stepper", "COUPLINGS", "check_coupling"]
+           "ShaftSample", "SimulationDiverged", "Stepper", "COUPLINGS", "DEFAULT_COUPLING", "DEFAULT_EXCHANGE_RATE_HZ",
+           "check_coupling"]
 
-#: the structure side's couplings to the drive (module docstring); the first is the default
+#: the structure side's couplings to the drive (module docstring)
 COUPLINGS = ("extrapolated", "armature")
+#: the coupling of the steppers, the plain loop and the nodes unless another is asked for
+DEFAULT_COUPLING = "armature"
+#: Hz, the exchange rate of the plain loop and the nodes unless another is asked for (module docstring);
+#: ``sommer_twin.interface.parameters``' ``exchange_rate_hz`` default is the same number
+DEFAULT_EXCHANGE_RATE_HZ = 250.0
 
 
 def check_coupling(coupling: str) -> str:
@@ -122,6 +148,31 @@ class ExchangeClock:
         if not (n >= 1 and abs(n * self.step - period) <= 1e-9 * max(1.0, period)):
             raise ParameterError(f"{name} must be a whole number (>= 1) of exchange intervals "
                                  f"({self.step:g} s), got {period!r}")
+        return int(n)
+
+    def records(self, state_rate_hz: float) -> int:
+        """Record instants per exchange interval, m, of the state topics at ``state_rate_hz``
+        (Hz; 0: the exchange rate, m = 1): a ParameterError unless it is a whole multiple of
+        the exchange rate whose instants are whole nanoseconds (every exchange is published:
+        the peer steps on it, so the state topics never carry fewer instants than the exchange)."""
+        rate = float(state_rate_hz)
+        if rate == 0.0:
+            return 1
+        m = round(rate / self.rate_hz) if math.isfinite(rate) and rate > 0 else 0
+        if not (m >= 1 and abs(m * self.rate_hz - rate) <= 1e-9 * rate and self.period_ns % m == 0):
+            raise ParameterError(f"state_rate_hz must be 0 (the exchange rate) or a whole multiple (x1, x2, ...) of "
+                                 f"exchange_rate_hz {self.rate_hz:g} Hz with whole nanoseconds between instants, "
+                                 f"got {state_rate_hz!r}")
+        return int(m)
+
+    def clock_exchanges(self, clock_rate_hz: float) -> int:
+        """Exchanges per ``/clock`` period at ``clock_rate_hz`` (Hz): a ParameterError unless
+        the period 1/clock_rate_hz is a whole number (>= 1) of exchange intervals."""
+        rate = float(clock_rate_hz)
+        n = round(self.rate_hz / rate) if math.isfinite(rate) and rate > 0 else 0
+        if not (n >= 1 and abs(n * rate - self.rate_hz) <= 1e-9 * self.rate_hz):
+            raise ParameterError(f"clock_rate_hz must divide exchange_rate_hz {self.rate_hz:g} Hz (a /clock period of "
+                                 f"a whole number of exchange intervals, {self.step:g} s), got {clock_rate_hz!r}")
         return int(n)
 
 
@@ -202,6 +253,18 @@ class Extrapolator:
 
 def _substeps(scenario: Scenario, h: float) -> int:
     return max(1, int(math.ceil(h / scenario.settings.time_step - 1e-9)))
+
+
+def _per_record(n_sub: int, records: int, h: float) -> int:
+    """RK4 sub-steps between two record instants (module docstring): a ParameterError
+    unless ``records`` (m >= 1) divides the interval's ``n_sub`` sub-steps."""
+    if int(records) != records or records < 1:
+        raise ParameterError(f"records per exchange must be a whole number >= 1, got {records!r}")
+    if n_sub % records:
+        raise ParameterError(f"state_rate_hz: {records} record instants per exchange interval ({h:g} s) do not fall "
+                             f"on its {n_sub} RK4 steps of {h / n_sub:g} s (simulation.time_step): ask for a rate "
+                             f"whose instants do")
+    return n_sub // int(records)
 
 
 class MotorSample(NamedTuple):
@@ -329,7 +392,7 @@ class MotorStepper:
     """The drive side: armature circuit (or torque source) plus its voltage supply."""
 
     def __init__(self, scenario: Scenario, clock: ExchangeClock, limits: SupplyLimits | None = None,
-                 extrapolation_order: int = 2):
+                 extrapolation_order: int = 2, records_per_exchange: int = 1):
         self.scenario = scenario
         self._speed = Extrapolator(extrapolation_order, clock.step)
         self.clock = clock
@@ -340,6 +403,11 @@ class MotorStepper:
         self.kind = int(self.pd[0])
         self.n_sub = _substeps(scenario, clock.step)
         self.dt_sub = clock.step / self.n_sub
+        #: m, record instants per exchange interval (module docstring), and RK4 sub-steps between two
+        self.records_per_exchange = int(records_per_exchange)
+        self._per_record = _per_record(self.n_sub, records_per_exchange, clock.step)
+        #: the samples of the record instants inside the interval last stepped, oldest first (m > 1)
+        self.between: list = []
         self.supply = VoltageSupply(limits or SupplyLimits(max_voltage=1e300, max_slew_v_per_s=1e300))
         init = scenario.initial_state()
         self.k = 0
@@ -379,6 +447,7 @@ class MotorStepper:
         self.charge, self.shaft_angle = float(own.charge), float(own.shaft_angle)
         self.current, self.speed = float(own.current), float(own.shaft_speed)
         self.voltage, self.torque = float(own.voltage), float(own.torque)
+        self.between = []
         self.supply.applied = self.voltage
         self.supply.command(self.voltage, "the rejoin", self.clock.time(self.k))
         self._speed.clear()
@@ -432,6 +501,8 @@ class MotorStepper:
             speed.pop()  # forget this step's speed: the state stays at t_k
             supply.applied = applied
             raise SimulationDiverged(f"armature state became non-finite at t = {self.clock.time(k + 1):.6f} s")
+        if self.records_per_exchange > 1:
+            self.between = self._between(k, t0, i0, v0, v1, omega, rate, curvature)
         # charge by the trapezoid rule, shaft angle exactly for the speed polynomial
         self.charge += 0.5 * (i0 + i1) * h
         self.shaft_angle += omega * h + rate * h * h / 2.0 + curvature * self._h3 / 3.0
@@ -441,6 +512,28 @@ class MotorStepper:
         self.torque = torque = float(torque)
         self.k = k = k + 1
         return MotorSample(k, k * self._period_ns * 1e-9, self.charge, self.shaft_angle, i1, speed_end, v1, torque)
+
+    def _between(self, k, t0, i0, v0, v1, omega, rate, curvature) -> list:
+        """The samples at the record instants t_k + j h/m, j = 1 .. m - 1, of the interval
+        being stepped (module docstring): the current from the same kernel over the first
+        j n/m sub-steps, the speed and angle of the speed polynomial, the voltage linear from
+        ``v0`` to ``v1`` (V) as the kernel takes it, the charge by the trapezoid rule from t_k."""
+        m, h, out = self.records_per_exchange, self._h, []
+        base_ns = k * self._period_ns
+        for j in range(1, m):
+            tau = j * h / m
+            voltage = v0 + (v1 - v0) * (j / m)
+            speed = omega + (rate + curvature * tau) * tau
+            if self.kind == INDUCTIVE_MOTOR:
+                current, torque = advance_motor_linear(i0, t0, self.dt_sub, j * self._per_record, t0 + h, v0, v1,
+                                                       omega, rate, curvature, self.pd)
+            else:
+                torque = self._torque(i0, voltage, speed)
+                current = (voltage - self.pd[1] * speed) / self.pd[2] if self.kind == STATIC_MOTOR else 0.0
+            angle = self.shaft_angle + omega * tau + rate * tau * tau / 2.0 + curvature * tau ** 3 / 3.0
+            out.append(MotorSample(k, (base_ns + j * self._period_ns // m) * 1e-9, self.charge + 0.5 * (i0 + current) * tau,
+                                   angle, float(current), speed, voltage, float(torque)))
+        return out
 
 
 class StructureStepper:
@@ -454,7 +547,7 @@ class StructureStepper:
     """
 
     def __init__(self, scenario: Scenario, clock: ExchangeClock, extrapolation_order: int = 2,
-                 coupling: str = COUPLINGS[0]):
+                 coupling: str = DEFAULT_COUPLING, records_per_exchange: int = 1):
         self.scenario = scenario
         self.clock = clock
         self._period_ns = clock.period_ns
@@ -471,6 +564,11 @@ class StructureStepper:
         self._derivative = model.derivative
         self.n_sub = _substeps(scenario, clock.step)
         self.dt_sub = clock.step / self.n_sub
+        #: m, record instants per exchange interval (module docstring), and RK4 sub-steps between two
+        self.records_per_exchange = int(records_per_exchange)
+        self._per_record = _per_record(self.n_sub, records_per_exchange, clock.step)
+        #: the samples of the record instants inside the interval last stepped, oldest first (m > 1)
+        self.between: list = []
         #: structure state and armature current (A), the monolithic layout; ``state`` is a view of its structure part
         self.drive_state = np.array(scenario.initial_state(), dtype=np.float64)
         self.state = self.drive_state[:-1]
@@ -527,6 +625,7 @@ class StructureStepper:
         else:
             raise ValueError(f"a rotor resumes from {n} structure states, got {own.shape[0]}")
         self.k = int(k)
+        self.between = []
         self._torque.clear()
         self._voltage.clear()
         for m in earlier_peer:
@@ -581,8 +680,32 @@ class StructureStepper:
             state[:] = last_good  # keep the last good state; k stays at the last good instant
             history.pop()
             raise SimulationDiverged(problem)
+        if self.records_per_exchange > 1:
+            self.between = self._between(k, last_good, lambda s, n: self._advance(
+                s, t0, self.dt_sub, n, motor.torque, torque_rate, torque_curv, admittance, speed_ref, self.ps))
         self.k = k + 1
         return self.sample(mag, state_list)
+
+    def _between(self, k: int, start: np.ndarray, advance) -> list:
+        """The samples at the record instants t_k + j h/m, j = 1 .. m - 1, of the interval
+        just stepped from ``start`` (module docstring): ``advance(s, n)`` runs the interval's
+        kernel over its first ``n`` sub-steps on ``s`` in place; the load torque and rates
+        are the model's of each state (as :meth:`sample` reads them)."""
+        m, out = self.records_per_exchange, []
+        base_ns = k * self._period_ns
+        work, n, ds = np.empty_like(start), self._n, np.empty(self._n)
+        for j in range(1, m):
+            work[:] = start
+            advance(work, j * self._per_record)
+            state_list = work.tolist()
+            current = state_list.pop() if self._armature else math.nan
+            if not self._armature:
+                state_list = state_list[:n]
+            load = float(self._derivative(0.0, work[:n], 0.0, self.ps, ds))
+            out.append(RotorSample(k, (base_ns + j * self._period_ns // m) * 1e-9, tuple(state_list),
+                                   tuple(ds.tolist()), load, float(self._magnitude(state_list)), self.model,
+                                   self.scenario.structure, current))
+        return out
 
     def _step_armature(self, k: int, voltage: float) -> RotorSample:
         """The armature coupling's step t_k -> t_k+1: structure and drive state together
@@ -609,6 +732,10 @@ class StructureStepper:
             full[:] = last_good  # keep the last good state; k stays at the last good instant
             history.pop()
             raise SimulationDiverged(problem)
+        if self.records_per_exchange > 1:
+            t0, rates = k * self._period_ns * 1e-9, np.empty(self._n)
+            self.between = self._between(k, last_good, lambda s, n: self._advance_coupled(
+                s, t0, self.dt_sub, n, v0, v_rate, v_curv, self.ps, self.pd, rates))
         self.k = k = k + 1
         self.load_torque = load = float(load)
         return RotorSample(k, k * self._period_ns * 1e-9, tuple(full_list), tuple(ds.tolist()), load, mag,
