@@ -348,14 +348,14 @@ def test_a_throttled_log_lets_a_few_lines_a_second_through_and_counts_the_rest()
 def test_the_detectors_kernel_sums_as_numpy_does():
     """The detector's per-block evidence is summed in a compiled kernel: numpy's pairwise
     summation replayed bit for bit (short, 8-way, halved above 128; strided too)."""
-    from sommer_twin.supervision.detector import _pairwise_sum
+    from sommer_twin.supervision.detector_kernels import pairwise_sum
 
     rng = np.random.default_rng(3)
     for n in list(range(1, 140)) + [257, 1000, 4097]:
         x = rng.standard_normal(n) * 10 ** rng.uniform(-3, 3, n)
-        assert 0.0 + _pairwise_sum(x, 0, n) == x.sum(), n
+        assert 0.0 + pairwise_sum(x, 0, n) == x.sum(), n
         y = x[::3]
-        assert 0.0 + _pairwise_sum(y, 0, y.size) == y.sum(), n
+        assert 0.0 + pairwise_sum(y, 0, y.size) == y.sum(), n
 
 
 @pytest.mark.parametrize("name", ["second_kind", "first_kind_lateral", "first_kind_torsional"])
@@ -425,7 +425,8 @@ def test_the_detector_compiles_one_kernel_whatever_layout_its_blocks_come_in():
     """A node's blocks are read-only views of a message (one row first, then strided columns):
     each layout would be a numba specialization of its own, compiled for seconds on a cold cache
     while the supervisor waits.  The detector hands its kernel one array type."""
-    from sommer_twin.supervision.detector import CaptureDetector, SampleBlock, _period_evidence
+    from sommer_twin.supervision.detector import CaptureDetector, SampleBlock
+    from sommer_twin.supervision.detector_kernels import period_evidence
 
     sc = load_scenario("second_kind")
     det = CaptureDetector(sc, 1e-3)
@@ -437,4 +438,4 @@ def test_the_detector_compiles_one_kernel_whatever_layout_its_blocks_come_in():
         det.update(SampleBlock(rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3:4], rows[:, 4:6]))
     det.update(SampleBlock(np.arange(21.0, 41.0) * 1e-3, np.full(20, 60.0), np.zeros(20), np.zeros((20, 1)),
                            np.zeros((20, 2))))
-    assert len(_period_evidence.signatures) == 1, _period_evidence.signatures
+    assert len(period_evidence.signatures) == 1, period_evidence.signatures

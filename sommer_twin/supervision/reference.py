@@ -26,11 +26,11 @@ from scipy.linalg import expm
 
 from ..physics.compile import kernel
 
-__all__ = ["FreeRunningModel"]
+__all__ = ["FreeRunningModel", "foh_steps"]
 
 
 @kernel
-def _foh_steps(x, phi, g0, g1, u_prev, commands, out):
+def foh_steps(x, phi, g0, g1, u_prev, commands, out):
     """x_{k+1} = phi x_k + g0 u_k + g1 (u_{k+1} - u_k) over ``commands``; speeds into ``out``."""
     n = x.shape[0]
     tmp = np.empty(n)
@@ -94,6 +94,18 @@ class FreeRunningModel:
         self._u = None
 
     @property
+    def last_command(self) -> float | None:
+        """The command (V or N·m) of the latest sample, the start of the next interval's
+        first-order hold (None before any)."""
+        return self._u
+
+    def stepped_to(self, command: float) -> None:
+        """The state :attr:`x` was advanced in place through samples whose last command was
+        ``command`` (V or N·m) -- by a fused kernel that steps this model inside a larger
+        computation (the detector's :func:`~.detector_kernels.period_evidence`)."""
+        self._u = float(command)
+
+    @property
     def speed(self) -> float:
         """Vibration-free speed in rad/s at the latest sample."""
         return float(self.x[0])
@@ -115,7 +127,7 @@ class FreeRunningModel:
         if commands.size == 0:
             return out
         u0 = float(commands[0]) if self._u is None else self._u
-        self._u = float(_foh_steps(self.x, self.phi, self.gamma0, self.gamma1, u0, commands, out))
+        self._u = float(foh_steps(self.x, self.phi, self.gamma0, self.gamma1, u0, commands, out))
         if not np.all(np.isfinite(out)):
             raise FloatingPointError("reference model became non-finite")
         return out
