@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sommer_twin.cosim.steppers import DEFAULT_EXCHANGE_RATE_HZ
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -77,7 +79,7 @@ def test_lockstep_run_round_trips(ros_env):
         made["rec"].close()
     limit = int(t_end * 1e9)
     published = {t: [m for m in msgs if _stamp(m) <= limit] for t, msgs in made["probe"].got.items()}
-    assert len(published["/motor/state"]) == 1001  # k = 0 .. 1000
+    assert len(published["/motor/state"]) == round(t_end * DEFAULT_EXCHANGE_RATE_HZ) + 1  # k = 0 .. 250
     ts = typestore()
     with Reader(bag) as reader:
         conns = {c.topic: c for c in reader.connections}
@@ -146,7 +148,7 @@ def test_kill_9_recorder_loses_at_most_one_second(ros_env):
     with Reader(bag) as reader:
         conns = [c for c in reader.connections if c.topic == "/rotor/state"]
         times = [t for _, t, _ in reader.messages(conns)]
-    assert times[0] == 0 and np.all(np.diff(times) == 1_000_000)  # nothing lost before the last chunk
+    assert times[0] == 0 and np.all(np.diff(times) == round(1e9 / DEFAULT_EXCHANGE_RATE_HZ))  # nothing lost before the last chunk
     lost = published - times[-1] * 1e-9
     print(f"kill -9: published {published:.3f} s, bag ends {times[-1] * 1e-9:.3f} s, lost {lost:.3f} s")
     assert lost <= 1.0

@@ -453,3 +453,54 @@ def test_a_join_announcement_is_a_joint_state_and_no_mirror_is_taken_for_one():
     stamped = JointStateEncoder(("joining",), 0, 0, 0, frame_id="x").encode(1_000_000, (), ())
     assert decode_announcement(other) is None and decode_announcement(stamped) is None
     assert decode_announcement(b"\x00\x01\x00\x00") is None
+
+
+def test_the_armature_joint_and_the_record_instants_on_the_wire():
+    """In the armature coupling rotor/state carries the structure's armature current as the
+    velocity of a joint after the spin joints (what ROS tools read), the motor's mirror of it
+    carries it too, the rows of rotor/samples take it instead of the motor's prediction, and
+    a state message of a record instant between two exchanges is the record's alone (no
+    warning, nothing to step on); one off every grid is still refused."""
+    from sommer_twin.cosim.steppers import ExchangeClock, MotorSample, MotorStepper, StructureStepper
+    from sommer_twin.interface.samples import (RECORD_ONLY, MotorStateCodec, PeriodRows, RotorMirror, RotorStateCodec,
+                                               decode_motor_state, decode_rotor_mirror, decode_shaft_speed,
+                                               rotor_joints)
+    from sommer_twin.simulation.scenario import load_scenario
+
+    sc = load_scenario("first_kind_torsional", ["drive.kind=motor"])
+    model, clock = sc.model, ExchangeClock.from_rate(250.0)
+    motor, rotor = MotorStepper(sc, clock), StructureStepper(sc, clock)
+    motor.supply.schedule([0.0], [1330.0])
+    m, r = motor.start(), rotor.start()
+    for k in range(10):
+        m, r = motor.step(k, r), rotor.step(k, m)
+    assert rotor_joints(model, True) == ("input_shaft", "output_shaft", "armature")
+    state, whirl = RotorStateCodec(model, "rotor_node/1", armature=True).encode(r, clock.ns(r.k))
+    msg = deserialize_message(state, JointState)
+    assert list(msg.name) == ["input_shaft", "output_shaft", "armature"]
+    assert list(msg.velocity) == [*r.joint_velocity, r.armature_current] and r.armature_current != m.current
+    assert list(msg.position)[-1] == 0.0 and list(msg.effort)[-1] == 0.0
+    assert decode_shaft_speed(state, clock.period_ns)[1].shaft_speed == r.shaft_speed  # the first joint still
+    plain, _ = RotorStateCodec(model, "rotor_node/1").encode(r, clock.ns(r.k))
+    assert list(deserialize_message(plain, JointState).name) == ["input_shaft", "output_shaft"]
+    # the motor mirrors every joint it got; the rotor reads its state and current back
+    n = len(rotor_joints(model, True))
+    pos, vel, eff = tuple(msg.position), tuple(msg.velocity), tuple(msg.effort)
+    mirror = RotorMirror(model, "motor_node/1", armature=True).encode(clock.ns(r.k), pos, vel, eff, *r.whirl_state())
+    k, jp, jv, wp, wv = decode_rotor_mirror(mirror, clock.period_ns, n)
+    own = list(model.state_from_topics(jp[:-1], jv[:-1], wp, wv)) + [jv[-1]]
+    assert k == r.k and own == list(r.state) + [r.armature_current]
+    # the rows of rotor/samples: the rotor's own current
+    rows = PeriodRows(1, own_current=True)
+    assert rows.motor(0, 1330.0, 99.0) is None
+    assert rows.own(0, (1.0, 2.0), (0.1,), 7.5) == [0, 1330.0, 7.5, 1.0, 2.0, 0.1]
+    # a record instant between exchanges, on the 1 kHz grid, and one off every grid
+    record_ns = clock.period_ns // 4
+    for offset, want in ((record_ns, RECORD_ONLY), (2 * record_ns, RECORD_ONLY), (123, None)):
+        between, _ = RotorStateCodec(model, "rotor_node/1", armature=True).encode(r, clock.ns(r.k) + offset)
+        assert decode_shaft_speed(between, clock.period_ns, record_ns) is want
+        assert decode_shaft_speed(between, clock.period_ns) is None  # no record asked for: off-grid
+        raw = MotorStateCodec("motor_node/1").encode(MotorSample(0, 0.0, 0.0, 0.0, 1.0, 2.0, 3.0, 4.0),
+                                                     clock.ns(r.k) + offset)
+        assert decode_motor_state(raw, clock.period_ns, record_ns) is want
+    assert decode_shaft_speed(b"\x00\x01garbage", clock.period_ns, record_ns) is None

@@ -14,7 +14,7 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
 from rosgraph import ROOT, isolate
-from sommer_twin.interface.parameters import NODE_PARAMETERS
+from sommer_twin.interface.parameters import NODE_PARAMETERS, parameter_spec
 from sommer_twin.interface.topics import NODES
 from sommer_twin.nodes.graph import InProcessTwin
 
@@ -113,7 +113,7 @@ def test_what_fixes_the_run_is_read_only_and_says_why(twin):
         result = client.set(name, value)
         assert not result.successful and "read-only" in result.reason.lower(), (name, result.reason)
         assert client.describe(name).read_only, name
-    assert twin.motor.clock_grid.step == 0.001  # unchanged
+    assert twin.motor.clock_grid.rate_hz == parameter_spec("motor_node", "exchange_rate_hz").default  # unchanged
     d = motor.describe("max_voltage")
     assert not d.read_only and "[V]" in d.description and "> 0" in d.additional_constraints
     d = rotor.describe("structure.external_damping")

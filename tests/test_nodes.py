@@ -1,6 +1,7 @@
-"""The ROS 2 node set: step responses, determinism, fidelity, one vs three processes.
+"""The ROS 2 node set: step responses, determinism, fidelity, one vs three and five processes.
 
-Graphs run on ROS domain 31 (in-process, EventsExecutor) and 32 (processes), with
+Graphs run at the nodes' default rates (the armature coupling at 250 Hz) unless a test
+asks for others, on ROS domain 31 (in-process, EventsExecutor) and 32 (processes), with
 localhost discovery and temporary log directories.
 """
 import math
@@ -13,6 +14,7 @@ from rclpy.experimental import EventsExecutor
 
 from rosgraph import Collector, isolate, node_process, spin_until
 from sommer_twin.cosim.run import cosimulate
+from sommer_twin.cosim.steppers import DEFAULT_EXCHANGE_RATE_HZ
 from sommer_twin.interface import topics as itf
 from sommer_twin.nodes.graph import InProcessTwin
 from sommer_twin.ros.topics import create_subscription
@@ -21,11 +23,19 @@ from sommer_twin.simulation.transient import simulate
 from sommer_twin.tools.launch import twin_params_file
 
 DOMAIN = 31
+#: Hz, the state topics' rate at the defaults (every exchange)
+RATE = DEFAULT_EXCHANGE_RATE_HZ
 
 
 @pytest.fixture(autouse=True)
 def _isolated():
     isolate(DOMAIN)
+
+
+def instants(duration, **node_parameters) -> int:
+    """State messages per topic of a run of ``duration`` s (t = 0 included)."""
+    rate = node_parameters.get("state_rate_hz") or node_parameters.get("exchange_rate_hz", RATE)
+    return int(round(duration * rate)) + 1
 
 
 def run_graph(scenario, volts, duration, overrides=None, **node_parameters):
@@ -42,7 +52,7 @@ def run_graph(scenario, volts, duration, overrides=None, **node_parameters):
                        domain_id=DOMAIN) as twin:
         twin.run_until(duration, timeout=120)
         c = holder["c"]
-        n = int(round(duration * 1000)) + 1
+        n = instants(duration, **node_parameters)
         spin_until(twin.executor, lambda: all(len(v) >= n for v in c.data.values()), 10.0)
         assert not twin.failed
         return {k: list(v) for k, v in c.data.items()}, twin.rotor.rotor.state.copy()
@@ -68,7 +78,7 @@ def test_second_kind_step_responses(volts, expect):
     # every exchange instant published once, in order, on every topic
     for topic, samples in data.items():
         stamps = [s[0] for s in samples]
-        assert stamps == sorted(stamps) and len(stamps) == len(set(stamps)) == 30001, topic
+        assert stamps == sorted(stamps) and len(stamps) == len(set(stamps)) == instants(30.0), topic
 
 
 @pytest.mark.parametrize("scenario, command, low, high", [
@@ -93,45 +103,112 @@ def test_other_scenarios_step_responses_match_monolithic(scenario, command, low,
     assert np.array_equal(state, ref.states[-1, :-1])
 
 
-def test_deterministic_and_equal_to_cosimulation():
-    a, sa = run_graph("second_kind", 60.0, 3.0)
-    b, sb = run_graph("second_kind", 60.0, 3.0)
+@pytest.mark.parametrize("node_parameters", [
+    {}, {"state_rate_hz": 1000.0}, {"exchange_rate_hz": 1000.0, "coupling": "extrapolated"},
+], ids=["defaults", "1kHz-record", "extrapolated-1kHz"])
+def test_deterministic_and_equal_to_cosimulation(node_parameters):
+    """Run after run the same record, value for value the plain loop's: at the defaults,
+    with the 1 kHz record between the 250 Hz exchanges, and in the torque extrapolation at
+    1 kHz (rotor/state without the armature joint, the current the motor's)."""
+    a, sa = run_graph("second_kind", 60.0, 3.0, **node_parameters)
+    b, sb = run_graph("second_kind", 60.0, 3.0, **node_parameters)
     assert a == b and np.array_equal(sa, sb)
-    ref = cosimulate(load_scenario("second_kind"), 60.0, duration=3.0)
+    ref = cosimulate(load_scenario("second_kind"), 60.0, duration=3.0, **node_parameters)
+    assert len(a[itf.ROTOR_STATE]) == ref.time.size == instants(3.0, **node_parameters)
+    assert [s[0] for s in a[itf.ROTOR_STATE]] == np.round(ref.time * 1e9).astype(np.int64).tolist()
     speeds = [s[2][0] for s in a[itf.ROTOR_STATE]]
     assert speeds == list(ref.states[:, 5])
-    current = [s[2][0] for s in a[itf.MOTOR_STATE]]
+    whirl = [list(s[1]) for s in a[itf.ROTOR_WHIRL]]
+    assert whirl == ref.states[:, :2].tolist()
+    volts = [s[3][0] for s in a[itf.MOTOR_STATE]]
+    assert volts == list(ref.command)
+    if node_parameters.get("coupling") == "extrapolated":
+        assert all(len(s[2]) == 1 for s in a[itf.ROTOR_STATE])
+        current = [s[2][0] for s in a[itf.MOTOR_STATE]]
+    else:  # the twin's current: the rotor's armature joint (motor/state's is the motor's prediction)
+        current = [s[2][1] for s in a[itf.ROTOR_STATE]]
     assert current == list(ref.states[:, 6])
 
 
-def test_three_processes_equal_one_process(tmp_path):
-    """clock_node, motor_node and rotor_node as separate processes publish the same
-    values as the in-process graph (compared after decoding, never as bytes)."""
-    duration = 2.0
-    one, _ = run_graph("second_kind", 60.0, duration)
+#: the supervised run of the process test: captured at 60 V, a 130 rad/s target at 1 s (the dip, the
+#: boost through the zone, the descent); a detector slowed by a loaded machine must not look stale
+#: (a wall-clock rule) and change what the supervisor decides
+SUPERVISED = {"speed_target": 130.0, "speed_target_time": 1.0, "detector_timeout": 60.0}
+#: what the supervisor decides, per status: its instant and these values (not its identity, a random token)
+DECISION_KEYS = ("mode", "outcome", "plan", "command", "attempt", "commands_sent", "safe_command")
+
+
+def _decisions(statuses) -> list:
+    return [(stamp, tuple(values.get(k) for k in DECISION_KEYS)) for stamp, values in statuses]
+
+
+def _status_probe(context, statuses):
+    from rclpy.node import Node
+
+    from sommer_twin.ros.diagnostics import read_status
+
+    node = Node("status_probe", context=context)
+    create_subscription(node, itf.SUPERVISOR_STATUS, lambda m: statuses.append(read_status(m)[::4]))
+    return node
+
+
+def _one_process(duration, supervised, node_parameters):
+    """The state topics and the supervisor's decisions of the graph in one process."""
+    holder, statuses = {}, []
+    extra = [lambda ctx: holder.setdefault("c", Collector(ctx))]
+    if supervised:
+        extra.append(lambda ctx: _status_probe(ctx, statuses))
+    with InProcessTwin("second_kind", node_parameters=node_parameters, extra_nodes=extra, domain_id=DOMAIN,
+                       supervised=supervised) as twin:
+        twin.run_until(duration, timeout=300)
+        n, last = instants(duration, **node_parameters), int(round(duration / 0.02))
+        assert spin_until(twin.executor, lambda: all(len(v) >= n for v in holder["c"].data.values())
+                          and (not supervised or (statuses and statuses[-1][0] >= last * 20_000_000)), 30.0)
+        return {k: list(v) for k, v in holder["c"].data.items()}, _decisions(statuses)
+
+
+@pytest.mark.parametrize("supervised", [False, True], ids=["three", "five"])
+def test_node_processes_equal_one_process_bit_for_bit(tmp_path, supervised):
+    """clock_node, motor_node and rotor_node -- and capture_detector_node and
+    supervisor_node, the motor in supervised lockstep -- as separate processes publish the
+    same record as the graph in one process, value for value (decoded, never as bytes), and
+    the supervisor decides the same at the same instants; /clock follows at 50 Hz."""
+    duration = 6.0 if supervised else 2.0
+    params = {"voltage_profile": [0.0, 60.0], "stop_time": duration, **(SUPERVISED if supervised else {})}
+    one, decided = _one_process(duration, supervised, dict(params))
+    if supervised:  # the supervisor acted: captured, a plan, commands sent at control instants
+        assert any(values[2] for _, values in decided) and int(decided[-1][1][5]) >= 2, decided[-1]
     env = isolate(32)
-    params = twin_params_file(tmp_path / "p.yaml", "second_kind", None,
-                               {"voltage_profile": [0.0, 60.0], "stop_time": duration})
+    if supervised:
+        params["supervised"] = True
+    params_file = twin_params_file(tmp_path / "p.yaml", "second_kind", None, params)
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=32)
-    procs = []
+    procs, statuses = [], []
+    modules = ["clock_node", "motor_node", "rotor_node"] + (["capture_detector_node", "supervisor_node"]
+                                                             if supervised else [])
     try:
         collector = Collector(context, topics=(itf.MOTOR_STATE, itf.ROTOR_STATE, itf.ROTOR_WHIRL),
                               typed=(itf.ROTOR_STATE,))
         ex = EventsExecutor(context=context)
         ex.add_node(collector)
+        if supervised:
+            ex.add_node(_status_probe(context, statuses))
         clock_seen = []
 
-        create_subscription(collector, itf.CLOCK, lambda m: clock_seen.append(m.clock.sec + m.clock.nanosec * 1e-9))
-        for mod in ("sommer_twin.nodes.clock_node", "sommer_twin.nodes.motor_node", "sommer_twin.nodes.rotor_node"):
-            procs.append(node_process(mod, params, env))
-        n = int(round(duration * 1000)) + 1
+        create_subscription(collector, itf.CLOCK, lambda m: clock_seen.append(m.clock.sec * 1_000_000_000
+                                                                               + m.clock.nanosec))
+        for mod in modules:
+            procs.append(node_process(f"sommer_twin.nodes.{mod}", params_file, env))
+        n, last = instants(duration), int(round(duration / 0.02))
         ok = spin_until(ex, lambda: all(len(v) >= n for v in collector.data.values())
-                        and clock_seen and max(clock_seen) >= duration - 1e-6, 90.0)
+                        and clock_seen and max(clock_seen) >= duration * 1e9 - 1
+                        and (not supervised or (statuses and statuses[-1][0] >= last * 20_000_000)), 180.0)
         assert ok, ({k: len(v) for k, v in collector.data.items()}, max(clock_seen, default=None))
         for topic in one:
             assert collector.data[topic][:n] == one[topic][:n], topic
-        assert clock_seen and max(clock_seen) == pytest.approx(duration, abs=1e-3)
+        assert _decisions(statuses) == decided
+        assert clock_seen == list(range(0, int(duration * 1e9) + 1, 20_000_000))  # every 0.02 s, none between
         ex.shutdown()
         collector.destroy_node()
     finally:
@@ -159,7 +236,7 @@ def test_real_time_factor_paces_simulated_time():
     # pacing holds simulated time back to 2x the wall clock since the pace began: never
     # ahead of it (a twin that fell behind on a loaded machine may catch up, never overtake;
     # how close to 2x a machine gets is a benchmark figure, bench/bench_graph.py)
-    assert len(ahead) > 1000 and max(ahead) <= 1e-3 + 1e-9, max(ahead)
+    assert len(ahead) > 250 and max(ahead) <= 1e-3 + 1e-9, max(ahead)
 
 
 def test_namespaced_twin_keeps_to_its_namespace():
@@ -177,9 +254,9 @@ def test_namespaced_twin_keeps_to_its_namespace():
     with InProcessTwin("second_kind", node_parameters={"voltage_profile": [0.0, 40.0], "stop_time": 0.5},
                        extra_nodes=[collectors, outsider], domain_id=DOMAIN, namespace="twin_a") as twin:
         twin.run_until(0.5, timeout=60)
-        spin_until(twin.executor, lambda: len(holder["in"].data[itf.ROTOR_STATE]) >= 501, 10.0)
+        spin_until(twin.executor, lambda: len(holder["in"].data[itf.ROTOR_STATE]) >= instants(0.5), 10.0)
         assert twin.rotor.get_namespace() == "/twin_a"
-        assert len(holder["in"].data[itf.ROTOR_STATE]) == 501
+        assert len(holder["in"].data[itf.ROTOR_STATE]) == instants(0.5)
         assert holder["out"].data[itf.ROTOR_STATE] == []
 
 

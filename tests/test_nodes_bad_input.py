@@ -14,6 +14,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy
 from std_msgs.msg import Float64
 
 from rosgraph import ROOT, Collector, isolate, node_process, spin_until
+from sommer_twin.cosim.steppers import DEFAULT_EXCHANGE_RATE_HZ
 from sommer_twin.interface import topics as itf
 from sommer_twin.nodes.graph import InProcessTwin
 from sommer_twin.tools.launch import twin_params_file
@@ -81,7 +82,7 @@ def test_commands_beyond_max_voltage_are_limited(capfd):
 def test_commands_faster_than_slew_limit_are_slewed(capfd):
     volts, target, err = _run_with_commands([90.0], {"max_slew_v_per_s": 20.0}, capfd, settle=1.0)
     steps = [b - a for a, b in zip(volts, volts[1:])]
-    assert max(steps) <= 20.0 * 1e-3 + 1e-12
+    assert max(steps) <= 20.0 / DEFAULT_EXCHANGE_RATE_HZ + 1e-12  # V per exchange at 20 V/s
     assert volts[-1] < 90.0 and target == 90.0
     assert "exceeds max_slew_v_per_s" in err
 
@@ -100,8 +101,9 @@ def test_divergence_stops_with_error_and_no_nan():
         c = holder["c"]
         # the collector may match after the fast run has already stopped: the state topics'
         # transient-local history still brings every published sample
-        expected = int(round(reached * 1000)) + 1
-        spin_until(twin.executor, lambda: c.diagnostics and len(c.data[itf.ROTOR_STATE]) >= expected, 10.0)
+        expected = int(round(reached * DEFAULT_EXCHANGE_RATE_HZ)) + 1
+        spin_until(twin.executor, lambda: c.diagnostics and all(len(c.data[t]) >= expected
+                                                                for t in (itf.ROTOR_STATE, itf.ROTOR_WHIRL)), 10.0)
         assert c.diagnostics, "no diagnostics published"
         status = c.diagnostics[-1].status[0]
         assert status.level == b"\x02" and "whirl" in status.message and "whirl_limit" in status.message

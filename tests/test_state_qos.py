@@ -2,7 +2,7 @@
 
 A reader in its own process (as ``ros2 topic echo`` or a recorder) that joins late with
 the publishers' own QoS (reliable, transient-local, depth 10,000) receives the last
-10 s: exactly the 10,000 exchange instants of the history when the twin has stopped,
+10,000 messages (10 s at the 1 kHz exchange these tests run, 40 s at the default 250 Hz): exactly the 10,000 exchange instants of the history when the twin has stopped,
 and the last 10 s then everything while it runs at real time (under load the oldest of
 that backlog can slide out of the writer's history before it is sent; nothing published
 after the reader matched is lost).  A reader
@@ -26,12 +26,14 @@ from sommer_twin.nodes.graph import InProcessTwin
 DOMAIN = 128
 STOP = 11.0  # s of simulated time: past the 10 s history (reached as fast as it goes)
 MS = 1_000_000
+#: the history is 10,000 messages (40 s at the default 250 Hz): a 1 kHz exchange makes it 10 s here
+RATE = {"exchange_rate_hz": 1000.0}
 
 
 @pytest.fixture(scope="module")
 def twin():
     isolate(DOMAIN)
-    with InProcessTwin("second_kind", node_parameters={"real_time_factor": 0.0, "stop_time": STOP},
+    with InProcessTwin("second_kind", node_parameters={"real_time_factor": 0.0, "stop_time": STOP, **RATE},
                        domain_id=DOMAIN) as t:
         assert t.spin_until(lambda: t.motor.lockstep.finished and t.rotor.lockstep.finished, 120)
         yield t

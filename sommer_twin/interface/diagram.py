@@ -127,8 +127,9 @@ def node_graph_block() -> str:
     unrecorded = [t.name for t in TOPICS if t.qualified not in RECORDED_TOPICS]
     bridged = [t.name for t in TOPICS if t.qualified in BRIDGED_TOPICS]
     legend = (f"Thick arrows: the reader waits for it; plain: it reads every message; dotted: it reads "
-              f"the topic only at times.  Rates at the default `exchange_rate_hz` (1000) and "
-              f"`control_period` (0.02 s).  Besides the arrows, `recorder_node` records every topic but "
+              f"the topic only at times.  Rates at the defaults `exchange_rate_hz` (250), `state_rate_hz` "
+              f"(0: every exchange), `clock_rate_hz` (50) and `control_period` (0.02 s): "
+              f"[docs/timing.md](docs/timing.md), \"Rates\".  Besides the arrows, `recorder_node` records every topic but "
               f"{', '.join(f'`{n}`' for n in unrecorded)}, and `rerun_bridge_node` draws "
               f"{', '.join(f'`{n}`' for n in bridged)}.")
     return "\n".join([mermaid(), "", textwrap.fill(legend, 90, break_on_hyphens=False, break_long_words=False),

@@ -105,20 +105,36 @@ def _p(*args, **kwargs) -> ParameterSpec:
     return ParameterSpec(*args, **kwargs)
 
 
-EXCHANGE_RATE = _p("exchange_rate_hz", 1000.0, "Hz", "rate of the motor/rotor exchange: the lockstep's "
-                   "time grid (every node of a twin must use the same)", low=0.0, low_open=True)
+#: the rates (docs/timing.md, "Rates"): the exchange, the state topics' record, /clock -- 250 Hz is the
+#: fidelity table's (sommer_twin.cosim.steppers.DEFAULT_EXCHANGE_RATE_HZ is the same number)
+EXCHANGE_RATE = _p("exchange_rate_hz", 250.0, "Hz", "rate of the motor/rotor exchange: the lockstep's time grid "
+                   "(every node of a twin must use the same); costs per exchange a step of each side and a "
+                   "motor/state, rotor/state and rotor/whirl message; 250 Hz holds every escape threshold of "
+                   "docs/timing.md's table to the monolithic kernel's (armature coupling)", low=0.0, low_open=True)
+STATE_RATE = _p("state_rate_hz", 0.0, "Hz", "rate of the state topics (motor/state, rotor/state, rotor/whirl), "
+                "the twin's record: 0 (default) every exchange; a whole multiple of exchange_rate_hz (1000 at 250 "
+                "Hz: the 1 kHz record) adds the integration's own states between exchanges (every exchange is on "
+                "them still: the peer steps on it); costs each state topic a message per record instant and "
+                "each side (m - 1)/2 intervals of RK4 work per exchange for m instants per exchange", low=0.0)
+CLOCK_RATE = _p("clock_rate_hz", 50.0, "Hz", "rate of /clock (for tools on use_sim_time and the recorder; the "
+                "lockstep, the detector and the supervisor do not read it): its period a whole number of exchange "
+                "intervals; 50 Hz, one per control period, and at the stop time; costs a message per period",
+                low=0.0, low_open=True)
+COUPLING = _p("coupling", "armature", "", "what the structure takes from the drive: 'armature' (default; it "
+              "integrates the armature circuit under the motor's extrapolated terminal voltage, rotor/state carrying "
+              "its armature current) or 'extrapolated' (the motor's extrapolated torque)")
 CONTROL_PERIOD = _p("control_period", 0.02, "s", "period of the detector's statuses and the supervisor's "
                     "decisions (a whole number of exchanges)", low=0.0, low_open=True)
 SCENARIO_FILE = _p("scenario_file", "", "", "the scenario: a name in the package's config/ or a YAML path "
                    "(default second_kind); the scenario's keys override it")
 #: the supervision nodes' work has a control period of slack (the motor waits for the status of
 #: t_c only at t_c + control_period), the motor/rotor pair's none: a niceness lets the scheduler
-#: prefer the pair.  Off by default: measured side by side it did not speed the five-process
-#: graph (0.84 at 0 and at 10), and on a machine busy with other work a niced supervisor is the
-#: one starved (a second supervisor then published before standing by)
+#: prefer the pair.  Off by default: it does not speed the five-process graph
+#: (bench/bench_graph.py measures it), and on a machine busy with other work a niced
+#: supervisor is the one starved.
 PROCESS_NICENESS = _p("process_niceness", 0, "", "Unix niceness this node's process lowers itself to when "
                       "the node runs alone in it (ros2 run, ros2 launch, sommer-twin up; never in a process "
-                      "shared with other nodes): its work has a control period of slack, the 1 kHz motor/rotor "
+                      "shared with other nodes): its work has a control period of slack, the motor/rotor "
                       "pair's none, so on a busy machine the pair keeps the CPU; 0 (default) leaves the process as started",
                       low=0, high=19, integer=True)
 
@@ -126,11 +142,15 @@ TIMING = _p("timing", "twin", "", "'twin': the lockstep twin (rotor/samples, the
             "machine on its own clock (its JointState topics; the supervisor sends motor/voltage_cmd every "
             "control period and never waits)")
 
+STOP_TIME = _p("stop_time", 0.0, "s", "simulated time at which the node stops stepping (0: never)", runtime=True,
+               low=0.0)
+
 LOCKSTEP = (
     EXCHANGE_RATE,
+    STATE_RATE,
     _p("extrapolation_order", 2, "", "order of the peer variable's extrapolation over an exchange "
        "(0 hold, 1 linear, 2 quadratic)", low=0, high=2, integer=True),
-    _p("stop_time", 0.0, "s", "simulated time at which the node stops stepping (0: never)", runtime=True, low=0.0),
+    STOP_TIME,
     _p("real_time_factor", 0.0, "", "pace: simulated seconds per wall-clock second (0: as fast as the "
        "peer allows)", runtime=True, low=0.0),
     _p("peer_timeout", 2.0, "s", "wall-clock silence of the peer before a warning (and before a "
@@ -166,9 +186,12 @@ NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
     ),
     "rotor_node": LOCKSTEP + (
         _p("model", None, "", "structure model (default: the scenario's structure.model)", kind="string"),
+        COUPLING,
         CONTROL_PERIOD,
     ),
-    "clock_node": (EXCHANGE_RATE,),
+    "clock_node": (EXCHANGE_RATE, CLOCK_RATE,
+                   _p("stop_time", 0.0, "s", "the lockstep pair's stop time (0: never): its last instant gets a "
+                      "/clock too", runtime=True, low=0.0)),
     "capture_detector_node": (
         EXCHANGE_RATE, CONTROL_PERIOD, SCENARIO_FILE, PROCESS_NICENESS,
         _p("measurement_noise", 0.0, "", "sensor noise: multiplicative Gaussian noise on every measured "

@@ -2,13 +2,19 @@
 
 ``motor/state`` carries a :class:`~sommer_twin.cosim.steppers.MotorSample`; ``rotor/state``
 and ``rotor/whirl`` carry a :class:`~sommer_twin.cosim.steppers.RotorSample` (layouts in
-:mod:`sommer_twin.interface.topics`).  Stamps are the exchange instants in ns of simulated
-time; ``header.frame_id`` is the publishing node's identity (``name/token``), so a peer
-takes one publisher's samples only.  A message off the exchange grid or malformed decodes
-to None.  The mirrors ``motor/last_state`` and ``rotor/last_state`` carry the same
-samples for a node that restarts into a running twin; a node that starts and waits for
-its peer says so there (:func:`encode_announcement`: a JointState stamped 0 with the one
-name ``joining``, or ``started`` once it steps, and no values).
+:mod:`sommer_twin.interface.topics`).  In the armature coupling ``rotor/state`` has one
+joint after the spin joints, :data:`ARMATURE_JOINT`, whose velocity is the armature
+current i_a the structure integrates (A; position and effort 0): the twin's current,
+of which ``motor/state``'s is the motor's prediction.  Stamps are the record instants in
+ns of simulated time: the exchange instants, and with a ``state_rate_hz`` above the
+exchange rate the instants between them (:data:`RECORD_ONLY`: the record's alone, which
+the peer does not step on); ``header.frame_id`` is the publishing node's identity
+(``name/token``), so a peer takes one publisher's samples only.  A message off the
+exchange grid or malformed decodes to None.  The mirrors ``motor/last_state`` and
+``rotor/last_state`` carry the same samples (the armature joint included) for a node that
+restarts into a running twin; a node that starts and waits for its peer says so there
+(:func:`encode_announcement`: a JointState stamped 0 with the one name ``joining``, or
+``started`` once it steps, and no values).
 """
 from __future__ import annotations
 
@@ -23,9 +29,23 @@ from .cdr import (JointStateEncoder, decode_stamp_ns, float64_array_at, joint_st
                   unpack_joint_state)
 from .topics import MOTOR_JOINTS
 
-__all__ = ["SamplesCodec", "PeriodRows", "exchange_index_ns", "stamp_and_identity", "MotorStateCodec", "RotorStateCodec", "decode_motor_state", "decode_shaft_speed",
-           "RotorMirror", "decode_rotor_mirror", "RecentMessages", "ANNOUNCEMENTS", "encode_announcement",
-           "decode_announcement"]
+__all__ = ["SamplesCodec", "PeriodRows", "exchange_index_ns", "stamp_and_identity", "MotorStateCodec", "RotorStateCodec",
+           "decode_motor_state", "decode_shaft_speed", "RotorMirror", "decode_rotor_mirror", "RecentMessages",
+           "ANNOUNCEMENTS", "encode_announcement", "decode_announcement", "ARMATURE_JOINT", "rotor_joints",
+           "RECORD_ONLY"]
+
+#: the joint of ``rotor/state`` (after the spin joints, armature coupling) whose velocity is the
+#: armature current the structure integrates, A -- the name ``motor/state`` gives the circuit
+ARMATURE_JOINT = MOTOR_JOINTS[0]
+#: what the peer decoders return for a message of a record instant between two exchanges (the
+#: state topics at a ``state_rate_hz`` above the exchange rate): the record's alone, not stepped on
+RECORD_ONLY = "record only"
+
+
+def rotor_joints(model, armature: bool) -> tuple:
+    """The joint names of ``rotor/state``: the model's spin joints (drive shaft first), then
+    :data:`ARMATURE_JOINT` in the armature coupling (``armature``)."""
+    return tuple(model.spin_joints) + ((ARMATURE_JOINT,) if armature else ())
 
 
 def exchange_index_ns(stamp_ns: int, period_ns: int) -> int | None:
@@ -47,10 +67,12 @@ class MotorStateCodec:
 
 
 class RotorStateCodec:
-    """``rotor/state`` (spin joints) and ``rotor/whirl`` (whirl coordinates) of one model."""
+    """``rotor/state`` (spin joints; then the armature joint with ``armature``) and
+    ``rotor/whirl`` (whirl coordinates) of one model."""
 
-    def __init__(self, model, frame_id: str = ""):
-        spin, whirl = model.spin_joints, model.whirl_names
+    def __init__(self, model, frame_id: str = "", armature: bool = False):
+        spin, whirl = rotor_joints(model, armature), model.whirl_names
+        self.armature = bool(armature)
         self._state = JointStateEncoder(spin, len(spin), len(spin), len(spin), frame_id=frame_id)
         self._whirl = JointStateEncoder(whirl, len(whirl), len(whirl), 0, frame_id=frame_id)
 
@@ -58,10 +80,13 @@ class RotorStateCodec:
         """(``rotor/state`` payload, ``rotor/whirl`` payload)."""
         pos, vel, eff = sample.joint_state()
         wpos, wvel = sample.whirl_state()
-        return self.encode_arrays(stamp_ns, pos, vel, eff, wpos, wvel)
+        return self.encode_arrays(stamp_ns, pos, vel, eff, wpos, wvel, sample.armature_current)
 
-    def encode_arrays(self, stamp_ns: int, pos, vel, eff, wpos, wvel) -> tuple[bytes, bytes]:
-        """The same from the sample's topic arrays (derived once by the caller)."""
+    def encode_arrays(self, stamp_ns: int, pos, vel, eff, wpos, wvel, current: float = math.nan) -> tuple[bytes, bytes]:
+        """The same from the sample's topic arrays (derived once by the caller) and its
+        armature current (A, the armature joint's velocity; ignored without it)."""
+        if self.armature:
+            pos, vel, eff = pos + (0.0,), vel + (current,), eff + (0.0,)
         return self._state.encode(stamp_ns, pos, vel, eff), self._whirl.encode(stamp_ns, wpos, wvel)
 
 
@@ -98,11 +123,21 @@ def _decode_on_grid(buf, period_ns: int):
     return k, stamp_ns, v[p:p + np_], v[w:w + nv], v[e:e + ne], f.frame_id
 
 
-def decode_motor_state(buf, period_ns: int):
-    """``(k, MotorSample, identity)`` from raw ``motor/state``, or None if malformed or off-grid."""
+def _off_grid(buf, period_ns: int, record_ns: int | None):
+    """:data:`RECORD_ONLY` if ``buf`` is a well-formed JointState stamped on the record grid
+    (``record_ns``) between two exchange instants, else None (malformed or off every grid)."""
+    if not record_ns or record_ns >= period_ns:
+        return None
+    got = stamp_and_identity(buf)
+    return RECORD_ONLY if got is not None and got[0] % record_ns == 0 else None
+
+
+def decode_motor_state(buf, period_ns: int, record_ns: int | None = None):
+    """``(k, MotorSample, identity)`` from raw ``motor/state``; :data:`RECORD_ONLY` for a
+    record instant between exchanges (``record_ns`` apart, ns), None if malformed or off-grid."""
     got = _on_grid(buf, period_ns)
     if got is None:
-        return None
+        return _off_grid(buf, period_ns, record_ns)
     k, stamp_ns, f, v = got
     if min(f.counts) < 2:
         return None
@@ -110,11 +145,13 @@ def decode_motor_state(buf, period_ns: int):
     return k, MotorSample(k, stamp_ns * 1e-9, v[p], v[p + 1], v[w], v[w + 1], v[e], v[e + 1]), f.frame_id
 
 
-def decode_shaft_speed(buf, period_ns: int):
-    """``(k, ShaftSample, identity)`` from raw ``rotor/state`` (its first joint), or None."""
+def decode_shaft_speed(buf, period_ns: int, record_ns: int | None = None):
+    """``(k, ShaftSample, identity)`` from raw ``rotor/state`` (its first joint);
+    :data:`RECORD_ONLY` for a record instant between exchanges (``record_ns`` apart, ns),
+    None if malformed or off-grid."""
     got = _on_grid(buf, period_ns)
     if got is None:
-        return None
+        return _off_grid(buf, period_ns, record_ns)
     k, stamp_ns, f, v = got
     if not f.counts[1]:
         return None
@@ -122,17 +159,20 @@ def decode_shaft_speed(buf, period_ns: int):
 
 
 class RotorMirror:
-    """``rotor/last_state``: one rotor sample, spin joints then whirl coordinates.
+    """``rotor/last_state``: one rotor sample, the joints of ``rotor/state`` (spin joints, and
+    the armature joint with ``armature``) then whirl coordinates.
 
-    ``positions`` = joint angles + whirl coordinates, ``velocities`` = joint speeds + whirl
-    rates, ``efforts`` = joint efforts (the layout the motor offers a restarted rotor).
+    ``positions`` = joint angles + whirl coordinates, ``velocities`` = joint speeds (and the
+    armature current, A) + whirl rates, ``efforts`` = joint efforts (the layout the motor
+    offers a restarted rotor).
     """
 
-    def __init__(self, model, frame_id: str = ""):
+    def __init__(self, model, frame_id: str = "", armature: bool = False):
         self.model = model
-        n_j, n_w = len(model.spin_joints), len(model.whirl_names)
+        joints = rotor_joints(model, armature)
+        n_j, n_w = len(joints), len(model.whirl_names)
         self.n_joints = n_j
-        self._encoder = JointStateEncoder(tuple(model.spin_joints) + tuple(model.whirl_names), n_j + n_w, n_j + n_w,
+        self._encoder = JointStateEncoder(joints + tuple(model.whirl_names), n_j + n_w, n_j + n_w,
                                           n_j, frame_id=frame_id)
 
     def encode(self, stamp_ns: int, joint_pos, joint_vel, joint_eff, whirl_pos, whirl_vel) -> bytes:
@@ -141,7 +181,9 @@ class RotorMirror:
 
 
 def decode_rotor_mirror(buf, period_ns: int, n_joints: int):
-    """``(k, joint_pos, joint_vel, whirl_pos, whirl_vel)`` of raw ``rotor/last_state``, or None."""
+    """``(k, joint_pos, joint_vel, whirl_pos, whirl_vel)`` of raw ``rotor/last_state``
+    (``n_joints`` the joints of ``rotor/state``: the armature joint's velocity, the
+    armature current, is the last of ``joint_vel`` in the armature coupling), or None."""
     got = _decode_on_grid(buf, period_ns)
     if got is None:
         return None
@@ -266,16 +308,19 @@ class SamplesCodec:
 class PeriodRows:
     """The rows of ``rotor/samples`` as the rotor steps (flat, :class:`SamplesCodec`'s layout).
 
-    Instant k's row joins the motor's sample k (terminal voltage, armature current) and the
-    rotor's own sample k (spin speeds, whirl coordinates), whichever comes second (the pair
-    steps concurrently).  :meth:`motor` and :meth:`own` return the data of a block when a
-    row ends a control period (k a multiple of ``n``; instant 0 alone first), else None.
-    After a gap in the own samples (a rejoin) the rows start again where they do: the
-    first block is then the rest of a period.
+    Instant k's row joins the motor's sample k (terminal voltage; armature current) and the
+    rotor's own sample k (spin speeds, whirl coordinates; in the armature coupling,
+    ``own_current``, the armature current it integrated, which is the twin's: the motor's
+    is its prediction), whichever comes second (the pair steps concurrently).  :meth:`motor`
+    and :meth:`own` return the data of a block when a row ends a control period (k a
+    multiple of ``n``; instant 0 alone first), else None.  After a gap in the own samples
+    (a rejoin) the rows start again where they do: the first block is then the rest of a
+    period.
     """
 
-    def __init__(self, n: int):
+    def __init__(self, n: int, own_current: bool = False):
         self.n = int(n)
+        self.own_current = bool(own_current)
         self._motor: dict = {}
         self._own: dict = {}
         self._rows: list = []
@@ -287,8 +332,9 @@ class PeriodRows:
             self._motor[k] = (voltage, current)
         return self._rows_done()
 
-    def own(self, k: int, speeds, whirl) -> list | None:
-        """The rotor published its sample ``k``."""
+    def own(self, k: int, speeds, whirl, current: float = math.nan) -> list | None:
+        """The rotor published its sample ``k`` (``current``: its armature current, A, the
+        row's with ``own_current``)."""
         if k > self._next:
             # the rotor steps to k only with the motor's sample k - 1, so the rows before k
             # were complete unless samples were missed (a rejoin, a restarted motor followed
@@ -297,14 +343,16 @@ class PeriodRows:
             self._motor = {j: m for j, m in self._motor.items() if j >= k}
             self._own = {}
         if k >= self._next:
-            self._own[k] = (speeds, whirl)
+            self._own[k] = (speeds, whirl, current)
         return self._rows_done()
 
     def _rows_done(self):
         block = None
         while self._next in self._motor and self._next in self._own:
             k = self._next
-            (v, i), (sp, wh) = self._motor.pop(k), self._own.pop(k)
+            (v, i), (sp, wh, own_i) = self._motor.pop(k), self._own.pop(k)
+            if self.own_current:
+                i = own_i
             rows = self._rows
             rows.append(k)
             rows.append(v)

@@ -23,7 +23,7 @@ __all__ = [
     "TOPICS", "STATE_TOPICS", "RECORDED_TOPICS", "BRIDGED_TOPICS", "MOTOR_JOINTS", "STAMPED_TYPES",
     "NODES", "GRAPH_NODES", "SUPERVISION_NODES", "MACHINE_NODES", "TWIN", "MACHINE", "Reader",
     "topic_spec", "qualified", "console_scripts",
-    "Reader", "PER_EXCHANGE", "PER_CONTROL_PERIOD", "ON_DEMAND", "ON_STALL", "TOOLS",
+    "Reader", "PER_EXCHANGE", "PER_CLOCK_PERIOD", "PER_CONTROL_PERIOD", "ON_DEMAND", "ON_STALL", "TOOLS",
 ]
 
 
@@ -46,15 +46,16 @@ class QosSpec:
 
 
 #: state topics: reliable, and transient-local so a late-joining peer still receives
-#: the start of a run; depth covers 10 s of simulated time at the default 1 kHz exchange
+#: the start of a run; depth 10,000 messages: 40 s of simulated time at the default 250 Hz, 10 s of
+#: a 1 kHz record (``state_rate_hz``)
 STATE_QOS = QosSpec(depth=10000, reliable=True, transient_local=True)
 #: commands: reliable, volatile (a command is for now, not for late joiners); the
 #: default QoS of ``ros2 topic pub`` matches
 COMMAND_QOS = QosSpec(depth=100, reliable=True, transient_local=False)
 #: /clock: reliable and transient-local, so a late joiner learns the present simulated time at
 #: once (compatible with rclpy's best-effort, volatile TimeSource); as deep as the state
-#: topics (10 s at 1 kHz), so a recorder gets every instant they have (a shallow history
-#: overwrites what a lagging reader has not yet acknowledged)
+#: topics (200 s at the default 50 Hz), so a recorder gets every instant they have (a shallow
+#: history overwrites what a lagging reader has not yet acknowledged)
 CLOCK_QOS = QosSpec(depth=10000, reliable=True, transient_local=True)
 #: events (diagnostics): reliable, volatile, a short queue
 EVENT_QOS = QosSpec(depth=10, reliable=True, transient_local=False)
@@ -83,9 +84,10 @@ TOOLS = "tools"
 #: how often the machine stand-in's sensors publish each stream (its ``sensor_rate_hz``)
 SENSOR_RATE = "500 Hz (the sensors' rate, jittered)"
 
-#: how often a topic carries a message, at the default ``exchange_rate_hz`` (1000) and
-#: ``control_period`` (0.02 s)
-PER_EXCHANGE = "1 kHz (every exchange)"
+#: how often a topic carries a message, at the default ``exchange_rate_hz`` (250),
+#: ``state_rate_hz`` (0: every exchange), ``clock_rate_hz`` (50) and ``control_period`` (0.02 s)
+PER_EXCHANGE = "250 Hz (every exchange; state_rate_hz: more)"
+PER_CLOCK_PERIOD = "50 Hz (every clock_rate_hz period of rotor/state, and its stop instant)"
 PER_CONTROL_PERIOD = "50 Hz (every control period)"
 ON_DEMAND = "on demand"
 ON_STALL = "once per stall (latched)"
@@ -187,10 +189,13 @@ MOTOR_STATE = TopicSpec(
 ROTOR_STATE = TopicSpec(
     "rotor/state", "sensor_msgs/msg/JointState", STATE_QOS, "rotor_node",
     "spin joints (spin; or input_shaft, output_shaft): position rad, velocity rad/s, effort = load "
-    "torque N·m (output shaft: its load-damping torque)", PER_EXCHANGE,
+    "torque N·m (output shaft: its load-damping torque); in the armature coupling then the joint armature: "
+    "velocity = the armature current A the structure integrates (the twin's; motor/state's is the motor's "
+    "prediction), position and effort 0", PER_EXCHANGE,
     (Reader("motor_node", waits="every exchange (lockstep): steps t_k -> t_k+1 only holding the rotor's "
                                 "sample of t_k"),
-     Reader("clock_node", waits="follows it: one /clock per rotor/state, at its stamp"), _MEASURED),
+     Reader("clock_node", waits="follows it: a /clock at the rotor/state of each clock_rate_hz period (and of "
+                                "the stop instant), at its stamp"), _MEASURED),
     machine_publisher="machine_node", machine_rate=SENSOR_RATE)
 ROTOR_WHIRL = TopicSpec(
     "rotor/whirl", "sensor_msgs/msg/JointState", STATE_QOS, "rotor_node",
@@ -199,7 +204,7 @@ ROTOR_WHIRL = TopicSpec(
     (Reader("motor_node", when="kept unread by the middleware, taken only to mirror a stalled rotor"), _MEASURED),
     machine_publisher="machine_node", machine_rate=SENSOR_RATE)
 CLOCK = TopicSpec("/clock", "rosgraph_msgs/msg/Clock", CLOCK_QOS, "clock_node",
-                  "simulated time (tools use use_sim_time)", "1 kHz (every rotor/state)",
+                  "simulated time (tools use use_sim_time)", PER_CLOCK_PERIOD,
                   machine_publisher="machine_node", machine_rate="1 kHz of wall time (with publish_clock)")
 DIAGNOSTICS = TopicSpec("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", EVENT_QOS,
                         "motor_node, rotor_node, capture_detector_node, supervisor_node",
@@ -216,8 +221,8 @@ MOTOR_LAST = TopicSpec(
     (Reader("motor_node", when="joining a running twin: resumes from it"),))
 ROTOR_LAST = TopicSpec(
     "rotor/last_state", "sensor_msgs/msg/JointState", LATCHED_QOS, "motor_node",
-    "the last rotor sample the motor stepped with (spin joints, then whirl coordinates: positions, "
-    "velocities; efforts of the spin joints), offered while the motor waits for the rotor: a "
+    "the last rotor sample the motor stepped with (the joints of rotor/state, the armature current among "
+    "them, then whirl coordinates: positions, velocities; efforts of the joints), offered while the motor waits for the rotor: a "
     "restarted rotor_node resumes from it; a motor_node waiting to join says so here (joining, then started)",
     ON_STALL, (Reader("rotor_node", when="joining a running twin: resumes from it"),))
 SUPERVISOR_LAST = TopicSpec(
@@ -228,9 +233,10 @@ SUPERVISOR_LAST = TopicSpec(
 ROTOR_SAMPLES = TopicSpec(
     "rotor/samples", "std_msgs/msg/Float64MultiArray", SAMPLES_QOS, "rotor_node",
     "one message per control period: the period's exchange instants (k - N, k] (instant 0 alone first) as "
-    "rows [k, terminal voltage V (N·m for a torque drive), armature current A, spin speeds rad/s, whirl "
-    "coordinates m or rad] -- what the capture detector measures, off the 1 kHz path (layout.dim: "
-    "instants, columns; not recorded: the state topics hold the same values)", PER_CONTROL_PERIOD,
+    "rows [k, terminal voltage V (N·m for a torque drive), armature current A (the rotor's own in the "
+    "armature coupling), spin speeds rad/s, whirl coordinates m or rad] -- what the capture detector "
+    "measures, off the state topics (layout.dim: instants, columns; not recorded: the state topics hold "
+    "the same values)", PER_CONTROL_PERIOD,
     (Reader("capture_detector_node", waits="every control period: measures each block and publishes the "
                                            "status of its instant"),
      Reader("supervisor_node", when="joining, after a pause, or the detector silent 0.3 s")))

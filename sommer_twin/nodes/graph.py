@@ -16,6 +16,9 @@ from ..ros.session import RosSession
 
 __all__ = ["InProcessTwin"]
 
+#: what the clock node takes of the node parameters (the grid, its rate, the pair's stop)
+CLOCK_PARAMETERS = ("exchange_rate_hz", "clock_rate_hz", "stop_time")
+
 
 def _joined(overrides, more) -> list:
     """Two override sets (lists of KEY=VALUE or dicts) as one list, ``more`` last."""
@@ -40,7 +43,9 @@ class InProcessTwin:
         Dotted-key overrides of the scenario.
     node_parameters : dict, optional
         Extra parameters for the motor and rotor nodes (``exchange_rate_hz``,
-        ``real_time_factor``, ``voltage_profile``, ``max_voltage``, ...).
+        ``state_rate_hz``, ``coupling``, ``real_time_factor``, ``voltage_profile``,
+        ``max_voltage``, ...); the clock node takes ``exchange_rate_hz``,
+        ``clock_rate_hz`` and ``stop_time`` of them.
     extra_nodes : list of callables, optional
         Factories ``f(context) -> Node`` for nodes to add to the same executor.
     domain_id : int, optional
@@ -99,7 +104,7 @@ class InProcessTwin:
             self.scenario_name, _joined(self.overrides, self.plant_overrides), self.node_parameters)
         self.session = RosSession(domain_id=self.domain_id, handle_signals=False, private=self.private).__enter__()
         params = rclpy_parameters(values)
-        rate = rclpy_parameters({k: v for k, v in values.items() if k == "exchange_rate_hz"})
+        rate = rclpy_parameters({k: v for k, v in values.items() if k in CLOCK_PARAMETERS})
         common = dict(context=self.context, parameter_overrides=params, namespace=self.namespace)
         machine = dict(common, parameter_overrides=rclpy_parameters(plant))
         try:

@@ -55,6 +55,9 @@ class LockstepNode(Node):
         self.peer, self.own_mirror = peer, own_mirror
         self.scenario = scenario_from_parameters(self)
         self.clock_grid = ExchangeClock.from_rate(float(declare(self, "exchange_rate_hz")))
+        #: record instants per exchange on the state topics (state_rate_hz), and ns between two
+        self.records = self.clock_grid.records(float(declare(self, "state_rate_hz")))
+        self.record_ns = self.clock_grid.period_ns // self.records
         self.extrapolation_order = int(declare(self, "extrapolation_order"))
         stop = float(declare(self, "stop_time"))
         self._timing = dict(real_time_factor=float(declare(self, "real_time_factor")),

@@ -2,16 +2,21 @@
 
 Subscribes ``motor/voltage_cmd`` (std_msgs/Float64, V), ``motor/voltage_profile``
 (std_msgs/Float64MultiArray ``[t0, v0, t1, v1, ...]``, s relative to the next exchange)
-and the peer's ``rotor/state``; publishes ``motor/state`` every exchange, in lockstep.
+and the peer's ``rotor/state``; publishes ``motor/state`` every exchange, in lockstep (and
+at the record instants between exchanges when ``state_rate_hz`` asks for more; the
+rotor's between instants it skips).  In the armature coupling (the rotor's ``coupling``)
+its current and torque are its prediction from the extrapolated shaft speed; the twin's
+current is the rotor's (``rotor/state``'s ``armature`` joint).
 
 Parameters (besides the scenario's, e.g. ``--params-file config/second_kind.yaml``):
-``exchange_rate_hz`` (1000), ``real_time_factor`` (0 = as fast as the graph allows),
+``exchange_rate_hz`` (250), ``state_rate_hz`` (0 = every exchange),
+``real_time_factor`` (0 = as fast as the graph allows),
 ``extrapolation_order`` (2), ``max_voltage`` (V, the machine's supply limit), ``max_slew_v_per_s`` (V/s, 1e5),
 ``voltage_profile`` ([t0, v0, ...] absolute s; default: 0 V), ``stop_time`` (s, 0 = run
 forever), ``peer_timeout`` (s between warnings while waiting for ``rotor/state``),
 ``shutdown_ack_timeout`` (s, 2: at shutdown, wait this long for reliable subscribers
 such as a recorder to acknowledge every message), ``supervised`` (false) and
-``control_period`` (s, 0.02), ``supervisor_wait`` (s, 5), ``supervisor_join_wait`` (s, 60).
+``control_period`` (s, 0.02), ``supervisor_wait`` (s, 5), ``supervisor_join_wait`` (s, 120).
 
 Supervised lockstep (``supervised: true``): the motor steps past a control instant
 t_k = t_c + control_period only once it holds the supervisor's ``supervisor/status``
@@ -30,7 +35,8 @@ supervisor (the ``identity`` on its statuses); another's statuses are ignored wi
 ERROR.
 
 The node keeps the rotor's last raw ``rotor/state`` and ``rotor/whirl`` messages, from
-which it offers a restarted rotor its last state on ``rotor/last_state``, and the
+which it offers a restarted rotor its last state on ``rotor/last_state`` (every joint
+``rotor/state`` carried: the armature current too), and the
 supervisor's newest status, which it offers on ``supervisor/last_status`` while it waits
 for the supervisor (a restarted supervisor resumes from it).
 """
@@ -44,7 +50,7 @@ from ..cosim.voltage import OverspeedTrip, SupplyLimits
 from ..interface import topics as itf
 from ..interface.cdr import DiagnosticDecoder, decode_joint_state
 from ..interface.status import SUPERVISOR_KEYS, SupervisorKey
-from ..interface.samples import (MotorStateCodec, RecentMessages, RotorMirror, decode_motor_state,
+from ..interface.samples import (RECORD_ONLY, MotorStateCodec, RecentMessages, RotorMirror, decode_motor_state,
                                  decode_shaft_speed)
 from ..physics.parameter_set import ParameterError
 from ..ros.params import declare
@@ -58,7 +64,8 @@ __all__ = ["MotorNode", "main"]
 #: where the supervised gate's three keys are among a supervisor/status's values
 _GATE_KEYS = tuple(list(SUPERVISOR_KEYS.values()).index(key) for key in
                    (SupervisorKey.COMMANDS_SENT, SupervisorKey.IDENTITY, SupervisorKey.SAFE_COMMAND))
-#: rotor/whirl messages the middleware keeps for the rotor's mirror (taken only to mirror)
+#: rotor/whirl exchange instants the middleware keeps for the rotor's mirror (taken only to mirror;
+#: times the record instants per exchange: the whirl of every record instant comes too)
 WHIRL_KEPT = 16
 
 
@@ -69,7 +76,7 @@ class MotorNode(LockstepNode):
         super().__init__(name, itf.ROTOR_STATE, itf.MOTOR_LAST, **kwargs)
         limits = SupplyLimits.for_machine(self.scenario, float(declare(self, "max_voltage", self.scenario.supply_limit)),
                                           float(declare(self, "max_slew_v_per_s")))
-        self.motor = MotorStepper(self.scenario, self.clock_grid, limits, self.extrapolation_order)
+        self.motor = MotorStepper(self.scenario, self.clock_grid, limits, self.extrapolation_order, self.records)
         safe = float(declare(self, "safe_voltage"))
         if abs(safe) > limits.max_voltage:
             raise ParameterError(f"safe_voltage {safe:g} is beyond max_voltage {limits.max_voltage:g}")
@@ -83,12 +90,13 @@ class MotorNode(LockstepNode):
         self.throttle = ThrottledLog(self.get_logger())  # a flood of bad commands: a few lines a second and a count
         self.create_timer(0.5, self.throttle.tick, clock=self._steady)
         self._codec = MotorStateCodec(frame_id=self.identity)
-        self._mirror = RotorMirror(self.scenario.model)
+        #: the rotor's mirror encoders, without and with the armature joint (as rotor/state has it)
+        self._mirrors = {armature: RotorMirror(self.scenario.model, armature=armature) for armature in (False, True)}
         self.state_pub = create_publisher(self, itf.MOTOR_STATE)
         self.mirror_pub = create_publisher(self, itf.ROTOR_LAST)
-        self._rotor_raw, self._whirl_raw = RecentMessages(), RecentMessages()  # for the rotor's mirror
+        self._rotor_raw, self._whirl_raw = RecentMessages(), RecentMessages(8 * self.records)  # for the rotor's mirror
         create_subscription(self, itf.ROTOR_STATE, self._on_rotor, raw=True)
-        self._whirl_reader = StandbyReader(self, itf.ROTOR_WHIRL, WHIRL_KEPT)
+        self._whirl_reader = StandbyReader(self, itf.ROTOR_WHIRL, WHIRL_KEPT * self.records)
         create_subscription(self, itf.MOTOR_LAST, self._on_mirror, raw=True)
         create_subscription(self, itf.VOLTAGE_CMD, self._on_voltage)
         create_subscription(self, itf.VOLTAGE_PROFILE, self._on_profile)
@@ -113,11 +121,13 @@ class MotorNode(LockstepNode):
 
     # -- messages in -------------------------------------------------------------------------------
     def _on_rotor(self, raw):
-        self._rotor_raw.add(raw)
-        got = decode_shaft_speed(raw, self.clock_grid.period_ns)
+        got = decode_shaft_speed(raw, self.clock_grid.period_ns, self.record_ns)
         if got is None:
             self.get_logger().warning(f"ignoring a malformed or off-grid {itf.ROTOR_STATE.name} message")
             return
+        if got is RECORD_ONLY:  # a record instant between two exchanges: not stepped on
+            return
+        self._rotor_raw.add(raw)
         self.participant.peer_sample(*got)
 
     def _on_mirror(self, raw):
@@ -177,7 +187,12 @@ class MotorNode(LockstepNode):
 
     # -- what the participant asks for -------------------------------------------------------------
     def _send_sample(self, sample) -> None:
-        self._send(self.state_pub, self._codec.encode(sample, self.clock_grid.ns(sample.k)))
+        codec, ns = self._codec, self.clock_grid.ns(sample.k)
+        if self.motor.between:  # the record instants inside the interval just stepped, oldest first
+            start, step = ns - self.clock_grid.period_ns, self.record_ns
+            for j, between in enumerate(self.motor.between, 1):
+                self._send(self.state_pub, codec.encode(between, start + j * step))
+        self._send(self.state_pub, codec.encode(sample, ns))
         if self.motor.supply.warnings or self.motor.events:
             self._flush_warnings()
 
@@ -191,7 +206,8 @@ class MotorNode(LockstepNode):
             return False  # the whirl may still be on its way: tried again at the next tick
         _, _, jp, jv, je = decode_joint_state(state)
         _, _, wp, wv, _ = decode_joint_state(whirl)
-        self._send(self.mirror_pub, self._mirror.encode(self.clock_grid.ns(k), jp, jv, je, wp, wv))
+        mirror = self._mirrors[len(jp) > len(self.scenario.model.spin_joints)]  # the armature joint: i_a too
+        self._send(self.mirror_pub, mirror.encode(self.clock_grid.ns(k), jp, jv, je, wp, wv))
         return True
 
     def destroy_node(self):
