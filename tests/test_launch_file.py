@@ -208,7 +208,10 @@ def test_a_bad_argument_is_one_line_before_anything_starts(launch_file, tmp_path
     ({"namespace": "twin 1"}, r"^namespace must be ROS name tokens"),
     ({"namespace": "1twin"}, r"^namespace must be ROS name tokens"),
     ({"set": "drive.resistence=4"}, r"^unknown key 'drive.resistence' \(known: inductance, resistance, torque_constant\)$"),
-    ({"voltag": "60"}, r"^unknown launch arguments voltag \(known: exchange_rate_hz, namespace, "),
+    ({"voltag": "60"}, r"^unknown launch arguments voltag \(known: clock_rate_hz, coupling, exchange_rate_hz, "),
+    ({"state_rate_hz": "-1"}, r"^state_rate_hz must be a number >= 0 \(Hz\), got '-1'$"),
+    ({"clock_rate_hz": "0"}, r"^clock_rate_hz must be a number > 0 \(Hz\), got '0'$"),
+    ({"coupling": "gauss"}, r"^coupling must be armature or extrapolated, got 'gauss'$"),
     ({"set": "drive.resistance"}, r"expects KEY=VALUE"),
 ])
 def test_bad_arguments(given, message, tmp_path):
@@ -237,9 +240,10 @@ def test_plan_is_what_up_starts(tmp_path):
                       "record_out": str(tmp_path / "b")}, CONFIG, environ={"ROS_DOMAIN_ID": "7"})
     assert plan.domain_id == 7 and plan.supervised and plan.scenario_file == path.resolve()
     params = plan.nodes[0].parameters
-    for key, value in twin_node_parameters(2.0, 1000.0, 0.0, 60.0, supervised=True).items():
+    for key, value in twin_node_parameters(2.0, 250.0, 0.0, 60.0, supervised=True).items():
         assert key == "join_wait" or params[key] == value  # respawn:=true: a restarted node rejoins
     assert params["speed_target"] == 130.0 and params["drive.resistance"] == 4.5 and params["input.command"] == 70.0
+    assert (params["state_rate_hz"], params["clock_rate_hz"], params["coupling"]) == (0.0, 50.0, "armature")
     rec = plan.nodes[-1].parameters
     assert rec == {"out": str(tmp_path / "b"), "scenario": str(path.resolve()), "use_sim_time": False,
                    "overrides": ["drive.resistance=4.5", "input.command=70"]}

@@ -10,7 +10,13 @@ import numpy as np
 import pytest
 
 from rosgraph import ROOT, isolate
+from sommer_twin.cosim.steppers import DEFAULT_EXCHANGE_RATE_HZ
+from sommer_twin.interface.parameters import parameter_spec
 from sommer_twin.nodes.graph import InProcessTwin
+
+#: ns between two state instants and between two /clock instants at the defaults (250 Hz, 50 Hz)
+STATE_NS = round(1e9 / DEFAULT_EXCHANGE_RATE_HZ)
+CLOCK_NS = round(1e9 / parameter_spec("clock_node", "clock_rate_hz").default)
 
 
 ENTRY_POINTS = {
@@ -53,7 +59,7 @@ def test_recorder_finalises_on_signal(entry, sig, tmp_path):
     with Reader(bag) as reader:
         conns = [c for c in reader.connections if c.topic == "/rotor/state"]
         times = [t for _, t, _ in reader.messages(conns)]
-    assert len(times) == 2001 and np.all(np.diff(times) == 1_000_000)
+    assert len(times) == 2 * 1_000_000_000 // STATE_NS + 1 and np.all(np.diff(times) == STATE_NS)
 
 
 def _settled_cpu(pid: int, window: float = 1.0, timeout: float = 20.0) -> float:
@@ -82,7 +88,8 @@ def _cpu_seconds(pid: int) -> float:
 
 def test_a_recorder_started_first_gets_every_clock_instant_of_an_up_run(tmp_path):
     """A recorder waiting on the domain is no twin (``up`` starts beside it), and it keeps
-    every /clock message of a run as fast as the machine goes: as many as motor/state."""
+    every state and /clock message of a run as fast as the machine goes: /clock every
+    0.02 s (50 Hz), the last at the run's end."""
     from rosbags.rosbag2 import Reader
 
     env = isolate(39)
@@ -104,5 +111,6 @@ def test_a_recorder_started_first_gets_every_clock_instant_of_an_up_run(tmp_path
     with Reader(bag) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         clock = [t for _, t, _ in reader.messages([c for c in reader.connections if c.topic == "/clock"])]
-    assert counts["/motor/state"] >= 8001 and counts["/clock"] == counts["/motor/state"], counts
-    assert np.all(np.diff(clock) == 1_000_000)
+    assert counts["/motor/state"] == 8 * 1_000_000_000 // STATE_NS + 1, counts
+    assert counts["/clock"] == 8 * 1_000_000_000 // CLOCK_NS + 1, counts
+    assert np.all(np.diff(clock) == CLOCK_NS) and clock[-1] == 8_000_000_000

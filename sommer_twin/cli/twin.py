@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 
+from ..interface.parameters import parameter_spec
 from .common import add_plant_args, add_scenario_args, domain_id, finite, number, positive
 
 __all__ = ["register"]
@@ -33,11 +34,13 @@ def _cmd_up(args) -> int:
                           real_time_factor=args.real_time_factor, sensors=sensors, voltage=args.voltage,
                           duration=args.duration or 0.0, rig_names=args.rig_names, status=not args.quiet,
                           respawn=not args.no_respawn)
+    rates = {name: value for name, value in (("state_rate_hz", args.state_rate_hz), ("clock_rate_hz", args.clock_rate_hz),
+                                             ("coupling", args.coupling)) if value is not None}
     return up(args.scenario, args.overrides, namespace=args.namespace, domain_id=args.domain_id,
               localhost_only=not args.any_host, real_time_factor=args.real_time_factor,
               exchange_rate_hz=args.exchange_rate_hz, duration=args.duration or 0.0, voltage=args.voltage,
               status=not args.quiet, supervised=args.supervised, join=args.join,
-              plant_overrides=args.plant_overrides, respawn=not args.no_respawn)
+              plant_overrides=args.plant_overrides, respawn=not args.no_respawn, extra_parameters=rates)
 
 
 def _cmd_voltage(args) -> int:
@@ -79,7 +82,20 @@ def register(sub) -> None:
     p.add_argument("--any-host", action="store_true", help="do not restrict discovery to localhost")
     p.add_argument("--real-time-factor", type=number("--real-time-factor", lambda v: math.isfinite(v) and v >= 0, ">= 0"),
                    default=1.0, help="1 = wall-clock pace, 0 = as fast as possible")
-    p.add_argument("--exchange-rate-hz", type=positive("--exchange-rate-hz"), default=1000.0)
+    rate = parameter_spec("rotor_node", "exchange_rate_hz").default
+    p.add_argument("--exchange-rate-hz", type=positive("--exchange-rate-hz"), default=rate,
+                   help=f"motor/rotor exchange rate, Hz ({rate:g}; the fidelity table of docs/timing.md): each "
+                        "exchange costs a step of each side and a message on each state topic")
+    p.add_argument("--state-rate-hz", type=number("--state-rate-hz", lambda v: math.isfinite(v) and v >= 0, ">= 0"),
+                   help="the state topics' record, Hz (default: every exchange); a whole multiple of the exchange "
+                        "rate (1000: the 1 kHz record) adds the integration's own states between exchanges, at the "
+                        "cost of a message per instant on each state topic")
+    p.add_argument("--clock-rate-hz", type=positive("--clock-rate-hz"),
+                   help=f"/clock rate, Hz (default {parameter_spec('clock_node', 'clock_rate_hz').default:g}: one per "
+                        "control period; it must divide the exchange rate): for tools on use_sim_time")
+    p.add_argument("--coupling", choices=("armature", "extrapolated"),
+                   help="what the rotor takes from the motor (default armature: it integrates the armature "
+                        "circuit; extrapolated: the motor's extrapolated torque)")
     p.add_argument("--duration", type=positive("--duration"), help="stop after this simulated time in s")
     p.add_argument("--voltage", type=finite("--voltage"),
                    help="start-up voltage command in V (default: the scenario's input.command)")

@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 from ..interface import topics as itf
+from ..interface.parameters import EXCHANGE_RATE
 from ..interface.status import SupervisorKey
 from ..ros.params import scenario_parameter_values, write_params_file
 from .respawn import RespawnPolicy, Respawner
@@ -75,7 +76,8 @@ class ParamsFile:
         return False
 
 
-def twin_node_parameters(real_time_factor: float = 1.0, exchange_rate_hz: float = 1000.0, stop_time: float = 0.0,
+def twin_node_parameters(real_time_factor: float = 1.0, exchange_rate_hz: float = EXCHANGE_RATE.default,
+                         stop_time: float = 0.0,
                          voltage: float | None = None, supervised: bool = False, join: bool = False) -> dict:
     """The node parameters a started node set shares besides the scenario's (``up`` and
     ``launch/twin.launch.py``): pace (``real_time_factor``, simulated s per wall-clock s),
@@ -248,6 +250,7 @@ class StatusMonitor:
         self.node = Node("sommer_twin_status", context=context, namespace=namespace or None, cli_args=cli)
         self.machine = bool(machine)
         self._origin_ns = None
+        self._speed_at: dict = {}  # joints in rotor/state -> where the speed shown is
         self.values = {"t": math.nan, "V": math.nan, "i": math.nan, "w": math.nan, "whirl": math.nan,
                        "capture": "-", "mode": "-"}
         self.supervised = supervised
@@ -279,7 +282,17 @@ class StatusMonitor:
             if self._origin_ns is None:
                 self._origin_ns = ns
             ns -= self._origin_ns
-        self.values["t"], self.values["w"] = ns * 1e-9, vel[-1]
+        self.values["t"], self.values["w"] = ns * 1e-9, vel[self._speed_index(raw, len(vel))]
+
+    def _speed_index(self, raw, n: int) -> int:
+        """Where the last spin joint's speed is in a rotor/state of ``n`` joints (the armature
+        coupling's ``armature`` joint after them carries a current), read once per layout."""
+        if n not in self._speed_at:
+            from ..interface.cdr import joint_state_layout
+
+            names = joint_state_layout(raw).names
+            self._speed_at[n] = max((j for j, name in enumerate(names) if name != "armature"), default=n - 1)
+        return self._speed_at[n]
 
     def _whirl(self, raw):
         from ..physics.structure import whirl_magnitude
@@ -329,9 +342,10 @@ class StatusMonitor:
 
 
 def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None = None, localhost_only: bool = True,
-       real_time_factor: float = 1.0, exchange_rate_hz: float = 1000.0, duration: float = 0.0,
+       real_time_factor: float = 1.0, exchange_rate_hz: float = EXCHANGE_RATE.default, duration: float = 0.0,
        voltage: float | None = None, status: bool = True, out=sys.stdout, supervised: bool = False,
-       join: bool = False, plant_overrides=None, respawn: bool = True, respawn_policy=None) -> int:
+       join: bool = False, plant_overrides=None, respawn: bool = True, respawn_policy=None,
+       extra_parameters: dict | None = None) -> int:
     """Run the twin until Ctrl-C / SIGTERM / ``duration`` (simulated s, 0 = forever).
 
     A node that crashes (non-zero exit, or a signal) is restarted and rejoins the twin
@@ -341,6 +355,8 @@ def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None
 
     ``plant_overrides`` (KEY=VALUE on top of ``overrides``) make the motor and rotor -- the
     machine -- differ from the model the detector and supervisor are given.
+    ``extra_parameters``: more node parameters every node gets (``state_rate_hz``,
+    ``clock_rate_hz``, ``coupling``).
 
     Refuses (ParameterError) to start on a domain and namespace where a twin already
     runs, unless ``join``: then it starts only the nodes that twin lacks, which rejoin it.
@@ -353,6 +369,7 @@ def up(scenario: str, overrides=None, namespace: str = "", domain_id: int | None
     env = graph_environment(domain_id, localhost_only)
     dom = check_domain_id(env["ROS_DOMAIN_ID"])
     node_params = twin_node_parameters(real_time_factor, exchange_rate_hz, duration, voltage, supervised, join)
+    node_params.update(extra_parameters or {})
     plant_set = list(overrides or []) + list(plant_overrides or [])
     with ParamsFile(scenario, overrides, node_params) as params, \
             (ParamsFile(scenario, plant_set, node_params) if plant_overrides else _NoFile()) as plant_params:

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..interface import topics as itf
+from ..interface.parameters import CLOCK_RATE, COUPLING, EXCHANGE_RATE
 
 __all__ = ["LaunchArgument", "LAUNCH_ARGUMENTS", "PlannedNode", "TwinPlan", "launch_arguments", "plan_twin",
            "scenario_path"]
@@ -66,7 +67,18 @@ LAUNCH_ARGUMENTS = (
                    "bag directory of record:=true, must not exist ('' = ./sommer_twin_YYYYmmdd_HHMMSS)"),
     LaunchArgument("real_time_factor", "1.0",
                    "simulated s per wall-clock s: 1 = wall-clock pace, 0 = as fast as the graph allows"),
-    LaunchArgument("exchange_rate_hz", "1000.0", "motor-rotor exchange rate of the lockstep, Hz"),
+    LaunchArgument("exchange_rate_hz", f"{EXCHANGE_RATE.default:g}",
+                   "motor-rotor exchange rate of the lockstep, Hz (docs/timing.md, \"Rates\": each exchange costs "
+                   "a step of each side and a message on each state topic)"),
+    LaunchArgument("state_rate_hz", "0.0",
+                   "rate of the state topics, Hz: 0 = every exchange; a whole multiple of exchange_rate_hz (1000: "
+                   "the 1 kHz record) adds the integration's own states between exchanges, a message each"),
+    LaunchArgument("clock_rate_hz", f"{CLOCK_RATE.default:g}",
+                   "/clock rate, Hz (one per control period; it must divide exchange_rate_hz): for tools on "
+                   "use_sim_time and the recorder"),
+    LaunchArgument("coupling", COUPLING.default,
+                   "what the rotor takes from the motor: armature (it integrates the armature circuit) or "
+                   "extrapolated (the motor's extrapolated torque)", ("armature", "extrapolated")),
     LaunchArgument("voltage", "",
                    "terminal voltage command from t = 0, V (N·m for a torque drive); '' = the scenario's "
                    "input.command, until a command on motor/voltage_cmd (e.g. sommer-twin voltage set 60)"),
@@ -117,7 +129,7 @@ class TwinPlan:
         where = "" if str(self.scenario_file) == self.scenario else f" ({self.scenario_file})"
         return (f"sommer_twin: scenario {self.scenario}{where}, ROS_DOMAIN_ID={self.domain_id}, "
                 f"namespace '{self.namespace or '/'}', real-time factor {p.get('real_time_factor', 1.0):g}, "
-                f"exchange {p.get('exchange_rate_hz', 1000.0):g} Hz, "
+                f"exchange {p.get('exchange_rate_hz', EXCHANGE_RATE.default):g} Hz, "
                 f"{volt[1] if volt else p.get('input.command', 0.0):g} V from t = 0"
                 f"{'' if volt else ' (the scenario input.command)'}"
                 f"{', supervised (capture_detector_node, supervisor_node)' if self.supervised else ''}"
@@ -217,6 +229,10 @@ def plan_twin(arguments: dict, config_dir: Path, environ=None, cwd: Path | None 
     sim_time = _flag("use_sim_time", args["use_sim_time"])
     rtf = _number("real_time_factor", args["real_time_factor"], lambda v: v >= 0, "a number >= 0")
     rate = _number("exchange_rate_hz", args["exchange_rate_hz"], lambda v: v > 0, "a number > 0 (Hz)")
+    rates = {"state_rate_hz": _number("state_rate_hz", args["state_rate_hz"], lambda v: v >= 0, "a number >= 0 (Hz)"),
+             "clock_rate_hz": _number("clock_rate_hz", args["clock_rate_hz"], lambda v: v > 0, "a number > 0 (Hz)")}
+    if args["coupling"] not in ("armature", "extrapolated"):
+        raise _error(f"coupling must be armature or extrapolated, got {args['coupling']!r}")
     stop = _number("stop_time", args["stop_time"], lambda v: v >= 0, "a number >= 0 (s; 0 = forever)")
     voltage = (None if not args["voltage"].strip()
                else _number("voltage", args["voltage"], lambda v: True, "a number (V) or ''"))
@@ -232,6 +248,7 @@ def plan_twin(arguments: dict, config_dir: Path, environ=None, cwd: Path | None 
     path = scenario_path(args["scenario"], config_dir)
 
     extra = twin_node_parameters(rtf, rate, stop, voltage, supervised)
+    extra.update(rates, coupling=args["coupling"])
     if respawn:  # a node started again runs the same command: the motor and rotor must rejoin, not
         extra.pop("join_wait", None)  # start a new run (at a fresh start they find each other at once)
     extra["use_sim_time"] = sim_time

@@ -18,11 +18,15 @@ from pathlib import Path
 
 import numpy as np
 
+from ..interface.parameters import EXCHANGE_RATE
+
 __all__ = ["supervise", "SupervisedGraphRun"]
 
 
 class _Probe:
-    """Raw-CDR subscriber keeping speed, whirl and supply power by exchange instant."""
+    """Raw-CDR subscriber keeping speed, whirl and supply power by exchange instant (the
+    supply's current: the rotor's armature joint where ``rotor/state`` has it -- the
+    armature coupling's, the twin's -- else ``motor/state``'s)."""
 
     def __init__(self, context, scenario, period_ns: int):
         from rclpy.node import Node
@@ -37,8 +41,9 @@ class _Probe:
         model = scenario.model
         self.joint = next(j for j, (_, w) in enumerate(model.spin_joint_index) if w == model.reported_speed_index)
         self.torque_drive = scenario.drive is None
+        self.n_spin = len(model.spin_joints)
         self.period = period_ns
-        self.speed, self.whirl, self.power, self.command = {}, {}, {}, {}
+        self.speed, self.whirl, self.power, self.command, self.current = {}, {}, {}, {}, {}
         create_subscription(self.node, itf.ROTOR_STATE, self._rotor, raw=True)
         create_subscription(self.node, itf.ROTOR_WHIRL, self._whirl, raw=True)
         create_subscription(self.node, itf.MOTOR_STATE, self._motor, raw=True)
@@ -52,6 +57,8 @@ class _Probe:
         k = self._k(stamp)
         if k is not None:
             self.speed[k] = vel[self.joint]
+            if len(vel) > self.n_spin and not self.torque_drive:  # the armature joint: i_a, A
+                self.current[k] = vel[self.n_spin]
 
     def _whirl(self, raw):
         stamp, _, pos, _, _ = self.decode(raw)
@@ -70,8 +77,9 @@ class _Probe:
         """(time, speed, whirl, command, power) at the instants every topic has reached."""
         ks = sorted(set(self.speed) & set(self.whirl) & set(self.power))
         t = np.array(ks, dtype=float) * step
+        power = [self.command[k] * self.current[k] if k in self.current else self.power[k] for k in ks]
         return (t, np.array([self.speed[k] for k in ks]), np.array([self.whirl[k] for k in ks]),
-                np.array([self.command[k] for k in ks]), np.array([self.power[k] for k in ks]))
+                np.array([self.command[k] for k in ks]), np.array(power))
 
 
 class SupervisedGraphRun(dict):
@@ -80,7 +88,7 @@ class SupervisedGraphRun(dict):
 
 def supervise(scenario: str, overrides=None, target: float = math.nan, duration: float = 40.0,
               target_time: float = 0.0, voltage: float | None = None, sensors=None, plant_overrides=None,
-              exchange_rate_hz: float = 1000.0, bag: str | None = None, domain_id: int | None = None,
+              exchange_rate_hz: float = EXCHANGE_RATE.default, bag: str | None = None, domain_id: int | None = None,
               timeout: float = 600.0) -> SupervisedGraphRun:
     """Run the five-node graph for ``duration`` s of simulated time; returns the outcome.
 

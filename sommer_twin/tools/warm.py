@@ -12,8 +12,9 @@ they start instead of after the slowest one has compiled.
 
 What is warmed, for every scenario shipped in ``config/`` (and the Cardan line's geared
 motor, ``drive.kind=motor``): the monolithic kernel (:func:`~sommer_twin.simulation.
-transient.simulate`), the co-simulation steppers the motor and rotor nodes run
-(:func:`~sommer_twin.cosim.run.cosimulate`), the detector and its vibration-free twin
+transient.simulate`), the co-simulation steppers the motor and rotor nodes run, in both
+couplings (:func:`~sommer_twin.cosim.run.cosimulate`; the armature coupling's kernels are
+one per structure and drive kind), the detector and its vibration-free twin
 (a short ROS-free supervised loop, :func:`~sommer_twin.supervision.harness.run_open_loop`),
 the zone prediction and the supervisor's plan tables with the node's default settings
 (:meth:`~sommer_twin.supervision.supervisor.Supervisor.prepare`); then the five nodes
@@ -45,6 +46,7 @@ WARMED = (
 def _warm_one(name: str, overrides, out) -> tuple[float, float]:
     """Compile what one scenario needs and fill its plan tables; returns (kernels s, plans s)."""
     from ..cosim.run import cosimulate
+    from ..cosim.steppers import COUPLINGS
     from ..simulation.scenario import load_scenario
     from ..simulation.transient import simulate
     from ..supervision.harness import run_open_loop
@@ -53,7 +55,8 @@ def _warm_one(name: str, overrides, out) -> tuple[float, float]:
     sc = load_scenario(name, list(overrides))
     t0 = time.perf_counter()
     simulate(sc, sc.command, duration=0.01)
-    cosimulate(sc, sc.command, duration=0.005)
+    for coupling in COUPLINGS:  # the armature coupling's kernels (the default), and the torque extrapolation's
+        cosimulate(sc, sc.command, duration=0.01, coupling=coupling)
     run_open_loop(sc, [0.0, sc.command], duration=0.1)
     t1 = time.perf_counter()
     Supervisor(sc, supervisor_settings(sc)).prepare()
