@@ -5,7 +5,8 @@ rotor at twice real time) takes, in order: a one-million-element voltage profile
 ``sommer-twin up`` on its domain, a duplicate ``motor_node`` and, past 10 s of simulated
 time, a ``kill -9`` and restart of its rotor node, then of its motor node.  It must come through all of them with
 every exchange instant published once and in order, and with a trajectory identical to
-the uninterrupted co-simulation.  Then: ``up`` killed with SIGKILL leaves no process and
+the uninterrupted co-simulation (the defaults: the armature coupling at 250 Hz, whose rotor
+resumes its armature current from the motor's mirror).  Then: ``up`` killed with SIGKILL leaves no process and
 no file, a command lost right after discovery is re-sent until the motor's state shows
 it, and every bad input is one ``error:`` line and exit status 2.
 """
@@ -25,6 +26,7 @@ from rclpy.experimental import EventsExecutor
 from std_msgs.msg import Float64MultiArray
 
 from rosgraph import ROOT, Collector, isolate, node_process, spin_until, stop_graph
+from sommer_twin.cosim.steppers import DEFAULT_EXCHANGE_RATE_HZ
 from sommer_twin.interface import topics as itf
 from sommer_twin.ros.topics import create_publisher
 from sommer_twin.tools.launch import twin_params_file
@@ -32,6 +34,8 @@ from sommer_twin.tools.launch import twin_params_file
 DOMAIN = 121
 VOLTS = 30.0
 RTF = 2.0
+#: ns between two exchange instants (the default rate: every state topic carries each one)
+PERIOD_NS = round(1e9 / DEFAULT_EXCHANGE_RATE_HZ)
 
 
 class Graph:
@@ -133,14 +137,14 @@ def test_a_duplicate_motor_node_reports_an_error_and_publishes_nothing(graph):
         dup.send_signal(signal.SIGINT)
         dup.finish(20)
     stamps = [s[0] for s in graph.collector.data[itf.MOTOR_STATE]]
-    assert stamps == list(range(0, stamps[-1] + 1, 1_000_000)), "the duplicate injected motor/state samples"
+    assert stamps == list(range(0, stamps[-1] + 1, PERIOD_NS)), "the duplicate injected motor/state samples"
 
 
 def test_a_rotor_then_a_motor_killed_after_10_s_rejoin_and_the_run_stays_exact(graph):
-    from sommer_twin.cosim.run import cosimulate
+    from sommer_twin.cosim.steppers import ExchangeClock, MotorStepper, StructureStepper
     from sommer_twin.simulation.scenario import load_scenario
 
-    assert graph.spin_until(lambda: graph.rotor_time() > 10.5, 60)  # past the 10,000-deep history
+    assert graph.spin_until(lambda: graph.rotor_time() > 10.5, 60)  # a twin long under way
     kills = {}
     for name in ("rotor_node", "motor_node"):
         old = graph.procs.pop(name)
@@ -158,16 +162,23 @@ def test_a_rotor_then_a_motor_killed_after_10_s_rejoin_and_the_run_stays_exact(g
     data = graph.collector.data
     end = min(data[t][-1][0] for t in itf.STATE_TOPICS)
     scenario = load_scenario("second_kind")
-    ref = cosimulate(scenario, VOLTS, duration=end * 1e-9)
-    at = {k: j for j, k in enumerate(np.round(ref.time * 1e9).astype(np.int64).tolist())}
+    # the uninterrupted run: the plain loop's protocol, keeping every sample of both sides
+    clock = ExchangeClock.from_rate(DEFAULT_EXCHANGE_RATE_HZ)
+    motor_ref, rotor_ref = MotorStepper(scenario, clock), StructureStepper(scenario, clock)
+    motor_ref.supply.schedule([0.0], [VOLTS])
+    m, r = motor_ref.start(), rotor_ref.start()
+    motors, rotors = {0: m}, {0: r}
+    for k in range(end // PERIOD_NS):
+        m, r = motor_ref.step(k, r), rotor_ref.step(k, m)
+        motors[k + 1], rotors[k + 1] = m, r
     model = scenario.model
     owner = {itf.MOTOR_STATE: "motor_node", itf.ROTOR_STATE: "rotor_node", itf.ROTOR_WHIRL: "rotor_node"}
     for topic in itf.STATE_TOPICS:  # every exchange instant, in order, before and after the restarts
         stamps = [s[0] for s in data[topic]]
-        missing = sorted(set(range(0, max(stamps) + 1, 1_000_000)) - set(stamps))
+        missing = sorted(set(range(0, max(stamps) + 1, PERIOD_NS)) - set(stamps))
         # kill -9 can take the killed node's last sample with it for a third reader: the peer
         # had it (and offers it on its mirror, which a recorder keeps), the collector not yet
-        assert len(missing) <= 1 and all(k >= kills[owner[topic]] * 1e9 - 1e6 for k in missing), (topic, missing)
+        assert len(missing) <= 1 and all(k >= kills[owner[topic]] * 1e9 - PERIOD_NS for k in missing), (topic, missing)
         if missing:
             print(f"{topic.name}: the killed node's last instant {missing[0] * 1e-9:.3f} s never reached the collector")
         seen, again = set(), []
@@ -178,19 +189,23 @@ def test_a_rotor_then_a_motor_killed_after_10_s_rejoin_and_the_run_stays_exact(g
         # restarted node resumes from that mirror and sends the instant again -- the same
         # values, checked against the uninterrupted run below (with a rotor killed between an
         # instant's rotor/whirl and rotor/state, only the whirl repeats)
-        if not (again == [] or (len(again) == 1 and again[0] >= kills[owner[topic]] * 1e9 - 1e6)):
+        if not (again == [] or (len(again) == 1 and again[0] >= kills[owner[topic]] * 1e9 - PERIOD_NS)):
             pytest.fail(f"{topic.name}: {len(again)} instants published twice ({again[:3]} ... {again[-1:]})\n"
                         f"{graph.logs()}")
         if again:
             print(f"{topic.name}: the killed node's last instant {again[0] * 1e-9:.3f} s sent again")
-    rotor = [(s[0], s[2][0]) for s in data[itf.ROTOR_STATE] if s[0] <= end]
-    mismatched = [(k, w, ref.states[at[k], model.spin_index]) for k, w in rotor
-                  if w != ref.states[at[k], model.spin_index]]
-    assert not mismatched, f"{len(mismatched)} speeds differ from the uninterrupted run, first {mismatched[:3]}"
+    # the rotor's speed and armature current (the twin's, on its armature joint), every whirl
+    # coordinate, and the motor's state (charge, angle; current, speed; voltage, torque)
+    rotor = [(s[0], s[2]) for s in data[itf.ROTOR_STATE] if s[0] <= end]
+    mismatched = [(k, v, rotors[k // PERIOD_NS].shaft_speed) for k, v in rotor
+                  if v != (rotors[k // PERIOD_NS].shaft_speed, rotors[k // PERIOD_NS].armature_current)]
+    assert not mismatched, f"{len(mismatched)} rotor states differ from the uninterrupted run, first {mismatched[:3]}"
     whirl = [(s[0], s[1]) for s in data[itf.ROTOR_WHIRL] if s[0] <= end]
-    assert all(list(pos) == ref.states[at[k], list(model.whirl_index)].tolist() for k, pos in whirl)
-    motor = [(s[0], s[2][0]) for s in data[itf.MOTOR_STATE] if s[0] <= end]  # armature current
-    assert all(i == ref.states[at[k], -1] for k, i in motor)
+    assert all(tuple(pos) == rotors[k // PERIOD_NS].whirl_position for k, pos in whirl)
+    expect = {k: ((m.charge, m.shaft_angle), (m.current, m.shaft_speed), (m.voltage, m.torque))
+              for k, m in motors.items()}
+    motor = [(s[0], s[1:]) for s in data[itf.MOTOR_STATE] if s[0] <= end]
+    assert all(fields == expect[k // PERIOD_NS] for k, fields in motor)
     assert not [e for e in graph.errors() if "simulation stopped" in e]
 
 
