@@ -194,8 +194,10 @@ NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
                       "/clock too", runtime=True, low=0.0)),
     "capture_detector_node": (
         EXCHANGE_RATE, CONTROL_PERIOD, SCENARIO_FILE, PROCESS_NICENESS,
-        _p("measurement_noise", 0.0, "", "sensor noise: multiplicative Gaussian noise on every measured "
-           "channel (voltage, current, speeds, whirl), 1-sigma as a fraction of the reading", low=0.0, high=0.49),
+        _p("measurement_noise", 0.0, "", "sensor noise: additive Gaussian noise on every measured channel "
+           "(voltage, current, speeds, whirl), 1-sigma as a fraction of each channel's running RMS -- a rig's "
+           "sensors, the rig bags' model: a whirl that has died out still reads as the probe's noise floor",
+           low=0.0, high=0.49),
         _p("sensor_rate_hz", 0.0, "Hz", "sensor sample rate (0: every exchange instant; must divide the "
            "exchange rate)", low=0.0),
         _p("measurement_delay", 0.0, "s", "sensor delay: a sample of time t reaches the detector at t + delay",

@@ -10,10 +10,15 @@ per control period, every exchange instant) into what the detector gets:
   ``m = exchange rate / rate_hz`` a whole number);
 * **delay**: at a control instant t_c the detector has the samples up to
   t_c - ``delay``; the rest arrive with the next period;
-* **noise**: multiplicative Gaussian noise, ``noise`` = 1-sigma fraction, on every
-  measured channel -- terminal voltage, armature current, spin speeds and whirl
-  coordinates -- drawn from one seeded generator, so a run is reproducible and the
-  ROS node (which feeds the same blocks in the same order) measures the same values.
+* **noise**: Gaussian noise on every measured channel -- terminal voltage, armature
+  current, spin speeds and whirl coordinates -- drawn from one seeded generator, so a run
+  is reproducible and the ROS node (which feeds the same blocks in the same order)
+  measures the same values.  By default *additive*, the rig bags' model
+  (:mod:`sommer_twin.calibration.rig`, and the stand-in's
+  :class:`~.standin.RigSensors`): 1-sigma = ``noise`` x the channel's running RMS
+  (:class:`RunningRms`, over every sample measured so far), so a whirl that has died out
+  still reads as the probe's noise floor; *multiplicative* (``noise_model``), 1-sigma =
+  ``noise`` x the reading, as an option -- it vanishes with the signal.
 
 There is no torque channel: a rig measures current, not electromagnetic torque; the
 detector estimates the torque from the current with its own (model) drive constants.
@@ -31,7 +36,10 @@ import numpy as np
 from ..physics.parameter_set import ParameterError
 from .detector import SampleBlock
 
-__all__ = ["SensorSettings", "Sensors"]
+__all__ = ["SensorSettings", "Sensors", "RunningRms", "NOISE_MODELS"]
+
+#: how the noise scales: with each channel's running RMS (default) or with the reading
+NOISE_MODELS = ("additive", "multiplicative")
 
 
 @dataclass(frozen=True)
@@ -41,23 +49,31 @@ class SensorSettings:
     Attributes
     ----------
     noise : float
-        1-sigma multiplicative noise on voltage, current, speeds and whirl (0: exact).
+        1-sigma noise on voltage, current, speeds and whirl as a fraction (0: exact): of
+        each channel's running RMS (``noise_model`` "additive") or of the reading
+        ("multiplicative").
     rate_hz : float
         Sample rate in Hz; 0 means every exchange instant (the exchange rate).
     delay : float
         Measurement delay in s: a sample of time t reaches the detector at t + delay.
     seed : int
         Seed of the noise generator.
+    noise_model : str
+        "additive" (default: a rig's sensors, the rig bags' model) or "multiplicative".
     """
 
     noise: float = 0.0
     rate_hz: float = 0.0
     delay: float = 0.0
     seed: int = 0
+    noise_model: str = "additive"
 
     def __post_init__(self):
         if not (math.isfinite(self.noise) and 0.0 <= self.noise < 0.5):
             raise ParameterError(f"sensor noise must be a fraction in [0, 0.5), got {self.noise!r}")
+        if self.noise_model not in NOISE_MODELS:
+            raise ParameterError(f"sensor noise model must be one of {', '.join(NOISE_MODELS)}, got "
+                                 f"{self.noise_model!r}")
         if not (math.isfinite(self.rate_hz) and self.rate_hz >= 0.0):
             raise ParameterError(f"sensor rate must be >= 0 Hz (0: the exchange rate), got {self.rate_hz!r}")
         if not (math.isfinite(self.delay) and self.delay >= 0.0):
@@ -68,13 +84,46 @@ class SensorSettings:
         return self.noise == 0.0 and self.rate_hz == 0.0 and self.delay == 0.0
 
     def describe(self) -> str:
-        parts = [f"{self.noise:.3g} noise" if self.noise else "no noise",
+        parts = [f"{self.noise:.3g} {self.noise_model} noise" if self.noise else "no noise",
                  f"{self.rate_hz:g} Hz" if self.rate_hz else "every exchange",
                  f"{self.delay * 1e3:g} ms delay" if self.delay else "no delay"]
         return ", ".join(parts)
 
     def to_dict(self) -> dict:
-        return {"noise": self.noise, "rate_hz": self.rate_hz, "delay_s": self.delay, "seed": self.seed}
+        out = {"noise": self.noise, "rate_hz": self.rate_hz, "delay_s": self.delay, "seed": self.seed}
+        if self.noise:  # the model of no noise is no model
+            out["noise_model"] = self.noise_model
+        return out
+
+
+class RunningRms:
+    """The running RMS of one channel's columns, and additive noise scaled by it.
+
+    The rig's model (the rig bags', :mod:`sommer_twin.calibration.rig`, and the stand-in's
+    sensors, :class:`~.standin.RigSensors`): each call adds the samples ``values`` (one
+    row per sample; a 1-D array is one column) to the column sums of squares, then returns
+    them with Gaussian noise of 1-sigma ``fraction`` x each column's RMS over every sample
+    so far -- except the ``absolute`` columns (angles), whose 1-sigma is ``fraction`` itself
+    (rad).
+    """
+
+    def __init__(self):
+        self._sumsq = None
+        self._count = 0
+
+    @property
+    def rms(self):
+        """Each column's RMS so far (None before any sample)."""
+        return None if self._sumsq is None else np.sqrt(self._sumsq / self._count)
+
+    def add_noise(self, values: np.ndarray, fraction: float, rng, absolute=()) -> np.ndarray:
+        sq = np.sum(values * values, axis=0)
+        self._sumsq = sq if self._sumsq is None else self._sumsq + sq
+        self._count += values.shape[0]
+        scale = fraction * self.rms
+        for c in absolute:
+            scale[c] = fraction
+        return values + scale * rng.standard_normal(values.shape)
 
 
 class Sensors:
@@ -100,6 +149,8 @@ class Sensors:
         self.step = self.every * self.h
         self._rng = np.random.default_rng(self.settings.seed)
         self._pending: SampleBlock | None = None
+        #: the running RMS of each channel (additive noise): voltage, current, speeds, whirl
+        self._rms = tuple(RunningRms() for _ in range(4))
 
     def measure(self, block: SampleBlock) -> SampleBlock:
         """The samples of ``block`` (and earlier ones held back) that reach the detector by
@@ -121,11 +172,12 @@ class Sensors:
 
     def _noisy(self, b: SampleBlock) -> SampleBlock:
         f, rng = self.settings.noise, self._rng
-
-        def noisy(x):
-            return x * (1.0 + f * rng.standard_normal(x.shape))
-
-        return SampleBlock(b.time, noisy(b.command), noisy(b.current), noisy(b.joint_speed), noisy(b.whirl))
+        channels = (b.command, b.current, b.joint_speed, b.whirl)
+        if self.settings.noise_model == "multiplicative":
+            out = [x * (1.0 + f * rng.standard_normal(x.shape)) for x in channels]
+        else:
+            out = [rms.add_noise(x, f, rng) for rms, x in zip(self._rms, channels)]
+        return SampleBlock(b.time, *out)
 
 
 def _rows(b: SampleBlock, mask) -> SampleBlock:

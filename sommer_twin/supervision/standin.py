@@ -41,6 +41,7 @@ from ..cosim.voltage import OverspeedTrip, SupplyLimits
 from ..interface.topics import MOTOR_JOINTS, MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL
 from ..physics.parameter_set import ParameterError
 from .plant import MonolithicPlant
+from .sensors import RunningRms
 
 __all__ = ["RigSensorSettings", "RigSensors", "SensorSample", "StandInMachine", "STREAM_TOPICS"]
 
@@ -127,7 +128,7 @@ class _Stream:
         self.next_j = 0
         self.next_t = 0.0
         self._angle = angle_columns  # (field, column) pairs that are angles
-        self._sumsq: dict = {}  # field -> (sum of squares per column, samples)
+        self._rms: dict = {}  # field -> its running RMS (sensors.RunningRms)
 
     def instants_until(self, t_end: float) -> list:
         """The sampling instants in [next, t_end] (s), each jittered, in order."""
@@ -146,16 +147,8 @@ class _Stream:
         noise = self.settings.noise
         if noise <= 0 or values.size == 0:
             return values
-        sumsq, count = self._sumsq.get(fld, (None, 0))
-        rows = values.shape[0]
-        sumsq = (np.zeros(values.shape[1]) if sumsq is None else sumsq) + np.sum(values * values, axis=0)
-        self._sumsq[fld] = (sumsq, count + rows)
-        rms = np.sqrt(sumsq / (count + rows))
-        scale = noise * rms
-        for f, c in self._angle:
-            if f == fld:
-                scale[c] = noise
-        return values + scale * self.rng.standard_normal(values.shape)
+        rms = self._rms.setdefault(fld, RunningRms())
+        return rms.add_noise(values, noise, self.rng, absolute=[c for f, c in self._angle if f == fld])
 
 
 class RigSensors:
