@@ -301,7 +301,7 @@ def test_a_supervisor_given_only_parameters_plans(tmp_path, monkeypatch):
     planning._cached_windows.cache_clear()
     values = dict(load_scenario("second_kind").values)
     sup = Supervisor(build_scenario(values, "parameters")).prepare()
-    windows, _ = sup._windows_past(sup.zones.zones[0])
+    windows, _ = sup.planner.windows_past(sup.zones.zones[0])
     assert windows and windows[-1].open and 83.0 < windows[-1].low < 83.2
     planning._cached_windows.cache_clear()
 

@@ -128,12 +128,13 @@ def passage_windows(scenario, above: float, lo: float, hi: float, points: int = 
     return _scan(lambda c: _passes(scenario, c, above, duration), lo, hi, points, tol)
 
 
-def choose_boost(windows: list, margin: float, attempt: int = 0) -> float | None:
+def choose_boost(windows: list, margin: float, attempt: int = 0, depth: float = 0.4) -> float | None:
     """A boost command well inside an escaping window (None if there is none).
 
     Attempt 0 takes the widest window (an open one counts as wide as it is plus its own
-    low end) ``margin`` above its low edge, but never past 40 % of its width; each
-    further attempt moves to the next window, or higher in the open one.
+    low end) ``margin`` above its low edge, but never past ``depth`` of a closed window's
+    width (its far edge is a capture again); each further attempt moves to the next window,
+    or higher in the open one.
     """
     if not windows:
         return None
@@ -142,7 +143,7 @@ def choose_boost(windows: list, margin: float, attempt: int = 0) -> float | None
     extra = attempt - (len(ranked) - 1) if attempt >= len(ranked) else 0
     step = margin * w.low
     if not w.open:
-        step = min(step, 0.4 * w.width)
+        step = min(step, depth * w.width)
     return float(w.low + step * (1 + extra))
 
 

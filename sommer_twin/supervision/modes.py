@@ -1,0 +1,174 @@
+"""The supervisor's mode machine: in which mode it is, and when a mode is over.
+
+:class:`ModeMachine` keeps the supervisor's mode and the timers each mode runs on, and
+decides, from one detector status per control period and the route being followed, when
+the mode is over and what comes next -- a :class:`Decision`.  It commands nothing: the
+:class:`~.supervisor.Supervisor` carries a decision out (plans, boosts, starts the
+tracker, counts the attempt).  The modes (:data:`MODES`):
+
+``idle``      no target.
+``dip``       captured where the plan tables do not start: below the zone's capture command
+              until the speed is clear below the zone and the whirl has decayed (or stopped
+              growing), then plan afresh (:data:`REPLAN`).
+``boost``     a step past the zone in the way.  Captured with the speed not rising for
+              ``attempt_time`` drive time constants: the attempt failed (:data:`FAIL`).
+              Past the zone: cut at once for a passage-only plan or before the next zone's
+              edge (:data:`TRACK`), else :data:`DWELL` once up to the goal; levelled off
+              short of the goal: :data:`TRACK`, with the least next boost.  Not past the
+              zone after ``boost_timeout``: :data:`FAIL`.
+``dwell``     at the boost past the zone for ``dwell`` s, then :data:`TRACK`; recaptured below
+              the passage speed: :data:`FAIL`.
+``approach``, ``descend``, ``hold``   the speed tracker follows its ramp to the goal and
+              holds it (:data:`CONTROL` each period); recaptured below the goal: :data:`FAIL`.
+``stale``     no detector status: the present voltage held (the supervisor enters it).
+
+Speeds rad/s, times s.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+__all__ = ["MODES", "ModeMachine", "Decision", "REPLAN", "FAIL", "TRACK", "DWELL", "CONTROL"]
+
+MODES = ("idle", "dip", "boost", "dwell", "approach", "descend", "hold", "stale")
+
+#: what a :class:`Decision` asks of the supervisor
+REPLAN, FAIL, TRACK, DWELL, CONTROL = "replan", "fail", "track", "dwell", "control"
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What the mode machine decided at one control period."""
+
+    action: str                    #: :data:`REPLAN`, :data:`FAIL`, :data:`TRACK`, :data:`DWELL` or :data:`CONTROL`
+    reason: str = ""               #: why, in words (measured values in it)
+    boost_floor: float | None = None  #: V (N·m): the least next boost (a boost that levelled off short)
+
+
+class ModeMachine:
+    """The modes and their timers (module docstring).
+
+    Parameters
+    ----------
+    settings : SupervisorSettings
+    tau : float
+        s: the drive's time constant (the model's).
+    """
+
+    def __init__(self, settings, tau: float):
+        self.settings = settings
+        self.tau = float(tau)
+        self.mode = "idle"
+        self.since = 0.0              #: s: when the present mode began
+        self.captured_since = None    #: s: since when a capture in the boost has not been rising
+        self.below_since = None       #: s: since when the dip has had the speed below the zone
+        self.in_band_since = None     #: s: since when the speed has been at the goal (hold)
+        self.dip_zone = None          #: the zone the dip falls back below
+        self.captured_whirl = None    #: m or rad: the whirl when the dip began (None: not measured)
+        self._handlers = {"dip": self._dip, "boost": self._boost, "dwell": self._dwell,
+                          "approach": self._tracking, "descend": self._tracking, "hold": self._tracking}
+
+    def enter(self, mode: str, now: float) -> None:
+        """Enter ``mode`` at ``now``; every mode's timers start afresh."""
+        if mode not in MODES:
+            raise ValueError(f"no such mode: {mode!r}")
+        self.mode, self.since = mode, float(now)
+        self.captured_since = self.below_since = self.in_band_since = None
+
+    def enter_dip(self, now: float, zone, whirl: float) -> None:
+        """Enter the dip below ``zone`` at ``now``; ``whirl`` the captured whirl (m or rad)."""
+        self.enter("dip", now)
+        self.dip_zone = zone
+        self.captured_whirl = whirl if math.isfinite(whirl) and whirl > 0 else None
+
+    def time_in_mode(self, now: float) -> float:
+        """s in the present mode."""
+        return now - self.since
+
+    def reset_settle(self) -> None:
+        """The goal changed: time at it counts afresh."""
+        self.in_band_since = None
+
+    # -- one control period -----------------------------------------------------------------------
+    def advance(self, now: float, det, route, applied: float, period: float, outcome: str) -> Decision | None:
+        """The decision at ``now`` on the detector status ``det`` while following ``route``
+        (``applied``: the motor's applied command; ``period``: s since the last tick;
+        ``outcome``: the target's outcome so far); None: the mode goes on."""
+        handler = self._handlers.get(self.mode)
+        return handler(now, det, route, applied, period, outcome) if handler is not None else None
+
+    def _dip(self, now, det, route, applied, period, outcome):
+        s = self.settings
+        zone = self.dip_zone
+        below = zone is None or det.speed < zone.low * (1 - s.dip_clear * s.dip_margin)
+        if not below:
+            self.below_since = None
+        elif self.below_since is None:
+            self.below_since = now
+        quiet = math.isfinite(det.whirl_growth) and det.whirl_growth <= 0 and \
+            self.below_since is not None and now - self.below_since >= s.dip_quiet * self.tau
+        faded = self.captured_whirl is None or det.whirl < s.dip_whirl * self.captured_whirl or quiet
+        # held in a zone below the one it fell out of (the Cardan line's A under B): the plan
+        # tables start from rest, below every zone, so a boost from there is in them too
+        if below and faded and (det.state != "captured" or det.kind == "first"):
+            return Decision(REPLAN)
+        return None
+
+    def _boost(self, now, det, route, applied, period, outcome):
+        s = self.settings
+        if det.state == "captured":
+            rising = det.acceleration > 0 and det.closing > s.rising_closing if math.isfinite(det.closing) else False
+            if self.captured_since is None or rising:
+                self.captured_since = now
+            elif now - self.captured_since >= s.drive_time(s.attempt_time, self.tau):
+                return Decision(FAIL, f"captured at {det.speed:.1f} rad/s during the boost to {route.boost:.2f}")
+            return None
+        self.captured_since = None
+        lead = self._lead(det, period)
+        past = det.speed >= route.passage
+        if past and (lead >= route.ceiling or route.prompt):
+            return Decision(TRACK, f"past {route.zone.name} at {det.speed:.1f} rad/s: boost cut")
+        if past and lead >= min(route.goal, route.ceiling):
+            return Decision(DWELL, f"past {route.zone.name} at {det.speed:.1f} rad/s")
+        stalled = math.isfinite(det.acceleration) and det.acceleration * self.tau < s.stall_rate * route.goal
+        if past and stalled and self.time_in_mode(now) >= s.stall_time * self.tau:
+            # short of the goal: the next boost, should this one not carry, scales up from here
+            floor = applied * route.goal / det.speed * (1 + s.boost_margin) if 0 < det.speed < route.goal else None
+            return Decision(TRACK, f"past {route.zone.name}, the boost levels off at {det.speed:.1f} rad/s", floor)
+        if self.time_in_mode(now) > max(s.boost_timeout * self.tau, s.boost_timeout_floor):
+            return Decision(FAIL, f"not past {route.zone.name} {self.time_in_mode(now):.0f} s into the boost to "
+                                  f"{route.boost:.2f} (at {det.speed:.1f} rad/s)")
+        return None
+
+    def _dwell(self, now, det, route, applied, period, outcome):
+        if det.state == "captured" and det.speed < route.passage:
+            return Decision(FAIL, f"recaptured at {det.speed:.1f} rad/s after passing {route.zone.name}")
+        if det.state == "captured" or self._lead(det, period) >= route.ceiling or \
+                self.time_in_mode(now) >= self.settings.dwell:
+            return Decision(TRACK, "whirl decayed at the boost")
+        return None
+
+    def _tracking(self, now, det, route, applied, period, outcome):
+        # a capture counts only where the rotor has lost its goal: a speed deficit at the goal
+        # is the drive's (a model off in damping or gain), not a capture
+        if det.state == "captured" and outcome != "failed" and \
+                det.speed < route.goal - self.settings.tolerance(route.goal):
+            doing = "holding" if self.mode == "hold" else "tracking"
+            return Decision(FAIL, f"recaptured at {det.speed:.1f} rad/s while {doing} {route.goal:.1f} rad/s")
+        return Decision(CONTROL)
+
+    def _lead(self, det, period: float) -> float:
+        """rad/s: the speed extrapolated ``lead_periods`` control periods ahead (rising only)."""
+        acc = det.acceleration if math.isfinite(det.acceleration) else 0.0
+        return det.speed + max(acc, 0.0) * self.settings.lead_periods * period
+
+    def settled_at(self, now: float, det, goal: float) -> bool:
+        """In hold: has the speed been at ``goal`` (and not captured) for ``settle_time``?
+        True from then on; time away from the goal counts afresh."""
+        if abs(det.speed - goal) <= self.settings.tolerance(goal) and det.state != "captured":
+            if self.in_band_since is None:
+                self.in_band_since = now
+            return now - self.in_band_since >= self.settings.settle_time
+        self.in_band_since = None
+        return False
