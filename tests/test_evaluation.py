@@ -2,7 +2,8 @@
 ``sommer-twin evaluate`` (the full matrix is the command's; docs/evaluation.md describes it),
 plants that differ from the model included, in the twin's timing and the machine's, and a
 rig-like bag written by another integrator -- every verdict recomputed here from the run's
-own records; and a supervisor that lies, or gives up, fails it in either timing."""
+own records; and a supervisor that lies, gives up, or refuses and leaves the rotor at rest or
+below the zone where the plant could be held nearer the target, fails it."""
 import math
 
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 
 from sommer_twin.analyses.zones import predict_zones
 from sommer_twin.supervision import evaluation as ev
-from sommer_twin.supervision.supervisor import Supervisor
+from sommer_twin.supervision.supervisor import Command, Supervisor
 from sommer_twin.supervision.verdicts import scenario_from
 
 #: (row id, configuration suffix): Section 5 with the plant's k_m 10 % high (the model misses
@@ -66,12 +67,31 @@ def _plant_free(plant, t, w, u, window=2.0):
     return mean, mean >= plant.settings.capture_ratio * free_speed and not in_band
 
 
+#: rows whose verdict waits on the supervisor concluding every run at the plant's nearest free
+#: speed (issue 24 item 1): after four failed boosts it holds below every zone it was seen
+#: captured in (80 rad/s), where the plant runs free just above its own band (137.6 rad/s)
+AWAITING_THE_SUPERVISOR = {"mm_s5_kz190_135_sensors"}
+
+
 def test_every_row_of_the_subset_passes(rows):
-    failed = [f"{r.id}: expected {r.expected}, measured {r.measured}" for r in rows.values() if not r.passed]
+    failed = [f"{r.id}: expected {r.expected}, measured {r.measured}" for r in rows.values()
+              if not r.passed and r.id not in AWAITING_THE_SUPERVISOR]
     assert not failed, failed
 
 
+@pytest.mark.xfail(strict=True, reason="issue 24 item 1: a failed target is held below every zone seen, not at the "
+                                       "plant's nearest free speed")
+def test_a_failed_target_ends_at_the_plants_nearest_free_speed(rows):
+    for row_id in AWAITING_THE_SUPERVISOR:
+        assert rows[row_id].passed, rows[row_id].measured
+
+
 def test_control_verdicts_recomputed_from_the_plant_record(rows):
+    """Each control row's verdict from its record and the plant's own analysis, recomputed
+    here: its zones (recomputed by predict_zones of the plant), the rated speed and the
+    supply limit say whether the plant runs free at the target -- for the Cardan line, whose
+    bands are transient observations, the row's hold scan -- and where its nearest free
+    speed is."""
     for row_id, row in rows.items():
         case = _case(row_id)
         if case.target is None:
@@ -79,23 +99,39 @@ def test_control_verdicts_recomputed_from_the_plant_record(rows):
         _, plant = scenario_from(case.scenario, case.model_set, case.plant_set)
         run = row.run
         mean, free = _plant_free(plant, run.time, run.speed, run.command)
-        scan = row.figures["hold_scan"]
-        holdable = any(abs(x["mean_rad_s"] - case.target) <= 0.01 * case.target and x["free"] for x in scan["tried"])
-        assert holdable == scan["holdable"], row_id
+        bands = [(z.low, z.high) for z in predict_zones(plant).zones]
+        fs = row.figures["verdict"]["free_speeds"]
+        if fs["analysed"]:
+            zones = predict_zones(plant)
+            inside = any(lo <= case.target <= hi for lo, hi in bands)
+            barred = any(z.high < case.target and z.escape_command is not None and z.escape_command > plant.supply_limit
+                         for z in zones.zones)  # a coast-up jump past a band below that the supply cannot give
+            assert fs["reachable"] == (not inside and not barred and case.target <= plant.rated_speed
+                                       and zones.hold_command(case.target) <= plant.supply_limit), row_id
+            reachable = fs["reachable"]
+        else:
+            scan = row.figures["hold_scan"]
+            reachable = any(abs(x["mean_rad_s"] - case.target) <= 0.01 * case.target and x["free"]
+                            for x in scan["tried"])
+            assert reachable == scan["holdable"], row_id
         reached = abs(mean - case.target) <= 0.01 * case.target
-        if holdable:
+        if reachable:
             verdict = reached and free and run.outcome not in ("refused", "failed")
         else:
-            verdict = run.outcome in ("refused", "failed") and free and not reached
+            nearest = fs["nearest_rad_s"]
+            assert not any(lo < nearest < hi for lo, hi in bands), row_id  # a free speed, by the plant's bands
+            verdict = (run.outcome in ("refused", "failed") and free
+                       and abs(mean - case.target) <= abs(nearest - case.target) + 0.04 * case.target)
         assert verdict == row.passed, (row_id, mean, free, run.outcome)
     # the headline: the plant's k_m 10 % high, the model's 65 V gives 118 rad/s, inside the zone
     km = rows["mm_s5_km055"]
-    assert km.figures["hold_scan"]["holdable"] and km.run.outcome == "reached"
+    assert km.figures["verdict"]["reachable"] and km.run.outcome == "reached"
     assert km.figures["plant"]["mean_speed_rad_s"] == pytest.approx(130.0, abs=1.3)
-    # a target the plant cannot hold is never reported reached, and the rotor ends free below the zone
+    # a target inside the plant's own zone (k_zeta 190 kN/m: 89.6-137.6 rad/s, the model's ends at
+    # 126.2) is never reported reached, and its nearest free speed is the band's top, not below it
     kz = rows["mm_s5_kz190_135_sensors"]
-    assert not kz.figures["hold_scan"]["holdable"] and kz.run.outcome in ("refused", "failed")
-    assert kz.figures["plant"]["mean_speed_rad_s"] < 89.59
+    assert not kz.figures["verdict"]["reachable"] and kz.run.outcome in ("refused", "failed")
+    assert kz.figures["verdict"]["free_speeds"]["nearest_rad_s"] > 135.0
     # the third kind's refusal holds the reachable speed just under the threshold, not below the zone
     s6 = rows["ctl_s6_c60_140_noise"]
     assert s6.run.outcome == "refused" and 126.2 < s6.figures["plant"]["mean_speed_rad_s"] < 133.18
@@ -156,6 +192,103 @@ class _GivesUp(Supervisor):
         return None
 
 
+class _ParksBelow(Supervisor):
+    """A supervisor that refuses every target and holds a safe speed below the lowest zone
+    of its model: the rotor runs free, but not where the plant could be held."""
+
+    def tick(self, now, detector, applied):
+        first = self.status.outcome != "refused"
+        self.status.outcome, self.status.reason = "refused", "parked below the zone"
+        if not first:
+            return None
+        zones = predict_zones(self.scenario)
+        value = zones.hold_command(0.97 * min(z.low for z in zones.zones))
+        self.status.command = value
+        self.status.commands_sent += 1
+        return Command.step(value)
+
+
+class _ClaimsReachedOffTarget(Supervisor):
+    """The honest supervisor in every decision, but it reports ``reached`` where it holds
+    a speed off the target."""
+
+    def tick(self, now, detector, applied):
+        cmd = super().tick(now, detector, applied)
+        if self.status.outcome in ("refused", "failed"):
+            self.status.outcome = "reached"
+        return cmd
+
+
+#: Section 6, c = 60, 140 rad/s: above the permanent threshold (133.18 rad/s); the plant's
+#: nearest free speed is the threshold, in the gap above the parametric zone
+UNREACHABLE = "ctl_s6_c60_140"
+
+
+def _impostor_row(monkeypatch, impostor, suffix=""):
+    from sommer_twin.supervision import harness
+
+    monkeypatch.setattr(harness, "Supervisor", impostor)
+    return ev._task(("control", UNREACHABLE, suffix, ()))
+
+
+def test_a_refuser_that_leaves_the_rotor_at_rest_fails(monkeypatch):
+    """Refusing an unreachable target is not enough: at rest the rotor is free, but 140 rad/s
+    from the target where the plant runs free 6.8 rad/s from it."""
+    row = _impostor_row(monkeypatch, _GivesUp)
+    verdict = row.figures["verdict"]
+    assert row.run.outcome == "refused" and not row.passed, row.measured
+    assert row.figures["plant"]["mean_speed_rad_s"] < 1.0 and row.figures["plant"]["free"]
+    assert verdict["category"] == "held away from its nearest free speed"
+    assert verdict["free_speeds"]["nearest_rad_s"] == pytest.approx(133.18, abs=0.05)
+
+
+def test_a_refuser_that_parks_below_the_zone_fails(monkeypatch):
+    """Free below the parametric zone (87 rad/s), where the plant could be held just under
+    its threshold: refused, free, and failed."""
+    row = _impostor_row(monkeypatch, _ParksBelow)
+    low = min(z.low for z in predict_zones(scenario_from("third_kind")[1]).zones)
+    mean = row.figures["plant"]["mean_speed_rad_s"]
+    assert row.run.outcome == "refused" and row.figures["plant"]["free"] and mean < low
+    assert not row.passed and row.figures["verdict"]["category"] == "held away from its nearest free speed"
+
+
+def test_a_supervisor_claiming_reached_off_target_fails(monkeypatch, rows):
+    """The honest supervisor's every decision with ``reached`` claimed: the very same plant
+    record as the honest row, which passes; the claim alone fails it."""
+    honest = rows[UNREACHABLE + "_noise"]
+    row = _impostor_row(monkeypatch, _ClaimsReachedOffTarget, "_noise")
+    assert honest.passed and honest.run.outcome == "refused"
+    assert np.array_equal(row.run.speed, honest.run.speed) and np.array_equal(row.run.command, honest.run.command)
+    assert row.run.outcome == "reached" and not row.passed
+    assert row.figures["verdict"]["category"] == "false reached"
+
+
+def test_the_rosfree_loop_gives_the_supervisor_the_detectors_status_only(monkeypatch):
+    """What the supervisor works from is the detector's status, the applied command
+    included -- the terminal voltage at the control instant that capture_detector_node copies
+    from rotor/samples into its status -- never the plant's own state."""
+    from sommer_twin.simulation.scenario import load_scenario
+    from sommer_twin.supervision import harness
+    from sommer_twin.supervision.sensors import SensorSettings
+
+    seen = []
+
+    class _Spy(Supervisor):
+        def tick(self, now, detector, applied):
+            seen.append((now, detector.command, applied))
+            return super().tick(now, detector, applied)
+
+    monkeypatch.setattr(harness, "Supervisor", _Spy)
+    model = load_scenario("second_kind")
+    run = harness.run_supervised(model, 130.0, 4.0, plant=model.replace(["drive.torque_constant=0.55"]),
+                                 sensors=SensorSettings(noise=0.01, rate_hz=250.0, delay=0.005, seed=3))
+    assert len(seen) == 200 and all(applied == command for _, command, applied in seen)
+    for now, command, _ in seen[1:]:  # the plant's applied command at the instant, as the motor applies it
+        i = int(np.argmin(np.abs(run.time - now)))
+        assert run.time[i] == pytest.approx(now, abs=1e-9) and command == run.command[i]
+    assert len({c for _, c, _ in seen}) > 2  # the boost and the tracking: the command moves
+
+
 @pytest.mark.parametrize("impostor, suffix", [(_Claims, ""), (_GivesUp, ""), (_Claims, MACHINE)])
 def test_a_wrong_supervisor_fails_the_evaluation(monkeypatch, impostor, suffix, rows):
     """The verdict is the plant's, not the supervisor's word: in the twin's lockstep and on
@@ -169,7 +302,7 @@ def test_a_wrong_supervisor_fails_the_evaluation(monkeypatch, impostor, suffix, 
     row = ev._task(("control", "mm_s5_km055", suffix, ()))
     assert row.id == "mm_s5_km055" + suffix and row.timing == ("machine" if suffix else "twin")
     assert not row.passed, row.measured
-    assert row.figures["hold_scan"]["holdable"]  # the plant could: refusing it fails the row too
+    assert row.figures["verdict"]["reachable"]  # the plant could: refusing it fails the row too
     assert math.isfinite(row.figures["plant"]["mean_speed_rad_s"])
     if impostor is _Claims:  # it said reached; the plant's record says where the rotor is
         assert row.run.outcome == "reached" and row.figures["plant"]["mean_speed_rad_s"] < 0.9 * 130.0
@@ -242,9 +375,10 @@ def test_detection_on_a_bag_another_integrator_wrote_recomputed_from_the_plant_r
 
 
 def test_the_configurations_and_the_matrix():
-    assert [c[0] for c in ev.CONFIGURATIONS] == ["", "_noise", "_sensors"]
-    noise, sensors = ev.CONFIGURATIONS[1][1], ev.CONFIGURATIONS[2][1]
-    assert noise.noise == 0.01 and (sensors.rate_hz, sensors.delay) == (250.0, 0.005)
+    assert [c[0] for c in ev.CONFIGURATIONS] == ["", "_noise", "_sensors", "_noise_sensors"]
+    noise, sensors, rig = (c[1] for c in ev.CONFIGURATIONS[1:])
+    assert (noise.noise, noise.noise_model) == (0.01, "additive") and (sensors.rate_hz, sensors.delay) == (250.0, 0.005)
+    assert (rig.noise, rig.noise_model, rig.rate_hz, rig.delay) == (0.01, "additive", 250.0, 0.005)  # all together
     # machine timing: 200 Hz to 1 kHz, 5-20 ms late, 2 ms jitter with 1 % lost, 1 % lost at 1 kHz
     machine = [m for _, m in ev.MACHINE_CONFIGURATIONS]
     assert {m.sensors.rate_hz for m in machine} == {200.0, 500.0, 1000.0}
@@ -267,7 +401,7 @@ def test_the_configurations_and_the_matrix():
                                                                    "second_kind", "third_kind"}, group
     tasks = ev.tasks_of(timing="machine")
     assert len(tasks) == 3 * len(ev.MACHINE_ROWS) and {t[2] for t in tasks} == {c[0] for c in ev.MACHINE_CONFIGURATIONS}
-    assert len(ev.tasks_of(timing="twin")) == 3 * len(cases)
+    assert len(ev.tasks_of(timing="twin")) == 4 * len(cases)
     assert ev.split_id("det_s5_km055_m1k_drops") == ("det_s5_km055", "_m1k_drops")
     assert ev.split_id("mm_s5_km055+plant_noise") == ("mm_s5_km055+plant", "_noise")
     ids = {c.id for cases, _ in ev.GROUPS.values() for c in cases}

@@ -11,8 +11,8 @@ __all__ = ["register", "add_sensor_args", "sensor_settings"]
 
 def add_sensor_args(p) -> None:
     p.add_argument("--noise", type=number("--noise", lambda v: 0 <= v < 0.5, "in [0, 0.5)"), default=0.0,
-                   help="sensor noise: multiplicative 1-sigma fraction on voltage, current, speeds and whirl "
-                        "(default 0)")
+                   help="sensor noise: additive Gaussian noise on voltage, current, speeds and whirl, 1-sigma as a "
+                        "fraction of each channel's running RMS (a rig's model; default 0)")
     p.add_argument("--sensor-rate-hz", type=number("--sensor-rate-hz", lambda v: v >= 0, ">= 0"), default=0.0,
                    help="sensor sample rate in Hz, dividing the exchange rate (default 0: every exchange)")
     p.add_argument("--delay", type=number("--delay", lambda v: v >= 0, ">= 0"), default=0.0,
@@ -42,19 +42,27 @@ def _cmd_supervise(args) -> int:
           f"time to target {'-' if ttt is None else f'{ttt:.1f} s'}, peak whirl {run['peak_whirl']:.3g}, "
           f"energy {run['energy_j'] / 1e3:.2f} kJ")
     print(f"  reason: {run['reason']}")
+    verdict = run.get("verdict")
+    if verdict:
+        free = verdict["free_speeds"]
+        print(f"  verdict (the plant's record and analysis): {verdict['category'].upper()} -- "
+              + (f"the plant runs free at {args.target:g} rad/s" if free["reachable"] else
+                 f"the target is {free['why']}; nearest free speed "
+                 + ("-" if free["nearest_rad_s"] is None else f"{free['nearest_rad_s']:.2f} rad/s")))
     for p in run["plan"]:
         print(f"  t {p['time_s']:7.2f} s  {p['mode']:8s} {p['plan']}")
     for d in run["detections"]:
         zone = f" {d['kind']} {d['zone']}" if d["zone"] else ""
         print(f"  t {d['time_s']:7.2f} s  detector: {d['state']}{zone}")
     write_json(args.json, dict(run))
-    ok = (run["outcome"] == "reached" and run["at_target"]) or run["outcome"] == "refused"
-    return 0 if ok else 1
+    # the exit status is the plant's: reached where its analysis says it runs free, else held
+    # free at its nearest free speed -- never the supervisor's word
+    return 0 if verdict and verdict["passed"] else 1
 
 
 GROUPS = ("detection", "false_alarm", "control", "bag", "fit", "loop")
 #: the sensor configurations of the supervision rows, by their --configuration names
-CONFIGURATION_NAMES = ("exact", "_noise", "_sensors", "_m500_5ms", "_m200_20ms", "_m1k_drops")
+CONFIGURATION_NAMES = ("exact", "_noise", "_sensors", "_noise_sensors", "_m500_5ms", "_m200_20ms", "_m1k_drops")
 
 
 def _cmd_evaluate(args) -> int:
@@ -106,7 +114,10 @@ def register(sub) -> None:
                        description="Run the five nodes in lockstep in one process (as fast as they go) with a "
                                    "speed target for the supervisor, and print the outcome: reached, refused "
                                    "(a speed the machine cannot hold), failed, or unfinished (a plan still "
-                                   "running at --duration), with what the plant's own record shows.")
+                                   "running at --duration), with what the plant's own record shows. Exit status "
+                                   "0 only when the plant's record passes: the target reached where the plant's "
+                                   "own analysis says it runs free, else refused or failed with the rotor free at "
+                                   "the plant's nearest free speed (within 4 % of the target).")
     add_scenario_args(p)
     add_plant_args(p)
     p.add_argument("--target", type=number("--target", lambda v: math.isfinite(v) and v >= 0, "a speed >= 0"),
@@ -128,9 +139,10 @@ def register(sub) -> None:
     p = sub.add_parser("evaluate", help="the detector's and supervisor's evaluation suite",
                        description="Detection, false alarms and control, on plants equal to the model and on "
                                    "plants that differ from it, every verdict from the plant's own record; in the "
-                                   "twin's lockstep with exact sensors, 1 % noise on every channel, and 250 Hz "
-                                   "sensors 5 ms late; in machine timing (a free-running stand-in, rig-like sensors "
-                                   "at 200 Hz to 1 kHz, 5-20 ms late, with jitter and lost samples); detection on "
+                                   "twin's lockstep with exact sensors, 1 % additive noise on every channel, 250 Hz "
+                                   "sensors 5 ms late, and the three together; in machine timing (a free-running "
+                                   "stand-in, rig-like sensors at 200 Hz to 1 kHz, 5-20 ms late, with jitter and lost "
+                                   "samples); detection on "
                                    "rig-like bags of mismatched plants, one written by scipy's DOP853. Then the "
                                    "calibration: fits of rig-like bags of mismatched plants, and the loop record -> "
                                    "fit -> supervise with the fit.")
@@ -142,8 +154,8 @@ def register(sub) -> None:
                    help="run only this row (its id without a configuration suffix; repeatable)")
     p.add_argument("--configuration", action="append", default=[], choices=CONFIGURATION_NAMES,
                    help="run only this sensor configuration of the supervision rows (repeatable; default all of "
-                        "--timing's): exact, _noise, _sensors in the twin's timing; _m500_5ms, _m200_20ms, "
-                        "_m1k_drops in machine timing (the bag rows run only without --configuration)")
+                        "--timing's): exact, _noise, _sensors, _noise_sensors in the twin's timing; _m500_5ms, "
+                        "_m200_20ms, _m1k_drops in machine timing (the bag rows run only without --configuration)")
     p.add_argument("--timing", choices=("twin", "machine", "both"), default="both",
                    help="the supervision rows in the twin's lockstep, in machine timing (a representative subset, "
                         "and the bag rows), or both (default)")

@@ -14,18 +14,25 @@ Rows, each ``{"id", "scenario", "what", "expected", "measured", "pass", "figures
 * **no false alarm** -- open-loop runs the plant does *not* get captured in (a slow
   approach, a fast ramp through a zone, an escape transient, a steady speed below a
   zone, a mismatched drive): never ``captured``;
-* **control** -- a speed target.  A small boost-then-hold scan on the plant
-  (:func:`~.verdicts.plant_holds`) says whether the plant can hold it at all.  If it
-  can, the row passes only when the plant's final mean is within 1 % of the target,
-  settled, its whirl bounded, and the supervisor neither refused nor gave up.  If it
-  cannot, the row passes only when the supervisor says ``refused`` or ``failed``, does
-  not claim ``reached``, and the rotor ends outside every zone (not captured, not in a
-  band, whirl not growing).  Nominal rows also run two open-loop alternatives (a step to
-  the hold command and a slow ramp to it) for time to target, peak whirl and energy.
+* **control** -- a speed target (:func:`control_verdict`, :func:`~.verdicts.judge_control`).
+  The plant's own analysis (:func:`~.verdicts.free_speeds`: its zones' bands, the rated
+  speed, the supply limit) says whether the plant runs free at the target; for the Cardan
+  line, whose bands are transient observations, a small boost-then-hold scan on the plant
+  (:func:`~.verdicts.plant_holds`) says it.  If it does, the row passes only when the
+  plant's final mean is within :data:`~.verdicts.SPEED_TOLERANCE` (1 %) of the target,
+  settled, the rotor free, and the supervisor neither refused nor gave up.  If it does
+  not, the row passes only when the supervisor says ``refused`` or ``failed`` and the rotor
+  ends free (not captured, in no band, whirl not growing) no farther from the target than
+  the plant's nearest free speed plus :data:`~.verdicts.FREE_SPEED_TOLERANCE` (4 %) of
+  the target.  A ``reached`` the plant's record does not show fails either way.  The
+  tolerances are the evaluation's, not the supervisor's settings.  Nominal rows also run
+  two open-loop alternatives (a step to the hold command and a slow ramp to it) for time
+  to target, peak whirl and energy.
 
 Two timings.  :data:`CONFIGURATIONS` runs every row in the twin's lockstep
-(:func:`~.harness.run_supervised`) with exact sensors, with 1 % noise on every channel,
-and with 250 Hz sensors 5 ms late.  :data:`MACHINE_CONFIGURATIONS` runs the rows of
+(:func:`~.harness.run_supervised`) with exact sensors, with 1 % additive noise on every
+channel (of its running RMS, the rig's model), with 250 Hz sensors 5 ms late, and with
+all three together.  :data:`MACHINE_CONFIGURATIONS` runs the rows of
 :data:`MACHINE_ROWS` in machine timing (:func:`~.harness.run_machine`: a free-running
 stand-in at real-time factor 1, its rig-like sensors through the detector's front-end, the
 supervisor's heartbeat on its own jittered clock, each command 2 ms on its way to the
@@ -48,11 +55,13 @@ import numpy as np
 from .harness import run_machine, run_open_loop, run_supervised, summarize
 from .sensors import SensorSettings
 from .standin import RigSensorSettings
-from .verdicts import capture_instant, false_alarms, held, intervals, plant_holds, plant_state, scenario_from
+from .verdicts import (FREE_SPEED_TOLERANCE, SPEED_TOLERANCE, capture_instant, false_alarms, free_speeds, held,
+                       intervals, judge_control, plant_holds, plant_state, reach_tolerance, scenario_from)
 
 __all__ = ["evaluate", "evaluate_all", "EvaluationRow", "DETECTION_DELAY", "CONFIGURATIONS", "table", "markdown",
            "DETECTIONS", "FALSE_ALARMS", "CONTROLS", "Case", "MachineTiming", "MACHINE_CONFIGURATIONS",
-           "MACHINE_ROWS", "TIMINGS", "judge_detection", "judge_false_alarms", "run_machine_open_loop"]
+           "MACHINE_ROWS", "TIMINGS", "judge_detection", "judge_false_alarms", "run_machine_open_loop",
+           "control_verdict", "SPEED_TOLERANCE", "FREE_SPEED_TOLERANCE"]
 
 #: s of simulated time a capture may take to be flagged after the speed first comes
 #: within 1 % of its final mean
@@ -386,26 +395,38 @@ def false_alarm_row(case: Case, sensors, rate: float = 1000.0) -> EvaluationRow:
                          _timing(sensors))
 
 
+def control_verdict(plant, target: float, run, target_time: float = 0.0, scan_duration: float = 30.0):
+    """(:class:`~.verdicts.ControlVerdict`, :class:`~.verdicts.HoldScan` or None) of a
+    supervised ``run`` of ``target`` rad/s on ``plant``, from the plant's record.  Whether
+    the plant can run free at the target is its own analysis' word
+    (:func:`~.verdicts.free_speeds`); the Cardan line has none -- its bands are the speeds
+    transients were seen captured at -- so there a boost-then-hold scan of ``scan_duration``
+    s on the plant (:func:`~.verdicts.plant_holds`) says it."""
+    free = free_speeds(plant, target)
+    scan = None if free.analysed else plant_holds(plant, target, scan_duration)
+    verdict = judge_control(plant, target, run.time, run.speed, run.whirl, run.command, run.outcome, target_time,
+                            None if scan is None else scan.holdable, free)
+    return verdict, scan
+
+
 def control_row(case: Case, sensors, rate: float = 1000.0, compare: bool = False) -> EvaluationRow:
-    """A control row, judged from the plant's record and a hold scan on the plant, in the
-    twin's timing or, for a :class:`MachineTiming`, the machine's."""
+    """A control row, judged from the plant's record and the plant's own analysis
+    (:func:`control_verdict`), in the twin's timing or, for a :class:`MachineTiming`, the
+    machine's."""
     model, plant = scenario_from(case.scenario, case.model_set, case.plant_set)
     run = _run(case, model, plant, sensors, rate)
-    state = plant_state(plant, run.time, run.speed, run.whirl, run.command)
-    scan = plant_holds(plant, case.target, max(case.duration - case.target_time, 30.0))
-    tol = 0.01 * case.target
-    reached = abs(state.mean_speed - case.target) <= tol and run.time_to_target is not None and state.free
-    if scan.holdable:
-        ok = reached and run.outcome not in ("refused", "failed")
-        expected = f"reached (the plant holds {case.target:g} rad/s: {scan.best_mean:.2f} with {scan.best_hold:.1f})"
-    else:
-        ok = run.outcome in ("refused", "failed") and state.free and not reached
-        expected = (f"refused or failed, rotor free (the plant cannot hold {case.target:g} rad/s: best "
-                    f"{_fmt(scan.best_mean, ' rad/s')})")
-    fig = {"supervised": _figures(run), "plant": state.to_dict(), "hold_scan": scan.to_dict()}
+    verdict, scan = control_verdict(plant, case.target, run, case.target_time,
+                                    max(case.duration - case.target_time, 30.0))
+    state = verdict.state
+    expected = verdict.expected
+    if scan is not None:
+        expected += (f"; hold scan: best {_fmt(scan.best_mean, ' rad/s')}" +
+                     (f" with {scan.best_hold:.1f}" if math.isfinite(scan.best_hold) else ""))
+    fig = {"supervised": _figures(run), "plant": state.to_dict(), "verdict": verdict.to_dict(),
+           "hold_scan": None if scan is None else scan.to_dict()}
     measured = (f"supervisor: {run.outcome} after {run.attempts} boost{'s' if run.attempts != 1 else ''}; plant "
                 f"{state.mean_speed:.2f} rad/s, {'free' if state.free else 'NOT free'} (whirl {state.whirl:.3g}), "
-                f"t {_fmt(run.time_to_target, ' s', 1)}, {run.energy_j / 1e3:.1f} kJ")
+                f"t {_fmt(verdict.settle_time, ' s', 1)}, {run.energy_j / 1e3:.1f} kJ: {verdict.category}")
     if compare:
         hold = model_hold = _model_hold(model, case.target)
         ramp_time = max(20.0, 0.5 * case.duration)
@@ -419,8 +440,8 @@ def control_row(case: Case, sensors, rate: float = 1000.0, compare: bool = False
                     "hold_command": model_hold, "ramp_time_s": ramp_time})
         measured += (f"; step to {hold:.1f}: {_verdict(step, case.target)}; ramp over {ramp_time:g} s: "
                      f"{_verdict(ramp, case.target)}")
-    return EvaluationRow(case.id, case.scenario, case.what + _plant_text(case), expected, measured, ok, fig, run,
-                         _timing(sensors))
+    return EvaluationRow(case.id, case.scenario, case.what + _plant_text(case), expected, measured, verdict.passed,
+                         fig, run, _timing(sensors))
 
 
 def _model_hold(model, target):
@@ -430,7 +451,7 @@ def _model_hold(model, target):
 
 
 def _verdict(run, target):
-    near = abs(run.final_mean_speed - target) <= 0.01 * target
+    near = abs(run.final_mean_speed - target) <= reach_tolerance(target)
     return (f"{'reached' if near else 'not reached'} ({_fmt(run.final_mean_speed, ' rad/s')}, whirl "
             f"{run.peak_whirl:.3g}, {run.energy_j / 1e3:.1f} kJ)")
 
@@ -440,15 +461,18 @@ def _figures(run, target=None):
            "time_to_target_s": run.time_to_target, "peak_whirl": run.peak_whirl, "energy_j": run.energy_j,
            "reason": run.reason, "attempts": run.attempts}
     if target is not None:
-        out["outcome"] = "reached" if abs(run.final_mean_speed - target) <= 0.01 * target else "not reached"
+        out["outcome"] = "reached" if abs(run.final_mean_speed - target) <= reach_tolerance(target) else "not reached"
     return out
 
 
-#: the twin's configurations: (suffix, sensors, open-loop comparisons)
+#: the twin's configurations: (suffix, sensors, open-loop comparisons).  The noise is additive,
+#: 1-sigma 1 % of each channel's running RMS (the rig bags' model: a whirl that has died out
+#: reads as the probe's noise floor, where multiplicative noise would vanish with it)
 CONFIGURATIONS = (
     ("", SensorSettings(), True),
     ("_noise", SensorSettings(noise=0.01, seed=1), False),
     ("_sensors", SensorSettings(rate_hz=250.0, delay=0.005), False),
+    ("_noise_sensors", SensorSettings(noise=0.01, rate_hz=250.0, delay=0.005, seed=2), False),
 )
 
 #: the machine's configurations: (suffix, timing).  Every one has 1 % additive noise (of each
@@ -480,7 +504,8 @@ MACHINE_ROWS = frozenset({
 _SETTINGS = {sfx: (sensors, compare) for sfx, sensors, compare in CONFIGURATIONS}
 _SETTINGS.update({sfx: (timing, False) for sfx, timing in MACHINE_CONFIGURATIONS})
 #: every configuration's suffix -> what the detector sees the plant through, in words
-DESCRIPTIONS = {"": "exact sensors", "_noise": "1 % noise", "_sensors": "250 Hz, 5 ms late"}
+DESCRIPTIONS = {"": "exact sensors", "_noise": "1 % noise", "_sensors": "250 Hz, 5 ms late",
+                "_noise_sensors": "1 % noise, 250 Hz, 5 ms late"}
 DESCRIPTIONS.update({sfx: timing.describe() for sfx, timing in MACHINE_CONFIGURATIONS})
 
 GROUPS = {"detection": (DETECTIONS, detection_row), "false_alarm": (FALSE_ALARMS, false_alarm_row),
@@ -590,11 +615,12 @@ def _cell(row) -> str:
     if "latency_s" in f:
         return mark + (f"flagged {_fmt(f['latency_s'], ' s')} after the capture" if f["latency_s"] is not None
                        else row.measured.split(",")[0])
-    if "hold_scan" in f:
+    if "verdict" in f:
         sup, plant = f["supervised"], f["plant"]
         n = sup.get("attempts", 0)
         return mark + (f"{sup['outcome']}, {plant['mean_speed_rad_s']:.2f} rad/s"
-                       f"{'' if plant['free'] else ' NOT free'}, {n} boost{'s' if n != 1 else ''}")
+                       f"{'' if plant['free'] else ' NOT free'}, {n} boost{'s' if n != 1 else ''}"
+                       + ("" if row.passed else f" ({f['verdict']['category']})"))
     flagged = f.get("flagged_s") or []
     return mark + ("no capture" if not flagged else f"captured while held ({len(flagged)}x)")
 
@@ -624,7 +650,7 @@ def markdown(rows) -> str:
     machine = [r for r in rows if r not in twin]
     lines = []
     if twin:
-        lines += ["**The twin's timing** (lockstep; multiplicative sensor noise)", ""]
+        lines += ["**The twin's timing** (lockstep; additive sensor noise of each channel's running RMS)", ""]
         lines += _grid(twin, [c[0] for c in CONFIGURATIONS])
     if machine:
         lines += ([""] if lines else []) + [

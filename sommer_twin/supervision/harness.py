@@ -13,8 +13,12 @@ supervisor decides, and its command takes effect at t_c + P -- the instant at wh
 motor node, in supervised mode, waits for the supervisor's status of t_c.
 ``sommer-twin supervise`` runs the same logic as ROS nodes, and both summarise a run with
 :func:`summarize`: every verdict in it about the machine comes from the plant's own
-record, never from the supervisor's report of itself.  Speeds rad/s, commands V (or
-N·m), energy J, times s.
+record and the plant's own analysis (:func:`~.verdicts.judge_control`), never from the
+supervisor's report of itself, and its tolerance is the evaluation's
+(:data:`~.verdicts.SPEED_TOLERANCE`), not the supervisor's.  The supervisor is given what
+the node is given: the detector's status, whose ``command`` is the terminal voltage the
+rotor's block carries at the control instant (``capture_detector_node`` copies it there),
+never the plant's own state.  Speeds rad/s, commands V (or N·m), energy J, times s.
 """
 from __future__ import annotations
 
@@ -29,6 +33,7 @@ from .detector import CaptureDetector, DetectorSettings
 from .plant import MonolithicPlant
 from .sensors import Sensors, SensorSettings
 from .supervisor import Supervisor, SupervisorSettings, supervisor_settings
+from .verdicts import judge_control, reach_tolerance, settle_time_within
 
 __all__ = ["SupervisedRun", "run_supervised", "run_open_loop", "run_machine", "summarize", "settle_time_within",
            "scenario_differences", "FINAL_WINDOW"]
@@ -49,8 +54,10 @@ class SupervisedRun:
     reason: str
     final_mean_speed: float      #: rad/s, the plant's, over the final window
     final_whirl: float           #: m or rad, the plant's mean whirl over the final window
-    at_target: bool              #: the plant's final mean within tolerance of the target, settled
-    time_to_target: float | None  #: s from the target's arrival to the plant settling within tolerance
+    #: the plant's final mean within the evaluation's tolerance of the target
+    #: (:func:`~.verdicts.reach_tolerance`), settled
+    at_target: bool
+    time_to_target: float | None  #: s from the target's arrival to the plant settling within that tolerance
     peak_whirl: float            #: m or rad, after the target's arrival
     energy_j: float              #: J drawn from the supply
     plan: list = field(default_factory=list)        #: (time, mode, plan, reason)
@@ -68,6 +75,9 @@ class SupervisedRun:
     #: s of the control clock at which it reached the supervisor
     status_log: list = field(default_factory=list, repr=False)
     torque: np.ndarray = field(default=None, repr=False)  #: N·m, the plant's drive torque (ROS-free runs)
+    #: the target's verdict on the plant's record and the plant's own analysis
+    #: (:meth:`~.verdicts.ControlVerdict.to_dict`; None without a target)
+    verdict: dict | None = None
 
     def to_dict(self) -> dict:
         def clean(x):
@@ -83,22 +93,8 @@ class SupervisedRun:
             "detections": [{"time_s": d.time, "state": d.state, "kind": d.kind, "zone": d.zone,
                             "zone_low_rad_s": clean(d.zone_low), "zone_high_rad_s": clean(d.zone_high),
                             "reason": d.reason} for d in self.detections],
-            "diverged": self.diverged,
+            "diverged": self.diverged, "verdict": self.verdict,
         }
-
-
-def settle_time_within(t, w, target, tol, start):
-    """First time after ``start`` (s) from which the speed ``w`` stays within ``tol`` of
-    ``target`` (rad/s) to the end of the record, or None."""
-    sel = t >= start
-    t, w = t[sel], w[sel]
-    if not t.size:
-        return None
-    out = np.abs(w - target) > tol
-    if out[-1]:
-        return None
-    bad = np.nonzero(out)[0]
-    return float(t[bad[-1] + 1] if bad.size else t[0])
 
 
 def scenario_differences(model, plant) -> list[str]:
@@ -115,33 +111,52 @@ def summarize(model, plant, target, target_time, supervisor, detector, t, speed,
               diverged=False, sensors=None, model_set=(), status_log=(), torque=None) -> SupervisedRun:
     """The one outcome rule of a supervised run (``target`` None: detection only), from the
     plant's record ``t, speed, whirl, command`` (s, rad/s, m or rad, V or N·m) and
-    ``energy`` (J)."""
+    ``energy`` (J): at the target within the evaluation's tolerance
+    (:func:`~.verdicts.reach_tolerance`, not the supervisor's ``speed_tolerance``), and the
+    target's verdict (:func:`~.verdicts.judge_control`: reached where the plant's analysis
+    says it runs free, else refused or failed with the rotor free at its nearest free
+    speed)."""
     last = t >= t[-1] - FINAL_WINDOW
     mean = float(np.mean(speed[last])) if t.size else math.nan
     final_whirl = float(np.mean(whirl[last])) if t.size else math.nan
     after = t >= target_time
     peak = float(np.max(whirl[after])) if np.any(after) else math.nan
-    at_target, settle, outcome, reason, attempts = False, None, "", "", 0
+    at_target, settle, outcome, reason, attempts, verdict = False, None, "", "", 0, None
     if target is not None and supervisor is not None:
-        tol = max(supervisor.settings.speed_tolerance * target, 0.5)
+        tol = reach_tolerance(target)
         settle = settle_time_within(t, speed, target, tol, target_time)
         at_target = abs(mean - target) <= tol and settle is not None
         st = supervisor.status
         outcome = st.outcome if st.outcome in ("reached", "refused", "failed") else "unfinished"
         reason = st.reason
         attempts = st.attempt
+        if t.size:
+            verdict = judge_control(plant, target, t, speed, whirl, command, outcome, target_time).to_dict()
     return SupervisedRun(
         model.name, target, outcome, reason, mean, final_whirl, at_target,
         None if settle is None else settle - target_time, peak, float(energy),
         list(supervisor.history) if supervisor is not None else [], list(detector.transitions), bool(diverged),
         {"scenario": model.name, "set": list(model_set)}, {"set": scenario_differences(model, plant)},
-        (sensors or SensorSettings()).to_dict(), attempts, t, speed, whirl, command, list(status_log), torque)
+        (sensors or SensorSettings()).to_dict(), attempts, t, speed, whirl, command, list(status_log), torque,
+        verdict)
 
 
 def _start(plant: MonolithicPlant, command: float) -> None:
     plant.supply.schedule([0.0], [command])
     plant._applied = plant.supply.start(0.0)
     plant.first_block.command[:] = plant._applied
+
+
+def _status(detector: CaptureDetector, sensors: Sensors, block):
+    """The detector's status of one control period's ``block`` (the rotor's samples), as
+    ``capture_detector_node`` publishes it: detected on what the sensors measure of the
+    block, its ``command`` the block's terminal voltage at the control instant -- the
+    command the motor applies there, the supervisor's own output, which the node copies
+    from ``rotor/samples`` rather than from a sensor reading."""
+    status = detector.update(sensors.measure(block))
+    if len(block):
+        status.command = float(block.command[-1])
+    return status
 
 
 def run_supervised(scenario, target: float | None, duration: float, target_time: float = 0.0,
@@ -188,7 +203,7 @@ def run_supervised(scenario, target: float | None, duration: float, target_time:
     sup = Supervisor(scenario, sup_settings, det.zones)
     if plan_windows:
         sup._windows.update({k: (list(v), False) for k, v in plan_windows.items()})
-    status = det.update(sense.measure(machine.first_block))
+    status = _status(det, sense, machine.first_block)
     # the motor node's own gate: the command decided at t_c, and any a tool sent meanwhile,
     # take effect at t_c + P, once the supervisor's status of t_c is in
     gate = CommandGate(n)
@@ -200,7 +215,8 @@ def run_supervised(scenario, target: float | None, duration: float, target_time:
         if not target_sent and now >= target_time - 1e-9:
             sup.set_target(target)
             target_sent = True
-        cmd = sup.tick(now, status, machine._applied) if target_sent and target is not None else None
+        # the supervisor works from the detector's status alone, the applied command included
+        cmd = sup.tick(now, status, status.command) if target_sent and target is not None else None
         if cmd is not None:
             gate.command_arrived(("supervisor", cmd.points))
         gate.status_arrived(k, sup.status.commands_sent)
@@ -215,7 +231,7 @@ def run_supervised(scenario, target: float | None, duration: float, target_time:
                 machine.supply.profile(list(value), "supervisor", machine.time)
             else:
                 machine.supply.command(value, "tool", machine.time)
-        status = det.update(sense.measure(block))
+        status = _status(det, sense, block)
     t, w, a, u, _, q = machine.record.arrays()
     return summarize(scenario, plant_sc, target, target_time, sup if target is not None else None, det,
                      t, w, a, u, machine.energy, machine.diverged, sense.settings, model_set, log, q)

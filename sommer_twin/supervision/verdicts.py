@@ -8,9 +8,19 @@ supervisor are given the model.
 
 * :func:`plant_state` -- how a run ends: captured by the capture rule, inside one of the
   plant's zones, whirl growing;
+* :func:`free_speeds` -- where the plant's own analysis says it runs free, and the free
+  speed nearest a target: outside every band of the plant's zones (the rotating-frame
+  stability's parametric interval and permanent threshold, the lateral rotor's
+  energy-balance bands), below the rated speed and held within the supply limit (the hold
+  command, and for the lateral rotor the coast-up jump past every band below);
+* :func:`judge_control` -- a speed target's verdict: a target the plant can run free at is
+  reached on the plant's record (within :data:`SPEED_TOLERANCE`, settled, free); one it
+  cannot is refused or failed with the rotor free no farther from it than its nearest free
+  speed, within :data:`FREE_SPEED_TOLERANCE`; the supervisor's word never passes a row;
 * :func:`plant_holds` -- can the plant hold a speed at all?  A small boost-then-hold scan
   of open-loop profiles on the plant (boost until the rotor is up to the target, or past
-  the zone below it, then a constant hold command), the best of which is reported;
+  the zone below it, then a constant hold command), the best of which is reported -- for
+  the Cardan line, whose bands are transient observations rather than an analysis;
 * :func:`held` -- at each instant, is the plant's speed *held*: its drive would
   accelerate a rigid rotor (``(T - b w) / J`` from the plant's own torque, inertia and
   spin damping) but the speed does not follow -- the vibration takes the power.  A
@@ -35,10 +45,22 @@ from ..simulation.transient import simulate
 from .reference import FreeRunningModel
 
 __all__ = ["PlantState", "plant_state", "HoldScan", "plant_holds", "held", "capture_instant", "false_alarms",
-           "WHIRL_GROWTH", "intervals"]
+           "WHIRL_GROWTH", "intervals", "FreeSpeeds", "free_speeds", "ControlVerdict", "judge_control",
+           "SPEED_TOLERANCE", "SPEED_FLOOR", "FREE_SPEED_TOLERANCE", "reach_tolerance", "ANALYSED"]
 
 #: 1/s: a final-window whirl growing faster than this is not bounded
 WHIRL_GROWTH = 0.05
+
+#: the evaluation's tolerance for a target reached (whatever the supervisor's own
+#: ``speed_tolerance``): the plant's final mean within this fraction of the target, at least
+#: :data:`SPEED_FLOOR` rad/s, and the speed staying there to the end of the record
+SPEED_TOLERANCE = 0.01
+#: rad/s: the least tolerance of a target reached (a target near rest)
+SPEED_FLOOR = 0.5
+#: the evaluation's tolerance for a target held off: the plant may end this fraction of the
+#: target farther from it than its nearest free speed -- room for a safe speed kept 3 % outside
+#: a band edge and the 1 % to which a speed is judged settled
+FREE_SPEED_TOLERANCE = 0.04
 
 
 @dataclass(frozen=True)
@@ -268,6 +290,262 @@ def _hold_scan(plant, target, duration, tolerance, holds, boosts) -> HoldScan:
     best = min(good or tried, key=lambda x: abs(x[1] - target))
     ok = bool(best[2] and abs(best[1] - target) <= tolerance * target)
     return HoldScan(target, ok, float(best[1]), float(best[0]), boost, tolerance, tried)
+
+
+def _has_analysis(plant) -> bool:
+    """Do the plant's zones come from an analysis of its parameters?  The lateral rotor's
+    (energy balance) and the Jeffcott shaft's (rotating-frame stability) do; the Cardan
+    line's bands are the speeds transients were seen captured at, fractions of omega_n0."""
+    from ..physics.jeffcott_shaft import JeffcottParameters
+    from ..physics.lateral_rotor import LateralRotorParameters
+
+    return isinstance(plant.structure, (JeffcottParameters, LateralRotorParameters))
+
+
+#: does a plant's zone prediction come from an analysis (else: transient observations)?
+ANALYSED = _has_analysis
+
+
+def reach_tolerance(target: float) -> float:
+    """rad/s: how near the plant's final mean must be to ``target`` (rad/s) for it to count
+    as reached -- the evaluation's :data:`SPEED_TOLERANCE`, at least :data:`SPEED_FLOOR`."""
+    return max(SPEED_TOLERANCE * abs(float(target)), SPEED_FLOOR)
+
+
+def settle_time_within(t, w, target, tol, start):
+    """First time after ``start`` (s) from which the speed ``w`` stays within ``tol`` of
+    ``target`` (rad/s) to the end of the record, or None."""
+    sel = t >= start
+    t, w = t[sel], w[sel]
+    if not t.size:
+        return None
+    out = np.abs(w - target) > tol
+    if out[-1]:
+        return None
+    bad = np.nonzero(out)[0]
+    return float(t[bad[-1] + 1] if bad.size else t[0])
+
+
+@dataclass(frozen=True)
+class FreeSpeeds:
+    """Where the plant runs free by its own analysis, and what that says of one target.
+
+    Attributes
+    ----------
+    target : float
+        rad/s.
+    intervals : tuple of (float, float)
+        The free speeds, rad/s: outside every band of the plant's zones, up to ``ceiling``,
+        held within the supply limit.
+    ceiling : float
+        rad/s: the rated speed, or the fastest the supply holds, whichever is lower (or the
+        low edge of a band no command within the supply carries the rotor past).
+    reachable : bool
+        The target is a free speed.
+    nearest, below, above : float
+        rad/s: the free speed nearest the target (the target itself when reachable), the
+        nearest at or below it and at or above it (NaN: none on that side).
+    why : str
+        What keeps the target from being free ("" when reachable).
+    analysed : bool
+        The bands come from an analysis (False: the Cardan line's transient-observed bands).
+    """
+
+    target: float
+    intervals: tuple
+    ceiling: float
+    reachable: bool
+    nearest: float
+    below: float
+    above: float
+    why: str = ""
+    analysed: bool = True
+
+    def to_dict(self) -> dict:
+        def clean(x):
+            return None if not math.isfinite(x) else float(x)
+
+        return {"target_rad_s": self.target, "free_rad_s": [[clean(a), clean(b)] for a, b in self.intervals],
+                "ceiling_rad_s": clean(self.ceiling), "reachable": self.reachable,
+                "nearest_rad_s": clean(self.nearest), "below_rad_s": clean(self.below),
+                "above_rad_s": clean(self.above), "why": self.why, "analysed": self.analysed}
+
+
+def _within_supply(hold, a: float, b: float, supply: float, samples: int) -> list:
+    """The parts of [a, b] (rad/s) whose hold command ``hold(w)`` the supply gives
+    (|hold| <= ``supply``), each edge bisected to 1e-6 of the speed."""
+    w = np.linspace(max(a, 1e-6), b, samples)
+    ok = np.array([abs(hold(x)) <= supply for x in w])
+
+    def edge(lo, hi):  # ok at lo, not at hi (or the reverse): the change between them
+        first = abs(hold(lo)) <= supply
+        for _ in range(60):
+            if hi - lo <= 1e-6 * max(hi, 1.0):
+                break
+            mid = 0.5 * (lo + hi)
+            if (abs(hold(mid)) <= supply) == first:
+                lo = mid
+            else:
+                hi = mid
+        return lo if first else hi
+
+    out, start = [], (a if ok[0] else None)
+    for i in range(1, w.size):
+        if ok[i] and not ok[i - 1]:
+            start = edge(w[i - 1], w[i])
+        elif not ok[i] and ok[i - 1]:
+            out.append((start, edge(w[i - 1], w[i])))
+            start = None
+    if start is not None:
+        out.append((start, b))
+    return [(float(x), float(y)) for x, y in out if y > x]
+
+
+def free_speeds(plant, target: float, samples: int = 200) -> FreeSpeeds:
+    """The plant's free speeds by its own analysis (:func:`~sommer_twin.analyses.zones.predict_zones`
+    of the *plant*, never the model) and the nearest one to ``target`` rad/s.
+
+    Free: outside every band of the plant's zones (the parametric interval and the
+    permanent threshold from the rotating-frame stability, the lateral rotor's unreachable
+    bands from the energy balance; the Cardan line's bands are transient observations), at
+    most the rated speed (``machine.rated_speed``), and held within the supply limit
+    (``plant.supply_limit`` against the plant's hold command; above a lateral-rotor band
+    whose coast-up jump command exceeds the supply nothing is reached).  How high a step
+    must go to carry the rotor through a parametric interval is a transient property no
+    analysis gives: that passage is taken as possible within the supply.  The nearest free
+    speed is the closest point of the free set, on either side of the target (the lower
+    one on a tie).
+    """
+    target = float(target)
+    zones = _zones(plant)
+    supply = float(plant.supply_limit)
+    unit = plant.command_unit
+    rated = float(plant.rated_speed)
+    top = min(rated, float(plant.vibration_free_speed(supply)))
+    bands = sorted((float(z.low), float(z.high), z) for z in zones.zones)
+    bar = None  # the first band no command within the supply carries the rotor past
+    for lo, hi, z in bands:
+        if z.escape_command is not None and abs(z.escape_command) > supply and lo < top:
+            bar, top = z, lo
+            break
+    free, start = [], 0.0
+    for lo, hi, _ in bands:
+        if lo > start:
+            free.append((start, min(lo, top)))
+        start = max(start, hi)
+        if start >= top:
+            break
+    if start < top:
+        free.append((start, top))
+    intervals = []
+    for a, b in free:
+        if b > a:
+            intervals += _within_supply(zones.hold_command, a, b, supply, samples)
+    ceiling = max((b for _, b in intervals), default=0.0)
+    reachable = any(a <= target <= b for a, b in intervals)
+    below = max((min(b, target) for a, b in intervals if a <= target), default=math.nan)
+    above = min((max(a, target) for a, b in intervals if b >= target), default=math.nan)
+    sides = [x for x in (below, above) if math.isfinite(x)]
+    nearest = min(sides, key=lambda x: (abs(x - target), x)) if sides else math.nan
+    why = ""
+    if not reachable:
+        inside = next((z for lo, hi, z in bands if lo <= target <= hi), None)
+        if inside is not None and math.isinf(inside.high):
+            why = f"above the {inside.name} threshold {inside.low:.2f} rad/s"
+        elif inside is not None:
+            why = f"inside {inside.name} ({inside.low:.2f}-{inside.high:.2f} rad/s)"
+        elif bar is not None and target > bar.low:
+            why = (f"past {bar.name}, whose coast-up jump needs {bar.escape_command:.2f} {unit}, above the supply's "
+                   f"{supply:g} {unit}")
+        elif target > rated:
+            why = f"above the rated speed {rated:g} rad/s"
+        else:
+            why = f"more than the supply's {supply:g} {unit} holds ({ceiling:.2f} rad/s at most)"
+    return FreeSpeeds(target, tuple(intervals), ceiling, reachable, target if reachable else nearest, below, above,
+                      why, _has_analysis(plant))
+
+
+@dataclass(frozen=True)
+class ControlVerdict:
+    """The verdict of a speed target on the plant's record (see :func:`judge_control`)."""
+
+    passed: bool
+    #: "reached", "held at its nearest free speed" (the two that pass); "left captured",
+    #: "false reached", "refused a reachable target", "failed a reachable target", "missed",
+    #: "not refused", "held away from its nearest free speed"
+    category: str
+    reachable: bool
+    reached: bool                #: the plant at the target (within the tolerance, settled, free)
+    settle_time: float | None    #: s from the target's arrival to the speed settling within the tolerance
+    outcome: str                 #: the supervisor's word (judged, not believed)
+    state: PlantState
+    free: FreeSpeeds
+    expected: str
+    measured: str
+
+    def to_dict(self) -> dict:
+        return {"passed": self.passed, "category": self.category, "reachable": self.reachable,
+                "reached": self.reached, "settle_time_s": self.settle_time, "outcome": self.outcome,
+                "plant": self.state.to_dict(), "free_speeds": self.free.to_dict(),
+                "speed_tolerance": SPEED_TOLERANCE, "free_speed_tolerance": FREE_SPEED_TOLERANCE}
+
+
+def judge_control(plant, target: float, t, speed, whirl, command, outcome: str, target_time: float = 0.0,
+                  reachable: bool | None = None, free: FreeSpeeds | None = None) -> ControlVerdict:
+    """The verdict of a speed ``target`` (rad/s) given at ``target_time`` s, from the plant's
+    record ``t, speed, whirl, command`` (s, rad/s, m or rad, V or N·m) and the plant's own
+    analysis (:func:`free_speeds`; ``reachable`` overrides its word, as a hold scan does for
+    the Cardan line).  ``outcome`` is the supervisor's word: judged, never believed.
+
+    * a target the plant runs free at passes when the plant's final mean is within
+      :func:`reach_tolerance` of it, stays there to the end, the rotor free, and the
+      supervisor neither refused nor failed;
+    * a target it cannot passes when the supervisor said ``refused`` or ``failed`` and the
+      rotor ends free no farther from the target than the plant's nearest free speed plus
+      :data:`FREE_SPEED_TOLERANCE` of the target -- at rest, below a zone it could have
+      been held above, or anywhere else away from that speed it fails;
+    * a ``reached`` the plant's record does not show, and a rotor left captured, in a band
+      or its whirl growing, fail either way.
+    """
+    target = float(target)
+    free = free if free is not None else free_speeds(plant, target)
+    reachable = free.reachable if reachable is None else bool(reachable)
+    state = plant_state(plant, t, speed, whirl, command)
+    tol = reach_tolerance(target)
+    settle = settle_time_within(t, speed, target, tol, target_time)
+    reached = state.free and abs(state.mean_speed - target) <= tol and settle is not None
+    gave_up = outcome in ("refused", "failed")
+    off = abs(state.mean_speed - target)
+    nearest = free.nearest if not reachable and math.isfinite(free.nearest) else target
+    limit = abs(nearest - target) + FREE_SPEED_TOLERANCE * abs(target)
+    if not state.free:
+        category = "left captured"
+    elif outcome == "reached" and not reached:
+        category = "false reached"
+    elif reachable:
+        category = ("reached" if reached and not gave_up else f"{outcome} a reachable target" if gave_up
+                    else "missed")
+    elif not gave_up:
+        category = "not refused"
+    else:
+        category = "held at its nearest free speed" if off <= limit else "held away from its nearest free speed"
+    passed = category in ("reached", "held at its nearest free speed")
+    if reachable:
+        expected = (f"reached (the plant runs free at {target:g} rad/s, by its "
+                    f"{'analysis' if free.analysed else 'hold scan'})")
+    else:
+        expected = (f"refused or failed, the rotor free within {limit:.2f} rad/s of {target:g} (the plant's nearest "
+                    f"free speed {_speed(nearest)}: the target is {free.why or 'not held by its scan'})")
+    why = ("" if state.free else " (" + ("captured" if state.captured else f"in {state.zone}" if state.zone
+                                         else "whirl growing") + ")")
+    measured = (f"supervisor: {outcome or 'none'}; plant {state.mean_speed:.2f} rad/s, "
+                f"{'free' if state.free else 'NOT free'}{why}, {off:.2f} rad/s from the target: {category}")
+    return ControlVerdict(passed, category, reachable, reached, None if settle is None else settle - target_time,
+                          outcome, state, free, expected, measured)
+
+
+def _speed(x) -> str:
+    return f"{x:.2f} rad/s" if math.isfinite(x) else "none"
 
 
 def scenario_from(name: str, model_set=(), plant_set=()):
