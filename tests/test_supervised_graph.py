@@ -235,5 +235,5 @@ def test_a_sample_bag_recipe_records_the_supervised_graph(tmp_path):
     out = make_sample_bag("supervised_second_kind", tmp_path, domain_id=78, duration=1.5)
     scan = McapScan.read(next(out.glob("*.mcap")))
     counts = Counter(scan.topic_of(channel) for channel, _, _ in scan.messages())
-    assert counts["/motor/state"] == counts["/rotor/state"] == 1501
-    assert counts["/capture/status"] == counts["/supervisor/status"] == 76  # instant 0, then every 0.02 s
+    assert counts["/motor/state"] == counts["/rotor/state"] == 376  # 250 Hz: the defaults
+    assert counts["/capture/status"] == counts["/supervisor/status"] == counts["/clock"] == 76  # 0, then every 0.02 s
