@@ -1,5 +1,9 @@
-"""Real-time factor of the lockstep node set at 1 kHz exchange (second kind, 60 V),
-optionally beside a reference commit measured in the same run.
+"""Real-time factor of the lockstep node set at each tree's default rates (second kind,
+60 V), optionally beside a reference commit measured in the same run.
+
+Each tree runs as its own defaults have it (this one: the armature coupling at 250 Hz,
+the state topics at every exchange, /clock at 50 Hz; 0ee727c and before: the torque
+extrapolation at 1 kHz, /clock at every exchange), so a ratio is what a user of each gets.
 
 Prints, for this tree and (``--reference DIR``) a worktree of another commit:
   * the monolithic compiled integration (baseline, no ROS),
@@ -20,7 +24,7 @@ while the other runs (:func:`measure_paired_processes`): this machine's speed dr
 third within a minute, and pairs a second apart see the same machine.  Node processes are
 timed by a probe that reads no topic while they are timed (:func:`measure_processes`:
 ``rotor/state`` until t = 1 s, then the rotor process's own run time until it goes idle at
-its stop time; a reader of the 1 kHz ``rotor/state`` took CPU from the graph and pulled
+its stop time; a reader of the state stream ``rotor/state`` took CPU from the graph and pulled
 the two graphs' figures together), the paired ones from ``rotor/samples`` (50 messages
 per simulated second).  Every rate is given per
 wall second and per CPU second of the measured process(es) (for node processes, all of
@@ -93,6 +97,16 @@ def measure_loop(sim: float) -> tuple[float, float]:
     sc = load_scenario("second_kind")
     cosimulate(sc, 60.0, duration=0.5)  # warm: kernels loaded, every code path run once
     return _best_of_three(lambda: cosimulate(sc, 60.0, duration=10.0), 10.0)
+
+
+def _exchange_rate() -> float:
+    """Hz, the default exchange rate of the tree under test (1000 in trees that predate
+    the parameter table, whose nodes exchanged at 1 kHz)."""
+    try:
+        from sommer_twin.interface.parameters import parameter_spec
+    except ImportError:
+        return 1000.0
+    return float(parameter_spec("rotor_node", "exchange_rate_hz").default)
 
 
 def _in_process_twin():
@@ -179,7 +193,7 @@ def measure_processes(sim: float, rtf: float, supervised: bool, wall_limit: floa
     """(simulated s per wall s from t = 1 s on, CPU share per node) of the node set as processes
     (None, {} for a tree without the supervised set).
 
-    The probe reads no topic while the graph is timed: a reader of the 1 kHz ``rotor/state``
+    The probe reads no topic while the graph is timed: a reader of the stream ``rotor/state``
     costs the rotor a third reader and takes CPU the two cores lack (it pulled the
     supervised and bare figures together), and ``rotor/samples`` is not in every tree.  It
     reads ``rotor/state`` (volatile) until t = 1 s and drops the subscription; the graph
@@ -268,13 +282,14 @@ def _alternate(graphs, sim, segment, walls, spin, wall_limit) -> dict:
     of each node process over the measured segments."""
     import signal
 
-    step = int(round(segment * 1000))
+    rate = _exchange_rate()
+    step = int(round(segment * rate))
     # both to t = 1 s side by side (start-up and plan tables excluded), then both stopped: a
     # graph stopped for the seconds the other takes to start can lose messages for good
     # (Fast DDS's shared-memory transport recreates the port of a process that does not
     # answer its health check while stopped; a motor/rotor pair then waited on each other)
     end = time.monotonic() + wall_limit
-    while min(g["seen"] for g in graphs.values()) < 1000:
+    while min(g["seen"] for g in graphs.values()) < rate:
         if time.monotonic() > end:
             raise RuntimeError("a graph did not reach t = 1 s (another graph on the domain? use --domain)")
         for g in graphs.values():
@@ -297,7 +312,7 @@ def _alternate(graphs, sim, segment, walls, spin, wall_limit) -> dict:
                 os.kill(pid, signal.SIGCONT)
             spin(g, lambda: g["target"] is None, wall_limit)
             if i >= 0:
-                walls[label].append((g["t_seen"] - t0, (g["seen"] - start) * 1e-3))
+                walls[label].append((g["t_seen"] - t0, (g["seen"] - start) / rate))
     return {label: {n: (_cpu_seconds(pid) - cpu0[pid]) / sum(x for _, x in walls[label])
                     for n, pid in zip(g["names"], g["pids"])} for label, g in graphs.items()}
 
@@ -395,7 +410,8 @@ def worker(kind: str, sim: float, domain: int) -> dict:
 
     DOMAIN = domain
 
-    out = {"kind": kind, "module": str(Path(sommer_twin.__file__).resolve().parents[1])}
+    out = {"kind": kind, "module": str(Path(sommer_twin.__file__).resolve().parents[1]),
+           "exchange_rate_hz": _exchange_rate()}
     if kind == "mono":
         out["rtf"], out["cpu_rtf"] = measure_mono(sim)
     elif kind == "loop":
@@ -473,6 +489,7 @@ def main(argv=None):
         trees.append(("reference", ref))
     kinds = [k for k, _ in FIGURES if not args.only or k in args.only.split(",")]
     best: dict = {}
+    rates: dict = {}  # tree label -> its default exchange rate, Hz (as its worker reported it)
     # every repetition measures each figure once, so the figures a ratio compares (bare and
     # supervised, this tree and the reference) are minutes, not a quarter of an hour, apart
     for rep in range(args.repeat):
@@ -480,17 +497,18 @@ def main(argv=None):
             order = trees if rep % 2 == 0 else trees[::-1]
             for label, tree in order:
                 got = run_worker(tree, kind, args.sim, args.domain)
+                rates[label] = got.get("exchange_rate_hz")
                 for measure in ("rtf", "cpu_rtf"):
                     if got.get(measure) is not None:
                         best[label, kind, measure] = max(best.get((label, kind, measure), 0.0), got[measure])
                 print(f"  {kind:5s} {label:9s} run {rep + 1}: {_fmt(got['rtf'])} wall, {_fmt(got.get('cpu_rtf'))} CPU",
                       file=sys.stderr, flush=True)
-    print("Real-time factor, second kind at 60 V, 1 kHz exchange, best of "
+    print("Real-time factor, second kind at 60 V, each tree at its default rates, best of "
           f"{args.repeat}: simulated s per wall s, and per CPU s of the process(es) (the cost; a loaded machine "
           "stretches wall time far more than CPU time)")
     if len(trees) > 1:
-        print(f"  reference: {trees[1][1]} ({_describe(trees[1][1])})")
-    print(f"  current  : {HERE} ({_describe(HERE)})")
+        print(f"  reference: {trees[1][1]} ({_describe(trees[1][1])}), exchange {_rate(rates.get('reference'))}")
+    print(f"  current  : {HERE} ({_describe(HERE)}), exchange {_rate(rates.get('current'))}")
     for measure, title in (("rtf", "per wall s"), ("cpu_rtf", "per CPU s")):
         head = f"  {title:42s} {'current':>9s}"
         if len(trees) > 1:
@@ -543,6 +561,10 @@ def main(argv=None):
                     print(f"  real-time mode (factor 1), {name}, {label}, CPU per node process:")
                     for node, frac in cpu.items():
                         print(f"    {node:16s}: {100 * frac:5.1f} % of one core")
+
+
+def _rate(hz) -> str:
+    return "?" if hz is None else f"{hz:g} Hz"
 
 
 def _fmt(value) -> str:
