@@ -416,3 +416,69 @@ def test_the_configurations_and_the_matrix():
                 "structure.material_damping=0.0025"):
         assert key in sets, key
     assert any(c.id == "ctl_s4_torque_230" and not c.model_set for c in ev.CONTROLS)
+
+
+def test_a_population_is_drawn_run_stored_resumed_and_reported(tmp_path):
+    """Two plants of Section 6 (c = 100) around the model, one target: the draws seeded
+    uniforms within the spread, one plant computed alone (as an interrupted run leaves it)
+    and the other resumed on a one-worker LocalCluster, each row the plant's own supervised
+    run judged on its record and analysis (recomputed here), the report's table and plot."""
+    from sommer_twin.supervision.harness import run_supervised
+    from sommer_twin.supervision.population import PopulationSpec, run_population, summarize_population
+    from sommer_twin.supervision.verdicts import free_speeds
+    from sommer_twin.sweep import read_results
+    from sommer_twin.sweep.store import ResultStore
+    from sommer_twin.sweep.tasks import evaluate_point
+
+    spec = PopulationSpec.create(["third_kind_c100=140"], n=2, spread="20%", seed=3)
+    assert spec.digest == PopulationSpec.create(["third_kind_c100=140"], n=2, spread=0.2, seed=3).digest
+    assert spec.digest != PopulationSpec.create(["third_kind_c100=140"], n=2, spread=0.2, seed=4).digest
+    grp = spec.groups[0]
+    assert grp.parameters == ("k_m", "R", "c", "k_zeta", "lambda")  # the Jeffcott shaft has no e
+    assert np.array_equal(grp.draws, np.random.default_rng([3, 0]).uniform(0.8, 1.2, (2, 5)))
+    model = grp.model()
+    assert grp.plant_set(1)[0] == f"drive.torque_constant={model.drive.torque_constant * grp.draws[1][0]!r}"
+    out = tmp_path / "population"
+    store = ResultStore(out, spec)
+    store.check(False)
+    store.open()
+    store.write([evaluate_point(spec, spec.points()[0])])
+    run, table = run_population(spec, out, workers=1, resume=True, progress=False)
+    assert (run.stored_before, run.computed, run.mode) == (1, 1, "local cluster (1 workers)")
+    rows = read_results(out).to_pylist()
+    assert [(r["member"], r["target_rad_s"]) for r in rows] == [(0, 140.0), (1, 140.0)]
+    for r in rows:
+        plant = model.replace(grp.plant_set(r["member"]))
+        again = run_supervised(model, 140.0, grp.duration, plant=plant, sensors=spec.sensors(r["member"]))
+        verdict, _ = ev.control_verdict(plant, 140.0, again)
+        assert r["plant_set"] == grp.plant_set(r["member"]) and r["supervisor_outcome"] == again.outcome
+        assert r["final_mean_speed_rad_s"] == verdict.state.mean_speed and r["category"] == verdict.category
+        assert r["outcome"] == ("passed" if verdict.passed else "not passed")
+        assert r["reachable"] == free_speeds(plant, 140.0).reachable
+        assert r["model_reachable"] == free_speeds(model, 140.0).reachable
+    summary = summarize_population(rows)["third_kind_c100"]
+    assert summary["runs"] == 2 and summary["reachable"] + summary["unreachable"] == 2
+    assert summary["passed"] == sum(r["outcome"] == "passed" for r in rows)
+    text = (out / "population.md").read_text()
+    assert "| third_kind_c100 | 140 |" in text and "held at their nearest free speed" in text
+    assert (out / "supervision.png").stat().st_size > 10_000
+    done, _ = run_population(spec, out, workers=0, resume=True, progress=False)
+    assert done.computed == 0 and done.stored_before == 2  # a finished population resumed computes nothing
+
+
+@pytest.mark.parametrize("extra, message", [
+    ([], "--population needs --out DIR"),
+    (["--out", "{out}", "--spread", "150%"], "--spread must be in (0, 100 %)"),
+    (["--out", "{out}", "--population-scenario", "first_kind_torsional=230"], "a population varies"),
+    (["--out", "{out}", "--population-scenario", "second_kind=abc"], "targets must be numbers"),
+    (["--out", "{out}", "--only", "ctl_s5_130"], "--only do not apply"),
+    (["--out", "{out}", "--scheduler", "tcp://127.0.0.1:1", "--workers", "2"], "omit it with --scheduler"),
+])
+def test_bad_population_input_is_one_line_exit_2(tmp_path, capsys, extra, message):
+    from sommer_twin.cli import main
+
+    out = tmp_path / "never"
+    assert main(["evaluate", "--population", "2"] + [a.format(out=out) for a in extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and message in err[0], err
+    assert not out.exists()

@@ -65,9 +65,62 @@ GROUPS = ("detection", "false_alarm", "control", "bag", "fit", "loop")
 CONFIGURATION_NAMES = ("exact", "_noise", "_sensors", "_noise_sensors", "_m500_5ms", "_m200_20ms", "_m1k_drops")
 
 
+def _cmd_population(args) -> int:
+    """``evaluate --population N``: plants drawn around each scenario's model, supervised to
+    its targets through the sweep runner, judged on each plant's record and analysis."""
+    import signal
+    import sys
+    from pathlib import Path
+
+    from ..physics.parameter_set import ParameterError
+    from ..supervision.population import PopulationSpec, report, run_population, summarize_population
+
+    others = [name for name, given in (("--only", args.only), ("--group", args.group),
+                                       ("--configuration", args.configuration), ("--plant-set", args.plant_overrides),
+                                       ("--markdown", args.markdown), ("--json", args.json)) if given]
+    if args.timing != "both":
+        others.append("--timing")
+    if others:
+        raise ParameterError(f"--population draws its own plants and writes its own tables (DIR/population.md): "
+                             f"{', '.join(others)} do not apply")
+    if not args.out:
+        raise ParameterError("--population needs --out DIR (its rows are stored there, resumable)")
+    if args.scheduler and args.workers is not None:
+        raise ParameterError("--workers sizes the embedded cluster: omit it with --scheduler")
+    workers = 2 if args.workers is None else args.workers
+    if workers < 0:
+        raise ParameterError(f"--workers must be >= 0 (0: serial, no Dask), got {workers}")
+    spec = PopulationSpec.create(args.population_scenario or None, n=args.population, spread=args.spread,
+                                 seed=args.seed)
+
+    def stop(signum, frame):  # SIGTERM ends the run like Ctrl-C: finished points stay stored
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        run, results = run_population(spec, args.out, scheduler=args.scheduler,
+                                      workers=None if args.scheduler else workers, resume=args.resume,
+                                      progress=not args.quiet)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    if results is None:
+        print(f"interrupted: {run.stored_before + run.computed} of {run.points_total} runs stored in {run.out_dir}; "
+              "run the same command with --resume to compute the rest", file=sys.stderr)
+        return 130
+    print(report(results, spec))
+    print(f"\npopulation: {run.points_total} runs ({run.stored_before} already stored, {run.computed} computed) in "
+          f"{run.elapsed_s:.1f} s on {run.mode}")
+    print(f"  table    {run.table}\n  report   {Path(args.out) / 'population.md'}\n  figure   {run.figure}")
+    summary = summarize_population(results)
+    return 0 if all(s["passed"] == s["runs"] for s in summary.values()) else 1
+
+
 def _cmd_evaluate(args) -> int:
     from pathlib import Path
 
+    if args.population is not None:
+        return _cmd_population(args)
+    args.workers = 2 if args.workers is None else args.workers
     from ..calibration import detection
     from ..calibration import evaluation as calibration
     from ..supervision.evaluation import EvaluationRow, evaluate, markdown, table
@@ -166,5 +219,22 @@ def register(sub) -> None:
     p.add_argument("--plant-set", dest="plant_overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="make every row's plant differ further from its model (the rows whose scenario takes the "
                         "key; their ids get +plant), e.g. drive.resistance=5.5 (repeatable)")
-    p.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="parallel processes (default 2); with --population the embedded Dask cluster's workers "
+                        "(0: serial, no Dask)")
+    g = p.add_argument_group("a population of machines (on Dask, like a sweep)")
+    g.add_argument("--population", type=int, metavar="N",
+                   help="draw N plants around each scenario's model (k_m, R, c, e, k_zeta, lambda where the "
+                        "structure has them, each uniform within --spread) and supervise each to the scenario's "
+                        "targets, judged on each plant's record and its own analysis; needs --out")
+    g.add_argument("--spread", default="20%", help="each factor uniform within +- this of the model's value: a "
+                                                   "fraction or a percentage (default 20%%)")
+    g.add_argument("--population-scenario", action="append", default=[], metavar="NAME[=T1,T2]",
+                   help="a scenario and its targets in rad/s (repeatable; default second_kind=130,150, "
+                        "first_kind_lateral=60,80, third_kind_c100=140,160)")
+    g.add_argument("--seed", type=int, default=0, help="seed of the plants' draws (default 0)")
+    g.add_argument("--out", metavar="DIR", help="result directory: Parquet rows, population.md, supervision.png")
+    g.add_argument("--resume", action="store_true", help="skip the runs already stored in DIR")
+    g.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster, e.g. tcp://HOST:8786")
+    g.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_evaluate)

@@ -33,7 +33,7 @@ def _clean(v):
     return v
 
 
-def point_entries(spec: SweepSpec, table: pa.Table) -> list[dict]:
+def point_entries(spec, table: pa.Table) -> list[dict]:
     """One JSON-ready dict per point: parameters, outcome, figures, wall time, worker, error."""
     out = []
     keys = set(spec.keys)
@@ -44,7 +44,7 @@ def point_entries(spec: SweepSpec, table: pa.Table) -> list[dict]:
     return out
 
 
-def write_summary(path, spec: SweepSpec, table: pa.Table, run_info: dict) -> Path:
+def write_summary(path, spec, table: pa.Table, run_info: dict) -> Path:
     """``summary.json``: the sweep definition, counts, this run's figures and every point."""
     outcomes = table.column("outcome").to_pylist()
     counts = {o: outcomes.count(o) for o in sorted(set(outcomes), key=str)}
@@ -85,8 +85,11 @@ def _scalar(spec: SweepSpec, rows: list[dict]) -> tuple[list, str]:
     return [r["first_boundary_rad_s"] for r in rows], "first stability boundary [rad/s]"
 
 
-def plot_sweep(path, spec: SweepSpec, table: pa.Table, title: str | None = None) -> Path | None:
-    """Draw the map (1 or 2 axes) to ``path`` (PNG); return None for 3 or more axes."""
+def plot_sweep(path, spec, table: pa.Table, title: str | None = None) -> Path | None:
+    """Draw the map (1 or 2 axes) to ``path`` (PNG); return None for 3 or more axes.  A
+    study (not a grid) draws its own figure."""
+    if not isinstance(spec, SweepSpec):
+        return spec.plot(path, table)
     if len(spec.axes) > 2:
         return None
     import matplotlib

@@ -26,7 +26,7 @@ from ..physics.parameter_set import ParameterError
 from .report import plot_sweep, write_summary
 from .spec import SweepSpec
 from .store import ResultStore, TABLE_FILE
-from .tasks import evaluate_point, evaluate_points, failed_row
+from .tasks import evaluate_point, evaluate_points, failed_row, is_grid
 
 __all__ = ["run_sweep", "SweepRun", "Progress", "points_per_task", "task_chunks", "TARGET_TASK_S",
            "local_worker_environ"]
@@ -216,6 +216,8 @@ def _estimate_point_cost(spec: SweepSpec, point) -> float:
     transient is timed and scaled.  An escape-window point is hundreds of transients
     (it gets a task of its own anyway); an analysis point is evaluated outright (ms).
     """
+    if not is_grid(spec):  # a study estimates its own points (and warms what its workers load)
+        return float(spec.point_cost_s(point))
     if spec.quantity in ("critical_speeds", "stability_boundaries"):
         return evaluate_point(spec, point)["wall_time_s"]
     from ..simulation.transient import simulate
@@ -248,15 +250,16 @@ def points_per_task(point_s: float, n_pending: int, n_workers: int) -> int:
     return max(1, min(want, balance))
 
 
-def run_sweep(spec: SweepSpec, out_dir, scheduler: str | None = None, workers: int | None = None,
+def run_sweep(spec, out_dir, scheduler: str | None = None, workers: int | None = None,
               resume: bool = False, client=None, progress: bool = True, stream=None,
               connect_timeout: float = 10.0, chunk: int | None = None) -> SweepRun:
     """Compute every grid point of ``spec`` not yet stored in ``out_dir``.
 
     Parameters
     ----------
-    spec : SweepSpec
-        The validated sweep.
+    spec : SweepSpec or a study
+        The validated sweep: a grid, or a study whose points are not one (see
+        :mod:`~sommer_twin.sweep.tasks`), run, stored and resumed the same way.
     out_dir : path
         Result directory (see :mod:`~sommer_twin.sweep.store`).
     scheduler : str, optional

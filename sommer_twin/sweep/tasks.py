@@ -5,6 +5,26 @@ transient is stored with ``outcome = "diverged"`` and the reason in ``error``; a
 other exception as ``outcome = "failed"`` with ``"ExceptionType: message"``.  The row's
 figures are a pure function of (spec, point), so a point gives the same values
 wherever it runs; only ``wall_time_s`` and ``worker`` differ.
+
+A sweep is a :class:`~.spec.SweepSpec` (a grid over scenario keys, one of
+:data:`~.spec.QUANTITIES` per point) or a *study*: any object, made by a layer above,
+whose points are not a grid -- a population of plants supervised to targets
+(:mod:`sommer_twin.supervision.population`) -- and which says itself what its rows hold
+and how a point is computed.  The runner, the store and the report need of a study:
+
+* ``quantity`` (str), ``digest`` (str: what decides the results), ``to_dict()``,
+  ``n_points``, ``points()`` (:class:`~.spec.SweepPoint` each), ``keys`` (the columns that
+  say which point a row is) and ``point_overrides(point)`` (their values);
+* ``key_columns()`` and ``figure_columns()``: (name, Arrow type) of those columns and of
+  the figures;
+* ``compute(point)``: the row's ``outcome`` and figures (it may raise: the row is then
+  stored as failed, as a grid point's);
+* ``point_cost_s(point)``: s one point takes here, estimated (it may warm caches the
+  workers then load);
+* ``plot(path, table)``: its figure (or None).
+
+The study's object travels to the workers with each task, so it must pickle and carry
+values, not files.
 """
 from __future__ import annotations
 
@@ -20,7 +40,8 @@ from ..simulation.threshold import TransientDiverged, escape_windows
 from ..simulation.transient import simulate
 from .spec import SweepPoint, SweepSpec
 
-__all__ = ["evaluate_point", "evaluate_points", "row_schema", "failed_row", "OUTCOMES", "FIGURE_COLUMNS"]
+__all__ = ["evaluate_point", "evaluate_points", "row_schema", "failed_row", "OUTCOMES", "FIGURE_COLUMNS", "is_grid",
+           "figure_columns"]
 
 #: outcome values: transients; escape_windows; analyses; any quantity
 OUTCOMES = ("captured", "escaped", "diverged", "mixed", "escapes", "ok", "failed")
@@ -64,12 +85,24 @@ FIGURE_COLUMNS = {
 }
 
 
-def row_schema(spec: SweepSpec) -> pa.Schema:
-    """Arrow schema of one sweep's rows: point, axes, outcome, figures, wall time, worker, error."""
+def is_grid(spec) -> bool:
+    """Is ``spec`` a grid over scenario keys (a :class:`SweepSpec`), rather than a study?"""
+    return isinstance(spec, SweepSpec)
+
+
+def figure_columns(spec) -> list:
+    """(name, Arrow type) of the figures of ``spec``'s rows (a grid's quantity's, or a study's own)."""
+    return FIGURE_COLUMNS[spec.quantity] if is_grid(spec) else list(spec.figure_columns())
+
+
+def row_schema(spec) -> pa.Schema:
+    """Arrow schema of one sweep's rows: point, axes (a study's key columns), outcome,
+    figures, wall time, worker, error."""
     fields = [pa.field("point", pa.int64())]
-    fields += [pa.field(k, pa.float64()) for k in spec.keys]
+    keys = [(k, pa.float64()) for k in spec.keys] if is_grid(spec) else list(spec.key_columns())
+    fields += [pa.field(k, typ) for k, typ in keys]
     fields += [pa.field("outcome", pa.string())]
-    fields += [pa.field(name, typ) for name, typ in FIGURE_COLUMNS[spec.quantity]]
+    fields += [pa.field(name, typ) for name, typ in figure_columns(spec)]
     fields += [pa.field("wall_time_s", pa.float64()), pa.field("worker", pa.string()),
                pa.field("error", pa.string())]
     return pa.schema(fields)
@@ -149,29 +182,32 @@ _QUANTITY = {
 }
 
 
-def _empty_row(spec: SweepSpec, point: SweepPoint) -> dict:
+def _empty_row(spec, point: SweepPoint) -> dict:
     row = {"point": point.index}
     row.update(spec.point_overrides(point))
     row["outcome"] = None
-    row.update({name: None for name, _ in FIGURE_COLUMNS[spec.quantity]})
+    row.update({name: None for name, _ in figure_columns(spec)})
     row.update(wall_time_s=None, worker=None, error=None)
     return row
 
 
-def failed_row(spec: SweepSpec, point: SweepPoint, reason: str, worker: str = "") -> dict:
+def failed_row(spec, point: SweepPoint, reason: str, worker: str = "") -> dict:
     """The row of a point whose task itself failed (e.g. its worker kept dying)."""
     row = _empty_row(spec, point)
     row.update(outcome="failed", error=reason, worker=worker or None)
     return row
 
 
-def evaluate_point(spec: SweepSpec, point: SweepPoint) -> dict:
-    """Compute ``spec.quantity`` at one grid point; return its row (see :func:`row_schema`)."""
+def evaluate_point(spec, point: SweepPoint) -> dict:
+    """Compute ``spec.quantity`` at one grid point (or a study's point); return its row
+    (see :func:`row_schema`)."""
     start = time.perf_counter()
     row = _empty_row(spec, point)
     try:
-        scenario = spec.scenario_at(point)
-        row.update(_QUANTITY[spec.quantity](spec, scenario))
+        if is_grid(spec):
+            row.update(_QUANTITY[spec.quantity](spec, spec.scenario_at(point)))
+        else:
+            row.update(spec.compute(point))
     except TransientDiverged as exc:
         row.update(outcome="diverged", error=str(exc))
     except ParameterError as exc:
@@ -183,6 +219,6 @@ def evaluate_point(spec: SweepSpec, point: SweepPoint) -> dict:
     return row
 
 
-def evaluate_points(spec: SweepSpec, points) -> list[dict]:
+def evaluate_points(spec, points) -> list[dict]:
     """:func:`evaluate_point` for each of ``points`` (one Dask task of several cheap points)."""
     return [evaluate_point(spec, p) for p in points]
