@@ -390,3 +390,23 @@ def test_measured_detection_builds_its_detector_with_the_grid_and_starts_afresh_
     first = [st for b, st in pairs if b.restart]
     assert len(first) == 2 and first[0].time <= 0.02 + 1e-9  # the first control instant every stream has reached
     assert 1.6 <= first[1].time + 1e-9 and first[1].time <= 1.62 + 1e-9  # ... and the first after the gap
+
+
+def test_the_twins_armature_coupling_current_is_read_from_the_rotor_stream():
+    """The twin's bags in the armature coupling carry the twin's current on rotor/state's
+    armature joint (motor/state's is the motor's prediction): with ``current`` rotor/state
+    the blocks take it from there, and the spin speeds stay the spin joints'."""
+    msgs = messages(250.0, 1.0)
+    stamps, _, p, v, e = msgs[ROTOR]
+    twin_current = current(stamps * 1e-9) + 0.25  # the rotor's, apart from the motor's prediction
+    msgs[ROTOR] = (stamps, ("spin", "armature"), np.column_stack([p, np.zeros(stamps.size)]),
+                   np.column_stack([v, twin_current]), np.column_stack([e, np.zeros(stamps.size)]))
+    rotor = concat(feed_columns(frontend(names=StreamNames(current=ROTOR)), msgs))
+    motor = concat(feed_columns(frontend(), msgs))
+    k = np.rint(rotor[0] * 250.0).astype(int)
+    np.testing.assert_array_equal(rotor[2], twin_current[k])
+    np.testing.assert_array_equal(motor[2], current(msgs[MOTOR][0] * 1e-9)[k])
+    np.testing.assert_array_equal(rotor[3], motor[3])
+    assert rotor[3].shape[1] == 1
+    with pytest.raises(ParameterError, match="armature current is read from"):
+        StreamNames(current=WHIRL)

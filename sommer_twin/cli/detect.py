@@ -8,7 +8,9 @@
 
 Reads the bag's ``motor/state``, ``rotor/state`` and ``rotor/whirl`` (or the rig's topics
 and joints they are remapped to, ``fit --remap``'s syntax) with the package's MCAP
-reader, feeds them through the sensor front-end a live detector uses
+reader -- the armature current from ``rotor/state``'s ``armature`` joint where it has one
+(the twin's own bags in the armature coupling: the twin's current, which the live
+detector took), else from ``motor/state`` -- feeds them through the sensor front-end a live detector uses
 (:mod:`sommer_twin.supervision.frontend`) and prints the capture timeline
 (:mod:`sommer_twin.supervision.timeline`).  :func:`detect_bag` is the same as a call.
 """
@@ -43,6 +45,7 @@ def detect_bag(bag, scenario, overrides=(), remap=(), settings=None, detector_se
     from ..physics.parameter_set import ParameterError
     from ..recording.bag_reader import RecordedBag
     from ..simulation.scenario import load_scenario
+    from ..interface.topics import ROTOR_STATE
     from ..supervision.frontend import STREAMS, StreamNames
     from ..supervision.timeline import detect_streams
 
@@ -58,6 +61,9 @@ def detect_bag(bag, scenario, overrides=(), remap=(), settings=None, detector_se
             raise ParameterError(f"{bag}: no topic {topic} for {stream} (its topics: "
                                  f"{', '.join(sorted(recorded.topics)) or 'none'}){hint}")
         streams[stream] = recorded.joint_states(topic)
+    if names.joint("armature") in streams[ROTOR_STATE.name].names:
+        # the twin's own bag, armature coupling: the twin's current is the rotor's (the live detector's)
+        names = StreamNames(topics, joints, current=ROTOR_STATE.name)
     timeline = detect_streams(model, streams, names, settings, detector_settings)
     if not timeline.time.size:
         raise ParameterError(f"{bag}: no control period could be formed from its streams"

@@ -15,6 +15,11 @@ stream (twin)   joint                      field the detector takes
 ``rotor/whirl`` each whirl coordinate      position: m or rad
 ==============  =========================  =====================================
 
+(the twin's own bags in the armature coupling carry the twin's current on ``rotor/state``,
+its ``armature`` joint's velocity, ``motor/state``'s being the motor's prediction: with
+:attr:`StreamNames.current` ``rotor/state`` it is read from there, as the live detector
+reads it from ``rotor/samples``)
+
 arrive as ``sensor_msgs/JointState`` messages at the rig's own rate (100 Hz to 10 kHz),
 with jittered stamps, dropped, repeated and late messages and gaps.
 :class:`SensorFrontEnd` takes them message by message (:meth:`SensorFrontEnd.add`,
@@ -159,18 +164,27 @@ class StreamNames:
     joints : dict
         Twin joint (``armature``, ``spin``, ``x``, ...) -> the rig's joint name.
 
+    current : str
+        The stream whose ``armature`` joint's velocity is the armature current (A):
+        ``motor/state`` (a rig's drive, the default), or ``rotor/state`` (the twin's own
+        recording in the armature coupling, whose rotor integrates the circuit).
+
     The two dicts are what :func:`sommer_twin.calibration.recorded.parse_remaps` makes of
     ``TWIN:=RIG`` items (``fit --remap``'s syntax).
     """
 
     topics: dict = field(default_factory=dict)
     joints: dict = field(default_factory=dict)
+    current: str = MOTOR_STATE.name
 
     def __post_init__(self):
         unknown = sorted(set(self.topics) - set(STREAMS))
         if unknown:
             raise ParameterError(f"not a stream of the front-end: {', '.join(unknown)} "
                                  f"(its streams: {', '.join(STREAMS)})")
+        if self.current not in (MOTOR_STATE.name, ROTOR_STATE.name):
+            raise ParameterError(f"the armature current is read from {MOTOR_STATE.name} or {ROTOR_STATE.name}, "
+                                 f"not {self.current!r}")
 
     def topic(self, stream: str) -> str:
         """The rig's (fully qualified) topic of ``stream``."""
@@ -322,11 +336,13 @@ class SensorFrontEnd:
         self.spin_joints, self.whirl_names = tuple(spin_joints), tuple(whirl_names)
         self.torque_drive = bool(torque_drive)
         j = self.names.joint
-        motor = [(j("armature"), 2)] + ([] if torque_drive else [(j("armature"), 1)])
+        #: the current is the rotor stream's last column (the twin's armature coupling), else the motor's second
+        self._rotor_current = not torque_drive and self.names.current == ROTOR_STATE.name
+        motor = [(j("armature"), 2)] + ([] if torque_drive or self._rotor_current else [(j("armature"), 1)])
+        rotor = [(j(n), 1) for n in self.spin_joints] + ([(j("armature"), 1)] if self._rotor_current else [])
         self._streams = {
             MOTOR_STATE.name: _Stream(MOTOR_STATE.name, self.names.topic(MOTOR_STATE.name), motor),
-            ROTOR_STATE.name: _Stream(ROTOR_STATE.name, self.names.topic(ROTOR_STATE.name),
-                                      [(j(n), 1) for n in self.spin_joints]),
+            ROTOR_STATE.name: _Stream(ROTOR_STATE.name, self.names.topic(ROTOR_STATE.name), rotor),
             ROTOR_WHIRL.name: _Stream(ROTOR_WHIRL.name, self.names.topic(ROTOR_WHIRL.name),
                                       [(j(n), 0) for n in self.whirl_names]),
         }
@@ -752,6 +768,8 @@ class SensorFrontEnd:
         k = ks[a:b]
         if self.torque_drive:
             command, current = m[a:b, 0].copy(), np.zeros(b - a)
+        elif self._rotor_current:
+            command, current, r = m[a:b, 0].copy(), r[:, -1][a:b].copy(), r[:, :-1]
         else:
             command, current = m[a:b, 0].copy(), m[a:b, 1].copy()
         last = self._last_k = int(k[-1])
