@@ -1,7 +1,9 @@
 """The sample bags in ``bags/`` (``sommer-twin bags make``): one run of the twin per kind.
 
 Each recipe runs the node set in one process (:class:`~sommer_twin.nodes.graph.InProcessTwin`)
-with an in-process recorder and stops once the recorder holds every published message.
+at the nodes' default rates (the armature coupling at 250 Hz, the state topics at every
+exchange, ``/clock`` at 50 Hz) with an in-process recorder and stops once the recorder holds
+every published message.
 """
 from __future__ import annotations
 
@@ -36,9 +38,8 @@ SAMPLE_BAGS = {
         "and 1FW (68.9 rad/s)"),
     "first_kind_torsional": SampleBag(
         "first_kind_torsional", ("drive.kind=motor",),
-        {"voltage_profile": _ramp_points(100.0, 4000.0, 10.0), "exchange_rate_hz": 250.0}, 90.0,
-        "geared motor ramp 100 V/s to 4 kV, hold 10 s, down at 100 V/s: zones A, B1, B2, C, D "
-        "(exchange at 250 Hz to keep the 90 s run near 5 MB; zones shift by < 4 s vs 1 kHz)"),
+        {"voltage_profile": _ramp_points(100.0, 4000.0, 10.0)}, 90.0,
+        "geared motor ramp 100 V/s to 4 kV, hold 10 s, down at 100 V/s: zones A, B1, B2, C, D"),
     "second_kind": SampleBag(
         "second_kind", (), {"voltage_profile": [0.0, 60.0, 8.0, 60.0, 8.0, 30.0, 11.0, 30.0, 11.0, 90.0]}, 22.0,
         "60 V: capture at the parametric instability (89.6 rad/s); 30 V from 8 s drops the speed below "

@@ -26,7 +26,7 @@ import numpy as np
 from ..analyses.zones import reference_speeds
 from ..interface.cdr import JointColumns, decode_joint_states
 from ..interface.status import CaptureKey, SupervisorKey
-from ..interface.topics import (CAPTURE_STATUS, MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL, STATE_TOPICS,
+from ..interface.topics import (CAPTURE_STATUS, MOTOR_JOINTS, MOTOR_STATE, ROTOR_STATE, ROTOR_WHIRL, STATE_TOPICS,
                                 SUPERVISOR_STATUS)
 from ..physics.structure import whirl_magnitude
 from ..recording.bag_writer import TWIN_METADATA
@@ -219,6 +219,8 @@ class TwinLogger:
                 self._scalars(ENTITIES["torque"], t, cols.effort[:, names.index("shaft")])
         elif topic == ROTOR_STATE.qualified:
             for j, name in enumerate(cols.names):
+                if name == MOTOR_JOINTS[0]:  # the armature coupling's armature joint: a current (A), no spin
+                    continue
                 path = f"{ENTITIES['speed']}/{name}"
                 self._style(path, f"{name} speed [rad/s]", _COLORS[(3 + j) % len(_COLORS)])
                 self._scalars(path, t, cols.velocity[:, j])
