@@ -59,9 +59,9 @@ def recorded_transitions(bag):
 
 
 @pytest.mark.parametrize("bag, scenario, overrides, step", [
-    ("second_kind", "second_kind", [], 0.001),
-    ("supervised_second_kind", "second_kind", [], 0.001),
-    ("first_kind_torsional", "first_kind_torsional", ["drive.kind=motor"], 0.004),  # 250 Hz, the twist's whirl
+    ("second_kind", "second_kind", [], 0.004),  # the twin's default 250 Hz
+    ("supervised_second_kind", "second_kind", [], 0.004),
+    ("first_kind_torsional", "first_kind_torsional", ["drive.kind=motor"], 0.004),  # the twist's whirl
 ])
 def test_detect_on_the_twins_bag_says_what_its_live_detector_said(bag, scenario, overrides, step):
     """The twin's own topics (on the exchange grid) through the front-end: the transitions

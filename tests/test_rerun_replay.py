@@ -250,8 +250,10 @@ def test_reference_lines_say_what_and_how_much(name, replays):
 
 @pytest.mark.parametrize("name", sorted(SAMPLE_BAGS))
 def test_plots_draw_min_max_envelopes_that_keep_every_peak(name, replays):
-    """Fewer points than samples, but the largest and smallest whirl/twist and speed of
-    the bag are drawn at their true values, and the viewer aggregates by min/max."""
+    """Fewer points than samples where the bag has more than MAX_POINTS (every bag but the
+    12 s third_kind_c100 at 250 Hz, which is drawn sample for sample), but the largest and
+    smallest whirl/twist and speed of the bag are drawn at their true values, and the
+    viewer aggregates by min/max."""
     import numpy as np
 
     from sommer_twin.interface.cdr import decode_joint_states
@@ -268,7 +270,10 @@ def test_plots_draw_min_max_envelopes_that_keep_every_peak(name, replays):
         entity = "/rotor/whirl/amplitude"
         full = whirl_magnitude(np.column_stack([whirl.column("position", "x"), whirl.column("position", "y")]))
     t, v = _scalars(rrd, entity)
-    assert v.size <= MAX_POINTS < full.size
+    if full.size > MAX_POINTS:
+        assert v.size <= MAX_POINTS
+    else:
+        np.testing.assert_array_equal(v, full)
     assert v.max() == full.max() and v.min() == full.min()
     joint = rotor.names[0]
     _, speed = _scalars(rrd, f"/rotor/speed/{joint}")
