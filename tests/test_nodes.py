@@ -333,3 +333,25 @@ def test_an_on_demand_subscription_lives_while_needed_and_lingers_before_it_goes
     assert not sub.active and node.destroyed == 1
     sub.update(True, 13.0)
     assert sub.active and node.created == 2
+
+
+def test_clock_follows_at_its_rate_and_at_the_stop_instant():
+    """/clock every 0.02 s (50 Hz) of the rotor's instants, never between, and the pair's
+    last instant when its stop time is off that grid (0.51 s: the lockstep stops at the
+    exchange 0.512 s, so ``up --duration`` ends on it); 125 Hz gives every second exchange."""
+    for clock_rate, stop, want in ((50.0, 0.51, [*range(0, 510_000_001, 20_000_000), 512_000_000]),
+                                   (125.0, 0.1, list(range(0, 100_000_001, 8_000_000)))):
+        seen = []
+
+        def probe(context):
+            from rclpy.node import Node
+
+            node = Node("clock_probe", context=context)
+            create_subscription(node, itf.CLOCK, lambda m: seen.append(m.clock.sec * 1_000_000_000 + m.clock.nanosec))
+            return node
+
+        params = {"voltage_profile": [0.0, 60.0], "stop_time": stop, "clock_rate_hz": clock_rate}
+        with InProcessTwin("second_kind", node_parameters=params, extra_nodes=[probe], domain_id=DOMAIN) as twin:
+            twin.run_until(stop, timeout=60)
+            assert twin.spin_until(lambda: seen and seen[-1] == want[-1], 10.0), seen[-3:]
+        assert seen == want

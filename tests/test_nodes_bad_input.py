@@ -152,6 +152,10 @@ def test_missing_peer_warns_and_never_steps(tmp_path):
     ("sommer_twin.nodes.motor_node", ["-p", "real_time_factor:=-1.0"], ["real_time_factor"]),
     ("sommer_twin.nodes.rotor_node", ["-p", "shutdown_ack_timeout:=-1.0"], ["shutdown_ack_timeout", ">= 0"]),
     ("sommer_twin.nodes.motor_node", ["-p", "peer_timeout:=.nan"], ["peer_timeout"]),
+    ("sommer_twin.nodes.rotor_node", ["-p", "coupling:=gauss_seidel"], ["coupling must be one of", "armature"]),
+    ("sommer_twin.nodes.motor_node", ["-p", "state_rate_hz:=300.0"], ["state_rate_hz", "whole multiple"]),
+    ("sommer_twin.nodes.rotor_node", ["-p", "state_rate_hz:=2000.0"], ["state_rate_hz", "RK4 steps"]),
+    ("sommer_twin.nodes.clock_node", ["-p", "clock_rate_hz:=100.0"], ["clock_rate_hz must divide", "250 Hz"]),
 ])
 def test_invalid_parameters_exit_nonzero_with_one_line(tmp_path, module, args, words):
     env = isolate(35)
