@@ -49,6 +49,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+from ..cosim.follow import FollowedSender
+
 __all__ = ["SupervisorSeat", "Tick", "Resume", "JOIN_SETTLE", "OTHER_LIVE", "LAG_PERIODS", "MAX_CHECK_GAP",
            "WAKE_GRACE", "HELD_PERIODS", "SAMPLES_AFTER", "PRESENT_AFTER_PAUSE", "MATCH_WAIT"]
 
@@ -98,7 +100,6 @@ class Resume:
 @dataclass
 class _Other:
     started: float
-    wall: float
     k: int
     values: dict = field(default_factory=dict)
 
@@ -135,7 +136,8 @@ class SupervisorSeat:
         self.stale = False       #: ticking without the detector
         self.silence = 0.0       #: s of awake time since the last detector status
         self.others: dict[str, _Other] = {}
-        self.standby_of: str | None = None   #: the supervisor this one stands by for
+        #: the older supervisor this one stands by for, until it falls silent OTHER_LIVE s
+        self._standby = FollowedSender(OTHER_LIVE)
         self.resumed_from: str | None = None
         self.mirror_k = -1       #: the instant of the motor's mirror the seat resumed from
         #: (level, text) lines for the node's log (and /diagnostics for "error")
@@ -197,14 +199,14 @@ class SupervisorSeat:
             return
         other = self.others.get(identity)
         if other is None:
-            other = self.others[identity] = _Other(started, self._wall(), k, values)
-        other.wall = self._wall()
+            other = self.others[identity] = _Other(started, k, values)
         if k >= other.k:
             other.k, other.values = k, values
         if self._older(identity, started):
-            if self.standby_of != identity:
-                self.standby_of = identity
+            if self.standby_of != identity:  # the oldest one heard commands
+                self._standby.switch(identity)
                 self._note(f"standby {identity}", "error", self._standby_text(identity), force=True)
+            self._standby.heard(self._wall())
         else:
             self._note(f"younger {identity}", "error",
                        f"another supervisor, {identity}, publishes supervisor/status on this twin: it started "
@@ -244,9 +246,8 @@ class SupervisorSeat:
             self.joined = True
             out += self._drain()
         if self.standby_of is not None:
-            other = self.others.get(self.standby_of)
-            if other is None or now - other.wall >= OTHER_LIVE:
-                out += self._take_over(other)
+            if self._standby.silent(now):
+                out += self._take_over(self.others.get(self.standby_of))
             else:  # said again every 5 s: a line published right after discovery may be lost
                 self._note(f"standby {self.standby_of}", "error", self._standby_text(self.standby_of))
         if (not self.stale and self.joined and self.detector_k >= 0 and self.silence >= self.detector_timeout
@@ -313,11 +314,13 @@ class SupervisorSeat:
         """May this supervisor command (no earlier supervisor is live on the twin)?"""
         return self._commanding()
 
+    @property
+    def standby_of(self) -> str | None:
+        """The supervisor this one stands by for (None: it commands)."""
+        return self._standby.identity
+
     def _commanding(self) -> bool:
-        if self.standby_of is None:
-            return True
-        other = self.others.get(self.standby_of)
-        return other is None or self._wall() - other.wall >= OTHER_LIVE
+        return self.standby_of is None or self._standby.silent(self._wall())
 
     def _older(self, identity: str, started: float) -> bool:
         """Did ``identity`` start before this supervisor (ties broken by identity)?"""
@@ -330,7 +333,8 @@ class SupervisorSeat:
                 f"stands by (it takes over should {identity} fall silent {OTHER_LIVE:g} s)")
 
     def _take_over(self, other) -> list:
-        name, self.standby_of = self.standby_of, None
+        name = self.standby_of
+        self._standby.forget()
         self._note(f"takeover {name}", "error", f"{name} has been silent {OTHER_LIVE:g} s: {self.identity} takes "
                                                  f"over the twin", force=True)
         if other is None:
