@@ -101,7 +101,8 @@ class SupervisedGraph:
 
     def speed(self) -> float:
         samples = self.collector.data[itf.ROTOR_STATE]
-        return samples[-1][2][-1] if samples else math.nan  # nothing yet (a loaded machine)
+        # the spin joint's speed (Section 5 has one; the armature joint's current follows it)
+        return samples[-1][2][0] if samples else math.nan  # nothing yet (a loaded machine)
 
     def voltage(self) -> float:
         samples = self.collector.data[itf.MOTOR_STATE]
@@ -143,7 +144,7 @@ class SupervisedGraph:
     def mean_speed(self, seconds: float) -> float:
         data = self.collector.data[itf.ROTOR_STATE]
         end = data[-1][0]
-        return float(np.mean([s[2][-1] for s in data if s[0] >= end - seconds * 1e9]))
+        return float(np.mean([s[2][0] for s in data if s[0] >= end - seconds * 1e9]))
 
     def errors(self, since: float = 0.0) -> list[str]:
         return [f"{s.name}: {s.message}" for wall, arr in self.collector.diagnostics_at
@@ -191,7 +192,7 @@ def test_a_supervisor_killed_mid_boost_leaves_the_motor_safe_and_a_restarted_one
         g.target_pub.publish(Float64(data=TARGET))
         g.wait_for(lambda: g.status().get(SupervisorKey.TARGET) == "130", 1.0)
     assert g.status().get(SupervisorKey.TARGET) == "130", g.logs()
-    # the boost past the zone (87.26 V, then its 1 s dwell), on the motor's record
+    # the boost past the zone (87.4 V, then its 1 s dwell), on the motor's record
     assert g.wait_for(lambda: g.voltage() > 80.0 and g.speed() > 100.0
                       and g.status().get(SupervisorKey.MODE) in ("boost", "dwell"), 60.0), g.logs()
     slow = g.slowness()
@@ -205,7 +206,7 @@ def test_a_supervisor_killed_mid_boost_leaves_the_motor_safe_and_a_restarted_one
     assert g.wait_for(lambda: abs(g.voltage() - safe) < 1e-6, 1.0), (g.voltage(), safe)
     sim_at_safe = g.rotor_time()
     assert g.wait_for(lambda: g.rotor_time() > sim_at_safe + 2.0, 3.0), "the motor steps on without it"
-    after = [s[2][-1] for s in g.collector.data[itf.ROTOR_STATE] if s[0] >= w_kill * 1e9]
+    after = [s[2][0] for s in g.collector.data[itf.ROTOR_STATE] if s[0] >= w_kill * 1e9]
     g.figures["supervisor kill -9 mid-boost"] = {
         "wall s to safe state": round(wall_to_safe, 2), "simulated s boosting after the kill": round(sim_at_safe - w_kill, 3),
         "safe command V": round(safe, 2), "rotor peak speed after the kill rad/s": round(max(after), 2)}
