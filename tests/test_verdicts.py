@@ -12,8 +12,10 @@ import pytest
 from sommer_twin.analyses.zones import predict_zones
 from sommer_twin.simulation.scenario import load_scenario
 from sommer_twin.supervision.harness import summarize
-from sommer_twin.supervision.verdicts import (FREE_SPEED_TOLERANCE, SPEED_TOLERANCE, free_speeds, judge_control,
-                                              reach_tolerance)
+from sommer_twin.supervision.verdicts import (EDGE_TOLERANCE, FREE_SPEED_TOLERANCE, SPEED_TOLERANCE, free_speeds,
+                                              judge_control, reach_tolerance)
+
+LOW, HIGH = 1.0 - EDGE_TOLERANCE, 1.0 + EDGE_TOLERANCE  # a band's edges are in it: free speeds lie just off them
 
 
 def _zone(plant, name):
@@ -26,13 +28,13 @@ def test_free_speeds_lie_outside_the_plants_own_bands():
     assert free_speeds(s5, 130.0).reachable and free_speeds(s5, 130.0).nearest == 130.0
     inside = free_speeds(s5, 100.0)  # nearer the band's low edge than its high one
     assert not inside.reachable and "inside parametric" in inside.why
-    assert (inside.below, inside.above, inside.nearest) == (band.low, band.high, band.low)
+    assert (inside.below, inside.above, inside.nearest) == (band.low * LOW, band.high * HIGH, band.low * LOW)
     # the plant's k_zeta 190 kN/m widens its band past the model's: 135 is free for the model only
     stiff = s5.replace(["structure.stiffness_zeta=190000"])
     top = _zone(stiff, "parametric").high
     assert band.high < 135.0 < top
     assert free_speeds(s5, 135.0).reachable and not free_speeds(stiff, 135.0).reachable
-    assert free_speeds(stiff, 135.0).nearest == top  # above the band: 2.6 rad/s off, not 45 below it
+    assert free_speeds(stiff, 135.0).nearest == top * HIGH  # above the band: 2.9 rad/s off, not 45 below it
     for a, b in free_speeds(stiff, 135.0).intervals:
         assert not any(z.low < 0.5 * (a + b) < z.high for z in predict_zones(stiff).zones)
 
@@ -41,9 +43,9 @@ def test_above_a_permanent_threshold_the_nearest_free_speed_is_the_threshold():
     s6 = load_scenario("third_kind")
     threshold = _zone(s6, "permanent").low
     fs = free_speeds(s6, 140.0)
-    assert not fs.reachable and fs.nearest == threshold and math.isnan(fs.above)
-    assert fs.intervals[-1][1] == threshold and fs.ceiling == threshold  # nothing free above it
-    assert fs.intervals[-1][0] == _zone(s6, "parametric").high          # the gap between the zones
+    assert not fs.reachable and fs.nearest == threshold * LOW and math.isnan(fs.above)
+    assert fs.intervals[-1][1] == threshold * LOW and fs.ceiling == threshold * LOW  # nothing free above it
+    assert fs.intervals[-1][0] == _zone(s6, "parametric").high * HIGH              # the gap between the zones
 
 
 def test_the_rated_speed_and_the_supply_limit_bound_the_free_speeds():
@@ -110,6 +112,21 @@ def test_a_rotor_left_captured_fails_whatever_the_supervisor_says():
         assert v.state.captured and (v.passed, v.category) == (False, "left captured")
 
 
+def test_a_rotor_held_on_a_stability_bound_is_captured_though_the_capture_rule_misses_it():
+    """A plant's rotor sitting on its parametric bound with a steady 5 mm whirl, its drive
+    giving 0.93 of its vibration-free speed (the ratio the capture rule misses): in the band,
+    not free -- neither at its nearest free speed nor a target reached."""
+    s5 = load_scenario("second_kind")
+    low = _zone(s5, "parametric").low
+    command = (low - 2e-5) / 0.934 * predict_zones(s5).hold_command(100.0) / 100.0
+    t, w, a, u = _steady(s5, low - 2e-5, command=command, whirl=5.3e-3)
+    v = judge_control(s5, 100.0, t, w, a, u, "failed")
+    assert not v.state.captured and v.state.zone == "parametric"
+    assert (v.passed, v.category) == (False, "left captured")
+    off = judge_control(s5, 100.0, *_steady(s5, 0.97 * low), "failed")  # 3 % under the bound: free, held there
+    assert off.state.free and off.passed
+
+
 def test_the_judges_tolerance_is_the_evaluations_not_the_supervisors():
     """A supervisor that counts 10 % off as reached: the summary of the run is the plant's
     (1 % of the target), the verdict a false ``reached``."""
@@ -123,3 +140,36 @@ def test_the_judges_tolerance_is_the_evaluations_not_the_supervisors():
     assert run.verdict["category"] == "false reached" and not run.verdict["passed"]
     near = summarize(s5, s5, 150.0, 0.0, lax, SimpleNamespace(transitions=[]), *_steady(s5, 150.5), 0.0)
     assert near.at_target and near.verdict["passed"]
+
+
+def test_supervise_exits_by_the_plants_record(monkeypatch, capsys):
+    """``sommer-twin supervise`` exits by the plant's verdict, not by the supervisor's word:
+    Section 6's 140 rad/s (above the threshold) refused and held just under the threshold
+    exits 0; refused with the rotor left at rest, 1.  (The five-node graph's run is replaced
+    here by the ROS-free loop's, which the graph's summary is.)"""
+    from sommer_twin.cli import main
+    from sommer_twin.supervision import harness
+    from sommer_twin.supervision.supervisor import Supervisor
+    from sommer_twin.tools import supervise as tool
+
+    def ros_free(scenario, overrides=None, target=None, duration=40.0, target_time=0.0, voltage=None, sensors=None,
+                 plant_overrides=None, **_):
+        model = load_scenario(scenario, overrides)
+        plant = model.replace(list(plant_overrides)) if plant_overrides else model
+        run = harness.run_supervised(model, target, duration, target_time=target_time, initial_command=voltage,
+                                     plant=plant, sensors=sensors)
+        return dict(run.to_dict(), simulated_s=duration)
+
+    class _Refuses(Supervisor):
+        def tick(self, now, detector, applied):
+            self.status.outcome, self.status.reason = "refused", "refused without looking"
+            return None
+
+    monkeypatch.setattr(tool, "supervise", ros_free)
+    argv = ["supervise", "--scenario", "third_kind", "--target", "140", "--duration", "30"]
+    assert main(argv) == 0
+    assert "HELD AT ITS NEAREST FREE SPEED" in capsys.readouterr().out
+    monkeypatch.setattr(harness, "Supervisor", _Refuses)
+    assert main(argv) == 1
+    out = capsys.readouterr().out
+    assert "REFUSED" in out and "HELD AWAY FROM ITS NEAREST FREE SPEED" in out
