@@ -217,7 +217,8 @@ class PopulationSpec:
         groups = tuple(_group(name, targets, int(n), spread, np.random.default_rng([int(seed), i]),
                               (durations or {}).get(name))
                        for i, (name, targets) in enumerate(items))
-        layout = tuple((g, m, j) for g, grp in enumerate(groups) for m in range(int(n)) for j in range(len(grp.targets)))
+        layout = tuple((g, m, j) for g, grp in enumerate(groups) for m in range(int(n))
+                       for j in range(len(grp.targets)))
         return cls(groups, int(n), spread, int(seed), float(noise), _layout=layout)
 
     # -- the sweep's view ------------------------------------------------------------------
