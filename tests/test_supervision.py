@@ -1,5 +1,6 @@
 """Capture detection and supervision without ROS: zones, the free twin, the detector's
 states, the supervisor's plans, refusals, limits, retries and stale detector."""
+import dataclasses
 import math
 from pathlib import Path
 
@@ -16,6 +17,7 @@ from sommer_twin.supervision.planning import EscapeWindow, choose_boost, escape_
 from sommer_twin.supervision.reference import FreeRunningModel
 from sommer_twin.supervision.stream import BlockAssembler
 from sommer_twin.supervision.supervisor import Supervisor, SupervisorSettings
+from sommer_twin.supervision.verdicts import plant_state
 
 
 def test_zones_come_from_the_scenarios_own_parameters():
@@ -202,6 +204,109 @@ def test_commands_respect_max_voltage():
     st = sup.status
     # no step under 70 V escapes the zone from rest: the target is refused, nothing above 70 V sent
     assert st.outcome == "refused" and (cmd is None or max(cmd.points[1::2]) <= 70.0)
+
+
+def _plant_window(plant, speed):
+    """(low, high) rad/s of the plant's own free gap around ``speed``, from the plant's analysis
+    (only the test knows it: the supervisor is given the model)."""
+    edges = [0.0] + [e for z in predict_zones(plant).zones for e in (z.low, z.high)] + [math.inf]
+    gaps = list(zip(edges[0::2], edges[1::2]))
+    return next((lo, hi) for lo, hi in gaps if lo < speed < hi)
+
+
+def test_a_third_kind_plant_more_damped_than_the_model_is_held_just_below_its_own_threshold():
+    """Section 6, c = 100, the plant's lambda 0.003 (the model's 0.002): its threshold is at
+    136.3 rad/s, not the model's 151.9, and 140 rad/s -- holdable by the model -- is not.
+    Held at 140, the rotor is captured at the plant's threshold; the supervisor takes that for
+    a measured threshold (not for the parametric band reaching up there, and not to dip below
+    it for the rest of the run, as it did), refuses 140 and holds the nearest free speed
+    below it, between the parametric band and the threshold, within 5 % of the threshold."""
+    model = load_scenario("third_kind_c100")
+    plant = model.replace(["structure.material_damping=0.003"])
+    threshold = predict_zones(plant).zones[-1].low
+    assert threshold == pytest.approx(136.3, abs=0.1) and predict_zones(model).zones[-1].low > 150.0
+    run = run_supervised(model, 140.0, 40.0, plant=plant)
+    assert run.outcome == "refused", (run.outcome, run.reason)
+    state = plant_state(plant, run.time, run.speed, run.whirl, run.command)
+    assert state.free and _plant_window(plant, state.mean_speed) == pytest.approx((125.69, threshold), abs=0.01)
+    assert 0.95 * threshold < state.mean_speed < threshold, state.mean_speed
+    seen = float(run.reason.split("third-kind threshold measured at ")[1].split(" rad/s")[0])
+    assert abs(seen - threshold) < 0.01 * threshold, run.reason
+    assert run.reason == (f"target 140.0 rad/s is above the third-kind threshold measured at {seen:.1f} rad/s "
+                          f"(model 151.9): holding {seen * 0.97:.1f} rad/s, the nearest free speed")
+    concluded = next(t for t, m, p, r in run.plan if r == run.reason)
+    assert concluded < 15.0 and run.plan[-1][1] == "hold" and "dip" not in [m for _, m, _, _ in run.plan]
+
+
+def test_a_second_kind_plant_stiffer_than_the_model_is_held_just_above_its_own_zone():
+    """Section 5, the plant's k_zeta 190 kN/m (the model's 160): its parametric band reaches
+    137.6 rad/s, past the 135 rad/s target.  Held at 135, the rotor is recaptured: the band
+    reaches at least the goal it held.  The supervisor refuses 135 for the nearest free speed,
+    3 % above that -- 139.05 rad/s, free on the plant, 3 % from the target -- where it
+    failed after four boosts and held 79 rad/s below the zone before."""
+    model = load_scenario("second_kind")
+    plant = model.replace(["structure.stiffness_zeta=190000"])
+    (zone,) = predict_zones(plant).zones
+    assert zone.low < 135.0 < zone.high == pytest.approx(137.61, abs=0.01)
+    run = run_supervised(model, 135.0, 40.0, plant=plant)
+    assert run.outcome in ("refused", "failed"), (run.outcome, run.reason)
+    state = plant_state(plant, run.time, run.speed, run.whirl, run.command)
+    assert state.free and zone.high < state.mean_speed <= 135.0 * 1.035, state.mean_speed
+    assert "its high edge measured at 135.0 rad/s (model 126.2): holding 139.1 rad/s, the nearest free speed" in \
+        run.reason, run.reason
+    assert run.attempts <= 4
+
+
+def test_a_refusal_names_its_cause_to_the_end_not_the_last_plan():
+    """Section 6 at c = 80: 150 rad/s is above the threshold (142.5 rad/s).  The boost that
+    carries the rotor through the parametric zone to the speed below the threshold is cut
+    at 130.6 rad/s -- the status's reason used to say so, and nothing more, to the end."""
+    model = load_scenario("third_kind", ["structure.external_damping=80"])
+    run = run_supervised(model, 150.0, 20.0)
+    assert run.outcome == "refused"
+    assert run.reason.startswith("target 150.0 rad/s is above the permanent-instability threshold 142.5 rad/s "
+                                 "(third kind): holding "), run.reason
+    assert run.reason.endswith("rad/s, the nearest free speed") and "boost cut" not in run.reason
+    assert any("boost cut" in r for _, _, _, r in run.plan), "the plan's own step is in the history"
+
+
+def test_a_target_the_speed_never_approaches_fails_within_give_up_after():
+    """A rotor that does not follow (a drive fault, a saturated supply): 40 rad/s, free,
+    whatever is commanded, for a 60 rad/s target with no zone in the way.  Never left
+    pending: give_up_after s without progress, the target has failed, and the supervisor
+    holds the nearest free speed -- where the rotor runs free now."""
+    sup = Supervisor(load_scenario("second_kind"), SupervisorSettings(give_up_after=20.0))
+    sup.set_target(60.0)
+    t, applied = 0.0, 0.0
+    while sup.status.outcome == "pending" and t < 60.0:
+        cmd = sup.tick(t, _status(t, speed=40.0, command=applied), applied)
+        applied = cmd.final if cmd is not None else applied
+        t += 0.02
+    st = sup.status
+    assert st.outcome == "failed" and 20.0 <= t <= 20.1 and st.goal == 40.0, (t, st)
+    assert st.reason == ("no progress to 60.0 rad/s in 20 s of hold (at 40.0 rad/s) after 0 boosts: holding 40.0 "
+                         "rad/s, the nearest free speed")
+    for _ in range(100):  # and it stays concluded, holding there
+        sup.tick(t, _status(t, speed=40.0, command=applied), applied)
+        t += 0.02
+    assert st.outcome == "failed" and st.reason.startswith("no progress") and st.mode == "hold"
+
+
+def test_a_dip_that_leaves_the_rotor_free_below_the_zone_but_not_clear_of_it_ends():
+    """The dip that lasted 280 s: the rotor captured in the zone, the dip's command holds it
+    free at 89.0 rad/s, under the zone's 89.6 but not clear of it, its whirl not decaying.
+    give_up_after s on, the supervisor boosts from there."""
+    sup = Supervisor(load_scenario("second_kind"))
+    sup.set_target(130.0)
+    sup.tick(0.0, _status(0.0, "captured", 100.0, "second", "parametric", whirl=0.01, command=60.0), 60.0)
+    assert sup.status.mode == "dip"
+    t, applied = 0.02, sup.status.command
+    while sup.status.mode == "dip" and t < 60.0:
+        status = dataclasses.replace(_status(t, speed=89.0, whirl=0.01, command=applied), whirl_growth=0.01)
+        sup.tick(t, status, applied)
+        t += 0.02
+    assert sup.status.mode == "boost" and 20.0 <= t <= 20.2, (t, sup.status)
+    assert any("the dip levels off at 89.0 rad/s, free below parametric" in r for _, _, _, r in sup.history)
 
 
 def test_a_failed_boost_is_retried_with_a_changed_plan():

@@ -40,11 +40,14 @@ class EdgeMeasurement:
     note: str        #: what was seen, in words
 
     @property
+    def edge_name(self) -> str:
+        """"threshold" for a third-kind band's low edge, else "low edge" or "high edge"."""
+        return "threshold" if self.kind == "third" and self.edge == "low" else f"{self.edge} edge"
+
+    @property
     def name(self) -> str:
-        """The edge's name: a third-kind band's low edge is its threshold."""
-        if self.kind == "third" and self.edge == "low":
-            return "third-kind threshold"
-        return f"{self.zone}'s {self.edge} edge"
+        """``third-kind threshold``, ``parametric's high edge``."""
+        return "third-kind threshold" if self.edge_name == "threshold" else f"{self.zone}'s {self.edge_name}"
 
     def describe(self) -> str:
         """One line: ``third-kind threshold measured at 136.1 rad/s (model 151.9)``."""
@@ -100,33 +103,89 @@ class PlantKnowledge:
         """The measurements of one zone, oldest first."""
         return [m for m in self.measurements if m.zone == name]
 
-    # -- what a capture teaches -------------------------------------------------------------------
-    def learn(self, det, mode: str, free_speed: float, tau: float, now: float) -> str:
-        """Widen the band the rotor was captured in to what was measured; returns the note.
+    def describe(self, zone) -> str:
+        """``zone`` (an effective zone) in words, with what was measured of it beside the
+        model's values: ``parametric (second kind) 89.6-135.0 rad/s, its high edge measured
+        at 135.0 rad/s (model 126.2)``."""
+        latest = {m.edge: m for m in self.of_zone(zone.name)}  # the newest of each edge
+        if not latest:
+            return zone.label
+        return zone.label + ", " + " and ".join(f"its {m.edge_name} measured at {m.seen:.1f} rad/s (model "
+                                                f"{m.model:.1f})" for m in latest.values())
 
-        ``det`` is the detector's status of the capture, ``mode`` the supervisor's mode it
-        came in, ``free_speed`` (rad/s) the last speed the rotor ran free at, ``tau`` (s)
-        the drive's time constant.  A capture held steady below the band's predicted low
-        edge moves that edge (``learn_margin`` below the speed seen); a capture after the
-        rotor ran free above the band (in the dwell or while tracking a goal) moves its
-        high edge up to that free speed."""
+    # -- what a capture teaches -------------------------------------------------------------------
+    def zone_for(self, speed: float, zones=None):
+        """The (effective) zone a capture at ``speed`` (rad/s) is one of: the band it lies in,
+        else the zone whose capture edge -- its low edge or its capture speed, where a
+        captured rotor sits (nothing is held at a band's high edge, Section 5.4) -- is
+        nearest.  A rotor held above the parametric band but short of the predicted threshold
+        is held at the plant's threshold, not at the parametric band's top."""
+        zones = self.effective_zones() if zones is None else zones
+        inside = self.zone_of(speed, zones)
+        if inside is not None:
+            return inside
+        return min(zones, key=lambda z: min(abs(z.low - speed), abs(z.capture_speed - speed)))
+
+    def learn(self, det, mode: str, free_speed: float, held: float, tau: float, now: float,
+              zone=None) -> list[EdgeMeasurement]:
+        """What the capture ``det`` (the detector's status) shows of the plant's zones: the
+        measured edges, which from now on widen the bands (returned; none if it shows
+        nothing new).
+
+        ``mode`` is the supervisor's mode the capture came in, ``free_speed`` (rad/s) the
+        last speed the rotor ran free at, ``held`` (rad/s) the goal the speed tracker was
+        holding (NaN: none), ``tau`` (s) the drive's time constant, ``now`` (s) the time;
+        ``zone`` the zone it is one of (default :meth:`zone_for` its speed).
+
+        * a capture held steady (its speed changing less than ``steady_rate`` of itself per
+          drive time constant) more than ``learn_margin`` below a band's low edge shows that
+          edge at the speed seen (a captured rotor sits at its zone's capture edge);
+        * a third-kind threshold holds the rotor at the threshold: a capture at a speed below
+          the threshold as measured so far shows the threshold there, steady or not, once the
+          rotor was tracking a goal past the parametric band (it ran free above, then lost it);
+        * a capture after the rotor ran free above a band (in the dwell or while tracking a
+          goal) shows the band reaching up to where it ran free -- the goal it was holding,
+          if it held one: the instability grew there.
+        """
         s = self.settings
-        zones = self.effective_zones()
-        zone = self.zone_of(det.speed, zones) or min(zones, key=lambda z: min(abs(z.low - det.speed),
-                                                                              abs(z.high - det.speed)))
+        zone = self.zone_for(det.speed) if zone is None else zone
         band = self.bands[zone.name]
         model = self.model_zone(zone.name)
+        w = det.speed
         learned = []
-        steady = math.isfinite(det.acceleration) and abs(det.acceleration) * tau < s.steady_rate * det.speed
-        if steady and det.speed < band[0] * (1 - s.learn_margin):  # held below the band the model predicts
-            band[0] = det.speed * (1 - s.learn_margin)
-            learned.append(EdgeMeasurement(zone.name, zone.kind, "low", band[0], det.speed, model.low, now,
-                                           f"captured at {det.speed:.1f} rad/s, below {zone.name}'s predicted "
-                                           f"{zone.low:.1f} rad/s"))
-        if mode in TRACKING_MODES and math.isfinite(free_speed) and free_speed > band[1] and math.isfinite(band[1]):
-            band[1] = free_speed  # recaptured from above: unstable up to where it last ran free
-            learned.append(EdgeMeasurement(zone.name, zone.kind, "high", band[1], free_speed, model.high, now,
-                                           f"recaptured from {free_speed:.1f} rad/s, above {zone.name}'s predicted "
-                                           f"{zone.high:.1f} rad/s"))
+        steady = math.isfinite(det.acceleration) and abs(det.acceleration) * tau < s.steady_rate * w
+        tracking = mode in TRACKING_MODES
+        doing = f" while holding {held:.1f} rad/s" if math.isfinite(held) else ""
+        if (steady or (zone.kind == "third" and tracking)) and w < band[0] * (1 - s.learn_margin):
+            band[0] = w
+            learned.append(EdgeMeasurement(zone.name, zone.kind, "low", w, w, model.low, now,
+                                           f"captured at {w:.1f} rad/s{doing}, below {zone.name}'s predicted "
+                                           f"{model.low:.1f} rad/s"))
+        seen = max(free_speed, held) if math.isfinite(held) else free_speed
+        if tracking and math.isfinite(seen) and math.isfinite(band[1]) and seen > band[1]:
+            band[1] = seen  # recaptured from above: unstable up to where it last ran free (or held)
+            learned.append(EdgeMeasurement(zone.name, zone.kind, "high", band[1], seen, model.high, now,
+                                           f"recaptured from {seen:.1f} rad/s, above {zone.name}'s predicted "
+                                           f"{model.high:.1f} rad/s"))
         self.measurements += learned
-        return "; ".join(m.note for m in learned)
+        return learned
+
+    def learn_relapse(self, zone, goal: float, now: float) -> list[EdgeMeasurement]:
+        """A capture in ``zone`` (an effective zone) that was acted on went on where the rotor
+        was sent since, below ``goal`` (rad/s): the goal lies in the zone -- a third-kind
+        threshold below it, a band reaching up (or down) to it.  Returns what it moved."""
+        band = self.bands[zone.name]
+        model = self.model_zone(zone.name)
+        note = f"still captured below {goal:.1f} rad/s, the speed it was sent to"
+        if math.isinf(band[1]) or goal < band[0]:
+            if goal >= band[0]:
+                return []
+            band[0] = goal
+            m = EdgeMeasurement(zone.name, zone.kind, "low", goal, goal, model.low, now, note)
+        elif goal > band[1]:
+            band[1] = goal
+            m = EdgeMeasurement(zone.name, zone.kind, "high", goal, goal, model.high, now, note)
+        else:
+            return []
+        self.measurements.append(m)
+        return [m]

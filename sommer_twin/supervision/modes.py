@@ -19,8 +19,20 @@ tracker, counts the attempt).  The modes (:data:`MODES`):
 ``dwell``     at the boost past the zone for ``dwell`` s, then :data:`TRACK`; recaptured below
               the passage speed: :data:`FAIL`.
 ``approach``, ``descend``, ``hold``   the speed tracker follows its ramp to the goal and
-              holds it (:data:`CONTROL` each period); recaptured below the goal: :data:`FAIL`.
+              holds it (:data:`CONTROL` each period); recaptured below the goal: :data:`FAIL`
+              -- and so is a capture acted on before that has gone on below the new goal,
+              not rising, for ``attempt_time`` drive time constants (a *relapse*: the goal
+              lies in that capture's zone too).
 ``stale``     no detector status: the present voltage held (the supervisor enters it).
+
+Every mode ends.  A capture is acted on once: a capture the supervisor has failed an attempt
+on (the detector still says ``captured`` while the rotor falls back) fails nothing at once
+again, only as a relapse.
+In the dip and while tracking, the speed must approach the mode's goal -- its distance to
+it shrinking below its best so far by ``progress_step`` of the goal (or by half) -- else,
+``give_up_time`` drive time constants on (at least ``give_up_after`` s), the mode has made
+no progress: :data:`GIVE_UP` (a dip that has the
+rotor free below the zone all the same plans afresh from there, :data:`REPLAN`).
 
 Speeds rad/s, times s.
 """
@@ -29,21 +41,26 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["MODES", "ModeMachine", "Decision", "REPLAN", "FAIL", "TRACK", "DWELL", "CONTROL"]
+__all__ = ["MODES", "ModeMachine", "Decision", "REPLAN", "FAIL", "TRACK", "DWELL", "CONTROL", "GIVE_UP"]
 
 MODES = ("idle", "dip", "boost", "dwell", "approach", "descend", "hold", "stale")
 
 #: what a :class:`Decision` asks of the supervisor
-REPLAN, FAIL, TRACK, DWELL, CONTROL = "replan", "fail", "track", "dwell", "control"
+REPLAN, FAIL, TRACK, DWELL, CONTROL, GIVE_UP = "replan", "fail", "track", "dwell", "control", "give up"
+#: the modes whose goal the speed must approach (the boost and the dwell have timers of their own)
+_PROGRESSING = ("dip", "approach", "descend", "hold")
 
 
 @dataclass(frozen=True)
 class Decision:
     """What the mode machine decided at one control period."""
 
-    action: str                    #: :data:`REPLAN`, :data:`FAIL`, :data:`TRACK`, :data:`DWELL` or :data:`CONTROL`
+    #: :data:`REPLAN`, :data:`FAIL`, :data:`TRACK`, :data:`DWELL`, :data:`CONTROL` or :data:`GIVE_UP`
+    action: str
     reason: str = ""               #: why, in words (measured values in it)
     boost_floor: float | None = None  #: V (N·m): the least next boost (a boost that levelled off short)
+    #: a capture already acted on goes on where the rotor was sent since: the goal lies in its zone
+    relapse: bool = False
 
 
 class ModeMachine:
@@ -66,15 +83,22 @@ class ModeMachine:
         self.in_band_since = None     #: s: since when the speed has been at the goal (hold)
         self.dip_zone = None          #: the zone the dip falls back below
         self.captured_whirl = None    #: m or rad: the whirl when the dip began (None: not measured)
+        #: s: the ``since`` of the capture last acted on (the detector's instant it began)
+        self.acted_on = None
+        self.best = None              #: rad/s: the least distance to the mode's goal so far
+        self.best_since = None        #: s: when it was reached
         self._handlers = {"dip": self._dip, "boost": self._boost, "dwell": self._dwell,
                           "approach": self._tracking, "descend": self._tracking, "hold": self._tracking}
 
-    def enter(self, mode: str, now: float) -> None:
-        """Enter ``mode`` at ``now``; every mode's timers start afresh."""
+    def enter(self, mode: str, now: float, keep_progress: bool = False) -> None:
+        """Enter ``mode`` at ``now``; every mode's timers start afresh -- but the progress
+        toward the goal with ``keep_progress`` (the ramp's end: the same goal, held now)."""
         if mode not in MODES:
             raise ValueError(f"no such mode: {mode!r}")
         self.mode, self.since = mode, float(now)
         self.captured_since = self.below_since = self.in_band_since = None
+        if not keep_progress:
+            self.best = self.best_since = None
 
     def enter_dip(self, now: float, zone, whirl: float) -> None:
         """Enter the dip below ``zone`` at ``now``; ``whirl`` the captured whirl (m or rad)."""
@@ -90,13 +114,66 @@ class ModeMachine:
         """The goal changed: time at it counts afresh."""
         self.in_band_since = None
 
+    def new_capture(self, det) -> bool:
+        """Is ``det`` a capture not acted on yet?"""
+        return det.state == "captured" and (self.acted_on is None or det.since > self.acted_on)
+
+    def act_on(self, det) -> None:
+        """The supervisor acts on the capture ``det`` (if it is one): it fails nothing again."""
+        if det.state == "captured":
+            self.acted_on = det.since
+
+    def goal_of_mode(self, route) -> float:
+        """rad/s: the speed the present mode steers to -- clear below the zone in the dip, the
+        route's goal while tracking (NaN: a mode with timers of its own)."""
+        s = self.settings
+        if self.mode == "dip":
+            return self.dip_zone.low * (1 - s.dip_clear * s.dip_margin) if self.dip_zone is not None else math.nan
+        return route.goal if self.mode in _PROGRESSING and route is not None else math.nan
+
+    def stalled(self, now: float, det, route) -> bool:
+        """Has the speed made no progress toward the mode's goal for ``give_up_time`` drive
+        time constants (at least ``give_up_after`` s)?
+        Progress: a distance to the goal below the best so far by ``progress_step`` of the
+        goal, or by half of it; while tracking, being at the goal is progress too."""
+        s = self.settings
+        goal = self.goal_of_mode(route)
+        if not (math.isfinite(goal) and math.isfinite(det.speed)):
+            return False
+        if self.mode == "dip":
+            distance = max(det.speed - goal, 0.0)
+        else:
+            distance = max(abs(det.speed - goal) - s.tolerance(goal), 0.0)
+        if self.best is None or distance < self.best - min(s.progress_step * goal, 0.5 * self.best) or \
+                (distance == 0.0 and self.mode != "dip"):
+            self.best, self.best_since = distance, now
+            return False
+        return now - self.best_since >= s.give_up_span(self.tau)
+
     # -- one control period -----------------------------------------------------------------------
     def advance(self, now: float, det, route, applied: float, period: float, outcome: str) -> Decision | None:
         """The decision at ``now`` on the detector status ``det`` while following ``route``
         (``applied``: the motor's applied command; ``period``: s since the last tick;
         ``outcome``: the target's outcome so far); None: the mode goes on."""
         handler = self._handlers.get(self.mode)
-        return handler(now, det, route, applied, period, outcome) if handler is not None else None
+        if handler is None:
+            return None
+        decision = handler(now, det, route, applied, period, outcome)
+        concluded = outcome in ("refused", "failed")
+        if (decision is None or decision.action == CONTROL) and (self.mode == "dip" or not concluded) \
+                and self.stalled(now, det, route):
+            return self._no_progress(now, det, route)
+        return decision
+
+    def _no_progress(self, now, det, route) -> Decision:
+        s = self.settings
+        goal = self.goal_of_mode(route)
+        zone = self.dip_zone
+        if self.mode == "dip" and zone is not None and det.state != "captured" and det.speed < zone.low:
+            return Decision(REPLAN, f"the dip levels off at {det.speed:.1f} rad/s, free below {zone.name}")
+        where = f"clear below {zone.name}" if self.mode == "dip" and zone is not None else f"to {goal:.1f} rad/s"
+        return Decision(GIVE_UP, f"no progress {where} in {s.give_up_span(self.tau):.3g} s of {self.mode} (at "
+                                 f"{det.speed:.1f} rad/s)")
 
     def _dip(self, now, det, route, applied, period, outcome):
         s = self.settings
@@ -142,7 +219,7 @@ class ModeMachine:
         return None
 
     def _dwell(self, now, det, route, applied, period, outcome):
-        if det.state == "captured" and det.speed < route.passage:
+        if self.new_capture(det) and det.speed < route.passage:
             return Decision(FAIL, f"recaptured at {det.speed:.1f} rad/s after passing {route.zone.name}")
         if det.state == "captured" or self._lead(det, period) >= route.ceiling or \
                 self.time_in_mode(now) >= self.settings.dwell:
@@ -152,10 +229,20 @@ class ModeMachine:
     def _tracking(self, now, det, route, applied, period, outcome):
         # a capture counts only where the rotor has lost its goal: a speed deficit at the goal
         # is the drive's (a model off in damping or gain), not a capture
-        if det.state == "captured" and outcome != "failed" and \
-                det.speed < route.goal - self.settings.tolerance(route.goal):
-            doing = "holding" if self.mode == "hold" else "tracking"
+        s = self.settings
+        doing = "holding" if self.mode == "hold" else "tracking"
+        lost = det.state == "captured" and det.speed < route.goal - s.tolerance(route.goal)
+        if lost and self.new_capture(det):
             return Decision(FAIL, f"recaptured at {det.speed:.1f} rad/s while {doing} {route.goal:.1f} rad/s")
+        if lost:  # the capture acted on goes on below the new goal: the goal is in its zone too
+            rising = det.acceleration > 0 and det.closing > s.rising_closing if math.isfinite(det.closing) else False
+            if self.captured_since is None or rising:
+                self.captured_since = now
+            elif now - self.captured_since >= s.drive_time(s.attempt_time, self.tau):
+                return Decision(FAIL, f"still captured at {det.speed:.1f} rad/s while {doing} {route.goal:.1f} "
+                                      "rad/s", relapse=True)
+        else:
+            self.captured_since = None
         return Decision(CONTROL)
 
     def _lead(self, det, period: float) -> float:

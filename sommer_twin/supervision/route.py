@@ -201,8 +201,26 @@ class RoutePlanner:
                 out.append(self.gap_speeds(z, zones)[0])
         return [c for c in out if self.knowledge.zone_of(c, zones) is None and 0 < c < self.max_speed]
 
-    def choose(self, target: float, speed: float) -> tuple[Route, str]:
-        """(route, refusal reason) to the target, or else to the nearest reachable free speed."""
+    def refusal(self, target: float, zone) -> str:
+        """Why ``target`` (rad/s), inside the effective ``zone``, cannot be held: the model's
+        band, or the measurement that widened it to the target."""
+        model = self.knowledge.model_zone(zone.name)
+        edge = "low" if target < model.low else "high" if target > model.high else None
+        measured = [m for m in self.knowledge.of_zone(zone.name) if m.edge == edge]
+        if math.isinf(zone.high):
+            if measured:
+                return f"target {target:.1f} rad/s is above the {measured[-1].describe()}"
+            return (f"target {target:.1f} rad/s is above the permanent-instability threshold {zone.low:.1f} rad/s "
+                    f"({zone.kind} kind)")
+        if measured:
+            m = measured[-1]
+            return (f"target {target:.1f} rad/s lies in {zone.name} ({zone.kind} kind), its {m.edge_name} measured at "
+                    f"{m.seen:.1f} rad/s (model {m.model:.1f})")
+        return f"target {target:.1f} rad/s lies in {zone.label}"
+
+    def choose(self, target: float, speed: float, boosts: bool = True) -> tuple[Route, str]:
+        """(route, refusal reason) from ``speed`` to the target, or else to the nearest free
+        speed a route reaches (:meth:`nearest_free`; ``boosts``: may that route boost)."""
         zones = self.knowledge.effective_zones()
         zone = self.knowledge.zone_of(target, zones)
         if zone is None:
@@ -211,23 +229,27 @@ class RoutePlanner:
                 return route, ""
             why = f"target {target:.1f} rad/s: {route.refused}"
         else:
-            seen = [o for o in self.knowledge.observations if o.startswith(zone.name + ":")]
-            model = self.knowledge.model_zone(zone.name)
-            if math.isinf(zone.high):
-                why = (f"target {target:.1f} rad/s is above the permanent-instability threshold "
-                       f"{zone.low:.1f} rad/s ({zone.kind} kind)")
-            else:
-                why = f"target {target:.1f} rad/s lies in {zone.label}: it cannot be held"
-            if seen and not model.low <= target <= model.high:
-                why += f" (observed: {seen[-1].split(': ', 1)[1]})"
-        for c in sorted(self.free_speeds(zones), key=lambda c: abs(c - target)):
+            why = self.refusal(target, zone)
+        return self.nearest_free(target, speed, why, boosts)
+
+    def nearest_free(self, target: float, speed: float, why: str, boosts: bool = True,
+                     here: float = math.nan) -> tuple[Route, str]:
+        """(route, reason): to the free speed nearest ``target`` -- above or below it, as the
+        zones are measured, a route from ``speed`` reaches (within the supply and the rated
+        speed; without a boost unless ``boosts``) -- and the reason: ``why`` with the speed
+        it holds.  ``here`` (rad/s) is a speed the rotor runs free at now, a candidate too
+        when it lies in no band."""
+        zones = self.knowledge.effective_zones()
+        candidates = self.free_speeds(zones)
+        if math.isfinite(here) and self.knowledge.zone_of(here, zones) is None and 0 < here < self.max_speed:
+            candidates.append(here)
+        for c in sorted(candidates, key=lambda c: abs(c - target)):
             route = self.route(c, speed)
-            if not route.refused:
+            if not route.refused and (boosts or route.boost is None):
                 route.refused = why
-                return route, why + f"; holding the nearest safe speed {c:.1f} rad/s"
+                return route, f"{why}: holding {c:.1f} rad/s, the nearest free speed"
         low = zones[0].low * (1 - self.settings.safety_margin)
-        route = Route(low, refused=why)
-        return route, why + f"; no safe speed above reachable, holding {low:.1f} rad/s"
+        return Route(low, refused=why), f"{why}: no free speed above reachable, holding {low:.1f} rad/s"
 
     def safe_below(self, zone) -> float:
         """The highest free speed below ``zone`` (an effective zone; None: the lowest)."""

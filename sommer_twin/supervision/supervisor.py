@@ -47,7 +47,7 @@ from ..analyses.zones import ZonePrediction, predict_zones
 from ..interface.status import SUPERVISOR_FORMATS, SUPERVISOR_KEYS
 from .detector import CaptureStatus
 from .knowledge import PlantKnowledge
-from .modes import CONTROL, DWELL, FAIL, MODES, REPLAN, TRACK, ModeMachine
+from .modes import CONTROL, DWELL, FAIL, GIVE_UP, MODES, REPLAN, TRACK, ModeMachine
 from .reference import FreeRunningModel
 from .route import Route, RoutePlanner
 from .supervisor_settings import SupervisorSettings, supervisor_settings
@@ -57,6 +57,8 @@ __all__ = ["SupervisorSettings", "SupervisorStatus", "Supervisor", "Command", "M
            "supervisor_settings"]
 
 OUTCOMES = ("pending", "reached", "refused", "failed")
+#: the outcomes that conclude a target: its reason names the cause from then on
+_CONCLUDED = ("refused", "failed")
 #: detector states in which the rotor runs free (its speed says what the drive gives)
 _FREE = ("none", "escaped")
 
@@ -165,6 +167,9 @@ class Supervisor:
         self._period = 0.02
         self._free_speed = math.nan   # the last speed at which the rotor ran free, whirl not growing
         self._resumed = None          # (outcome, goal) of a previous supervisor's status (resume)
+        self._conclusion = ""         # the reason a target was refused or failed with, and what it holds
+        self._cause = ""              # ... the cause alone
+        self._episode_zone = None     # the zone the capture last acted on was one of
 
     @property
     def settings(self) -> SupervisorSettings:
@@ -240,6 +245,7 @@ class Supervisor:
         self.route = None
         self.status.attempt = 0
         self.status.outcome = "pending"
+        self._conclusion = self._cause = ""
         self.reached_at = None
         self.modes.reset_settle()
         return None
@@ -360,27 +366,37 @@ class Supervisor:
         st.target = self.target
         resumed, self._resumed = self._resumed, None
         if resumed is not None and resumed[0] == "failed" and math.isfinite(resumed[1]):
-            # the previous supervisor gave up and held a safe speed: a restart does not retry
-            self.route = Route(resumed[1], refused="failed before the restart")
+            # the target failed before (this supervisor's stale spell, or a restarted one's
+            # predecessor) and a free speed was held: no retry
+            why = self._conclusion or f"failed before the restart: holding {resumed[1]:.1f} rad/s"
+            self.route = Route(resumed[1], refused=why)
             st.goal, st.outcome, st.level = resumed[1], "failed", 2
-            return self._track(now, det, applied, reason=f"failed before the restart; holding {resumed[1]:.1f} "
-                                                         "rad/s below the zone")
+            self._conclusion = st.reason = why
+            return self._track(now, det, applied, reason=why)
         route, refused = self.planner.choose(self.target, det.speed)
-        self.route = route
-        st.goal = route.goal
         if st.outcome != "failed":
             st.outcome = "refused" if refused else "pending"
+            if refused:
+                self._conclusion, self._cause = refused, route.refused
+                st.reason = refused
         st.level = 2 if st.outcome == "failed" else 1 if refused else 0
+        cmd = self._follow(now, det, applied, route, refused or "no zone in the way")
+        tol = self.settings.tolerance(route.goal)
+        if (route.boost is None and resumed is not None and resumed[0] == "reached"
+                and abs(resumed[1] - route.goal) <= tol and st.mode == "hold" and abs(det.speed - route.goal) <= tol):
+            st.outcome, self.reached_at = "reached", now  # still holding the goal it had reached
+        return cmd
+
+    def _follow(self, now, det, applied, route: Route, reason: str) -> Command | None:
+        """Set out on ``route``: dip first if captured where the plan tables do not start,
+        boost past its zone, or track its goal."""
+        self.route = route
+        self.status.goal = route.goal
         if route.boost is not None and det.state == "captured" and self._needs_dip(route.zone, det):
             return self._dip(now, det)
         if route.boost is None:
-            cmd = self._track(now, det, applied, reason=refused or "no zone in the way")
-            tol = self.settings.tolerance(route.goal)
-            if (resumed is not None and resumed[0] == "reached" and abs(resumed[1] - route.goal) <= tol
-                    and st.mode == "hold" and abs(det.speed - route.goal) <= tol):
-                st.outcome, self.reached_at = "reached", now  # still holding the goal it had reached
-            return cmd
-        return self._boost(now, route, refused)
+            return self._track(now, det, applied, reason=reason)
+        return self._boost(now, route, route.refused)
 
     def _needs_dip(self, zone, det) -> bool:
         """Captured: fall back below the zone before boosting?  Yes, unless the zone's escape
@@ -392,9 +408,7 @@ class Supervisor:
 
     def _dip(self, now, det) -> Command:
         """Fall back below the zone the rotor is captured in (not the one the route crosses)."""
-        zones = self.effective_zones()
-        zone = (self._zone_of(det.speed, zones) or next((z for z in zones if z.name == det.zone), None)
-                or self.route.zone)
+        zone = self.knowledge.zone_for(det.speed) if math.isfinite(det.speed) else self.route.zone
         dip = self.tracker.feedforward(zone.low) * (1 - self.settings.dip_margin)
         why = ("a parametric whirl is not freed by a step" if zone.kind in ("second", "third")
                else "the plan tables are steps from below the zone")
@@ -420,9 +434,13 @@ class Supervisor:
         if decision is None:
             return None
         if decision.action == REPLAN:
+            if decision.reason:  # (the dip's own end says nothing: its plan does)
+                self.history.append((now, st.mode, st.plan, decision.reason))
             return self._plan(now, det, applied)
         if decision.action == FAIL:
-            return self._failed_attempt(now, det, decision.reason)
+            return self._failed_attempt(now, det, decision.reason, decision.relapse)
+        if decision.action == GIVE_UP:
+            return self._give_up(now, det, applied, decision.reason)
         if decision.action == DWELL:
             self._enter("dwell", now, plan=st.plan, reason=decision.reason)
             return None
@@ -433,7 +451,8 @@ class Supervisor:
         assert decision.action == CONTROL, decision
         cmd = self._control(now, det, applied)
         if self.modes.mode != "hold" and self.tracker.ramp_done(now):
-            self._enter("hold", now, plan=f"hold {route.goal:.1f} rad/s (PI on the measured speed)", reason=st.reason)
+            self._enter("hold", now, plan=f"hold {route.goal:.1f} rad/s (PI on the measured speed)", reason=st.reason,
+                        keep_progress=True)
         if self.modes.mode == "hold":
             self._check_reached(now, det)
         return cmd
@@ -470,10 +489,23 @@ class Supervisor:
                 st.reason = f"holding {det.speed:.2f} rad/s"
                 self.history.append((now, st.mode, st.plan, st.reason))
 
-    # -- failures and what they teach -----------------------------------------------------------
-    def _failed_attempt(self, now, det, why) -> Command | None:
+    # -- failures, what they teach, conclusions --------------------------------------------------
+    def _failed_attempt(self, now, det, why, relapse: bool = False) -> Command | None:
+        """An attempt failed on the capture ``det``: learn what it measured of the plant,
+        then try again -- or, after ``max_attempts`` boosts, conclude ``failed``.  A
+        ``relapse`` (the capture acted on before went on below the goal sent to since)
+        shows that goal in the same zone."""
         st, s, route = self.status, self.settings, self.route
-        learned = self.knowledge.learn(det, st.mode, self._free_speed, self.tau, now)
+        if relapse and self._episode_zone is not None:
+            zone = next(z for z in self.effective_zones() if z.name == self._episode_zone)
+            learned = self.knowledge.learn_relapse(zone, route.goal, now)
+        else:
+            held = route.goal if self.modes.mode == "hold" else math.nan
+            zone = self.knowledge.zone_for(det.speed)
+            learned = self.knowledge.learn(det, st.mode, self._free_speed, held, self.tau, now, zone)
+            self._episode_zone = zone.name
+        self.modes.act_on(det)
+        note = "; ".join(m.note for m in learned)
         if st.mode == "boost" and route.zone is not None:
             self.planner.boost_failed(route.zone.name, route.boost)
         elif route.zone is not None and route.boost is not None:  # passed, then lost: the boost did its part
@@ -481,37 +513,69 @@ class Supervisor:
         self.reached_at = None
         self.modes.reset_settle()
         self.tracker.stop()
-        if st.attempt >= s.max_attempts:
-            st.outcome, st.level = "failed", 2
-            zone = route.zone or self._zone_of(det.speed)
-            goal = self.planner.safe_below(zone)
-            reason = f"{why} after {st.attempt} boost{'s' if st.attempt != 1 else ''}" + \
-                     (f" ({learned})" if learned else "") + f"; holding {goal:.1f} rad/s below the zone"
-            self.route = Route(goal, refused=reason)
-            st.goal = goal
-            self.history.append((now, st.mode, st.plan, reason))
-            st.reason = reason
-            return self._track(now, det, st.command if math.isfinite(st.command) else 0.0, reason)
-        st.reason = f"{why}: attempt {st.attempt} failed" + (f" ({learned})" if learned else "")
+        applied = st.command if math.isfinite(st.command) else 0.0
+        if st.attempt >= s.max_attempts or st.outcome == "failed":  # failed already: its fallback lost too
+            cause = f"{why} after {st.attempt} boost{'s' if st.attempt != 1 else ''}" + self._measured(learned, note)
+            return self._conclude(now, det, applied, cause, boosts=False)
+        st.reason = f"{why}: attempt {st.attempt} failed" + (f" ({note})" if note else "")
         self.history.append((now, st.mode, st.plan, st.reason))
         if st.outcome == "reached":
             st.outcome = "pending"
         self.route = None
-        return self._plan(now, det, st.command if math.isfinite(st.command) else 0.0)
+        return self._plan(now, det, applied)
+
+    def _give_up(self, now, det, applied, why) -> Command | None:
+        """No progress for ``give_up_time`` drive time constants (``give_up_after`` s at least):
+        a pending target has failed; a concluded one's fallback is given up for the nearest
+        free speed no boost is needed for."""
+        st = self.status
+        self.modes.act_on(det)
+        self.tracker.stop()
+        if st.outcome in _CONCLUDED:
+            route, reason = self.planner.nearest_free(self.target, det.speed, self._cause or why, boosts=False)
+            self._conclusion = self.status.reason = reason
+            self.history.append((now, st.mode, st.plan, f"{why}: the fallback is given up"))
+            return self._follow(now, det, applied, route, reason)
+        cause = f"{why} after {st.attempt} boost{'s' if st.attempt != 1 else ''}"
+        growing = math.isfinite(det.whirl_growth) and det.whirl_growth > self.settings.whirl_growing
+        here = det.speed if det.state in _FREE and not growing else math.nan  # where it runs free now
+        return self._conclude(now, det, applied, cause, boosts=st.attempt < self.settings.max_attempts, here=here)
+
+    def _conclude(self, now, det, applied, cause: str, boosts: bool, here: float = math.nan) -> Command | None:
+        """The target has ``failed`` for ``cause``: hold the free speed nearest it (``here``,
+        rad/s, where the rotor runs free now, among them)."""
+        st = self.status
+        st.outcome, st.level = "failed", 2
+        route, reason = self.planner.nearest_free(self.target, det.speed, cause, boosts, here)
+        self._conclusion, self._cause = reason, cause
+        st.reason = reason
+        self.history.append((now, st.mode, st.plan, reason))
+        return self._follow(now, det, applied, route, reason)
+
+    def _measured(self, learned, note: str) -> str:
+        """`` (what the capture measured)``, or the newest measurement of the plant, or ``""``."""
+        if learned:
+            return " (" + "; ".join(m.describe() for m in learned) + ")"
+        if self.knowledge.measurements:
+            return f" ({self.knowledge.measurements[-1].describe()})"
+        return ""
 
     # -- bookkeeping ------------------------------------------------------------------------------
-    def _enter(self, mode, now, plan=None, reason=None, dip=None):
+    def _enter(self, mode, now, plan=None, reason=None, dip=None, keep_progress=False):
+        """Enter ``mode``: the status says it, its plan and why.  Once the target is refused
+        or failed, the status's reason stays the cause (a stale detector excepted); the
+        mode's own reason goes to the history."""
         st = self.status
         st.mode = mode
         if plan is not None:
             st.plan = plan
-        if reason is not None:
+        if reason is not None and (st.outcome not in _CONCLUDED or mode == "stale" or not self._conclusion):
             st.reason = reason
         if dip is not None:
             self.modes.enter_dip(now, *dip)
         else:
-            self.modes.enter(mode, now)
-        self.history.append((now, mode, st.plan, st.reason))
+            self.modes.enter(mode, now, keep_progress)
+        self.history.append((now, mode, st.plan, st.reason if reason is None else reason))
 
     def _send(self, cmd: Command) -> Command:
         s = self.settings

@@ -26,7 +26,8 @@ _FRACTIONS = ("speed_tolerance", "safety_margin", "boost_margin", "window_depth"
               "steady_rate", "gain_steady", "free_settled", "command_resolution")
 #: settings that are finite and > 0
 _POSITIVE = ("tolerance_floor", "settle_time", "dwell", "lead_periods", "scan_span", "dip_quiet", "attempt_time",
-             "boost_timeout", "boost_timeout_floor", "stall_time", "min_time", "give_up_after", "whirl_growing",
+             "boost_timeout", "boost_timeout_floor", "stall_time", "min_time", "give_up_time", "give_up_after",
+             "whirl_growing",
              "gain_settle", "control_gain", "ramp_time", "max_voltage", "max_slew_v_per_s", "detector_timeout")
 
 
@@ -84,7 +85,8 @@ class SupervisorSettings:
     dip_quiet: float = 2.0
 
     # -- attempts and their bounds ----------------------------------------------------------------
-    #: boosts per target
+    #: boosts per target (a count) -- four span +52 % over the first (``boost_step``): a zone
+    #: four boosts do not carry the rotor past is not the model's zone
     max_attempts: int = 4
     #: drive time constants a capture in a boost may last with the speed not rising before the
     #: boost has failed -- three time constants close 95 % of a speed gap (Section 3: 29 s)
@@ -106,10 +108,14 @@ class SupervisorSettings:
     #: drive time constants into a boost before it can have levelled off -- the speed closes 63 %
     #: of its gap in one
     stall_time: float = 1.0
-    #: s of the plant's time in one mode without the speed approaching that mode's goal, after
-    #: which the target has failed (or a concluded target's fallback is given up for the nearest
-    #: free speed below): no run is left undecided while nothing changes -- 20 s is longer
-    #: than every plan's own timer but Section 3's boost (3 tau = 29 s, which progresses)
+    #: drive time constants in one mode without the speed approaching that mode's goal (at least
+    #: ``give_up_after``), after which the target has failed (or a concluded target's fallback is
+    #: given up for the nearest free speed below): no run is left undecided while nothing changes
+    #: -- ten: a PI whose reset time is one closes its error in a few (Section 3's hold of 80
+    #: rad/s past 1FW, R +10 %, 1 % noise, took 4.9 of them, 47 s, to settle)
+    give_up_time: float = 10.0
+    #: s of the plant's time: the least ``give_up_time`` -- longer than every plan's own timer
+    #: on a fast drive (a dip takes 1-2 s, a boost times out after 20 s)
     give_up_after: float = 20.0
     #: fraction of the goal by which the distance to a mode's goal must shrink below its best so
     #: far to count as progress -- half the tolerance: finer than the goal, coarser than noise
@@ -147,18 +153,20 @@ class SupervisorSettings:
     #: fraction: the free reference within this of its steady speed counts as settled, so that
     #: the measured speed over the model's speed for the command is the drive's gain
     free_settled: float = 0.02
-    #: (low, high): the drive's gain (measured speed / the model's speed for the command) as learned
-    #: while holding -- a drive 40 % off the model is not the model's drive
-    gain_limits: tuple = (0.6, 1.5)
-    #: (low, high): the gain as estimated from one dwell's free run (a shorter look than a hold)
-    dwell_gain_limits: tuple = (0.7, 1.3)
+    #: (low, high): the drive's gain (measured speed / the model's speed for the command), as
+    #: learned while holding and as estimated from a free run -- one pair: beyond +-30 % the
+    #: drive is not the model's, and an estimate there is a whirl's load, not the drive's gain
+    #: (the runs of Sections 3-6 with k_m and R +-10 % learn 0.90-1.11)
+    gain_limits: tuple = (0.7, 1.3)
 
     # -- the machine ------------------------------------------------------------------------------
     #: V (or N·m): the motor's max_voltage (:func:`supervisor_settings`: the machine's supply limit)
     max_voltage: float = 5000.0
-    #: V/s: the motor's slew limit
+    #: V/s: the motor's slew limit (the motor node's ``max_slew_v_per_s``: the supervisor's steps
+    #: reach the drive at this rate)
     max_slew_v_per_s: float = 1.0e5
-    #: s without a detector status before the supervisor holds the present voltage
+    #: s without a detector status before the supervisor holds the present voltage -- 100 control
+    #: periods: a detector that misses them is stale, not late
     detector_timeout: float = 2.0
 
     def __post_init__(self):
@@ -170,7 +178,7 @@ class SupervisorSettings:
             v = getattr(self, name)
             if not (v > 0 and math.isfinite(v)):
                 raise ParameterError(f"supervisor {name} must be > 0, got {v!r}")
-        for name in ("command_range", "gain_limits", "dwell_gain_limits"):
+        for name in ("command_range", "gain_limits"):
             lo, hi = getattr(self, name)
             if not (0 < lo <= 1.0 <= hi and math.isfinite(hi)):
                 raise ParameterError(f"supervisor {name} must be (low, high) with 0 < low <= 1 <= high, "
@@ -185,6 +193,10 @@ class SupervisorSettings:
     def drive_time(self, count: float, tau: float) -> float:
         """s: ``count`` drive time constants of ``tau`` s, at least :attr:`min_time`."""
         return max(count * tau, self.min_time)
+
+    def give_up_span(self, tau: float) -> float:
+        """s without progress after which a mode gives up, for a drive of time constant ``tau`` s."""
+        return max(self.give_up_time * tau, self.give_up_after)
 
 
 def supervisor_settings(scenario, max_voltage: float | None = None, max_slew_v_per_s: float = 1.0e5,

@@ -126,7 +126,7 @@ class SpeedTracker:
         growing = math.isfinite(det.whirl_growth) and det.whirl_growth > 0.0
         settled = math.isfinite(steady) and abs(det.free_speed - steady) < self.settings.free_settled * steady
         if not growing and (settled or dwelled):
-            lo, hi = self.settings.dwell_gain_limits
+            lo, hi = self.settings.gain_limits
             self.gain = min(hi, max(lo, det.speed_ratio if dwelled and not settled else
                                     det.speed / self.model_speed(det.command, det.speed)))
 
