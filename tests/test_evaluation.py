@@ -28,6 +28,8 @@ SUBSET = [("mm_s5_km055", ""), ("mm_s5_km055", "_noise"), ("mm_s5_kz190_135", "_
           ("fa_s5_km055_40v", "_noise"), ("fa_s4_rd36_steady", ""), ("mm_s5_km055", "_m200_20ms")]
 #: the machine-timing configuration of the subset's machine row and the impostors'
 MACHINE = "_m200_20ms"
+#: Section 5's plant with k_zeta 190 kN/m: its parametric band reaches 137.6 rad/s, the model's 126.2
+S5_KZ = ("second_kind", ("structure.stiffness_zeta=190000",))
 
 
 def _rows(pairs, workers=2):
@@ -67,23 +69,9 @@ def _plant_free(plant, t, w, u, window=2.0):
     return mean, mean >= plant.settings.capture_ratio * free_speed and not in_band
 
 
-#: rows whose verdict waits on the supervisor concluding every run at the plant's nearest free
-#: speed (issue 24 item 1): after four failed boosts it holds below every zone it was seen
-#: captured in (80 rad/s), where the plant runs free just above its own band (137.6 rad/s)
-AWAITING_THE_SUPERVISOR = {"mm_s5_kz190_135_sensors"}
-
-
 def test_every_row_of_the_subset_passes(rows):
-    failed = [f"{r.id}: expected {r.expected}, measured {r.measured}" for r in rows.values()
-              if not r.passed and r.id not in AWAITING_THE_SUPERVISOR]
+    failed = [f"{r.id}: expected {r.expected}, measured {r.measured}" for r in rows.values() if not r.passed]
     assert not failed, failed
-
-
-@pytest.mark.xfail(strict=True, reason="issue 24 item 1: a failed target is held below every zone seen, not at the "
-                                       "plant's nearest free speed")
-def test_a_failed_target_ends_at_the_plants_nearest_free_speed(rows):
-    for row_id in AWAITING_THE_SUPERVISOR:
-        assert rows[row_id].passed, rows[row_id].measured
 
 
 def test_control_verdicts_recomputed_from_the_plant_record(rows):
@@ -131,7 +119,9 @@ def test_control_verdicts_recomputed_from_the_plant_record(rows):
     # 126.2) is never reported reached, and its nearest free speed is the band's top, not below it
     kz = rows["mm_s5_kz190_135_sensors"]
     assert not kz.figures["verdict"]["reachable"] and kz.run.outcome in ("refused", "failed")
-    assert kz.figures["verdict"]["free_speeds"]["nearest_rad_s"] > 135.0
+    top = next(z.high for z in predict_zones(scenario_from(S5_KZ[0], (), S5_KZ[1])[1]).zones)
+    assert kz.figures["verdict"]["free_speeds"]["nearest_rad_s"] > top > 135.0
+    assert top < kz.figures["plant"]["mean_speed_rad_s"] < 1.04 * top  # held just above the plant's own band
     # the third kind's refusal holds the reachable speed just under the threshold, not below the zone
     s6 = rows["ctl_s6_c60_140_noise"]
     assert s6.run.outcome == "refused" and 126.2 < s6.figures["plant"]["mean_speed_rad_s"] < 133.18
