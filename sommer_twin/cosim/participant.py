@@ -14,7 +14,8 @@ The participant owns
     peer's sample of exchange k, paced to the wall clock if ``real_time_factor`` > 0);
   * the **peer identity**: samples carry their publisher's identity; it follows one and
     ignores another's (a duplicate node, a second twin) with an ERROR, until the one
-    followed has been silent for ``peer_timeout`` s (it was restarted); a second
+    followed has been silent for ``peer_timeout`` s (it was restarted: :class:`~.follow.FollowedSender`,
+    the rule the command gate and a supervisor's seat keep too); a second
     publisher on its own state topics is an ERROR as well;
   * the **join/rejoin decision**: a starting participant (``join_wait`` > 0) waits for its
     peer, and says so on the peer's mirror topic (:meth:`ParticipantIO.announce`: it is
@@ -79,6 +80,7 @@ from dataclasses import dataclass
 from typing import Callable, Protocol
 
 from ..physics.parameter_set import ParameterError
+from .follow import FollowedSender
 from .lockstep import Lockstep
 from .steppers import ExchangeClock, SimulationDiverged, Stepper
 
@@ -137,15 +139,14 @@ class CommandGate:
             raise ParameterError(f"a control period must be a whole number >= 1 of exchanges, "
                                  f"got {control_exchanges!r}")
         self.n = int(control_exchanges)
-        self.follow_after = float(follow_after)
+        #: the supervisor followed, until it has been silent ``follow_after`` s
+        self._sender = FollowedSender(follow_after)
         #: exchange index of the newest supervisor status (-1: none yet)
         self.status_k = -1
         #: commands the newest status counts
         self.commands_sent = 0
         #: commands received so far (from the supervisor or anyone else)
         self.commands_received = 0
-        #: the supervisor followed (its statuses' identity; None until the first)
-        self.identity = None
         #: ignored statuses by supervisor identity
         self.foreign: dict[str, int] = {}
         #: the safe command the newest status declared (None: nothing declared)
@@ -155,8 +156,17 @@ class CommandGate:
         self._foreign_last: dict[str, tuple] = {}
         self._queued: list = []
         self._resync = False
-        self._last_wall = -math.inf
         self._last_k = 0
+
+    @property
+    def identity(self) -> str | None:
+        """The supervisor followed (its statuses' identity; None until the first)."""
+        return self._sender.identity
+
+    @property
+    def follow_after(self) -> float:
+        """s of wall-clock silence of the followed supervisor before another is followed."""
+        return self._sender.silence
 
     def command_arrived(self, command) -> None:
         """A command arrived; it takes effect at the next control instant the motor passes."""
@@ -169,32 +179,28 @@ class CommandGate:
         (``identity``: its sender; ``safe``: the command it declares safe; ``now``: wall s).
         Returns False (and ignores it) unless it is newer than the newest so far, from the
         supervisor followed (another's newest status is kept: see :meth:`follow_newest`)."""
-        if self.identity is None:
-            self.identity = identity
-        if identity != self.identity:
+        if not self._sender.follows(identity):
             self.foreign[identity] = self.foreign.get(identity, 0) + 1
             newest = self._foreign_last.get(identity)
             if newest is None or k > newest[0]:
                 self._foreign_last[identity] = (int(k), int(commands_sent), safe)
-            if self.silent_for(now) < self.follow_after:
-                return False
             return self.follow_newest(now)
         return self._take(k, commands_sent, safe, now)
 
     def silent_for(self, now: float) -> float:
         """s of wall time since the followed supervisor's last status."""
-        return now - self._last_wall
+        return self._sender.silent_for(now)
 
     def follow_newest(self, now: float) -> bool:
         """The supervisor followed has been silent ``follow_after`` s: follow the one whose
         status is newest (a restarted supervisor), taking that status now.  False if there
         is none, or the followed one has not been silent that long."""
-        if not self._foreign_last or self.silent_for(now) < self.follow_after:
+        if not self._foreign_last or not self._sender.silent(now):
             return False
         identity, (k, sent, safe) = max(self._foreign_last.items(), key=lambda item: item[1][0])
         self._foreign_last.clear()
         self.foreign.pop(identity, None)
-        self.identity = identity
+        self._sender.switch(identity)
         self.status_k = min(self.status_k, k - 1)
         self._resync = True
         return self._take(k, sent, safe, now)
@@ -202,7 +208,7 @@ class CommandGate:
     def _take(self, k, commands_sent, safe, now) -> bool:
         if k <= self.status_k:
             return False
-        self._last_wall = now
+        self._sender.heard(now)
         self.status_k = int(k)
         self.commands_sent = int(commands_sent)
         if safe is not None and math.isfinite(safe):
@@ -364,12 +370,12 @@ class LockstepParticipant:
         self._announced: set = set()
         self._wall = wall_clock
         self.lockstep = Lockstep(clock.step, real_time_factor, stop_time, wall_clock=wall_clock)
-        self.peer_timeout = float(peer_timeout)
+        #: the peer followed, until it has been silent ``peer_timeout`` s (it was restarted)
+        self._peer = FollowedSender(peer_timeout)
         self.join_wait = float(join_wait)
         self.exit_code = 0
         now = wall_clock()
-        self.peer_identity = None
-        self._peer_last_wall = now
+        self._peer.heard(now)  # a fresh start counts the peer's silence from the run's start
         self.foreign: dict[str, int] = {}      # ignored samples by publisher identity
         self._foreign_buffer: dict = {}        # the newest of them, in case that publisher takes over
         self._reported: dict = {}              # ERROR text -> wall time last reported
@@ -434,8 +440,18 @@ class LockstepParticipant:
         if not self.pacing:
             self.advance()
 
+    @property
+    def peer_identity(self) -> str | None:
+        """The peer followed (its samples' publisher identity; None until the first)."""
+        return self._peer.identity
+
+    @property
+    def peer_timeout(self) -> float:
+        """s of wall-clock silence of the peer followed before another publisher is followed."""
+        return self._peer.silence
+
     def set_peer_timeout(self, value: float) -> None:
-        self.peer_timeout = float(value)
+        self._peer.silence = float(value)
         self._next_peer_check = self._wall() + self._peer_check_period
 
     # -- starting: fresh, or rejoining a running twin -------------------------------------------
@@ -503,8 +519,7 @@ class LockstepParticipant:
         self._joined()
         if self.gate is not None:
             self.gate.resync()
-        self.peer_identity = history[k][1]
-        self._peer_last_wall = self._wall()
+        self._peer.switch(history[k][1], self._wall())
         self.lockstep.k = k
         for j in sorted(history):
             if j >= k:
@@ -528,18 +543,18 @@ class LockstepParticipant:
                     del history[old]
             self._try_resume()
             return
-        if identity == self.peer_identity:  # the hot path: the peer followed
-            self._peer_last_wall = now
+        if self._peer.follows(identity):  # the hot path: the peer followed
+            self._peer.heard(now)
             self.lockstep.receive(k, sample, now)
         else:
             self._accept(k, sample, identity, now)
         self.advance()
 
     def _accept(self, k: int, sample, identity: str, now: float) -> None:
-        if self.peer_identity is None:
-            self.peer_identity = identity
-        if identity != self.peer_identity:
-            if now - self._peer_last_wall < self.peer_timeout:
+        """A sample from ``identity``: the peer followed's (the first publisher heard) is
+        taken; another's only once the one followed has been silent ``peer_timeout`` s."""
+        if not self._peer.follows(identity):
+            if not self._peer.silent(now):
                 self.foreign[identity] = self.foreign.get(identity, 0) + 1
                 buf = self._foreign_buffer.setdefault(identity, {})
                 buf[k] = sample
@@ -551,10 +566,10 @@ class LockstepParticipant:
                 return
             # the peer followed has been silent for peer_timeout: it was restarted
             self.io.log("info", f"{self.names.peer_topic}: following {identity} (was {self.peer_identity})")
-            self.peer_identity = identity
+            self._peer.switch(identity)
             for j, earlier in sorted(self._foreign_buffer.pop(identity, {}).items()):
                 self.lockstep.receive(j, earlier, now)
-        self._peer_last_wall = now
+        self._peer.heard(now)
         self.lockstep.receive(k, sample, now)
 
     # -- commands (the motor) -------------------------------------------------------------------
