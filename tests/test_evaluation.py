@@ -65,7 +65,8 @@ def _plant_free(plant, t, w, u, window=2.0):
     last = t >= t[-1] - window
     mean = float(np.mean(w[last]))
     free_speed = plant.vibration_free_speed(float(np.mean(u[last])))
-    in_band = any(z.low * 0.998 <= mean <= z.high * 1.002 for z in predict_zones(plant).zones)  # on an edge: in
+    held_on_edge = lambda z: 0.998 * z.low <= mean < z.low and mean < 0.98 * free_speed  # noqa: E731
+    in_band = any(z.low <= mean <= z.high or held_on_edge(z) for z in predict_zones(plant).zones)
     return mean, mean >= plant.settings.capture_ratio * free_speed and not in_band
 
 
@@ -229,7 +230,7 @@ def test_a_refuser_that_leaves_the_rotor_at_rest_fails(monkeypatch):
     assert row.run.outcome == "refused" and not row.passed, row.measured
     assert row.figures["plant"]["mean_speed_rad_s"] < 1.0 and row.figures["plant"]["free"]
     assert verdict["category"] == "held away from its nearest free speed"
-    assert verdict["free_speeds"]["nearest_rad_s"] == pytest.approx(133.18 * 0.998, abs=0.05)  # just under it
+    assert verdict["free_speeds"]["nearest_rad_s"] == pytest.approx(133.18, abs=0.05)
 
 
 def test_a_refuser_that_parks_below_the_zone_fails(monkeypatch):

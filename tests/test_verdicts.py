@@ -12,10 +12,8 @@ import pytest
 from sommer_twin.analyses.zones import predict_zones
 from sommer_twin.simulation.scenario import load_scenario
 from sommer_twin.supervision.harness import summarize
-from sommer_twin.supervision.verdicts import (EDGE_TOLERANCE, FREE_SPEED_TOLERANCE, SPEED_TOLERANCE, free_speeds,
-                                              judge_control, reach_tolerance)
-
-LOW, HIGH = 1.0 - EDGE_TOLERANCE, 1.0 + EDGE_TOLERANCE  # a band's edges are in it: free speeds lie just off them
+from sommer_twin.supervision.verdicts import (FREE_SPEED_TOLERANCE, SPEED_TOLERANCE, free_speeds, judge_control,
+                                              reach_tolerance)
 
 
 def _zone(plant, name):
@@ -28,13 +26,13 @@ def test_free_speeds_lie_outside_the_plants_own_bands():
     assert free_speeds(s5, 130.0).reachable and free_speeds(s5, 130.0).nearest == 130.0
     inside = free_speeds(s5, 100.0)  # nearer the band's low edge than its high one
     assert not inside.reachable and "inside parametric" in inside.why
-    assert (inside.below, inside.above, inside.nearest) == (band.low * LOW, band.high * HIGH, band.low * LOW)
+    assert (inside.below, inside.above, inside.nearest) == (band.low, band.high, band.low)
     # the plant's k_zeta 190 kN/m widens its band past the model's: 135 is free for the model only
     stiff = s5.replace(["structure.stiffness_zeta=190000"])
     top = _zone(stiff, "parametric").high
     assert band.high < 135.0 < top
     assert free_speeds(s5, 135.0).reachable and not free_speeds(stiff, 135.0).reachable
-    assert free_speeds(stiff, 135.0).nearest == top * HIGH  # above the band: 2.9 rad/s off, not 45 below it
+    assert free_speeds(stiff, 135.0).nearest == top  # above the band: 2.6 rad/s off, not 45 below it
     for a, b in free_speeds(stiff, 135.0).intervals:
         assert not any(z.low < 0.5 * (a + b) < z.high for z in predict_zones(stiff).zones)
 
@@ -43,9 +41,9 @@ def test_above_a_permanent_threshold_the_nearest_free_speed_is_the_threshold():
     s6 = load_scenario("third_kind")
     threshold = _zone(s6, "permanent").low
     fs = free_speeds(s6, 140.0)
-    assert not fs.reachable and fs.nearest == threshold * LOW and math.isnan(fs.above)
-    assert fs.intervals[-1][1] == threshold * LOW and fs.ceiling == threshold * LOW  # nothing free above it
-    assert fs.intervals[-1][0] == _zone(s6, "parametric").high * HIGH              # the gap between the zones
+    assert not fs.reachable and fs.nearest == threshold and math.isnan(fs.above)
+    assert fs.intervals[-1][1] == threshold and fs.ceiling == threshold  # nothing free above it
+    assert fs.intervals[-1][0] == _zone(s6, "parametric").high          # the gap between the zones
 
 
 def test_the_rated_speed_and_the_supply_limit_bound_the_free_speeds():
@@ -125,6 +123,13 @@ def test_a_rotor_held_on_a_stability_bound_is_captured_though_the_capture_rule_m
     assert (v.passed, v.category) == (False, "left captured")
     off = judge_control(s5, 100.0, *_steady(s5, 0.97 * low), "failed")  # 3 % under the bound: free, held there
     assert off.state.free and off.passed
+    # just under a threshold, running free (its drive gives it its vibration-free speed): not in the band
+    s6 = load_scenario("third_kind_c100")
+    threshold = _zone(s6, "permanent").low
+    near = judge_control(s6, threshold - 0.3, *_steady(s6, threshold - 0.3), "reached")
+    assert near.state.free and (near.passed, near.category) == (True, "reached")
+    over = judge_control(s6, threshold + 0.3, *_steady(s6, threshold + 0.3), "reached")  # over it: in the band
+    assert over.state.zone == "permanent" and over.category == "left captured"
 
 
 def test_the_judges_tolerance_is_the_evaluations_not_the_supervisors():

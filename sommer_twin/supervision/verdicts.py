@@ -47,17 +47,21 @@ from .reference import FreeRunningModel
 __all__ = ["PlantState", "plant_state", "HoldScan", "plant_holds", "held", "capture_instant", "false_alarms",
            "WHIRL_GROWTH", "intervals", "FreeSpeeds", "free_speeds", "ControlVerdict", "judge_control",
            "SPEED_TOLERANCE", "SPEED_FLOOR", "FREE_SPEED_TOLERANCE", "reach_tolerance", "ANALYSED",
-           "EDGE_TOLERANCE"]
+           "EDGE_TOLERANCE", "EDGE_DEFICIT"]
 
 #: 1/s: a final-window whirl growing faster than this is not bounded
 WHIRL_GROWTH = 0.05
 
-#: a final speed within this fraction of a band's edge lies in the band: a rotor held *on* a
-#: stability bound (its whirl a steady limit cycle, neither growing nor decaying: Section 5's
-#: plant with k_m 19 % low, dipped to 38.7 V, sits 2e-5 rad/s under 89.654 rad/s with 5.3 mm of
-#: whirl and 0.93 of its vibration-free speed) is captured there, whatever the capture rule's
-#: ratio; a safe speed is kept 3 % outside
+#: a final speed within this fraction under a band's low edge -- where a captured rotor sits --
+#: lies in the band when its drive would carry a free rotor more than :data:`EDGE_DEFICIT`
+#: faster: the rotor is held *on* the edge.  Section 5's plant with k_m 19 % low, dipped to
+#: 38.7 V, sits 2e-5 rad/s under its 89.654 rad/s bound, a steady 5.3 mm whirl neither growing
+#: nor decaying, at 0.93 of its vibration-free speed: the capture rule's 0.9 calls it free.  A
+#: rotor running free just under a threshold (0.9999 of its free speed, its whirl decaying) is
+#: not in the band; a safe speed is kept 3 % outside
 EDGE_TOLERANCE = 0.002
+#: the speed deficit (a fraction of the vibration-free speed) of a rotor held on a band's low edge
+EDGE_DEFICIT = 0.02
 
 #: the evaluation's tolerance for a target reached (whatever the supervisor's own
 #: ``speed_tolerance``): the plant's final mean within this fraction of the target, at least
@@ -78,8 +82,8 @@ class PlantState:
     mean_speed: float          #: rad/s
     free_speed: float          #: rad/s, the plant's vibration-free speed for the final mean command
     captured: bool             #: by the capture rule (mean < capture_ratio x free speed)
-    #: the plant zone whose band holds the final speed (its edges widened by
-    #: :data:`EDGE_TOLERANCE`: a rotor sitting on an edge is held there), or ""
+    #: the plant zone whose band holds the final speed (or on whose low edge the rotor is held:
+    #: :data:`EDGE_TOLERANCE`), or ""
     zone: str
     whirl: float               #: m or rad, mean over the final window
     whirl_growth: float        #: 1/s, log-slope of the whirl over the final window
@@ -115,7 +119,13 @@ def plant_state(plant, t, speed, whirl, command, window: float = 2.0) -> PlantSt
     ratio = mean / free if free > 0 and math.isfinite(free) else math.nan
     captured = bool(math.isfinite(ratio) and ratio < plant.settings.capture_ratio)
     zones = _zones(plant)
-    inside = next((z.name for z in zones.zones if z.contains(mean, EDGE_TOLERANCE)), "")
+
+    def holds(z):  # in the band, or held on its low edge (where a capture sits) with a speed deficit
+        on_edge = z.low * (1.0 - EDGE_TOLERANCE) <= mean < z.low and math.isfinite(ratio) and \
+            ratio < 1.0 - EDGE_DEFICIT
+        return z.low <= mean <= z.high or on_edge
+
+    inside = next((z.name for z in zones.zones if holds(z)), "")
     return PlantState(mean, free, captured, inside, float(np.mean(whirl[last])), _growth(t[last], whirl[last]))
 
 
@@ -415,10 +425,9 @@ def free_speeds(plant, target: float, samples: int = 200) -> FreeSpeeds:
     """The plant's free speeds by its own analysis (:func:`~sommer_twin.analyses.zones.predict_zones`
     of the *plant*, never the model) and the nearest one to ``target`` rad/s.
 
-    Free: outside every band of the plant's zones and off its edges (:data:`EDGE_TOLERANCE`;
-    the parametric interval and the permanent threshold from the rotating-frame stability,
-    the lateral rotor's unreachable bands from the energy balance; the Cardan line's bands
-    are transient observations), at
+    Free: outside every band of the plant's zones (the parametric interval and the
+    permanent threshold from the rotating-frame stability, the lateral rotor's unreachable
+    bands from the energy balance; the Cardan line's bands are transient observations), at
     most the rated speed (``machine.rated_speed``), and held within the supply limit
     (``plant.supply_limit`` against the plant's hold command; above a lateral-rotor band
     whose coast-up jump command exceeds the supply nothing is reached).  How high a step
@@ -433,9 +442,7 @@ def free_speeds(plant, target: float, samples: int = 200) -> FreeSpeeds:
     unit = plant.command_unit
     rated = float(plant.rated_speed)
     top = min(rated, float(plant.vibration_free_speed(supply)))
-    # each band with its edges (a rotor on an edge is held there: EDGE_TOLERANCE)
-    bands = sorted((float(z.low) * (1.0 - EDGE_TOLERANCE), float(z.high) * (1.0 + EDGE_TOLERANCE), z)
-                   for z in zones.zones)
+    bands = sorted((float(z.low), float(z.high), z) for z in zones.zones)
     bar = None  # the first band no command within the supply carries the rotor past
     for lo, hi, z in bands:
         if z.escape_command is not None and abs(z.escape_command) > supply and lo < top:
