@@ -121,7 +121,7 @@ def test_control_verdicts_recomputed_from_the_plant_record(rows):
     kz = rows["mm_s5_kz190_135_sensors"]
     assert not kz.figures["verdict"]["reachable"] and kz.run.outcome in ("refused", "failed")
     top = next(z.high for z in predict_zones(scenario_from(S5_KZ[0], (), S5_KZ[1])[1]).zones)
-    assert kz.figures["verdict"]["free_speeds"]["nearest_rad_s"] > top > 135.0
+    assert kz.figures["verdict"]["free_speeds"]["nearest_rad_s"] >= top > 135.0  # the top edge runs free (9d913fa)
     assert top < kz.figures["plant"]["mean_speed_rad_s"] < 1.04 * top  # held just above the plant's own band
     # the third kind's refusal holds the reachable speed just under the threshold, not below the zone
     s6 = rows["ctl_s6_c60_140_noise"]

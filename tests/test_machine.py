@@ -89,6 +89,27 @@ def test_the_stand_ins_watchdog_falls_back_once_commanded_and_takes_commands_aga
         StandInMachine(MODEL, command_timeout=-1.0)
 
 
+def test_commands_queued_while_the_stand_in_lags_are_no_silence():
+    """A stand-in process not scheduled for longer than the watchdog's timeout catches up in
+    one call: the plant stops at the deadline, and the deadline is judged at the next call,
+    once the commands that arrived meanwhile are in; silence then still trips it."""
+    machine = StandInMachine(MODEL, RigSensorSettings(), command_timeout=0.2, safe_command=5.0,
+                             initial_command=60.0)
+    machine.command(40.0)
+    machine.advance_to(0.5)
+    assert machine.events == [] and machine.time == pytest.approx(0.2, abs=1e-9)
+    machine.command(41.0)  # queued during the lag, taken once the process runs again
+    machine.advance_to(0.35)
+    assert machine.events == [] and machine.time == pytest.approx(0.35, abs=1e-9)
+    assert machine.plant.supply.target(machine.time) == 41.0
+    machine.advance_to(1.0)
+    assert machine.events == [] and machine.time == pytest.approx(0.4, abs=1e-9)
+    machine.advance_to(1.0)
+    (level, text), = machine.events
+    assert level == "error" and "no command for 0.2 s at t = 0.400 s" in text
+    assert machine.time == pytest.approx(1.0, abs=1e-9) and machine.plant.supply.target(machine.time) == 5.0
+
+
 def test_a_command_profile_is_played_out_as_its_present_value():
     schedule = CommandSchedule()
     schedule.set(Command.ramp(40.0, 80.0, 2.0), start=10.0)
@@ -258,3 +279,16 @@ def test_the_live_detector_on_a_played_rig_bag_gives_detects_timeline(tmp_path):
     recorded = [(t["t"], t["state"]) for t in offline.transitions if t["t"] < 16.9]  # the 17 s played
     assert [s for _, s in live] == [s for _, s in recorded], (live, recorded)
     assert all(abs(a - b) <= 0.02 + 1e-9 for (a, _), (b, _) in zip(live, recorded)), (live, recorded)
+
+
+def test_up_machine_ends_by_itself_at_its_duration():
+    """--duration is machine time: the stand-in stops at its stop_time and exits, and
+    ``up --machine`` then ends the detector and supervisor (its last sensor stamp lies a
+    sensor period short of the duration, so the end is the machine's, not the stamps')."""
+    proc = _up_machine("--real-time-factor", "2", "--duration", "4", domain=147)
+    try:
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, out[-3000:]
+    assert "stop_time 4 s reached: the machine stops" in out and "stopped (finished)" in out, out[-3000:]

@@ -51,6 +51,8 @@ class MachineNode(Node):
         kwargs.setdefault("automatically_declare_parameters_from_overrides", True)
         super().__init__(name, **kwargs)
         self.exit_code = 0
+        #: set by node_main: ends the spin (the machine has run to its stop_time)
+        self.on_exit_request = None
         self.scenario = scenario_from_parameters(self)
         self.rtf = float(declare(self, "real_time_factor"))
         sensors = RigSensorSettings(float(declare(self, "sensor_rate_hz")), float(declare(self, "stamp_jitter")),
@@ -118,6 +120,11 @@ class MachineNode(Node):
             self._error(f"simulation stopped at t = {self.machine.time:.3f} s: the plant's state became "
                         "non-finite or its whirl exceeded simulation.whirl_limit")
             self.exit_code = 1
+        elif self.machine.time >= self.stop_time - 0.5 * self.machine.plant.clock.step:
+            self._stopped = True
+            self.get_logger().info(f"stop_time {self.stop_time:g} s reached: the machine stops")
+            if self.on_exit_request is not None:
+                self.on_exit_request("stop_time reached")
 
     def _flush(self) -> None:
         for level, text in self.machine.events:

@@ -317,11 +317,17 @@ class StandInMachine:
         plant = self.plant
         n = int(math.floor((t - plant.time) / plant.clock.step + 1e-9))
         while n > 0 and not plant.diverged:
-            # the watchdog runs on the drive's own steps: at most up to its deadline at once
+            # the watchdog runs on the drive's own steps: the plant steps at most up to its
+            # deadline, and the deadline is judged at the next call, once the commands that
+            # arrived meanwhile are in -- a stand-in that lags the wall clock (its process not
+            # scheduled) catches up in one call, and the commands queued meanwhile are no silence
+            self._check_watchdog()
             todo = n
+            deadline = False
             if self.command_timeout > 0 and self.last_command is not None and not self.timed_out:
-                left = self.last_command + self.command_timeout - plant.time
-                todo = max(1, min(n, int(math.ceil(left / plant.clock.step - 1e-9))))
+                left = int(math.ceil((self.last_command + self.command_timeout - plant.time) / plant.clock.step
+                                     - 1e-9))
+                todo, deadline = (left, True) if left <= n else (n, False)
             plant.advance(todo)
             n -= todo
             times, states, command, torque = plant.last
@@ -331,9 +337,10 @@ class StandInMachine:
                 charge = self._charge + np.cumsum(0.5 * (prev + current) * plant.clock.step)
                 self._charge, self._i_last = float(charge[-1]), float(current[-1])
                 self._unsampled.append((times, states, command, torque, charge))
-            self._check_watchdog()
             self.events.extend(plant.events)
             plant.events.clear()
+            if deadline:
+                break
         # the sensors read the plant's instants in batches, once the oldest unread one is due
         # (a sample is delivered its delay after its instant): the same samples, fewer calls
         if self._unsampled and self._unsampled[0][0][0] + self.sensors.settings.delay <= t + 1e-12:
