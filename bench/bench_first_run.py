@@ -3,7 +3,7 @@
 For each of ``--runs`` fresh clones of this repository's HEAD (each in its own temporary
 directory, with its own empty ``HOME``: no pip cache, no plan or zone cache, no numba
 cache in the clone): ``make install`` (the venv from PyPI, then ``sommer-twin warm``),
-timed, then ``.venv/bin/sommer-twin demo``, which says when the first state came and when
+timed, then ``make demo``, which says when the first state came and when
 the twin started stepping (s after its start), and ends ``done`` or ``FAILED``.
 
 The baseline, measured in the same run on the last clone: the same demo with the caches
@@ -41,8 +41,9 @@ def _env(home: Path, domain: int) -> dict:
 
 def _demo(clone: Path, env: dict) -> dict:
     t0 = time.monotonic()
-    proc = subprocess.run([str(clone / ".venv" / "bin" / "sommer-twin"), "demo", "--domain-id", env["ROS_DOMAIN_ID"]],
-                          cwd=clone, env=env, capture_output=True, text=True, timeout=900)
+    # the newcomer's own command (the install is done: make runs the demo alone), on the
+    # environment's ROS_DOMAIN_ID
+    proc = subprocess.run(["make", "demo"], cwd=clone, env=env, capture_output=True, text=True, timeout=900)
     out = proc.stdout + proc.stderr
     first, stepping = FIRST.search(out), STEPPING.search(out)
     return {"rc": proc.returncode, "wall": time.monotonic() - t0, "done": "sommer_twin demo: done" in out,
