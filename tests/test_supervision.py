@@ -141,7 +141,7 @@ def test_targets_the_machine_cannot_hold_are_refused_for_the_nearest_reachable_s
     assert st.outcome == "refused" and "1FW" in st.reason and st.goal == pytest.approx(68.95 * 0.97, abs=0.1)
     assert st.mode == "boost" and cmd is not None and cmd.final >= sup.zones.zones[0].escape_command  # past 1BW
     sup = Supervisor(load_scenario("third_kind"))
-    sup.set_target(140.0)                        # above the permanent threshold 133.2
+    sup.set_target(150.0)                        # above the permanent threshold 133.2, by more than probe_span
     cmd = sup.tick(0.0, _status(0.0), 0.0)
     assert sup.status.outcome == "refused" and "third kind" in sup.status.reason
     # not below the parametric zone: a boost through it, cut at once, holds the middle of the
@@ -258,16 +258,56 @@ def test_a_second_kind_plant_stiffer_than_the_model_is_held_just_above_its_own_z
 
 
 def test_a_refusal_names_its_cause_to_the_end_not_the_last_plan():
-    """Section 6 at c = 80: 150 rad/s is above the threshold (142.5 rad/s).  The boost that
-    carries the rotor through the parametric zone to the speed below the threshold is cut
-    at 130.6 rad/s -- the status's reason used to say so, and nothing more, to the end."""
+    """Section 6 at c = 80: 150 rad/s is 5 % above the model's threshold (142.5 rad/s),
+    within ``probe_span``: the supervisor probes it -- a boost through the parametric zone,
+    cut once past, then the tracker up to 150 -- the rotor is captured, and the refusal names
+    the threshold it measured, to the end (the status's reason used to say "boost cut")."""
     model = load_scenario("third_kind", ["structure.external_damping=80"])
     run = run_supervised(model, 150.0, 20.0)
     assert run.outcome == "refused"
-    assert run.reason.startswith("target 150.0 rad/s is above the permanent-instability threshold 142.5 rad/s "
-                                 "(third kind): holding "), run.reason
+    assert run.reason.startswith("target 150.0 rad/s is above the third-kind threshold measured at "), run.reason
+    assert "(model 142.5): holding " in run.reason, run.reason
     assert run.reason.endswith("rad/s, the nearest free speed") and "boost cut" not in run.reason
     assert any("boost cut" in r for _, _, _, r in run.plan), "the plan's own step is in the history"
+    assert any("probing the permanent-instability threshold 142.5" in r for _, _, _, r in run.plan), run.plan
+    state = plant_state(model, run.time, run.speed, run.whirl, run.command)
+    assert state.free and state.mean_speed < 142.5, state.mean_speed
+
+
+def _lambda_plant(model, factor):
+    lam = float(model.values["structure.material_damping"])
+    return model.replace([f"structure.material_damping={lam * factor!r}"])
+
+
+def test_a_third_kind_threshold_above_the_models_is_probed_and_the_target_reached():
+    """Section 6 at c = 100, the model's threshold 151.9 rad/s; a plant with 20 % less
+    material damping has its own at ~163: 160 rad/s is reachable there, and the supervisor,
+    probing instead of refusing on the model's word, reaches it."""
+    model = load_scenario("third_kind_c100")
+    plant = _lambda_plant(model, 0.8)
+    threshold = predict_zones(plant).zones[-1].low
+    assert threshold > 161.0
+    run = run_supervised(model, 160.0, 30.0, plant=plant)
+    assert run.outcome == "reached", (run.outcome, run.reason)
+    state = plant_state(plant, run.time, run.speed, run.whirl, run.command)
+    assert state.free and abs(state.mean_speed - 160.0) <= 1.6, state.mean_speed
+
+
+def test_a_third_kind_threshold_between_the_models_and_the_target_is_measured_and_held_under():
+    """The plant's threshold at 154.3 rad/s (material damping -5 %), between the model's
+    151.9 and the target 160: the probe's capture measures it and the rotor is held a
+    safety margin under what was measured -- below the plant's threshold, free, and above
+    the model's 147.3 hold (3 % under 151.9)."""
+    model = load_scenario("third_kind_c100")
+    plant = _lambda_plant(model, 0.95)
+    threshold = predict_zones(plant).zones[-1].low
+    assert 153.0 < threshold < 156.0
+    run = run_supervised(model, 160.0, 30.0, plant=plant)
+    assert run.outcome == "refused", (run.outcome, run.reason)
+    assert run.reason.startswith("target 160.0 rad/s is above the third-kind threshold measured at "), run.reason
+    assert "(model 151.9)" in run.reason
+    state = plant_state(plant, run.time, run.speed, run.whirl, run.command)
+    assert state.free and 147.5 < state.mean_speed < threshold, state.mean_speed
 
 
 def test_a_target_the_speed_never_approaches_fails_within_give_up_after():

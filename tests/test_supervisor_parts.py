@@ -99,6 +99,32 @@ def test_a_capture_above_the_parametric_band_is_the_plants_threshold_not_the_ban
     assert k.bands["permanent"][0] == 136.1
 
 
+def test_a_probe_of_the_third_kind_threshold_measures_it_above_the_models_too():
+    """Sent to 160 rad/s above the model's threshold (151.9) nothing has measured, the
+    rotor is captured at 156.2: the plant's threshold is there -- the one measurement that
+    raises an edge -- and once measured a target above it is refused on the measurement, not
+    probed again; a target past ``probe_span`` above the model's is refused on the model's word."""
+    sup = Supervisor(S6)
+    k, planner = sup.knowledge, sup.planner
+    zone = k.effective_zones()[-1]
+    assert planner.probes(160.0, zone) and not planner.probes(151.9 * 1.11, zone)
+    route, why = planner.choose(160.0, 0.0)
+    assert why == "" and route.goal == 160.0 and route.probe is not None and route.probe.name == "permanent"
+    # a capture outside a probe teaches nothing above the model's threshold (bands only widen)
+    assert k.learn(_status(12.0, "captured", 156.2, "third", "permanent", acc=-5.0), "hold", 160.0, 160.0,
+                   0.4, 12.0) == []
+    (m,) = k.learn(_status(12.0, "captured", 156.2, "third", "permanent", acc=-5.0), "hold", 160.0, 160.0,
+                   0.4, 12.0, probe=True)
+    assert m.describe() == "third-kind threshold measured at 156.2 rad/s (model 151.9)"
+    assert k.bands["permanent"][0] == 156.2 and k.effective_zones()[-1].low == 156.2
+    zone = k.effective_zones()[-1]
+    assert not planner.probes(160.0, zone)
+    route, why = planner.choose(160.0, 156.0)
+    assert route.probe is None and route.goal == pytest.approx(156.2 * 0.97, abs=0.05)
+    assert why.startswith("target 160.0 rad/s is above the third-kind threshold measured at 156.2 rad/s (model "
+                          "151.9): holding 151.5 rad/s"), why
+
+
 def test_a_recapture_while_holding_a_goal_shows_the_band_reaching_up_to_that_goal():
     """Section 5, a stiffer plant: held at 135 rad/s (last free at 134.1), the whirl grew
     and the rotor fell to 83.3 rad/s.  The parametric band reaches at least up to the goal it

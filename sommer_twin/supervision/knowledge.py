@@ -8,7 +8,8 @@ a speed and was then recaptured shows the band reaching up to that speed.
 :class:`PlantKnowledge` keeps each as an :class:`EdgeMeasurement` -- the zone, the edge, the
 speed it was seen at and the model's value beside it -- and gives the zones with those
 edges (:meth:`PlantKnowledge.effective_zones`), which the route planner plans with for the
-rest of the run.  Bands only widen: a measurement never narrows what the model predicts.
+rest of the run.  Bands only widen -- a measurement never narrows what the model predicts --
+but for a third-kind threshold the supervisor probed (:meth:`PlantKnowledge.learn`, ``probe``).
 
 Speeds rad/s, times s.
 """
@@ -82,7 +83,7 @@ class PlantKnowledge:
         """The model's zones with the bands this run has measured (sorted by low edge)."""
         key = (id(self.zones), *(v for z in self.zones.zones for v in self.bands[z.name]))
         if self._effective is None or self._effective[0] != key:  # rebuilt only when a band has moved
-            out = [dataclasses.replace(z, low=min(z.low, self.bands[z.name][0]),
+            out = [dataclasses.replace(z, low=self.bands[z.name][0],  # (raised only by a probe)
                                        high=max(z.high, self.bands[z.name][1])) for z in self.zones.zones]
             self._effective = (key, sorted(out, key=lambda z: z.low))
         return list(self._effective[1])
@@ -127,7 +128,7 @@ class PlantKnowledge:
         return min(zones, key=lambda z: min(abs(z.low - speed), abs(z.capture_speed - speed)))
 
     def learn(self, det, mode: str, free_speed: float, held: float, tau: float, now: float,
-              zone=None) -> list[EdgeMeasurement]:
+              zone=None, probe: bool = False) -> list[EdgeMeasurement]:
         """What the capture ``det`` (the detector's status) shows of the plant's zones: the
         measured edges, which from now on widen the bands (returned; none if it shows
         nothing new).
@@ -145,7 +146,12 @@ class PlantKnowledge:
           rotor was tracking a goal past the parametric band (it ran free above, then lost it);
         * a capture after the rotor ran free above a band (in the dwell or while tracking a
           goal) shows the band reaching up to where it ran free -- the goal it was holding,
-          if it held one: the instability grew there.
+          if it held one: the instability grew there;
+        * ``probe``: the rotor was sent above a third-kind threshold nothing had measured (the
+          route's :attr:`~.route.Route.probe`): a capture while tracking shows the plant's
+          threshold where it sits (the lower of the speed and its mean over the detector's
+          window), above the model's too -- the one measurement that moves a band's edge
+          inward, for the plant's threshold is what was probed.
         """
         s = self.settings
         zone = self.zone_for(det.speed) if zone is None else zone
@@ -161,6 +167,16 @@ class PlantKnowledge:
             learned.append(EdgeMeasurement(zone.name, zone.kind, "low", w, w, model.low, now,
                                            f"captured at {w:.1f} rad/s{doing}, below {zone.name}'s predicted "
                                            f"{model.low:.1f} rad/s"))
+        elif probe and zone.kind == "third" and math.isinf(band[1]) and tracking and math.isfinite(w) \
+                and not any(m.edge == "low" for m in self.of_zone(zone.name)):
+            # a third-kind capture is confirmed while the speed still swings about the threshold:
+            # the lower of the period's speed and the window's mean is where it sits
+            w = min(w, det.mean_speed) if math.isfinite(det.mean_speed) else w
+            band[0] = w
+            side = "above" if w > model.low else "at or below"
+            learned.append(EdgeMeasurement(zone.name, zone.kind, "low", w, w, model.low, now,
+                                           f"captured at {w:.1f} rad/s{doing} (probing the threshold), "
+                                           f"{side} {zone.name}'s predicted {model.low:.1f} rad/s"))
         seen = max(free_speed, held) if math.isfinite(held) else free_speed
         if tracking and math.isfinite(seen) and math.isfinite(band[1]) and seen > band[1]:
             band[1] = seen  # recaptured from above: unstable up to where it last ran free (or held)

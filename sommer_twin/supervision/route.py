@@ -39,6 +39,9 @@ class Route:
     ceiling: float = math.inf     #: rad/s: never boost into the next zone (its edge) or past the rating
     prompt: bool = False          #: passage-only plan: no dwell, cut the boost at once
     refused: str = ""             #: why the goal is not the target (or why it cannot be reached)
+    #: the (effective) third-kind zone whose threshold, never measured on this plant, the route
+    #: probes: its goal lies above the model's threshold, a capture on the way measures the plant's
+    probe: object | None = None
 
 
 class RoutePlanner:
@@ -206,6 +209,8 @@ class RoutePlanner:
         band, or the measurement that widened it to the target."""
         model = self.knowledge.model_zone(zone.name)
         edge = "low" if target < model.low else "high" if target > model.high else None
+        if math.isinf(zone.high):  # above a threshold: its low edge is what a measurement says
+            edge = "low"
         measured = [m for m in self.knowledge.of_zone(zone.name) if m.edge == edge]
         if math.isinf(zone.high):
             if measured:
@@ -218,11 +223,27 @@ class RoutePlanner:
                     f"{m.seen:.1f} rad/s (model {m.model:.1f})")
         return f"target {target:.1f} rad/s lies in {zone.label}"
 
+    def probes(self, target: float, zone) -> bool:
+        """Is ``target`` (rad/s), inside the effective ``zone``, one to probe rather than
+        refuse?  Yes above a third-kind threshold the model predicts and nothing on this plant
+        has measured, within ``probe_span`` of it and short of the fastest a target may be."""
+        if zone.kind != "third" or math.isfinite(zone.high) or target <= zone.low:
+            return False
+        if any(m.edge == "low" for m in self.knowledge.of_zone(zone.name)):
+            return False  # measured: the plant's own threshold decides
+        model = self.knowledge.model_zone(zone.name)
+        return target <= model.low * (1 + self.settings.probe_span) and target <= self.max_speed
+
     def choose(self, target: float, speed: float, boosts: bool = True) -> tuple[Route, str]:
         """(route, refusal reason) from ``speed`` to the target, or else to the nearest free
         speed a route reaches (:meth:`nearest_free`; ``boosts``: may that route boost)."""
         zones = self.knowledge.effective_zones()
         zone = self.knowledge.zone_of(target, zones)
+        if zone is not None and self.probes(target, zone):
+            route = self.route(target, speed)
+            if not route.refused:
+                route.probe = zone
+                return route, ""
         if zone is None:
             route = self.route(target, speed)
             if not route.refused:

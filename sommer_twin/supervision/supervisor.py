@@ -380,12 +380,19 @@ class Supervisor:
                 self._conclusion, self._cause = refused, route.refused
                 st.reason = refused
         st.level = 2 if st.outcome == "failed" else 1 if refused else 0
-        cmd = self._follow(now, det, applied, route, refused or "no zone in the way")
+        cmd = self._follow(now, det, applied, route, refused or self._probing(route) or "no zone in the way")
         tol = self.settings.tolerance(route.goal)
         if (route.boost is None and resumed is not None and resumed[0] == "reached"
                 and abs(resumed[1] - route.goal) <= tol and st.mode == "hold" and abs(det.speed - route.goal) <= tol):
             st.outcome, self.reached_at = "reached", now  # still holding the goal it had reached
         return cmd
+
+    def _probing(self, route: Route) -> str:
+        """What a route that probes a third-kind threshold does, in words ("" for any other)."""
+        if route.probe is None:
+            return ""
+        return (f"probing the permanent-instability threshold {route.probe.low:.1f} rad/s ({route.probe.kind} kind, "
+                f"the model's, not measured on this plant) on the way to {route.goal:.1f} rad/s: a capture measures it")
 
     def _follow(self, now, det, applied, route: Route, reason: str) -> Command | None:
         """Set out on ``route``: dip first if captured where the plan tables do not start,
@@ -396,7 +403,7 @@ class Supervisor:
             return self._dip(now, det)
         if route.boost is None:
             return self._track(now, det, applied, reason=reason)
-        return self._boost(now, route, route.refused)
+        return self._boost(now, route, route.refused or self._probing(route))
 
     def _needs_dip(self, zone, det) -> bool:
         """Captured: fall back below the zone before boosting?  Yes, unless the zone's escape
@@ -502,7 +509,8 @@ class Supervisor:
         else:
             held = route.goal if self.modes.mode == "hold" else math.nan
             zone = self.knowledge.zone_for(det.speed)
-            learned = self.knowledge.learn(det, st.mode, self._free_speed, held, self.tau, now, zone)
+            learned = self.knowledge.learn(det, st.mode, self._free_speed, held, self.tau, now, zone,
+                                           probe=route.probe is not None)
             self._episode_zone = zone.name
         self.modes.act_on(det)
         note = "; ".join(m.note for m in learned)

@@ -23,7 +23,7 @@ __all__ = ["SupervisorSettings", "supervisor_settings"]
 #: settings that are fractions in (0, 1)
 _FRACTIONS = ("speed_tolerance", "safety_margin", "boost_margin", "window_depth", "boost_step", "passage_clearance",
               "dip_margin", "dip_clear", "dip_whirl", "rising_closing", "stall_rate", "progress_step", "learn_margin",
-              "steady_rate", "gain_steady", "free_settled", "command_resolution")
+              "steady_rate", "gain_steady", "free_settled", "command_resolution", "probe_span")
 #: settings that are finite and > 0
 _POSITIVE = ("tolerance_floor", "settle_time", "dwell", "lead_periods", "scan_span", "dip_quiet", "attempt_time",
              "boost_timeout", "boost_timeout_floor", "stall_time", "min_time", "give_up_time", "give_up_after",
@@ -130,6 +130,13 @@ class SupervisorSettings:
     steady_rate: float = 0.02
     #: 1/s: a whirl growing faster is no free run (the detector's ``growth_rate``)
     whirl_growing: float = 0.5
+    #: fraction above the model's third-kind (permanent-instability) threshold a target may lie
+    #: for the supervisor to probe the plant's threshold -- approach the target on a tracked ramp
+    #: and learn the threshold from the capture -- instead of refusing on the model's word: the
+    #: plants of a +-20 % population (k_m, R, c, k_zeta, lambda) have their thresholds within
+    #: -3 % .. +7 % of the model's (Section 6 at c = 100: 147.2-163.0 against 151.9 rad/s); a
+    #: target further above is refused as before (and within the supply and the rated speed always)
+    probe_span: float = 0.1
 
     # -- the speed tracker (:mod:`.tracker`) ------------------------------------------------------
     #: PI proportional gain, in units of the model's hold slope d command / d speed -- below 1:
