@@ -110,6 +110,7 @@ def test_a_probe_of_the_third_kind_threshold_measures_it_above_the_models_too():
     assert planner.probes(160.0, zone) and not planner.probes(151.9 * 1.11, zone)
     route, why = planner.choose(160.0, 0.0)
     assert why == "" and route.goal == 160.0 and route.probe is not None and route.probe.name == "permanent"
+    route_probe = route
     # a capture outside a probe teaches nothing above the model's threshold (bands only widen)
     assert k.learn(_status(12.0, "captured", 156.2, "third", "permanent", acc=-5.0), "hold", 160.0, 160.0,
                    0.4, 12.0) == []
@@ -119,6 +120,10 @@ def test_a_probe_of_the_third_kind_threshold_measures_it_above_the_models_too():
     assert k.bands["permanent"][0] == 156.2 and k.effective_zones()[-1].low == 156.2
     zone = k.effective_zones()[-1]
     assert not planner.probes(160.0, zone)
+    # probing, past the parametric zone, the supervisor's fallback is under the threshold
+    sup.set_target(160.0)
+    sup.route, sup.status.mode = route_probe, "hold"
+    assert sup._safe_command() == pytest.approx(sup.tracker.feedforward(156.2 * 0.97))
     route, why = planner.choose(160.0, 156.0)
     assert route.probe is None and route.goal == pytest.approx(156.2 * 0.97, abs=0.05)
     assert why.startswith("target 160.0 rad/s is above the third-kind threshold measured at 156.2 rad/s (model "

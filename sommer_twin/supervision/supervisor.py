@@ -312,6 +312,10 @@ class Supervisor:
         if st.mode in ("hold", "stale") and self.reached_at is not None and self._zone_of(route.goal) is None:
             return float(st.command)  # it holds a safe goal it reached (or holds still): keep holding it
         zones = self.effective_zones()
+        if route.probe is not None and st.mode in ("approach", "descend", "hold", "stale"):
+            # past the zone in the way, probing a threshold: fall back under it, as measured so far
+            probed = next(z for z in zones if z.name == route.probe.name)
+            return float(self.tracker.feedforward(self.planner.safe_below(probed)))
         blocking = route.zone or next((z for z in zones if z.low <= route.goal <= z.high), None)
         if blocking is None:  # on the way to a goal no zone separates from here
             return float(self.tracker.feedforward(route.goal))
