@@ -310,6 +310,34 @@ def test_a_capture_is_acted_on_once_and_a_relapse_only_on_the_drives_time_scale(
     assert decision.action == FAIL and not decision.relapse, "a new capture fails the hold at once"
 
 
+def test_a_third_kind_capture_that_goes_on_at_the_goal_held_under_it_is_a_relapse_once_its_whirl_grows():
+    """Backed off to 153.2 rad/s under a threshold a probe's capture measured at 158.0, the
+    rotor stays captured, its speed swinging about the goal (the plant's threshold is 151.4):
+    with its whirl not decaying for ``relapse_time`` drive time constants the goal is in the
+    zone too; a whirl decaying under the goal (the detector lingering on the capture) is none."""
+    m = _machine()
+    m.enter("hold", 10.0)
+    route = Route(153.2)
+    det = _status(10.0, "captured", 152.5, "third", "permanent", acc=0.0, since=9.0, growth=0.1)
+    m.act_on(det)
+    for growth, expect in ((-0.2, None), (0.1, 4.0)):
+        m.enter("hold", 10.0)
+        t, decision = 10.0, CONTROL
+        speeds = (149.0, 152.5, 156.0)  # swinging about the goal: below it by more than its tolerance, too
+        i = 0
+        while decision == CONTROL and t < 30.0:
+            t += 0.02
+            i += 1
+            d = m.advance(t, dataclasses.replace(det, time=t, speed=speeds[i % 3], whirl_growth=growth), route,
+                          76.6, 0.02, "refused")
+            decision = d.action if d.action != CONTROL or not d.relapse else d
+        if expect is None:
+            assert decision == CONTROL, "a decaying whirl under the goal is no relapse"
+        else:
+            assert d.action == FAIL and d.relapse and t - 10.0 == pytest.approx(expect, abs=0.06), (t, d)
+            assert "still captured" in d.reason and "holding 153.2 rad/s" in d.reason
+
+
 def test_a_boost_is_cut_once_past_a_passage_only_zone_and_fails_when_held_not_rising():
     zone = Supervisor(S5).zones.zones[0]
     m = _machine()

@@ -21,8 +21,9 @@ tracker, counts the attempt).  The modes (:data:`MODES`):
 ``approach``, ``descend``, ``hold``   the speed tracker follows its ramp to the goal and
               holds it (:data:`CONTROL` each period); recaptured below the goal: :data:`FAIL`
               -- and so is a capture acted on before that has gone on below the new goal,
-              not rising, for ``attempt_time`` drive time constants (a *relapse*: the goal
-              lies in that capture's zone too).
+              not rising, for ``attempt_time`` drive time constants, or a third-kind one
+              that has gone on at the goal held, whatever its speed swings, for
+              ``relapse_time`` (a *relapse*: the goal lies in that capture's zone too).
 ``stale``     no detector status: the present voltage held (the supervisor enters it).
 
 Every mode ends.  A capture is acted on once: a capture the supervisor has failed an attempt
@@ -79,6 +80,7 @@ class ModeMachine:
         self.mode = "idle"
         self.since = 0.0              #: s: when the present mode began
         self.captured_since = None    #: s: since when a capture in the boost has not been rising
+        self.third_since = None       #: s: since when a third-kind capture acted on goes on at the goal held
         self.below_since = None       #: s: since when the dip has had the speed below the zone
         self.in_band_since = None     #: s: since when the speed has been at the goal (hold)
         self.dip_zone = None          #: the zone the dip falls back below
@@ -96,7 +98,7 @@ class ModeMachine:
         if mode not in MODES:
             raise ValueError(f"no such mode: {mode!r}")
         self.mode, self.since = mode, float(now)
-        self.captured_since = self.below_since = self.in_band_since = None
+        self.captured_since = self.below_since = self.in_band_since = self.third_since = None
         if not keep_progress:
             self.best = self.best_since = None
 
@@ -243,6 +245,18 @@ class ModeMachine:
                                       "rad/s", relapse=True)
         else:
             self.captured_since = None
+        # a third-kind capture acted on that goes on at the goal held since, whatever its speed
+        # swings, its whirl not decaying: a whirl grown past the threshold decays once under it
+        # -- this one does not, so the goal is above the plant's threshold too
+        held = det.state == "captured" and det.kind == "third" and self.mode == "hold" \
+            and not self.new_capture(det) and math.isfinite(det.whirl_growth) and det.whirl_growth > 0
+        if not held:
+            self.third_since = None
+        elif self.third_since is None:
+            self.third_since = now
+        elif now - self.third_since >= s.drive_time(s.relapse_time, self.tau):
+            return Decision(FAIL, f"still captured at {det.speed:.1f} rad/s ({det.mean_speed:.1f} over the window) "
+                                  f"while {doing} {route.goal:.1f} rad/s", relapse=True)
         return Decision(CONTROL)
 
     def _lead(self, det, period: float) -> float:

@@ -26,7 +26,7 @@ _FRACTIONS = ("speed_tolerance", "safety_margin", "boost_margin", "window_depth"
               "steady_rate", "gain_steady", "free_settled", "command_resolution", "probe_span")
 #: settings that are finite and > 0
 _POSITIVE = ("tolerance_floor", "settle_time", "dwell", "lead_periods", "scan_span", "dip_quiet", "attempt_time",
-             "boost_timeout", "boost_timeout_floor", "stall_time", "min_time", "give_up_time", "give_up_after",
+             "boost_timeout", "boost_timeout_floor", "relapse_time", "stall_time", "min_time", "give_up_time", "give_up_after",
              "whirl_growing",
              "gain_settle", "control_gain", "ramp_time", "max_voltage", "max_slew_v_per_s", "detector_timeout")
 
@@ -94,6 +94,12 @@ class SupervisorSettings:
     #: closing (fraction of the drive's free acceleration) above which a captured rotor in a
     #: boost counts as still rising -- the detector's own stagnation bound
     rising_closing: float = 0.15
+    #: drive time constants a third-kind capture acted on may go on at the goal held under it
+    #: (the detector still saying captured, the speed swinging about the goal) before that goal
+    #: counts as above the plant's threshold too -- a whirl grown past the threshold leaves the
+    #: capture in a few of its decay times once under it (Section 6 at c = 100, a plant's 154.2
+    #: rad/s threshold probed at 160, held at 150.8: captured 2.2 s = 5.4 of them more); ten
+    relapse_time: float = 10.0
     #: drive time constants a boost may take to carry the rotor past the zone (at least
     #: ``boost_timeout_floor``) -- a step from rest settles in 12 of them (the plan tables' scan)
     boost_timeout: float = 12.0
