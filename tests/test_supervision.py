@@ -293,6 +293,24 @@ def test_a_third_kind_threshold_above_the_models_is_probed_and_the_target_reache
     assert state.free and abs(state.mean_speed - 160.0) <= 1.6, state.mean_speed
 
 
+def test_a_third_kind_threshold_just_under_the_target_shows_in_the_whirls_slow_growth():
+    """The plant's threshold at 159.5 rad/s (material damping -14 %), 0.3 % under the target:
+    the whirl grows at a few hundredths per second at 160, which no capture shows within the
+    run and the detector's 1 s window does not see; the fit over ``probe_watch`` does, and
+    the rotor is held a margin under the target, free."""
+    model = load_scenario("third_kind_c100")
+    plant = _lambda_plant(model, 0.86)
+    threshold = predict_zones(plant).zones[-1].low
+    assert 159.0 < threshold < 160.0
+    run = run_supervised(model, 160.0, 40.0, plant=plant)
+    assert run.outcome == "refused", (run.outcome, run.reason)
+    assert any("whirl growing at" in r and "while holding 160.0 rad/s" in r for _, _, _, r in run.plan), run.plan
+    assert run.reason.startswith("target 160.0 rad/s is above the third-kind threshold measured at 160.0 rad/s "
+                                 "(model 151.9): holding 155.2 rad/s"), run.reason
+    state = plant_state(plant, run.time, run.speed, run.whirl, run.command)
+    assert state.free and abs(state.mean_speed - 155.2) < 1.6, state.mean_speed
+
+
 def test_a_third_kind_threshold_between_the_models_and_the_target_is_measured_and_held_under():
     """The plant's threshold at 154.3 rad/s (material damping -5 %), between the model's
     151.9 and the target 160: the probe's capture measures it and the rotor is held a

@@ -120,6 +120,12 @@ def test_a_probe_of_the_third_kind_threshold_measures_it_above_the_models_too():
     assert k.bands["permanent"][0] == 156.2 and k.effective_zones()[-1].low == 156.2
     zone = k.effective_zones()[-1]
     assert not planner.probes(160.0, zone)
+    # a measured threshold is not moved again by a growing whirl at the probe's goal
+    assert k.learn_growth(zone, 160.0, 0.01, 15.0, 20.0) == []
+    fresh = PlantKnowledge(Supervisor(S6).zones, SupervisorSettings())
+    (g,) = fresh.learn_growth(fresh.effective_zones()[-1], 160.0, 0.013, 15.0, 20.0)
+    assert g.describe() == "third-kind threshold measured at 160.0 rad/s (model 151.9)"
+    assert g.note == "whirl growing at 0.013/s over 15 s while holding 160.0 rad/s"
     # probing, past the parametric zone, the supervisor's fallback is under the threshold
     sup.set_target(160.0)
     sup.route, sup.status.mode = route_probe, "hold"

@@ -170,6 +170,7 @@ class Supervisor:
         self._conclusion = ""         # the reason a target was refused or failed with, and what it holds
         self._cause = ""              # ... the cause alone
         self._episode_zone = None     # the zone the capture last acted on was one of
+        self._probe_trend: list = []  # (s, ln whirl) while holding a probed target
 
     @property
     def settings(self) -> SupervisorSettings:
@@ -353,9 +354,16 @@ class Supervisor:
         return self._advance(now, detector, applied)
 
     def _observe(self, det: CaptureStatus) -> None:
-        """Keep what the measurement says of the machine: where it runs free, and how fast the
-        drive turns it for a command (learned only while free, settled and not whirling)."""
+        """Keep what the measurement says of the machine: where it runs free, how fast the
+        drive turns it for a command (learned only while free, settled and not whirling), and
+        the whirl while it holds a probed target."""
         s = self.settings
+        route = self.route
+        if (route is not None and route.probe is not None and self.modes.mode == "hold" and det.state != "captured"
+                and math.isfinite(det.whirl) and det.whirl > 0):
+            self._probe_trend.append((det.time, math.log(det.whirl)))
+        else:
+            self._probe_trend.clear()
         growing = math.isfinite(det.whirl_growth) and det.whirl_growth > s.whirl_growing
         if det.state in _FREE and not growing and math.isfinite(det.speed):
             self._free_speed = det.speed
@@ -438,9 +446,47 @@ class Supervisor:
                     reason=f"carry the rotor past {route.zone.label}" + (f"; {refused}" if refused else ""))
         return self._send(Command.step(route.boost))
 
+    def _probe_growth(self) -> float:
+        """1/s: the whirl's growth fitted over ``probe_watch`` s of holding a probed target
+        (NaN until that long)."""
+        trend = self._probe_trend
+        if not trend or trend[-1][0] - trend[0][0] < self.settings.probe_watch:
+            return math.nan
+        n = len(trend)
+        mt = sum(t for t, _ in trend) / n
+        my = sum(y for _, y in trend) / n
+        var = sum((t - mt) ** 2 for t, _ in trend)
+        return sum((t - mt) * (y - my) for t, y in trend) / var if var > 0 else math.nan
+
+    def _probe_grows(self, now, det, applied, growth: float) -> Command | None:
+        """The probed target's whirl grows: its threshold is under the target -- learn it, and
+        hold the nearest free speed under it."""
+        st, route = self.status, self.route
+        zone = next(z for z in self.effective_zones() if z.name == route.probe.name)
+        span = self._probe_trend[-1][0] - self._probe_trend[0][0]
+        learned = self.knowledge.learn_growth(zone, route.goal, growth, span, now)
+        self._probe_trend.clear()
+        self.tracker.stop()
+        self.reached_at = None
+        self.modes.reset_settle()
+        why = f"whirl growing at {growth:.3f}/s over {span:.0f} s while holding {route.goal:.1f} rad/s"
+        st.reason = why + ("" if not learned else f" ({learned[0].describe()})")
+        self.history.append((now, st.mode, st.plan, st.reason))
+        if st.outcome == "reached":
+            st.outcome = "pending"
+        self.route = None
+        return self._plan(now, det, applied)
+
     def _advance(self, now, det: CaptureStatus, applied) -> Command | None:
         """Carry out what the mode machine decides at this period."""
         st, route = self.status, self.route
+        if route.probe is not None and self._probe_trend:
+            growth = self._probe_growth()
+            if math.isfinite(growth) and growth > self.settings.probe_growth:
+                return self._probe_grows(now, det, applied, growth)
+            if math.isfinite(growth):  # watched long enough: slide the window
+                while self._probe_trend[-1][0] - self._probe_trend[0][0] > self.settings.probe_watch:
+                    self._probe_trend.pop(0)
         decision = self.modes.advance(now, det, route, applied, self._period, st.outcome)
         if decision is None:
             return None

@@ -26,7 +26,7 @@ _FRACTIONS = ("speed_tolerance", "safety_margin", "boost_margin", "window_depth"
               "steady_rate", "gain_steady", "free_settled", "command_resolution", "probe_span")
 #: settings that are finite and > 0
 _POSITIVE = ("tolerance_floor", "settle_time", "dwell", "lead_periods", "scan_span", "dip_quiet", "attempt_time",
-             "boost_timeout", "boost_timeout_floor", "relapse_time", "stall_time", "min_time", "give_up_time", "give_up_after",
+             "boost_timeout", "boost_timeout_floor", "relapse_time", "probe_watch", "probe_growth", "stall_time", "min_time", "give_up_time", "give_up_after",
              "whirl_growing",
              "gain_settle", "control_gain", "ramp_time", "max_voltage", "max_slew_v_per_s", "detector_timeout")
 
@@ -143,6 +143,14 @@ class SupervisorSettings:
     #: -3 % .. +7 % of the model's (Section 6 at c = 100: 147.2-163.0 against 151.9 rad/s); a
     #: target further above is refused as before (and within the supply and the rated speed always)
     probe_span: float = 0.1
+    #: s a probed target is watched at, once held, for its whirl to grow: a threshold a little
+    #: under the target grows the whirl too slowly for the detector's 1 s window (0.1 % under:
+    #: 0.013/s, 3.4 -> 5.9 um in 34 s), a regression of the log whirl over this long does see it
+    probe_watch: float = 15.0
+    #: 1/s: the probed target's whirl growing faster over ``probe_watch`` puts the threshold
+    #: under the target -- a third of the slowest growth the population showed (0.013/s), far
+    #: above what the fit of a decaying or steady whirl gives (<= 0)
+    probe_growth: float = 0.005
 
     # -- the speed tracker (:mod:`.tracker`) ------------------------------------------------------
     #: PI proportional gain, in units of the model's hold slope d command / d speed -- below 1:
