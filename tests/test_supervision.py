@@ -311,6 +311,22 @@ def test_a_third_kind_threshold_just_under_the_target_shows_in_the_whirls_slow_g
     assert state.free and abs(state.mean_speed - 155.2) < 1.6, state.mean_speed
 
 
+def test_a_third_kind_threshold_under_a_target_the_model_holds_free_shows_in_the_whirl_too():
+    """The lower side: the model's threshold 151.9 rad/s, the plant's at 139.7 (material
+    damping +35 %), the target 140 -- free by the model, 8 % under its threshold (within
+    ``probe_span``), so its whirl is watched; it grows, and the rotor goes a margin under the
+    target instead of staying on the plant's threshold."""
+    model = load_scenario("third_kind_c100")
+    plant = _lambda_plant(model, 1.35)
+    threshold = predict_zones(plant).zones[-1].low
+    assert 139.0 < threshold < 140.0
+    run = run_supervised(model, 140.0, 40.0, plant=plant)
+    assert run.outcome == "refused", (run.outcome, run.reason)
+    assert run.reason.startswith("target 140.0 rad/s is above the third-kind threshold measured at "), run.reason
+    state = plant_state(plant, run.time, run.speed, run.whirl, run.command)
+    assert state.free and threshold * 0.95 < state.mean_speed < threshold, state.mean_speed
+
+
 def test_a_third_kind_threshold_between_the_models_and_the_target_is_measured_and_held_under():
     """The plant's threshold at 154.3 rad/s (material damping -5 %), between the model's
     151.9 and the target 160: the probe's capture measures it and the rotor is held a

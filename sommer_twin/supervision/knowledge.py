@@ -188,13 +188,13 @@ class PlantKnowledge:
 
     def learn_growth(self, zone, goal: float, growth: float, span: float, now: float) -> list[EdgeMeasurement]:
         """The whirl grew at ``growth`` (1/s) over ``span`` s while the rotor held ``goal``
-        (rad/s) above the third-kind ``zone``'s predicted threshold, nothing measured of it:
-        the plant's threshold is under the goal.  Returns what it moved."""
+        (rad/s) above the third-kind ``zone``'s predicted threshold, or a little under it,
+        nothing measured of it: the plant's threshold is under the goal.  Returns what it moved."""
         band = self.bands[zone.name]
         model = self.model_zone(zone.name)
         if not math.isinf(band[1]) or any(m.edge == "low" for m in self.of_zone(zone.name)):
             return []
-        band[0] = goal  # the probe's goal (above the model's threshold)
+        band[0] = goal  # the goal watched: above the model's threshold, or a little under it
         m = EdgeMeasurement(zone.name, zone.kind, "low", band[0], goal, model.low, now,
                             f"whirl growing at {growth:.3f}/s over {span:.0f} s while holding {goal:.1f} rad/s")
         self.measurements.append(m)

@@ -40,7 +40,9 @@ class Route:
     prompt: bool = False          #: passage-only plan: no dwell, cut the boost at once
     refused: str = ""             #: why the goal is not the target (or why it cannot be reached)
     #: the (effective) third-kind zone whose threshold, never measured on this plant, the route
-    #: probes: its goal lies above the model's threshold, a capture on the way measures the plant's
+    #: probes: its goal lies above the model's threshold (or under it by less than
+    #: ``probe_span``: the plant's may be under the goal), a capture on the way or a whirl that
+    #: grows at the goal measures the plant's
     probe: object | None = None
 
 
@@ -234,6 +236,17 @@ class RoutePlanner:
         model = self.knowledge.model_zone(zone.name)
         return target <= model.low * (1 + self.settings.probe_span) and target <= self.max_speed
 
+    def watched(self, goal: float, zones):
+        """The (effective) third-kind zone whose threshold, nothing on this plant has measured,
+        lies above ``goal`` (rad/s) by less than ``probe_span`` of the model's: the plant's may
+        be under the goal -- its whirl is watched there (None: no such zone)."""
+        for z in zones:
+            if z.kind == "third" and math.isinf(z.high) and z.low > goal and \
+                    not any(m.edge == "low" for m in self.knowledge.of_zone(z.name)) and \
+                    goal >= self.knowledge.model_zone(z.name).low * (1 - self.settings.probe_span):
+                return z
+        return None
+
     def choose(self, target: float, speed: float, boosts: bool = True) -> tuple[Route, str]:
         """(route, refusal reason) from ``speed`` to the target, or else to the nearest free
         speed a route reaches (:meth:`nearest_free`; ``boosts``: may that route boost)."""
@@ -247,6 +260,7 @@ class RoutePlanner:
         if zone is None:
             route = self.route(target, speed)
             if not route.refused:
+                route.probe = self.watched(target, zones)
                 return route, ""
             why = f"target {target:.1f} rad/s: {route.refused}"
         else:
@@ -268,6 +282,7 @@ class RoutePlanner:
             route = self.route(c, speed)
             if not route.refused and (boosts or route.boost is None):
                 route.refused = why
+                route.probe = self.watched(c, zones)
                 return route, f"{why}: holding {c:.1f} rad/s, the nearest free speed"
         low = zones[0].low * (1 - self.settings.safety_margin)
         return Route(low, refused=why), f"{why}: no free speed above reachable, holding {low:.1f} rad/s"

@@ -313,7 +313,8 @@ class Supervisor:
         if st.mode in ("hold", "stale") and self.reached_at is not None and self._zone_of(route.goal) is None:
             return float(st.command)  # it holds a safe goal it reached (or holds still): keep holding it
         zones = self.effective_zones()
-        if route.probe is not None and st.mode in ("approach", "descend", "hold", "stale"):
+        if route.probe is not None and route.goal > route.probe.low and st.mode in ("approach", "descend", "hold",
+                                                                                      "stale"):
             # past the zone in the way, probing a threshold: fall back under it, as measured so far
             probed = next(z for z in zones if z.name == route.probe.name)
             return float(self.tracker.feedforward(self.planner.safe_below(probed)))
@@ -401,7 +402,7 @@ class Supervisor:
 
     def _probing(self, route: Route) -> str:
         """What a route that probes a third-kind threshold does, in words ("" for any other)."""
-        if route.probe is None:
+        if route.probe is None or route.goal <= route.probe.low:
             return ""
         return (f"probing the permanent-instability threshold {route.probe.low:.1f} rad/s ({route.probe.kind} kind, "
                 f"the model's, not measured on this plant) on the way to {route.goal:.1f} rad/s: a capture measures it")
