@@ -457,6 +457,21 @@ def test_a_population_is_drawn_run_stored_resumed_and_reported(tmp_path):
     assert done.computed == 0 and done.stored_before == 2  # a finished population resumed computes nothing
 
 
+def test_a_reached_claim_the_plant_does_not_bear_out_is_a_false_reached():
+    """The population's 'false reached' counts the supervisor's claim against the plant's
+    verdict: a rotor held at a target above its own threshold, captured there, is both left
+    captured and a false `reached`; a refusal left captured is only the first."""
+    from sommer_twin.supervision.population import summarize_population
+
+    def row(sup, category, reachable=False):
+        return {"scenario": "s", "category": category, "outcome": "not passed", "supervisor_outcome": sup,
+                "reachable": reachable, "model_reachable": reachable}
+
+    s = summarize_population([row("reached", "left captured"), row("refused", "left captured"),
+                              row("reached", "reached", True)])["s"]
+    assert (s["false_reached"], s["left_captured"], s["reached"]) == (1, 2, 1)
+
+
 @pytest.mark.parametrize("extra, message", [
     ([], "--population needs --out DIR"),
     (["--out", "{out}", "--spread", "150%"], "--spread must be in (0, 100 %)"),

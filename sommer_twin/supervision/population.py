@@ -330,7 +330,7 @@ def _rows(table) -> list[dict]:
 
 def summarize_population(table) -> dict:
     """The goal's fractions per scenario, as measured: reachable targets reached, false
-    ``reached``, rotors left captured, unreachable targets held at their nearest free speed
+    ``reached`` (the supervisor's claim, not the plant's verdict), rotors left captured, unreachable targets held at their nearest free speed
     (counts and fractions; rows whose run failed are counted apart)."""
     out = {}
     for r in _rows(table):
@@ -342,7 +342,9 @@ def summarize_population(table) -> dict:
             s["errors"] += 1
             continue
         s["passed"] += r["outcome"] == "passed"
-        s["false_reached"] += r["category"] == "false reached"
+        # a claim of `reached` the plant's record does not bear out, whatever else the verdict
+        # says of it (a rotor held at the target but captured there is left captured too)
+        s["false_reached"] += r["supervisor_outcome"] == "reached" and r["category"] != "reached"
         s["left_captured"] += r["category"] == "left captured"
         s["model_wrong"] += bool(r["model_reachable"]) != bool(r["reachable"])
         if r["reachable"]:
