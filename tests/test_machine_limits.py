@@ -106,3 +106,22 @@ def test_the_plant_trips_on_overspeed_and_its_record_shows_the_safe_command():
     after = run.time > run.time[over[0]] + 0.1
     assert np.all(run.command[after] == 0.0), "the safe command from the trip on"
     assert float(np.max(run.speed)) < 230.0 and run.speed[-1] < 200.0
+
+
+def test_a_boost_beyond_the_supply_is_tried_at_the_supply_once_before_a_refusal():
+    """Failed boosts ask for a step boost_step above the last; where that lies beyond the
+    supply but the supply itself is untried, the next boost is the supply's limit, and a
+    failure there refuses, naming the limit (Section 4's torque drive on a plant with 50 %
+    more load damping reaches 230 rad/s on its third boost, at the 1000 N·m limit)."""
+    from sommer_twin.simulation.scenario import load_scenario
+    from sommer_twin.supervision.supervisor import Supervisor
+
+    sup = Supervisor(load_scenario("second_kind"))
+    planner, limit = sup.planner, sup.settings.max_voltage
+    first = planner.route(130.0, 0.0)
+    planner.boost_failed("parametric", limit / 1.1)  # the next step would be 15 % above: past the supply
+    capped = planner.route(130.0, 0.0)
+    assert first.boost < limit and capped.boost == limit and not capped.refused
+    planner.boost_failed("parametric", capped.boost)
+    refused = planner.route(130.0, 0.0)
+    assert refused.boost is None and f"above max_voltage {limit:g}" in refused.refused

@@ -187,6 +187,10 @@ class RoutePlanner:
             boost = max(boost, self.tracker.hold_command(goal / self.tracker.planning_gain()) * (1 + s.boost_margin))
         if zone.name in self.failed_boost:
             boost = max(boost, self.boost_floor.get(zone.name, 0.0))
+        if boost > s.max_voltage and self.failed_boost.get(zone.name, s.max_voltage) < s.max_voltage:
+            # the step the failures ask for is beyond the supply, but the supply itself is
+            # untried: the last boost is the supply's limit, once (a failure there refuses)
+            boost = s.max_voltage
         if boost > s.max_voltage:
             return Route(goal, zone, None, passage, ceiling, prompt,
                          refused=f"the boost past {zone.label} needs {boost:.1f}, above max_voltage "
