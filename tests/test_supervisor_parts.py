@@ -136,6 +136,88 @@ def test_a_probe_of_the_third_kind_threshold_measures_it_above_the_models_too():
                           "151.9): holding 151.5 rad/s"), why
 
 
+def test_a_probes_capture_is_never_read_under_a_speed_its_whirl_was_seen_decaying_at():
+    """Section 6 at c = 60 the capture's whirl drags the speed down before the capture is
+    confirmed (threshold 133.2, read at 131.3): the threshold lies between the highest speed
+    the probe saw the rotor free at, its whirl decaying, and where it grew -- a reading under
+    that speed is taken there.  The supervisor keeps that speed only free, tracking, clearly
+    decaying (``probe_decay``) and clear of every zone below the threshold."""
+    def capture(speed, mean):
+        return dataclasses.replace(_status(12.0, "captured", speed, "third", "permanent", acc=-5.0), mean_speed=mean)
+
+    k = PlantKnowledge(Supervisor(S6).zones, SupervisorSettings())  # model threshold 151.9
+    (m,) = k.learn(capture(150.5, 151.0), "hold", 160.0, 160.0, 0.4, 12.0, probe=True, decayed=153.0)
+    assert k.bands["permanent"][0] == m.seen == 153.0
+    assert m.note.startswith("captured at 150.5 rad/s while holding 160.0 rad/s, its whirl seen decaying free at "
+                             "153.0 rad/s (probing the threshold)"), m.note
+    k = PlantKnowledge(Supervisor(S6).zones, SupervisorSettings())
+    (m,) = k.learn(capture(150.5, 151.0), "hold", 160.0, 160.0, 0.4, 12.0, probe=True, decayed=149.0)
+    assert m.seen == 150.5 and "decaying" not in m.note, "a bound under the reading changes nothing"
+    k = PlantKnowledge(Supervisor(S6).zones, SupervisorSettings())  # a capture far under the model's
+    (m,) = k.learn(capture(147.0, 147.0), "hold", 160.0, 160.0, 0.4, 12.0, probe=True, decayed=148.0)
+    assert m.seen == 148.0
+    k = PlantKnowledge(Supervisor(S6).zones, SupervisorSettings())  # no probe: no bound
+    (m,) = k.learn(capture(147.0, 147.0), "hold", 160.0, 160.0, 0.4, 12.0, decayed=148.0)
+    assert m.seen == 147.0
+    # what the supervisor keeps: the highest clearly decaying free speed past the parametric band
+    sup = Supervisor(S6)
+    sup.set_target(160.0)
+    sup.route, _ = sup.planner.choose(160.0, 0.0)
+    sup.modes.mode = "approach"
+    for speed, growth, state in ((120.0, -3.0, "none"),      # inside the parametric band
+                                 (153.0, -0.6, "none"),      # clear of it, decaying: kept
+                                 (155.0, -0.2, "none"),      # not clearly decaying
+                                 (156.0, -1.0, "captured"),  # not free
+                                 (150.0, -1.0, "none")):     # lower than the one kept
+        sup._probe_decay(_status(1.0, state, speed, growth=growth))
+    assert sup._probe_decayed == 153.0
+    sup.set_target(150.0)
+    assert math.isnan(sup._probe_decayed), "a new target's probe starts afresh"
+
+
+def test_a_relapse_into_another_zones_band_has_its_goal_tried_again_with_its_whirl_watched():
+    """c = 60: the threshold's whirl, acted on, dragged the rotor from the goal held under it
+    (128.7 rad/s, threshold 133.2) into the parametric band (89.6) -- a plant's 147.2 rad/s
+    threshold, probed at 153.4, dragged it from 148.8 alike.  That shows nothing the goal's
+    whirl did: once, the goal is tried again with its whirl watched for ``retry_watch`` s; a
+    whirl growing there puts the threshold at the goal, one decaying ends the watch.  Dragged
+    off the same goal again, or a relapse at the zone itself, puts the goal in the zone."""
+    sup = Supervisor(S6)  # model threshold 151.9
+    sup.set_target(160.0)
+    k = sup.knowledge
+    k.learn(_status(8.0, "captured", 153.4, "third", "permanent", acc=-5.0), "hold", 160.0, 160.0, 0.4, 8.0,
+            probe=True)
+    sup.route, _ = sup.planner.choose(148.8, 0.0)
+    assert sup.route.goal == 148.8 and sup.route.probe is None
+    sup.status.attempt, sup.status.mode, sup._episode_zone = 1, "hold", "permanent"
+    before = list(k.measurements)
+    sup._failed_attempt(10.5, _status(10.5, "captured", 89.5, "third", "permanent"), "still captured", relapse=True)
+    assert k.measurements == before and sup._suspect == ("permanent", 148.8)
+    # the goal tried again: watched, over retry_watch
+    sup.route, _ = sup.planner.choose(148.8, 0.0)
+    sup._follow(13.0, _status(13.0, "none", 148.8), 74.4, sup.route, "")
+    assert sup.route.probe is not None and sup.route.probe.name == "permanent" and sup._retrying()
+    assert sup._watch_span() == SupervisorSettings().retry_watch < SupervisorSettings().probe_watch
+    (g,) = k.learn_growth(sup.route.probe, 148.8, 0.148, 5.0, 18.3, retried=True)
+    assert k.bands["permanent"][0] == g.seen == 148.8
+    assert k.learn_growth(k.effective_zones()[-1], 150.0, 0.148, 5.0, 18.4, retried=True) == [], "above it already"
+    # dragged off the same goal again: in the zone
+    sup._episode_zone, sup.status.mode = "permanent", "hold"
+    sup.route, _ = sup.planner.choose(146.0, 0.0)
+    sup._suspect = ("permanent", sup.route.goal)
+    sup._failed_attempt(20.0, _status(20.0, "captured", 89.5, "third", "permanent"), "still captured", relapse=True)
+    (m,) = k.measurements[len(before) + 1:]
+    assert (m.zone, m.edge, m.seen) == ("permanent", "low", 146.0)
+    # a relapse at the zone itself: in the zone at once, as before
+    sup = Supervisor(S6)
+    sup.set_target(160.0)
+    sup.route, _ = sup.planner.choose(148.0, 0.0)
+    sup.status.attempt, sup.status.mode, sup._episode_zone = 1, "hold", "permanent"
+    sup._failed_attempt(14.0, _status(14.0, "captured", 146.0, "third", "permanent"), "still captured", relapse=True)
+    (m,) = sup.knowledge.measurements
+    assert (m.zone, m.edge, m.seen) == ("permanent", "low", 148.0) and sup._suspect is None
+
+
 def test_a_recapture_while_holding_a_goal_shows_the_band_reaching_up_to_that_goal():
     """Section 5, a stiffer plant: held at 135 rad/s (last free at 134.1), the whirl grew
     and the rotor fell to 83.3 rad/s.  The parametric band reaches at least up to the goal it

@@ -128,7 +128,7 @@ class PlantKnowledge:
         return min(zones, key=lambda z: min(abs(z.low - speed), abs(z.capture_speed - speed)))
 
     def learn(self, det, mode: str, free_speed: float, held: float, tau: float, now: float,
-              zone=None, probe: bool = False) -> list[EdgeMeasurement]:
+              zone=None, probe: bool = False, decayed: float = math.nan) -> list[EdgeMeasurement]:
         """What the capture ``det`` (the detector's status) shows of the plant's zones: the
         measured edges, which from now on widen the bands (returned; none if it shows
         nothing new).
@@ -151,7 +151,11 @@ class PlantKnowledge:
           route's :attr:`~.route.Route.probe`): a capture while tracking shows the plant's
           threshold where it sits (the lower of the speed and its mean over the detector's
           window), above the model's too -- the one measurement that moves a band's edge
-          inward, for the plant's threshold is what was probed.
+          inward, for the plant's threshold is what was probed.  ``decayed`` (rad/s) is the
+          highest speed the probe saw the rotor free at, above the other zones, its whirl
+          decaying (``probe_decay``): the threshold lies above it, and a capture whose whirl
+          dragged the speed under it (c = 60: from 133 to 131 rad/s) is read there instead --
+          between where the whirl decayed and where it grew.
         """
         s = self.settings
         zone = self.zone_for(det.speed) if zone is None else zone
@@ -162,21 +166,30 @@ class PlantKnowledge:
         steady = math.isfinite(det.acceleration) and abs(det.acceleration) * tau < s.steady_rate * w
         tracking = mode in TRACKING_MODES
         doing = f" while holding {held:.1f} rad/s" if math.isfinite(held) else ""
-        if (steady or (zone.kind == "third" and tracking)) and w < band[0] * (1 - s.learn_margin):
+        probing = probe and zone.kind == "third" and math.isinf(band[1]) and tracking and math.isfinite(w) \
+            and not any(m.edge == "low" for m in self.of_zone(zone.name))
+        bound = probing and math.isfinite(decayed) and decayed > w  # the whirl decayed above the capture
+        decay = f", its whirl seen decaying free at {decayed:.1f} rad/s" if bound else ""
+        if (steady or (zone.kind == "third" and tracking)) and w < band[0] * (1 - s.learn_margin) and \
+                not (bound and decayed >= band[0] * (1 - s.learn_margin)):
+            w = max(w, decayed) if bound else w
             band[0] = w
             learned.append(EdgeMeasurement(zone.name, zone.kind, "low", w, w, model.low, now,
-                                           f"captured at {w:.1f} rad/s{doing}, below {zone.name}'s predicted "
-                                           f"{model.low:.1f} rad/s"))
-        elif probe and zone.kind == "third" and math.isinf(band[1]) and tracking and math.isfinite(w) \
-                and not any(m.edge == "low" for m in self.of_zone(zone.name)):
+                                           f"captured at {det.speed:.1f} rad/s{doing}{decay}, below {zone.name}'s "
+                                           f"predicted {model.low:.1f} rad/s"))
+        elif probing:
             # a third-kind capture is confirmed while the speed still swings about the threshold:
-            # the lower of the period's speed and the window's mean is where it sits
-            w = min(w, det.mean_speed) if math.isfinite(det.mean_speed) else w
+            # the lower of the period's speed and the window's mean is where it sits -- never
+            # under a speed the probe saw its whirl decaying at
+            read = w = min(w, det.mean_speed) if math.isfinite(det.mean_speed) else w
+            if math.isfinite(decayed) and decayed > w:
+                w = decayed
+                decay = f", its whirl seen decaying free at {decayed:.1f} rad/s"
             band[0] = w
             side = "above" if w > model.low else "at or below"
             learned.append(EdgeMeasurement(zone.name, zone.kind, "low", w, w, model.low, now,
-                                           f"captured at {w:.1f} rad/s{doing} (probing the threshold), "
-                                           f"{side} {zone.name}'s predicted {model.low:.1f} rad/s"))
+                                           f"captured at {read:.1f} rad/s{doing}{decay} (probing the "
+                                           f"threshold), {side} {zone.name}'s predicted {model.low:.1f} rad/s"))
         seen = max(free_speed, held) if math.isfinite(held) else free_speed
         if tracking and math.isfinite(seen) and math.isfinite(band[1]) and seen > band[1]:
             band[1] = seen  # recaptured from above: unstable up to where it last ran free (or held)
@@ -186,13 +199,17 @@ class PlantKnowledge:
         self.measurements += learned
         return learned
 
-    def learn_growth(self, zone, goal: float, growth: float, span: float, now: float) -> list[EdgeMeasurement]:
+    def learn_growth(self, zone, goal: float, growth: float, span: float, now: float,
+                     retried: bool = False) -> list[EdgeMeasurement]:
         """The whirl grew at ``growth`` (1/s) over ``span`` s while the rotor held ``goal``
         (rad/s) above the third-kind ``zone``'s predicted threshold, or a little under it,
-        nothing measured of it: the plant's threshold is under the goal.  Returns what it moved."""
+        nothing measured of it -- or, ``retried``, a goal under the threshold as measured
+        that a relapse had dragged the rotor off into another zone: the plant's threshold is
+        under the goal.  Returns what it moved."""
         band = self.bands[zone.name]
         model = self.model_zone(zone.name)
-        if not math.isinf(band[1]) or any(m.edge == "low" for m in self.of_zone(zone.name)):
+        measured = any(m.edge == "low" for m in self.of_zone(zone.name))
+        if not math.isinf(band[1]) or (measured and not (retried and goal < band[0])):
             return []
         band[0] = goal  # the goal watched: above the model's threshold, or a little under it
         m = EdgeMeasurement(zone.name, zone.kind, "low", band[0], goal, model.low, now,

@@ -46,7 +46,7 @@ from dataclasses import dataclass
 from ..analyses.zones import ZonePrediction, predict_zones
 from ..interface.status import SUPERVISOR_FORMATS, SUPERVISOR_KEYS
 from .detector import CaptureStatus
-from .knowledge import PlantKnowledge
+from .knowledge import TRACKING_MODES, PlantKnowledge
 from .modes import CONTROL, DWELL, FAIL, GIVE_UP, MODES, REPLAN, TRACK, ModeMachine
 from .reference import FreeRunningModel
 from .route import Route, RoutePlanner
@@ -171,6 +171,9 @@ class Supervisor:
         self._cause = ""              # ... the cause alone
         self._episode_zone = None     # the zone the capture last acted on was one of
         self._probe_trend: list = []  # (s, ln whirl) while holding a probed target
+        self._probe_decayed = math.nan  # rad/s: the highest speed a probe saw free, its whirl decaying
+        #: (zone name, goal rad/s): a goal a relapse left for another zone's band, retried with its whirl watched
+        self._suspect = None
 
     @property
     def settings(self) -> SupervisorSettings:
@@ -244,6 +247,8 @@ class Supervisor:
             return None
         self.target = v
         self.route = None
+        self._probe_decayed = math.nan  # a bound of the last target's probe
+        self._suspect = None
         self.status.attempt = 0
         self.status.outcome = "pending"
         self._conclusion = self._cause = ""
@@ -365,6 +370,8 @@ class Supervisor:
             self._probe_trend.append((det.time, math.log(det.whirl)))
         else:
             self._probe_trend.clear()
+        if route is not None and route.probe is not None:
+            self._probe_decay(det)
         growing = math.isfinite(det.whirl_growth) and det.whirl_growth > s.whirl_growing
         if det.state in _FREE and not growing and math.isfinite(det.speed):
             self._free_speed = det.speed
@@ -373,6 +380,29 @@ class Supervisor:
                 and abs(det.acceleration) * self.tau < s.gain_steady * det.mean_speed
                 and self.modes.time_in_mode(self.status.time) >= s.gain_settle * self.tau):
             self.tracker.learn_gain(det.mean_speed, self.tracker.reference.command)
+
+    def _watchable(self, name: str):
+        """The effective zone ``name`` if a goal under it can be watched for its whirl (a
+        third-kind threshold, unbounded above), else None."""
+        z = next((z for z in self.effective_zones() if z.name == name), None)
+        return z if z is not None and z.kind == "third" and math.isinf(z.high) else None
+
+    def _probe_decay(self, det: CaptureStatus) -> None:
+        """A probe's lower bound on the threshold it probes: the highest speed (the lower of
+        the period's and the window's mean) the rotor ran free at while tracking, above every
+        other zone, its whirl decaying faster than ``probe_decay`` -- the instability began
+        above it (:meth:`.knowledge.PlantKnowledge.learn`, ``decayed``)."""
+        if not (det.state in _FREE and self.modes.mode in TRACKING_MODES and math.isfinite(det.whirl_growth)
+                and det.whirl_growth < -self.settings.probe_decay and math.isfinite(det.speed)):
+            return
+        w = min(det.speed, det.mean_speed) if math.isfinite(det.mean_speed) else det.speed
+        zones = self.effective_zones()
+        probed = next((z for z in zones if z.name == self.route.probe.name), None)
+        if probed is None or any(z.name != probed.name and z.low <= probed.low and
+                                 w <= z.high * (1 + self.settings.learn_margin) for z in zones):
+            return  # not yet clear of a zone below the threshold (a passage's whirl decays there too)
+        if not math.isfinite(self._probe_decayed) or w > self._probe_decayed:
+            self._probe_decayed = w
 
     def _plan(self, now, det: CaptureStatus, applied) -> Command | None:
         st = self.status
@@ -410,6 +440,9 @@ class Supervisor:
     def _follow(self, now, det, applied, route: Route, reason: str) -> Command | None:
         """Set out on ``route``: dip first if captured where the plan tables do not start,
         boost past its zone, or track its goal."""
+        if self._suspect is not None and route.probe is None and \
+                abs(route.goal - self._suspect[1]) <= self.settings.tolerance(self._suspect[1]):
+            route.probe = self._watchable(self._suspect[0])  # a goal a relapse left: its whirl watched
         self.route = route
         self.status.goal = route.goal
         if route.boost is not None and det.state == "captured" and self._needs_dip(route.zone, det):
@@ -447,11 +480,22 @@ class Supervisor:
                     reason=f"carry the rotor past {route.zone.label}" + (f"; {refused}" if refused else ""))
         return self._send(Command.step(route.boost))
 
+    def _retrying(self) -> bool:
+        """Is the route a goal a relapse left for another zone's band, tried again?"""
+        route, suspect = self.route, self._suspect
+        return route is not None and route.probe is not None and suspect is not None and \
+            route.probe.name == suspect[0] and abs(route.goal - suspect[1]) <= self.settings.tolerance(suspect[1])
+
+    def _watch_span(self) -> float:
+        """s of holding the whirl is fitted over: ``retry_watch`` for a goal tried again, else
+        ``probe_watch``."""
+        return self.settings.retry_watch if self._retrying() else self.settings.probe_watch
+
     def _probe_growth(self) -> float:
         """1/s: the whirl's growth fitted over ``probe_watch`` s of holding a probed target
-        (NaN until that long)."""
+        (``retry_watch`` for a goal tried again; NaN until that long)."""
         trend = self._probe_trend
-        if not trend or trend[-1][0] - trend[0][0] < self.settings.probe_watch:
+        if not trend or trend[-1][0] - trend[0][0] < self._watch_span():
             return math.nan
         n = len(trend)
         mt = sum(t for t, _ in trend) / n
@@ -465,7 +509,9 @@ class Supervisor:
         st, route = self.status, self.route
         zone = next(z for z in self.effective_zones() if z.name == route.probe.name)
         span = self._probe_trend[-1][0] - self._probe_trend[0][0]
-        learned = self.knowledge.learn_growth(zone, route.goal, growth, span, now)
+        retried = self._retrying()
+        learned = self.knowledge.learn_growth(zone, route.goal, growth, span, now, retried)
+        self._suspect = None
         self._probe_trend.clear()
         self.tracker.stop()
         self.reached_at = None
@@ -485,7 +531,10 @@ class Supervisor:
             growth = self._probe_growth()
             if math.isfinite(growth) and growth > self.settings.probe_growth:
                 return self._probe_grows(now, det, applied, growth)
-            if math.isfinite(growth):  # watched long enough: slide the window
+            if math.isfinite(growth) and self._retrying():  # a goal tried again, its whirl not growing:
+                route.probe = None                             # under the threshold, no longer watched
+                self._probe_trend.clear()
+            elif math.isfinite(growth):  # watched long enough: slide the window
                 while self._probe_trend[-1][0] - self._probe_trend[0][0] > self.settings.probe_watch:
                     self._probe_trend.pop(0)
         decision = self.modes.advance(now, det, route, applied, self._period, st.outcome)
@@ -554,14 +603,25 @@ class Supervisor:
         ``relapse`` (the capture acted on before went on below the goal sent to since)
         shows that goal in the same zone."""
         st, s, route = self.status, self.settings, self.route
-        if relapse and self._episode_zone is not None:
+        here = self.knowledge.zone_for(det.speed) if math.isfinite(det.speed) else None
+        suspect = (self._episode_zone, route.goal)
+        if relapse and self._episode_zone is not None and here is not None and here.name != self._episode_zone \
+                and self._suspect != suspect and self._watchable(self._episode_zone) is not None:
+            # the third-kind capture acted on goes on in another zone's band: its whirl dragged
+            # the rotor down into it from the goal -- from above the plant's threshold, or from
+            # under it (c = 60: from 128.7 rad/s, threshold 133.2, into the parametric band at
+            # 89.6).  Once, the goal is tried again with its whirl watched (``retry_watch``): a
+            # whirl growing there puts the threshold under it; dragged off it again, it is in it
+            learned = []
+            self._suspect = suspect
+        elif relapse and self._episode_zone is not None:
             zone = next(z for z in self.effective_zones() if z.name == self._episode_zone)
             learned = self.knowledge.learn_relapse(zone, route.goal, now)
         else:
             held = route.goal if self.modes.mode == "hold" else math.nan
             zone = self.knowledge.zone_for(det.speed)
             learned = self.knowledge.learn(det, st.mode, self._free_speed, held, self.tau, now, zone,
-                                           probe=route.probe is not None)
+                                           probe=route.probe is not None, decayed=self._probe_decayed)
             self._episode_zone = zone.name
         self.modes.act_on(det)
         note = "; ".join(m.note for m in learned)

@@ -26,7 +26,8 @@ _FRACTIONS = ("speed_tolerance", "safety_margin", "boost_margin", "window_depth"
               "steady_rate", "gain_steady", "free_settled", "command_resolution", "probe_span")
 #: settings that are finite and > 0
 _POSITIVE = ("tolerance_floor", "settle_time", "dwell", "lead_periods", "scan_span", "dip_quiet", "attempt_time",
-             "boost_timeout", "boost_timeout_floor", "relapse_time", "probe_watch", "probe_growth", "stall_time", "min_time", "give_up_time", "give_up_after",
+             "boost_timeout", "boost_timeout_floor", "relapse_time", "probe_watch", "probe_growth", "probe_decay",
+             "retry_watch", "stall_time", "min_time", "give_up_time", "give_up_after",
              "whirl_growing",
              "gain_settle", "control_gain", "ramp_time", "max_voltage", "max_slew_v_per_s", "detector_timeout")
 
@@ -151,6 +152,21 @@ class SupervisorSettings:
     #: under the target -- a third of the slowest growth the population showed (0.013/s), far
     #: above what the fit of a decaying or steady whirl gives (<= 0)
     probe_growth: float = 0.005
+    #: s a goal is watched at once retried, a relapse having dragged the rotor off it into
+    #: another zone's band (from above the plant's threshold, or from under it at c = 60), for
+    #: the fit of its log whirl to decide: 1 % over the threshold the whirl grows at 0.15/s
+    #: (population plant 25, 148.8 rad/s against 147.2: 0.4 -> 0.9 mm in 5 s), under it the
+    #: whirl a boost left decays at 0.5/s -- a third of ``probe_watch``, for the relapse has put
+    #: the goal in doubt already and every second there may be above the threshold
+    retry_watch: float = 5.0
+    #: 1/s: a whirl decaying faster than this (growth below minus it), the rotor free above
+    #: every other zone while a probe approaches or holds its goal, shows the plant's threshold
+    #: above that speed -- the lower bound a probe's capture reading is never taken under: a
+    #: capture at c = 60 is confirmed after its whirl has dragged the speed 1-4 % below where it
+    #: began to grow.  The detector's own ``growth_rate`` (0.5/s), mirrored: its 1 s window reads
+    #: a free whirl 4 % under the threshold at -0.6/s with +-0.5/s of noise, a slow growth
+    #: (0.013/s, 0.1 % over it) does not read so
+    probe_decay: float = 0.5
 
     # -- the speed tracker (:mod:`.tracker`) ------------------------------------------------------
     #: PI proportional gain, in units of the model's hold slope d command / d speed -- below 1:
