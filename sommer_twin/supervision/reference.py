@@ -22,11 +22,33 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import expm
 
 from ..physics.compile import kernel
 
-__all__ = ["FreeRunningModel", "foh_steps"]
+__all__ = ["FreeRunningModel", "foh_steps", "expm_small"]
+
+#: Taylor terms of :func:`expm_small` once scaled to a norm <= 1/2: the remainder is below
+#: 0.5**19 / 19! ~ 2e-23, far under double precision
+_TAYLOR_TERMS = 18
+
+
+def expm_small(m: np.ndarray) -> np.ndarray:
+    """exp(m) of a small square matrix (the reference's 2 x 2 to 4 x 4 first-order-hold
+    blocks): scaling and squaring with a Taylor series, to double precision (tested against
+    ``scipy.linalg.expm``).  It keeps scipy.linalg (~0.2 s to import) out of the start of
+    every process that runs a detector -- a quarter of ``sommer-twin detect``'s wall time
+    on a 70 s bag."""
+    m = np.asarray(m, dtype=float)
+    norm = float(np.max(np.sum(np.abs(m), axis=1))) if m.size else 0.0
+    squarings = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
+    a = m / (2.0 ** squarings)
+    term, out = np.eye(m.shape[0]), np.eye(m.shape[0])
+    for k in range(1, _TAYLOR_TERMS + 1):
+        term = term @ a / k
+        out = out + term
+    for _ in range(squarings):
+        out = out @ out
+    return out
 
 
 @kernel
@@ -83,7 +105,7 @@ class FreeRunningModel:
         m[:n, :n] = a * step
         m[:n, n:n + 1] = bu * step
         m[n, n + 1] = 1.0
-        e = expm(m)
+        e = expm_small(m)
         self.phi = np.ascontiguousarray(e[:n, :n])
         self.gamma0 = np.ascontiguousarray(e[:n, n])
         self.gamma1 = np.ascontiguousarray(e[:n, n + 1])
