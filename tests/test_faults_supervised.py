@@ -207,10 +207,16 @@ def test_a_supervisor_killed_mid_boost_leaves_the_motor_safe_and_a_restarted_one
     sim_at_safe = g.rotor_time()
     assert g.wait_for(lambda: g.rotor_time() > sim_at_safe + 2.0, 3.0), "the motor steps on without it"
     after = [s[2][0] for s in g.collector.data[itf.ROTOR_STATE] if s[0] >= w_kill * 1e9]
+    # on the twin's own record (not when this process read it): the killed supervisor's last
+    # instant, and the first instant the motor applied the safe command after it
+    last_status = max(stamp for _, stamp, identity, _ in g.statuses if identity == old_identity) * 1e-9
+    first_safe = min(m[0] for m in g.collector.data[itf.MOTOR_STATE]
+                     if m[0] * 1e-9 > last_status and abs(m[3][0] - safe) < 1e-6) * 1e-9
     g.figures["supervisor kill -9 mid-boost"] = {
-        "wall s to safe state": round(wall_to_safe, 2), "simulated s boosting after the kill": round(sim_at_safe - w_kill, 3),
+        "wall s to safe state": round(wall_to_safe, 2),
+        "simulated s boosting after the last status": round(first_safe - last_status, 3),
         "safe command V": round(safe, 2), "rotor peak speed after the kill rad/s": round(max(after), 2)}
-    assert sim_at_safe - w_kill < 0.1, "the lockstep waited: the boost did not go on in simulated time"
+    assert first_safe - last_status < 0.1, "the lockstep waited: the boost did not go on in simulated time"
     assert 5.0 <= wall_to_safe < 5.0 + SLACK * slow, (wall_to_safe, slow)
     # a restarted supervisor resumes the target from the motor's mirror and reaches it
     t_restart = time.monotonic()
@@ -218,7 +224,8 @@ def test_a_supervisor_killed_mid_boost_leaves_the_motor_safe_and_a_restarted_one
     assert g.wait_for(lambda: g.statuses[-1][2] not in ("", old_identity), 60.0), new.output()[1][-3000:]
     g.figures["supervisor rejoin wall s"] = round(time.monotonic() - t_restart, 2)
     assert g.wait_for(lambda: "resumed from" in new.output()[1], 10.0), new.output()[1][-3000:]
-    assert g.status()[SupervisorKey.TARGET] == "130"
+    # (the motor's latched mirror may reach it after its first, idle statuses: then the next ones)
+    assert g.wait_for(lambda: g.status().get(SupervisorKey.TARGET) == "130", 1.0), new.output()[1][-3000:]
     assert g.wait_for(lambda: g.status().get(SupervisorKey.OUTCOME) == "reached"
                       and abs(g.mean_speed(1.0) - TARGET) < 0.01 * TARGET, 120.0), g.logs()
     assert not _contradictions(g.statuses)
@@ -274,14 +281,17 @@ def test_a_second_supervisor_stands_by_with_an_error(graph):
     t0 = time.monotonic()
     second = g.start("supervisor", key="second_supervisor")
     try:
-        assert g.wait_for(lambda: any("stands by" in e for e in g.errors(t0)), 60.0), second.output()[1][-3000:]
+        t_twin = g.rotor_time()
+        assert g.wait_for(lambda: any("stands by" in e for e in g.errors(t0)), 60.0), (
+            f"twin t = {t_twin:.2f} -> {g.rotor_time():.2f} s over {time.monotonic() - t0:.1f} s of wall time; second "
+            f"supervisor returncode {second.poll()}, its log:\n{second.output()[1][-3000:]}\n{g.logs()}")
         line = next(e for e in g.errors(t0) if "stands by" in e)
         assert len(set(re.findall(r"supervisor\w*/\w+", line))) >= 2, line  # names both
         t1 = g.rotor_time()
         assert g.wait_for(lambda: g.rotor_time() > t1 + 3.0, 6.0)
         assert abs(g.mean_speed(3.0) - TARGET) < 0.01 * TARGET
         identities = {i for w, _, i, _ in g.statuses if w > t0}
-        assert len(identities) == 1, identities
+        assert len(identities) == 1, (identities, second.output()[1][-3000:], g.logs())
     finally:
         g.kill("second_supervisor", signal.SIGINT)
     assert not _contradictions(g.statuses)

@@ -73,6 +73,26 @@ def test_a_restarted_supervisor_resumes_from_the_motors_mirror_and_never_repeats
     assert fresh.on_mirror("supervisor_node/a", 20, values) == [], "a seat that has ticked keeps its own past"
 
 
+def test_a_mirror_that_arrives_after_the_first_ticks_still_resumes_a_supervisor_that_has_done_nothing():
+    """On a loaded machine the motor's latched mirror can be discovered seconds after the
+    restarted supervisor's join has settled (CI: the first tick at t = 5.66 s, idle, the
+    mirror of t = 0.48 s later).  A supervisor with no target and no command yet still
+    resumes from it; the instants it ticked stay ticked."""
+    values = {"target_speed": "130", "outcome": "pending", "commands_sent": "4"}
+    s, wall = seat()
+    s.on_samples(2830)
+    s.on_capture(2820, "st2820")
+    assert run(s, wall, OTHER_LIVE + 0.2) == [Tick(2820, "st2820")]
+    s.on_samples(2840)
+    assert s.on_capture(2840, "st2840") == [Tick(2840, "st2840")]
+    assert s.on_mirror("supervisor_node/a", 240, values, idle=False) == [], "it has acted: its own past stands"
+    assert s.on_mirror("supervisor_node/a", 240, values, idle=True) == [Resume(240, values, "supervisor_node/a")]
+    assert s.ticked_k == 2840 and s.on_capture(2840, "again") == []
+    assert s.on_mirror("supervisor_node/a", 260, values, idle=True) == [], "resumed once"
+    s.on_samples(2860)
+    assert s.on_capture(2860, "st2860") == [Tick(2860, "st2860")]
+
+
 def test_a_later_supervisor_stands_by_with_an_error_and_takes_over_when_the_first_falls_silent():
     s, wall = seat(started=50.0)
     s.on_samples(0)

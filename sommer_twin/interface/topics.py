@@ -229,7 +229,7 @@ SUPERVISOR_LAST = TopicSpec(
     "supervisor/last_status", "diagnostic_msgs/msg/DiagnosticArray", LATCHED_QOS, "motor_node",
     "the last supervisor/status the motor's gate took, offered while the motor waits for the supervisor: "
     "a restarted supervisor resumes its target, outcome and command count from it", ON_STALL,
-    (Reader("supervisor_node", when="before its first decision: resumes from it"),))
+    (Reader("supervisor_node", when="before it has done anything: resumes from it"),))
 ROTOR_SAMPLES = TopicSpec(
     "rotor/samples", "std_msgs/msg/Float64MultiArray", SAMPLES_QOS, "rotor_node",
     "one message per control period: the period's exchange instants (k - N, k] (instant 0 alone first) as "

@@ -260,8 +260,10 @@ class SupervisorNode(Node):
 
     def _on_last_status(self, msg):
         other = self._other_status(msg)
-        if other is not None:
-            self._act(self.seat.on_mirror(*other))
+        if other is not None:  # taken late only by a supervisor that has done nothing yet
+            idle = (self.supervisor.target is None and self._scheduled is None
+                    and self.supervisor.status.commands_sent == 0)
+            self._act(self.seat.on_mirror(*other, idle=idle))
 
     def _check(self):
         self.log.tick()

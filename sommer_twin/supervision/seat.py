@@ -24,9 +24,11 @@ Rules
   :data:`OTHER_LIVE` s have passed without either (counted from the graph's showing
   another publisher on ``supervisor/status``, if later) -- then ticks on the newest status.
 * **Rejoin.**  The motor offers the last status its gate took on ``supervisor/last_status``
-  while it waits for the supervisor.  A seat that has not ticked yet takes it as its own
-  past (:meth:`on_mirror`): the supervisor resumes its target, outcome and command count
-  from it, and no instant up to it is ticked (never two statuses of one instant).
+  while it waits for the supervisor.  A seat that has not ticked yet, or whose supervisor
+  has done nothing yet (no target, no command: the latched mirror can arrive seconds late
+  on a loaded machine), takes it as its own past (:meth:`on_mirror`): the supervisor
+  resumes its target, outcome and command count from it, and no instant up to it is
+  ticked (never two statuses of one instant).
 * **One per twin.**  Statuses of another identity on ``supervisor/status`` mean another
   supervisor.  The one started earlier commands; the later one stands by (it ticks on
   nothing, publishes nothing, and says so with an ERROR naming both, again every 5 s)
@@ -212,12 +214,17 @@ class SupervisorSeat:
                        f"another supervisor, {identity}, publishes supervisor/status on this twin: it started "
                        f"later and should stand by; {self.identity} keeps commanding")
 
-    def on_mirror(self, identity: str, k: int, values: dict) -> list:
-        """The motor's ``supervisor/last_status``: the last status its gate took."""
-        if identity == self.identity or self.ticked_k >= 0 or self.resumed_from is not None or k < 0:
+    def on_mirror(self, identity: str, k: int, values: dict, idle: bool = False) -> list:
+        """The motor's ``supervisor/last_status``: the last status its gate took.  ``idle``:
+        the supervisor has done nothing yet (no target, no command), so a mirror that comes
+        after its first ticks -- discovery of the motor's latched topic can take seconds on
+        a loaded machine -- is still its past; its instants already ticked stay so."""
+        if identity == self.identity or self.resumed_from is not None or k < 0:
             return []
+        if self.ticked_k >= 0 and not idle:
+            return []  # it has decided on its own since: its own past stands
         self.resumed_from = identity
-        self.mirror_k = self.ticked_k = k
+        self.mirror_k, self.ticked_k = k, max(self.ticked_k, k)
         if self._pending is not None and self._pending[0] <= k:
             self._pending = None
         return [Resume(k, values, identity)]
