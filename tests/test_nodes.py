@@ -139,7 +139,22 @@ DECISION_KEYS = ("mode", "outcome", "plan", "command", "attempt", "commands_sent
 
 
 def _decisions(statuses) -> list:
-    return [(stamp, tuple(values.get(k) for k in DECISION_KEYS)) for stamp, values in statuses]
+    return [(stamp, tuple(values.get(k) for k in DECISION_KEYS)) for stamp, values in _by_instant(statuses)]
+
+
+def _by_instant(records) -> list:
+    """``records`` (stamp first) in the order of their instants, each instant once.  A
+    reliable message the writer sent before the reader had matched it is repaired on the
+    writer's next heartbeat (Fast DDS: up to 3 s later), after newer ones: CI saw the
+    supervisor's status of t = 0 arrive after the rest.  A repeat must equal the first."""
+    first: dict = {}
+    for record in records:
+        assert first.setdefault(record[0], record) == record, ("one instant, two contents", record)
+    return [first[stamp] for stamp in sorted(first)]
+
+
+def _instants_held(records) -> int:
+    return len({record[0] for record in records})
 
 
 def _status_probe(context, statuses):
@@ -162,9 +177,9 @@ def _one_process(duration, supervised, node_parameters):
                        supervised=supervised) as twin:
         twin.run_until(duration, timeout=300)
         n, last = instants(duration, **node_parameters), int(round(duration / 0.02))
-        assert spin_until(twin.executor, lambda: all(len(v) >= n for v in holder["c"].data.values())
-                          and (not supervised or (statuses and statuses[-1][0] >= last * 20_000_000)), 30.0)
-        return {k: list(v) for k, v in holder["c"].data.items()}, _decisions(statuses)
+        assert spin_until(twin.executor, lambda: all(_instants_held(v) >= n for v in holder["c"].data.values())
+                          and (not supervised or _instants_held(statuses) >= last + 1), 30.0)
+        return {k: _by_instant(v) for k, v in holder["c"].data.items()}, _decisions(statuses)
 
 
 @pytest.mark.parametrize("supervised", [False, True], ids=["three", "five"])
@@ -201,14 +216,15 @@ def test_node_processes_equal_one_process_bit_for_bit(tmp_path, supervised):
         for mod in modules:
             procs.append(node_process(f"sommer_twin.nodes.{mod}", params_file, env))
         n, last = instants(duration), int(round(duration / 0.02))
-        ok = spin_until(ex, lambda: all(len(v) >= n for v in collector.data.values())
+        ok = spin_until(ex, lambda: all(_instants_held(v) >= n for v in collector.data.values())
                         and clock_seen and max(clock_seen) >= duration * 1e9 - 1
-                        and (not supervised or (statuses and statuses[-1][0] >= last * 20_000_000)), 180.0)
-        assert ok, ({k: len(v) for k, v in collector.data.items()}, max(clock_seen, default=None))
+                        and (not supervised or _instants_held(statuses) >= last + 1), 180.0)
+        assert ok, ({k: _instants_held(v) for k, v in collector.data.items()}, max(clock_seen, default=None),
+                    _instants_held(statuses))
         for topic in one:
-            assert collector.data[topic][:n] == one[topic][:n], topic
+            assert _by_instant(collector.data[topic])[:n] == one[topic][:n], topic
         assert _decisions(statuses) == decided
-        assert clock_seen == list(range(0, int(duration * 1e9) + 1, 20_000_000))  # every 0.02 s, none between
+        assert sorted(clock_seen) == list(range(0, int(duration * 1e9) + 1, 20_000_000))  # every 0.02 s, none between
         ex.shutdown()
         collector.destroy_node()
     finally:
