@@ -217,7 +217,12 @@ def test_a_supervisor_killed_mid_boost_leaves_the_motor_safe_and_a_restarted_one
         "simulated s boosting after the last status": round(first_safe - last_status, 3),
         "safe command V": round(safe, 2), "rotor peak speed after the kill rad/s": round(max(after), 2)}
     assert first_safe - last_status < 0.1, "the lockstep waited: the boost did not go on in simulated time"
-    assert 5.0 <= wall_to_safe < 5.0 + SLACK * slow, (wall_to_safe, slow)
+    # the lease runs from the motor's hold, which may begin a moment before the kill (a
+    # supervisor that was late with its last status): at least 5 s after that status arrived
+    # (here, to within this process's reading of it), at most 5 s after the kill plus the slack
+    last_arrival = max(w for w, _, identity, _ in g.statuses if identity == old_identity)
+    assert t_kill + wall_to_safe - last_arrival >= 5.0 - 0.25, (t_kill + wall_to_safe - last_arrival)
+    assert wall_to_safe < 5.0 + SLACK * slow, (wall_to_safe, slow)
     # a restarted supervisor resumes the target from the motor's mirror and reaches it
     t_restart = time.monotonic()
     new = g.start("supervisor")
@@ -291,7 +296,13 @@ def test_a_second_supervisor_stands_by_with_an_error(graph):
         assert g.wait_for(lambda: g.rotor_time() > t1 + 3.0, 6.0)
         assert abs(g.mean_speed(3.0) - TARGET) < 0.01 * TARGET
         identities = {i for w, _, i, _ in g.statuses if w > t0}
-        assert len(identities) == 1, (identities, second.output()[1][-3000:], g.logs())
+        if len(identities) != 1:
+            theirs = [(w - t0, stamp * 1e-9, i, v.get(SupervisorKey.MODE), v.get(SupervisorKey.TARGET))
+                      for w, stamp, i, v in g.statuses if w > t0 and i != identities and i in identities]
+            own = {i for w, _, i, _ in g.statuses if w <= t0}
+            pytest.fail(f"statuses of {identities} after the second started (before: {own}):\n"
+                        + "\n".join(str(x) for x in theirs if x[2] not in own)[:3000]
+                        + f"\nsecond:\n{second.output()[1][-3000:]}\n{g.logs()}")
     finally:
         g.kill("second_supervisor", signal.SIGINT)
     assert not _contradictions(g.statuses)

@@ -1,6 +1,6 @@
 """The supervisor's seat in a running twin (no ROS): from the present, rejoin, one per
 twin, and staleness a pause does not fake."""
-from sommer_twin.supervision.seat import (JOIN_SETTLE, LAG_PERIODS, MAX_CHECK_GAP, OTHER_LIVE, WAKE_GRACE, Resume,
+from sommer_twin.supervision.seat import (JOIN_HEAR_WAIT, JOIN_SETTLE, LAG_PERIODS, MAX_CHECK_GAP, OTHER_LIVE, WAKE_GRACE, Resume,
                                           SupervisorSeat, Tick)
 
 N = 20  # exchanges per control period (1 kHz, 0.02 s)
@@ -47,9 +47,9 @@ def test_a_seat_joining_a_running_twin_decides_on_the_present_not_the_history():
     history = [s.on_capture(k, f"st{k}") for k in range(0, 5001, N)]  # the detector's kept history
     assert all(h == [] for h in history)
     assert run(s, wall, JOIN_SETTLE - 0.2) == []
-    # no other supervisor heard, no mirror of the motor: OTHER_LIVE s before its first tick
-    # (discovery may not show the one already there yet)
-    assert run(s, wall, OTHER_LIVE - JOIN_SETTLE) == []
+    # no other supervisor heard, no mirror of the motor: JOIN_HEAR_WAIT s before its first
+    # tick (discovery may not show the one already there yet)
+    assert run(s, wall, JOIN_HEAR_WAIT - JOIN_SETTLE) == []
     assert run(s, wall, 0.3) == [Tick(5000, "st5000")], "only the newest status"
     assert s.on_capture(5000 - (LAG_PERIODS + 1) * N, "late") == []
     s.on_samples(5040)
@@ -65,7 +65,8 @@ def test_a_restarted_supervisor_resumes_from_the_motors_mirror_and_never_repeats
     assert s.on_mirror("supervisor_node/a", 3980, values) == [Resume(3980, values, "supervisor_node/a")]
     assert s.on_mirror("supervisor_node/a", 3990, values) == [], "resumed once"
     assert s.resumed_from == "supervisor_node/a"
-    assert run(s, wall, 1.0) == [Tick(4000, "st4000")], "the pending status after the mirrored instant"
+    assert run(s, wall, JOIN_HEAR_WAIT - 0.2) == [], "no other supervisor heard yet: a held motor proves nothing"
+    assert run(s, wall, 0.4) == [Tick(4000, "st4000")], "the pending status after the mirrored instant"
     assert s.on_capture(3980, "st3980") == []
     fresh, _ = seat()
     fresh.on_samples(0)
@@ -82,7 +83,7 @@ def test_a_mirror_that_arrives_after_the_first_ticks_still_resumes_a_supervisor_
     s, wall = seat()
     s.on_samples(2830)
     s.on_capture(2820, "st2820")
-    assert run(s, wall, OTHER_LIVE + 0.2) == [Tick(2820, "st2820")]
+    assert run(s, wall, JOIN_HEAR_WAIT + 0.2) == [Tick(2820, "st2820")]
     s.on_samples(2840)
     assert s.on_capture(2840, "st2840") == [Tick(2840, "st2840")]
     assert s.on_mirror("supervisor_node/a", 240, values, idle=False) == [], "it has acted: its own past stands"
@@ -209,7 +210,8 @@ def test_the_seat_needs_the_rotors_blocks_only_while_the_detector_does_not_answe
 def test_a_supervisor_joining_a_running_twin_waits_to_know_whom_it_shares_it_with():
     """On a loaded machine discovery can outlast JOIN_SETTLE: a supervisor joining a running
     twin ticks only once its status has a subscriber, and, with another publisher in the
-    graph, once that one's statuses have come (it then stands by) or OTHER_LIVE s passed."""
+    graph, once that one's statuses have come (it then stands by) or JOIN_HEAR_WAIT s passed
+    (and OTHER_LIVE s since the graph showed it)."""
     from sommer_twin.supervision.seat import MATCH_WAIT
 
     s, wall = seat(started=50.0)
@@ -226,14 +228,23 @@ def test_a_supervisor_joining_a_running_twin_waits_to_know_whom_it_shares_it_wit
     s2.on_samples(4000)
     s2.on_capture(4000, "st4000")
     s2.on_graph(matched=True, other_publishers=1)
-    assert run(s2, wall2, OTHER_LIVE - 0.2) == []
+    assert run(s2, wall2, JOIN_HEAR_WAIT - 0.2) == []
     assert run(s2, wall2, 0.4) == [Tick(4000, "st4000")]
+    # a publisher the graph shows only late: OTHER_LIVE s from then
+    s4, wall4 = seat(started=50.0)
+    s4.on_samples(4000)
+    s4.on_capture(4000, "st4000")
+    s4.on_graph(matched=True, other_publishers=0)
+    assert run(s4, wall4, JOIN_HEAR_WAIT - 0.5) == []
+    s4.on_graph(matched=True, other_publishers=1)
+    assert run(s4, wall4, OTHER_LIVE - 0.2) == [], "shown on the graph just now"
+    assert run(s4, wall4, 0.4) == [Tick(4000, "st4000")]
     # a motor that is not supervised: no subscriber, joined after MATCH_WAIT
     s3, wall3 = seat()
     s3.on_samples(4000)
     s3.on_capture(4000, "st4000")
     s3.on_graph(matched=False, other_publishers=0)
-    assert run(s3, wall3, MATCH_WAIT - 0.2) == []
+    assert run(s3, wall3, max(MATCH_WAIT, JOIN_HEAR_WAIT) - 0.2) == []
     assert run(s3, wall3, 0.4) == [Tick(4000, "st4000")]
 
 
@@ -250,13 +261,23 @@ def test_a_mirror_left_from_an_earlier_stall_does_not_let_a_second_supervisor_co
     assert run(s, wall, JOIN_SETTLE + 0.5) == [], "an old mirror: the motor is not held, someone commands"
     s.on_other("supervisor_node/a", 10.0, 8000, {})
     assert run(s, wall, 0.1) == [] and not s.commanding, "heard: it stands by, having decided nothing"
-    # a mirror of the present (the motor held at 3980 + 2 periods): settled at JOIN_SETTLE
+    # a mirror of the present (the motor held at 3980 + 2 periods) settles nothing either: the
+    # first supervisor may be alive and 0.3 s late (a run here saw a second one tick and
+    # publish before it heard the first); only JOIN_HEAR_WAIT s without hearing it do
     held, wall2 = seat(started=50.0)
     held.on_samples(3980 + 2 * N)
     held.on_capture(3980 + 2 * N, "st4020")
     held.on_graph(matched=True, other_publishers=1)
     held.on_mirror("supervisor_node/a", 3980, values)
-    assert run(held, wall2, JOIN_SETTLE + 0.1) == [Tick(4020, "st4020")]
+    assert run(held, wall2, JOIN_SETTLE + 0.1) == []
+    held.on_other("supervisor_node/a", 10.0, 4040, {})
+    assert run(held, wall2, OTHER_LIVE - 0.5) == [] and not held.commanding, "it heard the first: it stands by"
+    dead, wall3 = seat(started=50.0)
+    dead.on_samples(3980 + 2 * N)
+    dead.on_capture(3980 + 2 * N, "st4020")
+    dead.on_graph(matched=True, other_publishers=1)
+    dead.on_mirror("supervisor_node/a", 3980, values)
+    assert run(dead, wall3, JOIN_HEAR_WAIT + 0.1) == [Tick(4020, "st4020")], "nobody heard: the first is dead"
 
 
 def test_the_seat_reads_other_supervisors_statuses_only_while_one_may_be_there():

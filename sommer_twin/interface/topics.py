@@ -269,7 +269,7 @@ SUPERVISOR_STATUS = TopicSpec(
                   "t_c + P the status of t_c and every command it counts; after supervisor_wait (5 s) of wall "
                   "time it steps on under the last status's safe_command"),
      Reader("capture_detector_node", when="until the supervisor has decided on one of its statuses"),
-     Reader("supervisor_node", when="while another supervisor may publish it")),
+     Reader("supervisor_node", when="while another supervisor may publish it: its live statuses (volatile)")),
     machine_publisher="supervisor_node", machine_rate="50 Hz (every control period of its clock)")
 
 #: every topic, in the order docs/interface.md's generated table lists them

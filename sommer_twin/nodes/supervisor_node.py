@@ -60,19 +60,21 @@ from ..ros.diagnostics import ERROR, diagnostic
 from ..ros.params import declare, freeze_other_parameters, scenario_from_parameters, watch_parameters
 from ..ros.session import node_main
 from ..ros.throttle import ThrottledLog
-from ..ros.topics import OnDemandSubscription, count_published, create_publisher, create_subscription
+from ..ros.topics import OnDemandSubscription, count_published, create_publisher, create_subscription, qos_profile
 from ..supervision.detector import CaptureStatus
 from ..supervision.seat import Resume, SupervisorSeat
 from ..supervision.machine import MachineSupervisor
 from ..supervision.supervisor import Supervisor, supervisor_fields, supervisor_settings
 
-__all__ = ["SupervisorNode", "main", "ALONE_FOR", "SAMPLES_DROP_AFTER"]
+__all__ = ["SupervisorNode", "main", "ALONE_FOR", "SAMPLES_DROP_AFTER", "OTHERS_DEPTH"]
 
 #: s a supervisor commands as the only publisher on supervisor/status before it stops reading it
 #: (short: running faster than real time, each wall second of reading for nothing is many
 #: control periods with a message more each; a second supervisor shows on the graph, and
 #: its kept statuses come with the new subscription)
 ALONE_FOR = 0.2
+#: statuses of another supervisor kept unread (volatile: its live statuses only, 1 s of them)
+OTHERS_DEPTH = 50
 #: s the seat has not needed the rotor's blocks before the supervisor stops reading them
 #: (the need itself has its hysteresis: the detector silent SAMPLES_AFTER s)
 SAMPLES_DROP_AFTER = 0.2
@@ -152,7 +154,12 @@ class SupervisorNode(Node):
         create_subscription(self, itf.CAPTURE_STATUS, self._on_capture, raw=True)
         # read only while needed (see _check): the rotor's blocks, another supervisor's statuses
         self._samples_sub = OnDemandSubscription(self, itf.ROTOR_SAMPLES, self._on_samples, SAMPLES_DROP_AFTER)
-        self._others_sub = OnDemandSubscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor_status, ALONE_FOR)
+        # another supervisor's *live* statuses (volatile: its 1000-deep kept history would come
+        # first, seconds of it on a loaded machine, and a second supervisor waiting for it to
+        # end ticked and published before it heard the first; a dead one's history says nothing)
+        self._others_sub = OnDemandSubscription(self, itf.SUPERVISOR_STATUS, self._on_supervisor_status, ALONE_FOR,
+                                                qos=qos_profile(itf.QosSpec(OTHERS_DEPTH, reliable=True,
+                                                                        transient_local=False)))
         self._status_topic = self.status_pub.topic_name
         create_subscription(self, itf.SUPERVISOR_LAST, self._on_last_status, raw=True)
         model = self.scenario.model

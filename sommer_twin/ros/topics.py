@@ -117,15 +117,16 @@ class StandbyReader:
 
 
 class OnDemandSubscription:
-    """A raw subscription to ``spec`` held only while it is needed: created at once,
-    destroyed once :meth:`update` has been told for ``linger`` s (monotonic wall time) that
-    it is not needed, created again as soon as it is (a transient-local topic's kept
-    history then comes with it).  Call :meth:`update` from a timer, never from the
+    """A raw subscription to ``spec`` (with the spec's QoS, or ``qos``) held only while it
+    is needed: created at once, destroyed once :meth:`update` has been told for ``linger``
+    s (monotonic wall time) that it is not needed, created again as soon as it is (a
+    transient-local subscription then gets the topic's kept history again).  Call :meth:`update` from a timer, never from the
     subscription's own callback."""
 
-    def __init__(self, node, spec: TopicSpec, callback, linger: float):
+    def __init__(self, node, spec: TopicSpec, callback, linger: float, qos: QoSProfile | None = None):
         self.node, self.spec, self.callback, self.linger = node, spec, callback, float(linger)
-        self.subscription = create_subscription(node, spec, callback, raw=True)
+        self.qos = qos  # None: the spec's
+        self.subscription = create_subscription(node, spec, callback, raw=True, qos=qos)
         self._unneeded_since = None
 
     @property
@@ -136,7 +137,7 @@ class OnDemandSubscription:
         if needed:
             self._unneeded_since = None
             if self.subscription is None:
-                self.subscription = create_subscription(self.node, self.spec, self.callback, raw=True)
+                self.subscription = create_subscription(self.node, self.spec, self.callback, raw=True, qos=self.qos)
             return
         if self._unneeded_since is None:
             self._unneeded_since = now

@@ -20,9 +20,12 @@ Rules
   arrived nothing is ticked (the newest status waits); a first block past instant 0
   means a running twin: the seat waits :data:`JOIN_SETTLE` s for the histories -- and
   until discovery has matched its status with a subscriber and it has heard another
-  supervisor (then the older commands), resumed from a mirror the motor is held at, or
-  :data:`OTHER_LIVE` s have passed without either (counted from the graph's showing
-  another publisher on ``supervisor/status``, if later) -- then ticks on the newest status.
+  supervisor (then the older commands) or :data:`JOIN_HEAR_WAIT` s have passed without one
+  (and :data:`OTHER_LIVE` s from the graph's showing another publisher on
+  ``supervisor/status``, if later) -- then ticks on the newest status.  Discovery between
+  two participants can take seconds: a second supervisor here once heard the first only
+  6.7 s after it started, and would have commanded beside it.  A motor held at its mirror is no proof that no
+  supervisor commands: a live one late by 0.3 s holds it too.
 * **Rejoin.**  The motor offers the last status its gate took on ``supervisor/last_status``
   while it waits for the supervisor.  A seat that has not ticked yet, or whose supervisor
   has done nothing yet (no target, no command: the latched mirror can arrive seconds late
@@ -53,8 +56,8 @@ from typing import Callable
 
 from ..cosim.follow import FollowedSender
 
-__all__ = ["SupervisorSeat", "Tick", "Resume", "JOIN_SETTLE", "OTHER_LIVE", "LAG_PERIODS", "MAX_CHECK_GAP",
-           "WAKE_GRACE", "HELD_PERIODS", "SAMPLES_AFTER", "PRESENT_AFTER_PAUSE", "MATCH_WAIT"]
+__all__ = ["SupervisorSeat", "Tick", "Resume", "JOIN_SETTLE", "JOIN_HEAR_WAIT", "OTHER_LIVE", "LAG_PERIODS", "MAX_CHECK_GAP",
+           "WAKE_GRACE", "SAMPLES_AFTER", "PRESENT_AFTER_PAUSE", "MATCH_WAIT"]
 
 #: s a supervisor joining a running twin waits for the topics' histories before its first tick
 JOIN_SETTLE = 0.5
@@ -62,11 +65,11 @@ JOIN_SETTLE = 0.5
 MATCH_WAIT = 5.0
 #: s of silence after which another supervisor's statuses no longer count as live
 OTHER_LIVE = 2.0
+#: s a supervisor joining a running twin waits to hear another supervisor before it decides
+#: (discovery of a participant can take several seconds; measured here up to 6.7 s)
+JOIN_HEAR_WAIT = 10.0
 #: control periods a detector status may lag the rotor's newest block and still be ticked on
 LAG_PERIODS = 5
-#: control periods the rotor's newest block may be past the motor's mirror while the motor is
-#: held at it (held at t_c + period for the status of t_c, having taken t_c - period: 2; one spare)
-HELD_PERIODS = 3
 #: s: a longer gap between two checks is a pause of this process, not the detector's silence
 MAX_CHECK_GAP = 0.5
 #: s of awake time without a detector status after which the seat wants the rotor's blocks
@@ -280,30 +283,23 @@ class SupervisorSeat:
     def _graph_settled(self, now: float) -> bool:
         """May a supervisor joining a running twin tick?  Only once discovery has matched its
         status with a subscriber (at most :data:`MATCH_WAIT` s), and once it has heard another
-        supervisor (then the older commands), resumed from a mirror the motor is held at (no
-        supervisor commands: :meth:`_held_at_mirror`), or waited :data:`OTHER_LIVE` s without either -- from
-        the graph's showing another publisher on ``supervisor/status`` if that came later (a
-        dead one's leftover).  On a loaded machine discovery can take longer than
+        supervisor (then the older commands) or waited :data:`JOIN_HEAR_WAIT` s without one
+        (and :data:`OTHER_LIVE` s from the graph's showing another publisher on
+        ``supervisor/status`` if that came later: a dead one's leftover).  On a loaded machine discovery can take longer than
         :data:`JOIN_SETTLE`: a second supervisor must not decide before it can know of the
-        first."""
+        first.  The motor held at the mirror it offers settles nothing: the supervisor it
+        waits for may be alive and late (the motor offers its mirror 0.3 s into a hold, and
+        a second supervisor's start-up on two cores delays the first that long)."""
         if not self._matched and now - self._join_since < MATCH_WAIT:
             return False  # (a twin whose motor is not supervised has no subscriber: not forever)
-        if self.others or self._held_at_mirror():
-            return True  # heard another supervisor (the older commands), or the motor is held at its mirror
-        # neither yet: discovery may not even show the other publisher (CI saw a second
-        # supervisor tick 0.5 s after its join began, before it knew of the first), so wait
-        # OTHER_LIVE s from the join's start, or from when the graph showed another publisher
-        since = self._join_since if self._others_seen_at is None else max(self._join_since, self._others_seen_at)
-        return now - since >= OTHER_LIVE
-
-    def _held_at_mirror(self) -> bool:
-        """Is the motor held at the mirror the seat resumed from (no supervisor commands)?
-        The mirror is latched: one offered during an earlier stall (a paused supervisor's,
-        seconds ago) reaches a supervisor joining a twin that another one commands again.
-        Only a mirror the rotor's newest block is at most :data:`HELD_PERIODS` past is the
-        present; an older one settles nothing (the CI saw a second supervisor resume from
-        such a mirror and command the twin beside the first until it heard it)."""
-        return self.mirror_k >= 0 and self.present_k <= self.mirror_k + HELD_PERIODS * self.n
+        if self.others:
+            return True  # heard another supervisor: the older commands
+        # not yet: discovery may not even show the other publisher for seconds (a second
+        # supervisor here ticked 4 s after its join began and heard the first 6.7 s after)
+        deadline = self._join_since + JOIN_HEAR_WAIT
+        if self._others_seen_at is not None:
+            deadline = max(deadline, self._others_seen_at + OTHER_LIVE)
+        return now >= deadline
 
     @property
     def needs_others(self) -> bool:
