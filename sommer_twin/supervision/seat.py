@@ -24,8 +24,8 @@ Rules
   (and :data:`OTHER_LIVE` s from the graph's showing another publisher on
   ``supervisor/status``, if later) -- then ticks on the newest status.  Discovery between
   two participants can take seconds: a second supervisor here once heard the first only
-  6.7 s after it started, and would have commanded beside it.  A motor held at its mirror is no proof that no
-  supervisor commands: a live one late by 0.3 s holds it too.
+  6.7 s after it started, and would have commanded beside it.  A motor held at its mirror
+  is no proof that no supervisor commands: a live one late by 0.3 s holds it too.
 * **Rejoin.**  The motor offers the last status its gate took on ``supervisor/last_status``
   while it waits for the supervisor.  A seat that has not ticked yet, or whose supervisor
   has done nothing yet (no target, no command: the latched mirror can arrive seconds late
@@ -285,9 +285,9 @@ class SupervisorSeat:
         status with a subscriber (at most :data:`MATCH_WAIT` s), and once it has heard another
         supervisor (then the older commands) or waited :data:`JOIN_HEAR_WAIT` s without one
         (and :data:`OTHER_LIVE` s from the graph's showing another publisher on
-        ``supervisor/status`` if that came later: a dead one's leftover).  On a loaded machine discovery can take longer than
-        :data:`JOIN_SETTLE`: a second supervisor must not decide before it can know of the
-        first.  The motor held at the mirror it offers settles nothing: the supervisor it
+        ``supervisor/status`` if that came later: a dead one's leftover).  On a loaded
+        machine discovery can take longer than :data:`JOIN_SETTLE`: a second supervisor must
+        not decide before it can know of the first.  The motor held at the mirror it offers settles nothing: the supervisor it
         waits for may be alive and late (the motor offers its mirror 0.3 s into a hold, and
         a second supervisor's start-up on two cores delays the first that long)."""
         if not self._matched and now - self._join_since < MATCH_WAIT:
