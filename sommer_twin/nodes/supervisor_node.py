@@ -71,7 +71,7 @@ __all__ = ["SupervisorNode", "main", "ALONE_FOR", "SAMPLES_DROP_AFTER", "OTHERS_
 #: s a supervisor commands as the only publisher on supervisor/status before it stops reading it
 #: (short: running faster than real time, each wall second of reading for nothing is many
 #: control periods with a message more each; a second supervisor shows on the graph, and
-#: its kept statuses come with the new subscription)
+#: the new subscription, volatile, gets its live statuses)
 ALONE_FOR = 0.2
 #: statuses of another supervisor kept unread (volatile: its live statuses only, 1 s of them)
 OTHERS_DEPTH = 50

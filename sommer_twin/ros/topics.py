@@ -120,8 +120,8 @@ class OnDemandSubscription:
     """A raw subscription to ``spec`` (with the spec's QoS, or ``qos``) held only while it
     is needed: created at once, destroyed once :meth:`update` has been told for ``linger``
     s (monotonic wall time) that it is not needed, created again as soon as it is (a
-    transient-local subscription then gets the topic's kept history again).  Call :meth:`update` from a timer, never from the
-    subscription's own callback."""
+    transient-local subscription then gets the topic's kept history again).  Call
+    :meth:`update` from a timer, never from the subscription's own callback."""
 
     def __init__(self, node, spec: TopicSpec, callback, linger: float, qos: QoSProfile | None = None):
         self.node, self.spec, self.callback, self.linger = node, spec, callback, float(linger)
